@@ -1,0 +1,1 @@
+"""Acquisition: rig backends, control layers, experiment plans, run loop, dataset writer."""

@@ -1,0 +1,63 @@
+"""The experiment-plan interface: what the run loop drives at the control rate.
+
+A plan is a small state machine that sees only the rig interface: each control period it gets
+the latest :class:`~acquisition.rig.RigSample` and returns the actuator command for the period,
+the values of its logged command channels (``motor_angle_cmd_rad``, ``ratio_desired``, ...) and
+whether it has finished. Plans run unchanged on the simulator and on hardware.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+from acquisition.rig import EncoderSpec, RigCommand, RigSample
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """What a plan returns for one control period.
+
+    ``logged`` has one value per name in :meth:`Plan.command_columns`, in that order.
+    """
+
+    command: RigCommand
+    logged: tuple[float, ...]
+    done: bool = False
+
+
+@dataclass(frozen=True)
+class RigInfo:
+    """What a plan may know about the rig before it starts."""
+
+    control_period_s: float
+    encoders: Mapping[str, EncoderSpec]
+    parameters: Any
+
+
+@runtime_checkable
+class Plan(Protocol):
+    """A documented, parameterised experiment."""
+
+    name: str
+
+    def parameters(self) -> dict[str, Any]:
+        """The plan's parameters as given (JSON-serialisable), for the dataset metadata."""
+        ...
+
+    def duration_s(self) -> float:
+        """Planned run time in s (the plan may finish earlier by returning ``done``)."""
+        ...
+
+    def command_columns(self) -> tuple[str, ...]:
+        """Names (with units) of the command channels logged each period."""
+        ...
+
+    def start(self, rig: RigInfo) -> None:
+        """Reset internal state before the first period."""
+        ...
+
+    def step(self, sample: RigSample) -> PlanStep:
+        """Command for the period that starts at ``sample.t_s``."""
+        ...

@@ -1,0 +1,5 @@
+import sys
+
+from dhcvt.cli import main
+
+sys.exit(main())

@@ -1,0 +1,75 @@
+"""Entry point of the ``dhcvt`` program.
+
+Subcommands live in :mod:`dhcvt.commands` (one module each, discovered at start). Errors exit
+non-zero with a one-line message on stderr; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+import dhcvt
+import dhcvt.commands
+
+EXIT_USAGE = 2
+EXIT_FAILURE = 1
+
+
+def _command_modules() -> list[ModuleType]:
+    mods = []
+    for info in sorted(pkgutil.iter_modules(dhcvt.commands.__path__), key=lambda i: i.name):
+        mod = importlib.import_module(f"dhcvt.commands.{info.name}")
+        if hasattr(mod, "COMMAND"):
+            mods.append(mod)
+    return mods
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full argument parser, with one sub-parser per command word."""
+    parser = argparse.ArgumentParser(
+        prog="dhcvt",
+        description="Identification and hysteresis compensation for the DH-CVT rig.",
+    )
+    parser.add_argument("--version", action="version", version=f"dhcvt {dhcvt.__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    top = parser.add_subparsers(dest="command", metavar="COMMAND")
+    groups: dict[tuple[str, ...], argparse._SubParsersAction] = {(): top}
+    parsers: dict[tuple[str, ...], argparse.ArgumentParser] = {}
+    for mod in _command_modules():
+        words = tuple(mod.COMMAND)
+        for depth in range(1, len(words)):
+            prefix = words[:depth]
+            if prefix not in groups:
+                group_parser = groups[prefix[:-1]].add_parser(prefix[-1], help=f"{prefix[-1]} commands")
+                parsers[prefix] = group_parser
+                groups[prefix] = group_parser.add_subparsers(dest="_".join(prefix) + "_command", metavar="COMMAND")
+        sub = groups[words[:-1]].add_parser(words[-1], help=mod.HELP, description=mod.HELP)
+        mod.register(sub)
+        sub.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``dhcvt`` with ``argv`` (default: ``sys.argv[1:]``); return the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    run = getattr(args, "_run", None)
+    if run is None:
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    try:
+        return int(run(args) or 0)
+    except KeyboardInterrupt:
+        print("dhcvt: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, RuntimeError, OSError, KeyError) as exc:
+        if args.debug:
+            raise
+        name = type(exc).__name__
+        print(f"dhcvt: error: {name}: {exc}", file=sys.stderr)
+        return EXIT_FAILURE

@@ -1,0 +1,1 @@
+"""Identification: from datasets to friction and hysteresis models."""
