@@ -1,0 +1,233 @@
+"""Crash-safe streaming writer of dhcvt datasets (format: :mod:`ident.dataset`, ``datasets/FORMAT.md``).
+
+Guarantees
+----------
+* ``meta.json`` is written atomically (temporary file, fsync, ``os.replace``) when the writer
+  opens, with status ``running``, and again when it closes, with status ``complete`` or
+  ``aborted``, the reason, the row count and the SHA-256 of ``data.csv``.
+* ``data.csv`` is opened in append mode; rows are buffered and handed to the operating system
+  (``write`` + ``flush``) whenever ``flush_interval_s`` of *run time* (the ``t_s`` column) has
+  passed since the last flush, and at close. A process killed at any point (SIGKILL included)
+  leaves every row up to the last flush readable; at most a partial last line is lost, which
+  :func:`ident.dataset.recover_dataset` (``dhcvt datasets recover``) cuts off.
+* No ``os.fsync`` per flush: a killed *process* loses nothing the OS already has; only a power
+  cut can lose the OS cache (the final close does fsync).
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> from ident.dataset import read_dataset
+>>> out = pathlib.Path(tempfile.mkdtemp()) / "run"
+>>> cols = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "ratio_desired")
+>>> enc = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
+>>> with DatasetWriter(out, cols, experiment="demo", parameters={}, encoders=enc) as w:
+...     w.append((0.0, 0, 0, 0, 0.0))
+...     w.append((0.001, 1, 0, 2, 0.5))
+>>> read_dataset(out).data.shape
+(2, 5)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+from ident.dataset import (
+    DATA_FILE,
+    META_FILE,
+    STATUS_ABORTED,
+    STATUS_COMPLETE,
+    STATUS_RUNNING,
+    format_row,
+    header_line,
+    new_meta,
+    utc_now_iso,
+    validate_columns,
+    write_json_atomic,
+)
+
+#: Default flush interval in s of run time (the task requires at most 0.5 s).
+FLUSH_INTERVAL_DEFAULT_S = 0.25
+
+
+class DatasetWriter:
+    """Append rows to a new dataset directory, crash-safely.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        New dataset directory (created with its parents; must not already hold a dataset).
+    columns : sequence of str
+        Column names, validated against the format (``t_s`` first, raw counters, units).
+    experiment : str
+        Experiment (plan) name.
+    parameters : mapping
+        The experiment's parameters (JSON-serialisable).
+    encoders : mapping
+        Encoder specs by name (``EncoderSpec`` or ``(counts_per_rev, counter_bits)``).
+    flush_interval_s : float
+        Hand buffered rows to the OS at least every this many s of run time; in (0, 0.5].
+    **meta_options
+        Further metadata for :func:`ident.dataset.new_meta`: ``backend``, ``rig_description``,
+        ``rig_parameters``, ``seed``, ``control_period_s``, ``software``, ``extra``.
+    """
+
+    def __init__(
+        self,
+        out_dir: str | os.PathLike[str],
+        columns: Sequence[str],
+        *,
+        experiment: str,
+        parameters: Mapping[str, Any],
+        encoders: Mapping[str, Any],
+        flush_interval_s: float = FLUSH_INTERVAL_DEFAULT_S,
+        **meta_options: Any,
+    ) -> None:
+        self.out_dir = Path(out_dir)
+        self.columns = tuple(columns)
+        self.experiment = experiment
+        self.parameters = dict(parameters)
+        self.encoders = encoders
+        self.flush_interval_s = flush_interval_s
+        self.meta_options = dict(meta_options)
+        self.meta: dict[str, Any] | None = None
+        self.n_rows = 0
+        self._fh: Any = None
+        self._buffer: list[str] = []
+        self._hash = hashlib.sha256()
+        self._last_flush_t_s: float | None = None
+        self._closed = False
+
+    # -- lifecycle ---------------------------------------------------------------------------
+
+    def open(self) -> "DatasetWriter":
+        """Create the directory, write ``meta.json`` (status ``running``) and the CSV header."""
+        if self._fh is not None or self._closed:
+            raise RuntimeError(f"DatasetWriter({self.out_dir}): open() called twice")
+        if not (0.0 < float(self.flush_interval_s) <= 0.5):
+            raise ValueError(
+                f"DatasetWriter: flush_interval_s must be in (0, 0.5] s of run time, got {self.flush_interval_s!r}"
+            )
+        validate_columns(self.columns, where=str(self.out_dir / DATA_FILE))
+        if self.out_dir.exists() and not self.out_dir.is_dir():
+            raise FileExistsError(f"{self.out_dir}: exists and is not a directory; expected a new dataset directory")
+        if (self.out_dir / META_FILE).exists() or (self.out_dir / DATA_FILE).exists():
+            raise FileExistsError(f"{self.out_dir}: already holds a dataset; choose a new output directory")
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        options = dict(self.meta_options)
+        options.setdefault("backend", "unknown")
+        self.meta = new_meta(
+            columns=self.columns, experiment=self.experiment, parameters=self.parameters,
+            encoders=self.encoders, **options,
+        )
+        # Metadata first: a directory with data.csv always has a meta.json saying 'running'.
+        write_json_atomic(self.out_dir / META_FILE, self.meta)
+        self._fh = open(self.out_dir / DATA_FILE, "ab", buffering=0)
+        self._write_bytes(header_line(self.columns).encode("utf-8"))
+        return self
+
+    def __enter__(self) -> "DatasetWriter":
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if self._closed:
+            return
+        if exc_type is None:
+            self.close(STATUS_COMPLETE)
+        else:
+            self.close(STATUS_ABORTED, f"{exc_type.__name__}: {exc}")
+
+    # -- rows --------------------------------------------------------------------------------
+
+    def append(self, row: Sequence[Any]) -> None:
+        """Add one row (values in column order; ``row[0]`` is ``t_s``)."""
+        if self._fh is None:
+            raise RuntimeError(f"DatasetWriter({self.out_dir}): append() before open() or after close()")
+        if len(row) != len(self.columns):
+            raise ValueError(
+                f"DatasetWriter({self.out_dir}): row has {len(row)} values; expected {len(self.columns)} "
+                f"for columns {list(self.columns)}"
+            )
+        self._buffer.append(format_row(row))
+        self.n_rows += 1
+        t_s = float(row[0])
+        if self._last_flush_t_s is None:
+            self._last_flush_t_s = t_s
+        elif t_s - self._last_flush_t_s >= self.flush_interval_s:
+            self.flush()
+            self._last_flush_t_s = t_s
+
+    def flush(self) -> None:
+        """Hand the buffered rows to the OS (one ``write`` of whole lines)."""
+        if self._fh is None or not self._buffer:
+            return
+        chunk = "".join(self._buffer).encode("utf-8")
+        self._buffer.clear()
+        self._write_bytes(chunk)
+
+    def _write_bytes(self, chunk: bytes) -> None:
+        view = memoryview(chunk)
+        while view:
+            written = self._fh.write(view)
+            view = view[written:]
+        self._hash.update(chunk)
+
+    def close(self, status: str = STATUS_COMPLETE, reason: str | None = None) -> dict[str, Any]:
+        """Flush, fsync and close ``data.csv``; write the final ``meta.json`` atomically.
+
+        Parameters
+        ----------
+        status : {'complete', 'aborted'}
+        reason : str, optional
+            Why the run ended (required in spirit for ``'aborted'``).
+
+        Returns
+        -------
+        dict
+            The final metadata.
+        """
+        if status not in (STATUS_COMPLETE, STATUS_ABORTED):
+            raise ValueError(f"DatasetWriter.close: status {status!r}; expected 'complete' or 'aborted'")
+        if self._closed and self.meta is not None:
+            return self.meta
+        if self._fh is None:
+            raise RuntimeError(f"DatasetWriter({self.out_dir}): close() before open()")
+        try:
+            self.flush()
+            try:
+                os.fsync(self._fh.fileno())
+            except OSError:
+                pass
+        finally:
+            self._fh.close()
+            self._fh = None
+            self._closed = True
+        meta = self.meta if self.meta is not None else {}
+        meta.update(
+            status=status,
+            reason=reason,
+            end_time_utc=utc_now_iso(),
+            n_rows=self.n_rows,
+            data_sha256=self._hash.hexdigest(),
+        )
+        write_json_atomic(self.out_dir / META_FILE, meta)
+        return meta
+
+    @property
+    def status(self) -> str:
+        """``'running'`` until closed, then the final status."""
+        if self.meta is None:
+            return STATUS_RUNNING
+        return str(self.meta["status"])
+
+
+__all__ = ["DatasetWriter", "FLUSH_INTERVAL_DEFAULT_S"]
