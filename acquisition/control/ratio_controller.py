@@ -1,0 +1,397 @@
+"""Ratio controller of the reconfiguration mechanism (report §2.2.4 after Bonilla 2016).
+
+Signal path, once per control period::
+
+    r_des ──clamp──▶ φ_des = RatioMap.sphere_angle_rad(r_des)          (inverse of eq. 5.1)
+          ──hook───▶ θ_cmd = compensator.step(φ_des)    if a compensator is plugged in
+                     θ_cmd = MotorToSphere.motor_angle_rad(φ_des)   otherwise (nominal, rigid)
+          ──────────▶ τ_m = τ_ff + PID(θ_cmd − θ_motor),  clamped to ±motor_torque_limit_Nm
+
+* **Feed-forward** τ_ff (Bonilla 2016): the gravity-compensator residual
+  ``reconfiguration.gravity_residual_torque_at_motor_Nm(φ_des)`` (the static motor torque that
+  gravity minus the compensator spring needs) plus, optionally, the mechanism's friction
+  ``coulomb·tanh(θ̇_cmd/v_s) + viscous·θ̇_cmd`` at the filtered command velocity θ̇_cmd.
+* **Feedback**: PID on the motor encoder angle, series form
+  ``C(s) = K_p·(1 + 1/(s·τ_i))·(1 + s·τ_z)/(1 + s·τ_p)``, tuned as a rigid mass at the motor with
+  the rules of thumb of report eq. 2.6–2.8 at ω_c ≈ 100 rad/s (the report's ratio-loop bandwidth,
+  §2.2.4) on ``reconfiguration.reflected_inertia_at_motor_kg_m2()``; τ_i = 2·τ_z costs
+  atan(1/(2√β)) ≈ 9° of phase at ω_c for β = 10. Lead-lag by Tustin, integral by forward Euler
+  with conditional integration (the integral stops while the torque is saturated in the
+  direction it pushes: no wind-up).
+
+The hysteresis-compensator hook
+-------------------------------
+The only place where the sphere angle the rig *should* reach becomes a motor angle is the hook.
+Pass any object with::
+
+    step(desired_sphere_angle_rad: float) -> motor_angle_cmd_rad: float
+    reset() -> None
+
+(the hysteresis package's streaming compensator, H⁻¹ of the fitted motor-angle ↦ sphere-angle
+model, has exactly this shape). It is called once per period, in time order, and reset by
+:meth:`RatioController.reset`; it holds its own state (the play operators' memory). Without a
+compensator the nominal relation φ = φ₀ + θ/201.57 is inverted, which is what the report's
+controller did and why the rig ran at r ≈ 0.3 when 0 was commanded.
+
+Examples
+--------
+>>> from ident.kinematics import MotorToSphere, RatioMap
+>>> p = RatioControllerParams.design(reflected_inertia_at_motor_kg_m2=2e-5, motor_torque_limit_Nm=0.5)
+>>> c = RatioController(p, RatioMap(), MotorToSphere(), dt_s=0.001)
+>>> out = c.step(ratio_desired=0.0, motor_angle_rad=0.0)
+>>> abs(out.motor_angle_cmd_rad) < 1e-9   # r = 0 is the homing position
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol, runtime_checkable
+
+from acquisition.control.servo import ServoPDParams, rule_of_thumb_pd, tustin_lead_lag
+from hysteresis.errors import InvalidParameterError
+from ident.kinematics import MotorToSphere, RatioMap
+
+
+@runtime_checkable
+class HysteresisCompensator(Protocol):
+    """What the ratio controller's hook accepts (see the module docstring)."""
+
+    def step(self, desired_sphere_angle_rad: float) -> float:
+        """Motor angle command in rad for the desired sphere angle in rad."""
+        ...
+
+    def reset(self) -> None:
+        """Return to the initial (virgin or homed) state."""
+        ...
+
+
+@runtime_checkable
+class InputFrictionFeedForward(Protocol):
+    """An input-friction feed-forward (report §6.2 rec. 3): torque at the flywheel shaft."""
+
+    def torque_Nm(self, flywheel_velocity_rad_per_s: float) -> float:
+        """Drive torque in N·m that offsets the identified input friction at this velocity."""
+        ...
+
+
+@dataclass(frozen=True)
+class CoulombViscousFeedForward:
+    """Smooth Coulomb + viscous friction feed-forward, τ = f·(F_c·tanh(ω/v_s) + b·ω).
+
+    Parameters
+    ----------
+    coulomb_torque_Nm : float
+        F_c, N·m (≥ 0).
+    viscous_Nm_s_per_rad : float
+        b, N·m·s/rad (≥ 0).
+    smoothing_velocity_rad_per_s : float
+        v_s of the tanh, rad/s (> 0).
+    fraction : float
+        f, share of the identified friction to offset (0…1; < 1 keeps the model error from
+        accelerating the flywheel on its own).
+
+    Examples
+    --------
+    >>> ff = CoulombViscousFeedForward(0.1, 0.001, 0.5)
+    >>> round(ff.torque_Nm(10.0), 4), round(ff.torque_Nm(-10.0), 4)
+    (0.11, -0.11)
+    """
+
+    coulomb_torque_Nm: float
+    viscous_Nm_s_per_rad: float = 0.0
+    smoothing_velocity_rad_per_s: float = 0.5
+    fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("coulomb_torque_Nm", "viscous_Nm_s_per_rad"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InvalidParameterError(f"CoulombViscousFeedForward.{name} must be finite and >= 0, got {v!r}")
+        if not (math.isfinite(self.smoothing_velocity_rad_per_s) and self.smoothing_velocity_rad_per_s > 0):
+            raise InvalidParameterError(
+                "CoulombViscousFeedForward.smoothing_velocity_rad_per_s must be finite and > 0, "
+                f"got {self.smoothing_velocity_rad_per_s!r}"
+            )
+        if not (0.0 <= self.fraction <= 1.0):
+            raise InvalidParameterError(f"CoulombViscousFeedForward.fraction must be in [0, 1], got {self.fraction!r}")
+
+    def torque_Nm(self, flywheel_velocity_rad_per_s: float) -> float:
+        w = float(flywheel_velocity_rad_per_s)
+        return self.fraction * (
+            self.coulomb_torque_Nm * math.tanh(w / self.smoothing_velocity_rad_per_s) + self.viscous_Nm_s_per_rad * w
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "CoulombViscousFeedForward":
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class RatioControllerParams:
+    """Tuning of the ratio controller (gains at the motor shaft).
+
+    Parameters
+    ----------
+    proportional_gain_Nm_per_rad : float
+        K_p, N·m per rad of motor angle error.
+    zero_time_constant_s, pole_time_constant_s : float
+        τ_z > τ_p of the lead-lag, s.
+    integral_time_constant_s : float
+        τ_i, s (``math.inf`` disables the integral).
+    motor_torque_limit_Nm : float
+        Clamp on the motor torque, N·m.
+    bandwidth_rad_per_s : float
+        Design crossover (informative), rad/s.
+    coulomb_torque_Nm, viscous_Nm_s_per_rad, friction_smoothing_velocity_rad_per_s : float
+        Optional friction feed-forward of the mechanism at the motor shaft (default 0: off),
+        from a reconfiguration friction fit (``friction-sweep`` plan).
+    command_velocity_filter_s : float
+        Time constant of the first-order filter on the command's finite difference that gives
+        θ̇_cmd for the friction feed-forward, s.
+    gravity_feedforward : bool
+        Add the gravity-compensator residual (True by default).
+    ratio_min, ratio_max : float
+        The desired ratio is clamped to this range.
+    """
+
+    proportional_gain_Nm_per_rad: float
+    zero_time_constant_s: float
+    pole_time_constant_s: float
+    integral_time_constant_s: float
+    motor_torque_limit_Nm: float
+    bandwidth_rad_per_s: float = 100.0
+    coulomb_torque_Nm: float = 0.0
+    viscous_Nm_s_per_rad: float = 0.0
+    friction_smoothing_velocity_rad_per_s: float = 1.0
+    command_velocity_filter_s: float = 0.01
+    gravity_feedforward: bool = True
+    ratio_min: float = -3.5
+    ratio_max: float = 3.5
+
+    def __post_init__(self) -> None:
+        ServoPDParams(self.proportional_gain_Nm_per_rad, self.zero_time_constant_s, self.pole_time_constant_s)
+        for name in ("integral_time_constant_s", "motor_torque_limit_Nm", "friction_smoothing_velocity_rad_per_s", "command_velocity_filter_s"):
+            v = getattr(self, name)
+            if not (v > 0 and not math.isnan(v)):
+                raise InvalidParameterError(f"RatioControllerParams.{name} must be > 0, got {v!r}")
+        for name in ("coulomb_torque_Nm", "viscous_Nm_s_per_rad"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise InvalidParameterError(f"RatioControllerParams.{name} must be finite and >= 0, got {v!r}")
+        if not self.ratio_min < self.ratio_max:
+            raise InvalidParameterError(
+                f"RatioControllerParams: need ratio_min < ratio_max, got {self.ratio_min!r}, {self.ratio_max!r}"
+            )
+
+    @classmethod
+    def design(
+        cls,
+        reflected_inertia_at_motor_kg_m2: float,
+        motor_torque_limit_Nm: float,
+        *,
+        bandwidth_rad_per_s: float = 100.0,
+        beta: float = 10.0,
+        integral_factor: float = 2.0,
+        **options: Any,
+    ) -> "RatioControllerParams":
+        """Rigid-mass PID at the motor: eq. 2.6–2.8 at ω_c = bandwidth, τ_i = integral_factor·τ_z."""
+        pd = rule_of_thumb_pd(bandwidth_rad_per_s, reflected_inertia_at_motor_kg_m2, beta)
+        if not (integral_factor > 0):
+            raise InvalidParameterError(f"integral_factor must be > 0, got {integral_factor!r}")
+        return cls(
+            proportional_gain_Nm_per_rad=pd.proportional_gain_Nm_per_rad,
+            zero_time_constant_s=pd.zero_time_constant_s,
+            pole_time_constant_s=pd.pole_time_constant_s,
+            integral_time_constant_s=integral_factor * pd.zero_time_constant_s,
+            motor_torque_limit_Nm=float(motor_torque_limit_Nm),
+            bandwidth_rad_per_s=float(bandwidth_rad_per_s),
+            **options,
+        )
+
+    @classmethod
+    def from_rig(cls, rig_params: Any, **options: Any) -> "RatioControllerParams":
+        """Design from an ``acquisition.rig_params.RigParams`` (reflected inertia, torque limit, range)."""
+        rec = rig_params.reconfiguration
+        options.setdefault("ratio_min", float(rig_params.ratio_min))
+        options.setdefault("ratio_max", float(rig_params.ratio_max))
+        return cls.design(
+            float(rec.reflected_inertia_at_motor_kg_m2()), float(rec.motor_torque_limit_Nm), **options
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "RatioControllerParams":
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class RatioControlOutput:
+    """What the ratio controller computed for one period."""
+
+    motor_torque_Nm: float
+    motor_angle_cmd_rad: float
+    sphere_angle_desired_rad: float
+    ratio_desired: float
+    feedforward_torque_Nm: float
+    saturated: bool
+
+
+class RatioController:
+    """Stateful ratio controller: ``step(r_des, θ_motor) -> RatioControlOutput``; ``reset()``.
+
+    Parameters
+    ----------
+    params : RatioControllerParams
+    ratio_map : RatioMap
+        Eq. 5.1 (``rig_params.ratio_map``).
+    motor_to_sphere : MotorToSphere
+        The nominal rigid relation (``rig_params.motor_to_sphere``), used when no compensator.
+    dt_s : float
+        Control period, s.
+    gravity_residual_torque_at_motor_Nm : callable | None
+        φ ↦ static motor torque (``rig_params.reconfiguration.gravity_residual_torque_at_motor_Nm``);
+        None: no gravity feed-forward.
+    compensator : HysteresisCompensator | None
+        The hook (module docstring). None: nominal relation.
+    """
+
+    def __init__(
+        self,
+        params: RatioControllerParams,
+        ratio_map: RatioMap,
+        motor_to_sphere: MotorToSphere,
+        dt_s: float,
+        *,
+        gravity_residual_torque_at_motor_Nm: Callable[[float], float] | None = None,
+        compensator: HysteresisCompensator | None = None,
+    ) -> None:
+        if compensator is not None and not (callable(getattr(compensator, "step", None)) and callable(getattr(compensator, "reset", None))):
+            raise InvalidParameterError(
+                "RatioController: compensator must have step(desired_sphere_angle_rad) -> motor_angle_cmd_rad "
+                f"and reset(); got {type(compensator).__name__}"
+            )
+        if not (math.isfinite(dt_s) and dt_s > 0):
+            raise InvalidParameterError(f"RatioController: dt_s must be finite and > 0, got {dt_s!r}")
+        self.params = params
+        self.ratio_map = ratio_map
+        self.motor_to_sphere = motor_to_sphere
+        self.dt_s = float(dt_s)
+        self.gravity_residual = gravity_residual_torque_at_motor_Nm
+        self.compensator = compensator
+        pd = ServoPDParams(params.proportional_gain_Nm_per_rad, params.zero_time_constant_s, params.pole_time_constant_s)
+        self._b0, self._b1, self._a1 = tustin_lead_lag(pd, self.dt_s)
+        self.reset()
+
+    @classmethod
+    def from_rig(
+        cls,
+        rig_params: Any,
+        dt_s: float | None = None,
+        *,
+        compensator: HysteresisCompensator | None = None,
+        **options: Any,
+    ) -> "RatioController":
+        """Controller for a rig: tuning by :meth:`RatioControllerParams.from_rig`, maps from the rig."""
+        params = RatioControllerParams.from_rig(rig_params, **options)
+        return cls(
+            params,
+            rig_params.ratio_map,
+            rig_params.motor_to_sphere,
+            float(rig_params.control_period_s) if dt_s is None else dt_s,
+            gravity_residual_torque_at_motor_Nm=rig_params.reconfiguration.gravity_residual_torque_at_motor_Nm,
+            compensator=compensator,
+        )
+
+    def reset(self) -> None:
+        """Clear the PID memory, the command-velocity filter and the compensator's state."""
+        self._e_prev = 0.0
+        self._v_prev = 0.0
+        self._integral = 0.0
+        self._cmd_prev: float | None = None
+        self._cmd_velocity = 0.0
+        self._started = False
+        if self.compensator is not None:
+            self.compensator.reset()
+
+    def motor_angle_command_rad(self, sphere_angle_desired_rad: float) -> float:
+        """The hook: desired sphere angle → motor angle command (compensator or nominal)."""
+        if self.compensator is not None:
+            return float(self.compensator.step(sphere_angle_desired_rad))
+        return float(self.motor_to_sphere.motor_angle_rad(sphere_angle_desired_rad))
+
+    def step(self, ratio_desired: float, motor_angle_rad: float) -> RatioControlOutput:
+        """One period: desired ratio and measured motor angle (rad) → motor torque and command."""
+        p = self.params
+        r = min(max(float(ratio_desired), p.ratio_min), p.ratio_max)
+        phi = float(self.ratio_map.sphere_angle_rad(r))
+        cmd = self.motor_angle_command_rad(phi)
+        return self.track(cmd, motor_angle_rad, sphere_angle_desired_rad=phi, ratio_desired=r)
+
+    def track(
+        self,
+        motor_angle_cmd_rad: float,
+        motor_angle_rad: float,
+        *,
+        sphere_angle_desired_rad: float | None = None,
+        ratio_desired: float | None = None,
+    ) -> RatioControlOutput:
+        """Track a motor angle command directly (used by ``step`` and by motor-angle plans).
+
+        ``sphere_angle_desired_rad`` sets where the gravity residual is evaluated (default: the
+        nominal sphere angle of the command).
+        """
+        p = self.params
+        dt = self.dt_s
+        cmd = float(motor_angle_cmd_rad)
+        phi = (
+            float(self.motor_to_sphere.sphere_angle_rad(cmd))
+            if sphere_angle_desired_rad is None
+            else float(sphere_angle_desired_rad)
+        )
+        if ratio_desired is None:
+            ratio_desired = float(self.ratio_map.ratio(phi))
+        # Command velocity for the friction feed-forward: filtered backward difference.
+        if self._cmd_prev is not None:
+            raw_velocity = (cmd - self._cmd_prev) / dt
+            alpha = dt / (p.command_velocity_filter_s + dt)
+            self._cmd_velocity += alpha * (raw_velocity - self._cmd_velocity)
+        self._cmd_prev = cmd
+        ff = 0.0
+        if p.gravity_feedforward and self.gravity_residual is not None:
+            ff += float(self.gravity_residual(phi))
+        if p.coulomb_torque_Nm or p.viscous_Nm_s_per_rad:
+            v = self._cmd_velocity
+            ff += p.coulomb_torque_Nm * math.tanh(v / p.friction_smoothing_velocity_rad_per_s) + p.viscous_Nm_s_per_rad * v
+        e = cmd - float(motor_angle_rad)
+        if not self._started:
+            self._e_prev = e
+            self._v_prev = p.proportional_gain_Nm_per_rad * e
+            self._started = True
+        v_pd = self._b0 * e + self._b1 * self._e_prev - self._a1 * self._v_prev
+        self._e_prev = e
+        self._v_prev = v_pd
+        limit = p.motor_torque_limit_Nm
+        u = ff + v_pd + self._integral
+        saturated = abs(u) > limit
+        # Conditional integration: integrate unless saturated and the PD pushes further out.
+        if math.isfinite(p.integral_time_constant_s) and not (saturated and v_pd * u > 0):
+            self._integral += v_pd * dt / p.integral_time_constant_s
+            # The integral alone never needs to exceed the torque range.
+            self._integral = min(max(self._integral, -2.0 * limit), 2.0 * limit)
+        u = min(max(u, -limit), limit)
+        return RatioControlOutput(
+            motor_torque_Nm=u,
+            motor_angle_cmd_rad=cmd,
+            sphere_angle_desired_rad=phi,
+            ratio_desired=float(ratio_desired),
+            feedforward_torque_Nm=ff,
+            saturated=saturated,
+        )
