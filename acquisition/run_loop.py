@@ -1,0 +1,321 @@
+"""The run loop: drive a plan on a rig at the control rate, with interlocks, into a dataset.
+
+One control period (see :mod:`acquisition.rig`)::
+
+    sample = rig.read()                 # sensors at the start of the period
+    interlocks.check_sample(sample)     # end stops, overspeed, watchdog, non-finite
+    step = plan.step(sample)            # command + logged channels (+ done)
+    interlocks.check_step(step...)      # torque limit, non-finite
+    writer.append(row)                  # t_s, raw counts, logged commands, truth_*
+    rig.write(step.command); rig.advance()
+
+On the simulator ``advance()`` integrates as fast as it can; on hardware it waits for the next
+tick, so the loop runs in real time without sleeping itself.
+
+Failure handling: when an interlock trips, on Ctrl-C (``KeyboardInterrupt``, also raised for
+SIGTERM while the loop runs in the main thread) or on any exception, the loop calls
+``rig.enter_safe_state()`` **first** (drive off, reconfiguration motor unpowered), and only then
+closes the dataset with status ``aborted`` and the reason. A trip returns a :class:`RunResult`;
+an interrupt or an exception is re-raised after the dataset is closed. A run that completes
+also ends in the safe state.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+from acquisition.dataset_writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
+from acquisition.errors import InterlockTripped
+from acquisition.interlocks import InterlockLimits, Interlocks
+from acquisition.plan import Plan, RigInfo
+from acquisition.progress import ProgressBar
+from acquisition.rig import SAFE_COMMAND, Rig
+from ident.dataset import COUNT_COLUMNS, STATUS_ABORTED, STATUS_COMPLETE, TIME_COLUMN, TRUTH_PREFIX
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Outcome of :func:`run_plan`.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The dataset directory.
+    status : str
+        ``'complete'`` or ``'aborted'``.
+    reason : str or None
+        Why the run ended early (the interlock and its values, the interrupt or the error).
+    n_rows : int
+        Rows written (control periods logged).
+    run_time_s : float
+        Run time covered by the rows, s (last ``t_s`` minus first).
+    wall_time_s : float
+        Wall-clock time of the loop, s.
+    interlock : str or None
+        Name of the interlock that tripped (one of ``acquisition.interlocks.INTERLOCK_NAMES``).
+    """
+
+    path: Path
+    status: str
+    reason: str | None
+    n_rows: int
+    run_time_s: float
+    wall_time_s: float
+    interlock: str | None = None
+
+    @property
+    def complete(self) -> bool:
+        """True when the plan ran to its end."""
+        return self.status == STATUS_COMPLETE
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["path"] = str(self.path)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "RunResult":
+        d = dict(d)
+        d["path"] = Path(d["path"])
+        return cls(**d)
+
+
+def _enter_safe_state(rig: Rig) -> str | None:
+    """Put the rig in its safe state; never raises (returns an error text if it failed)."""
+    errors = []
+    try:
+        rig.write(SAFE_COMMAND)
+    except BaseException as exc:  # noqa: BLE001 - the safe state must be attempted regardless
+        errors.append(f"write(SAFE_COMMAND) failed: {type(exc).__name__}: {exc}")
+    try:
+        rig.enter_safe_state()
+    except BaseException as exc:  # noqa: BLE001
+        errors.append(f"enter_safe_state() failed: {type(exc).__name__}: {exc}")
+    return "; ".join(errors) or None
+
+
+def _rig_parameters_dict(rig: Rig, description: Mapping[str, Any]) -> dict[str, Any] | None:
+    params = getattr(rig, "parameters", None)
+    to_dict = getattr(params, "to_dict", None)
+    if callable(to_dict):
+        return dict(to_dict())
+    if isinstance(params, Mapping):
+        return dict(params)
+    described = description.get("parameters")
+    return dict(described) if isinstance(described, Mapping) else None
+
+
+class _SigtermAsInterrupt:
+    """Turn SIGTERM into ``KeyboardInterrupt`` while the loop runs (main thread only)."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: Any = None
+        self._installed = False
+
+    def __enter__(self) -> "_SigtermAsInterrupt":
+        if threading.current_thread() is threading.main_thread():
+            try:
+                self._previous = signal.signal(signal.SIGTERM, self._handler)
+                self._installed = True
+            except (ValueError, OSError):
+                self._installed = False
+        return self
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.received = signum
+        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._installed:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+def run_plan(
+    rig: Rig,
+    plan: Plan,
+    out_dir: str | Path,
+    *,
+    progress: bool = True,
+    limits: InterlockLimits | None = None,
+    flush_interval_s: float = FLUSH_INTERVAL_DEFAULT_S,
+    max_duration_s: float | None = None,
+    progress_stream: TextIO | None = None,
+    extra_meta: Mapping[str, Any] | None = None,
+) -> RunResult:
+    """Run ``plan`` on ``rig`` at the control rate and log it as a dataset in ``out_dir``.
+
+    Parameters
+    ----------
+    rig : Rig
+        Any backend implementing :class:`acquisition.rig.Rig`.
+    plan : Plan
+        The experiment (:class:`acquisition.plan.Plan`).
+    out_dir : path-like
+        New dataset directory (must not already hold a dataset).
+    progress : bool
+        Draw a progress bar on stderr (``progress_stream``).
+    limits : InterlockLimits, optional
+        Interlock limits; by default :meth:`InterlockLimits.from_rig_params` of
+        ``rig.parameters``.
+    flush_interval_s : float
+        Rows reach the OS at least every this many s of run time (≤ 0.5).
+    max_duration_s : float, optional
+        Stop after this much run time even if the plan is not done (default: the plan's
+        ``duration_s()``).
+    progress_stream : text stream, optional
+        Where the progress bar goes (default ``sys.stderr``).
+    extra_meta : mapping, optional
+        Additional top-level ``meta.json`` entries (e.g. the CLI's rig choice).
+
+    Returns
+    -------
+    RunResult
+        ``status`` is ``'complete'`` when the plan finished or its duration was reached,
+        ``'aborted'`` with the reason when an interlock tripped.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        Re-raised after the safe state and closing the dataset ``aborted``.
+    Exception
+        Any error of the rig or the plan, re-raised likewise.
+    """
+    wall_start_s = time.monotonic()
+    period_s = float(rig.control_period_s)
+    duration_s = float(plan.duration_s()) if max_duration_s is None else float(max_duration_s)
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(
+            f"run_plan: run duration {duration_s!r} s (plan {plan.name!r} duration_s() or max_duration_s); "
+            "expected a finite positive number"
+        )
+    max_periods = int(math.ceil(duration_s / period_s - 1e-9)) + 1
+    writer: DatasetWriter | None = None
+    bar: ProgressBar | None = None
+    first_t_s = last_t_s = math.nan
+    with _SigtermAsInterrupt() as sigterm:
+        try:
+            if limits is None:
+                limits = InterlockLimits.from_rig_params(rig.parameters)
+            interlocks = Interlocks(limits, rig.encoders, period_s)
+            plan.start(RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=rig.parameters))
+            command_columns = tuple(plan.command_columns())
+            description = dict(rig.describe())
+            sample = rig.read()
+            truth_keys = tuple(getattr(sample, "truth", None) or {}) if sample is not None else ()
+            columns = (TIME_COLUMN, *COUNT_COLUMNS, *command_columns, *(TRUTH_PREFIX + k for k in truth_keys))
+            if len(set(columns)) != len(columns):
+                raise ValueError(
+                    f"run_plan: plan {plan.name!r} command columns {list(command_columns)} collide with the "
+                    f"dataset's own columns {[TIME_COLUMN, *COUNT_COLUMNS]} or the truth channels"
+                )
+            meta_extra = {"interlock_limits": limits.to_dict(), "planned_duration_s": duration_s}
+            if extra_meta:
+                meta_extra.update(extra_meta)
+            writer = DatasetWriter(
+                out_dir,
+                columns,
+                experiment=plan.name,
+                parameters=plan.parameters(),
+                encoders=rig.encoders,
+                flush_interval_s=flush_interval_s,
+                backend=str(description.get("backend", type(rig).__name__)),
+                rig_description={k: v for k, v in description.items() if k != "parameters"},
+                rig_parameters=_rig_parameters_dict(rig, description),
+                seed=description.get("seed"),
+                control_period_s=period_s,
+                extra=meta_extra,
+            )
+            writer.open()
+            if progress:
+                bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)
+            n_logged = len(command_columns)
+            reason: str | None = None
+            for k in range(max_periods):
+                interlocks.check_sample(sample)
+                t_s = float(sample.t_s)
+                if k == 0:
+                    first_t_s = t_s
+                step = plan.step(sample)
+                logged = tuple(step.logged)
+                if len(logged) != n_logged:
+                    raise ValueError(
+                        f"plan {plan.name!r} returned {len(logged)} logged values; expected {n_logged} for "
+                        f"command_columns {list(command_columns)}"
+                    )
+                interlocks.check_step(step.command, logged, command_columns)
+                truth = sample.truth or {}
+                try:
+                    truth_values = tuple(truth[key] for key in truth_keys)
+                except KeyError as exc:
+                    raise InterlockTripped(
+                        f"interlock watchdog: sample at t_s={t_s:.6f} missing truth channel {exc.args[0]!r}"
+                    ) from None
+                writer.append((t_s, int(sample.flywheel_counts), int(sample.load_counts),
+                               int(sample.motor_counts), *logged, *truth_values))
+                last_t_s = t_s
+                if bar is not None:
+                    bar.update(t_s - first_t_s, {
+                        "ratio_est": interlocks.ratio,
+                        "flywheel_rad_per_s": interlocks.flywheel_speed_rad_per_s,
+                    })
+                if step.done:
+                    break
+                if k == max_periods - 1:
+                    reason = f"planned duration {duration_s} s reached (plan did not signal done)"
+                    break
+                rig.write(step.command)
+                rig.advance()
+                sample = rig.read()
+            safe_error = _enter_safe_state(rig)
+            meta = writer.close(STATUS_COMPLETE, reason if safe_error is None else f"{reason or 'complete'}; {safe_error}")
+            status, interlock = STATUS_COMPLETE, None
+        except InterlockTripped as exc:
+            safe_error = _enter_safe_state(rig)
+            reason = exc.reason + (f"; {safe_error}" if safe_error else "")
+            interlock = exc.reason.split(":", 1)[0].removeprefix("interlock ").strip() if exc.reason.startswith("interlock ") else None
+            if writer is None:
+                raise
+            meta = writer.close(STATUS_ABORTED, reason)
+            status = STATUS_ABORTED
+        except KeyboardInterrupt as exc:
+            safe_error = _enter_safe_state(rig)
+            what = f"signal {signal.Signals(sigterm.received).name}" if sigterm.received else "Ctrl-C (KeyboardInterrupt)"
+            if writer is not None:
+                writer.close(STATUS_ABORTED, f"interrupted: {what}" + (f"; {safe_error}" if safe_error else ""))
+            if bar is not None:
+                bar.close(f"{plan.name}: aborted: interrupted")
+            raise exc
+        except BaseException as exc:
+            safe_error = _enter_safe_state(rig)
+            if writer is not None:
+                writer.close(
+                    STATUS_ABORTED,
+                    f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
+                )
+            if bar is not None:
+                bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
+            raise
+    if bar is not None:
+        bar.close(f"{plan.name}: {status}" + (f": {meta['reason']}" if status != STATUS_COMPLETE else ""))
+    run_time_s = (last_t_s - first_t_s) if math.isfinite(last_t_s) and math.isfinite(first_t_s) else 0.0
+    return RunResult(
+        path=Path(out_dir),
+        status=status,
+        reason=meta.get("reason"),
+        n_rows=int(meta["n_rows"]),
+        run_time_s=float(run_time_s),
+        wall_time_s=time.monotonic() - wall_start_s,
+        interlock=interlock,
+    )
+
+
+__all__ = ["RunResult", "run_plan"]
