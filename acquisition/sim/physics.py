@@ -1,0 +1,385 @@
+"""Physics of the simulated DH-CVT: state layout, parameter packing and the compiled kernel.
+
+One call of :func:`advance_control_period` integrates all physics sub-steps of one control
+period (zero-order hold on the commands). The kernel is compiled with numba (``cache=True``);
+state and parameters travel as flat float64 arrays whose layouts are the ``S_*`` and ``P_*``
+indices below.
+
+Drive train (report §3.1.5 fig. 3.6, §4.1)
+------------------------------------------
+Flywheel I_f —[transformer r]— port —(k1, c1)— fixed hemisphere J_h —(k2, c2)— load I_l.
+The transformer is power conserving: port velocity r·ω_f, flywheel torque −r·τ_port. With
+δ1 = x_port − θ_h, δ2 = θ_h − θ_l::
+
+    I_f ω̇_f = −r·τ1 + τ_drive − τ_fi(ω_f)        τ1 = k1·δ1 + c1·(r·ω_f − ω_h)
+    J_h ω̇_h = τ1 − τ2                              τ2 = k2·δ2 + c2·(ω_h − ω_l)
+    I_l ω̇_l = τ2 − τ_fo(ω_l)
+    δ̇1 = r·ω_f − ω_h,   δ̇2 = ω_h − ω_l
+
+integrated with the implicit midpoint rule, r held at its mid-step value and friction
+linearised about the start of the step. The midpoint rule keeps the quadratic energy
+E = ½I_fω_f² + ½J_hω_h² + ½I_lω_l² + ½k1δ1² + ½k2δ2² exactly, so the energy ledger
+(E + dissipated − drive work) is constant to round-off; in the rigid limit (k → ∞) the
+lossless dynamics reduce to eq. 4.1: ω_f² (I_f + (J_h + I_l) r²) = const.
+
+Reconfiguration mechanism (report §2.2.3, §3.4, table A.2)
+---------------------------------------------------------
+Motor (J_m + J_gb) —[gearbox 1:35 with backlash, belt, flex arm: springs in series]— frame
+(m·L²), with φ the sphere (lever) angle, N = 35·28.22/4.9 and Δ = φ0 + θ_m/N − φ::
+
+    T = k_t·dz(Δ, b) + c_t·(ω_m/N − ω_φ)·[|Δ| > b]            (dz: dead zone of half-width b)
+    J_m ω̇_m = τ_m − T/N − τ_mf(ω_m)
+    J_fr ω̇_φ = T − F_LuGre + τ_res(φ) + τ_stop(φ, ω_φ)
+    τ_res(φ) = −m·g·L·cos φ + k_gc·L²·(φ_gc − φ)
+
+LuGre (Canudas de Wit et al. 1995), level scaled with the contact normal force::
+
+    g(v) = (1 + a·sin φ)·(F_c + (F_s − F_c)·exp(−(v/v_s)²))
+    ż = v − σ0·|v|·z/g(v),    F = σ0·z + σ1·ż + σ2·v
+
+z is advanced with the exact exponential solution for frozen v (stable for any step), the
+rest with semi-implicit Euler. The hysteresis between motor angle and sphere angle emerges
+from backlash, compliance and friction; there is no hysteresis operator here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# --- state layout ---------------------------------------------------------------------------
+S_FLYWHEEL_ANGLE = 0
+S_FLYWHEEL_VEL = 1
+S_HEMI_ANGLE = 2
+S_HEMI_VEL = 3
+S_LOAD_ANGLE = 4
+S_LOAD_VEL = 5
+S_DEFL1 = 6
+S_DEFL2 = 7
+S_MOTOR_ANGLE = 8
+S_MOTOR_VEL = 9
+S_SPHERE_ANGLE = 10
+S_SPHERE_VEL = 11
+S_LUGRE_Z = 12
+S_E_DAMPER = 13
+S_E_FRICTION_IN = 14
+S_E_FRICTION_OUT = 15
+S_W_DRIVE = 16
+S_TAU_FRICTION_IN = 17
+S_TAU_FRICTION_OUT = 18
+S_TAU_LUGRE = 19
+S_TAU_MOTOR = 20
+S_TAU_DRIVE = 21
+S_TAU_TRANSMISSION = 22
+S_RATIO = 23
+N_STATE = 24
+
+# --- parameter layout -----------------------------------------------------------------------
+(P_IF, P_JH, P_JL, P_K1, P_C1, P_K2, P_C2,
+ P_FI_C, P_FI_B, P_FI_S, P_FI_VS, P_FI_EPS,
+ P_FO_C, P_FO_B, P_FO_S, P_FO_VS, P_FO_EPS,
+ P_X, P_RFR2,
+ P_N, P_PHI0, P_JM, P_JFR, P_KT, P_CT, P_BL,
+ P_MGL, P_KGC, P_PHIGC,
+ P_S0, P_S1, P_S2, P_FC, P_FS, P_VS, P_AGAIN,
+ P_MC, P_MB, P_MEPS, P_MLIM,
+ P_KES, P_CES, P_PHIMIN, P_PHIMAX,
+ P_DLIM, P_DNL) = range(46)
+N_PARAM = 46
+
+
+def pack_params(params) -> np.ndarray:
+    """Flatten an :class:`acquisition.rig_params.RigParams` into the kernel's parameter array."""
+    dt, fi, fo, rc = params.drive_train, params.input_friction, params.output_friction, params.reconfiguration
+    p = np.zeros(N_PARAM)
+    p[P_IF] = dt.flywheel_inertia_kg_m2
+    p[P_JH] = dt.fixed_hemisphere_inertia_kg_m2
+    p[P_JL] = dt.load_inertia_kg_m2
+    p[P_K1] = dt.transformer_stiffness_Nm_per_rad
+    p[P_C1] = dt.transformer_damping_Nm_s_per_rad
+    p[P_K2] = dt.output_stiffness_Nm_per_rad
+    p[P_C2] = dt.output_damping_Nm_s_per_rad
+    for base, f in ((P_FI_C, fi), (P_FO_C, fo)):
+        p[base + 0] = f.coulomb_torque_Nm
+        p[base + 1] = f.viscous_Nm_s_per_rad
+        p[base + 2] = f.stribeck_torque_Nm
+        p[base + 3] = f.stribeck_velocity_rad_per_s
+        p[base + 4] = f.smoothing_velocity_rad_per_s
+    p[P_X] = params.ratio_map.planetary_constant
+    p[P_RFR2] = params.ratio_map.fixed_ratio ** 2
+    p[P_N] = rc.reduction()
+    p[P_PHI0] = params.motor_to_sphere.sphere_angle_at_motor_zero_rad
+    p[P_JM] = rc.motor_side_inertia_kg_m2()
+    p[P_JFR] = rc.frame_inertia_kg_m2()
+    p[P_KT] = rc.transmission_stiffness_Nm_per_rad()
+    p[P_CT] = rc.transmission_damping_Nm_s_per_rad
+    p[P_BL] = rc.backlash_at_lever_rad()
+    p[P_MGL] = rc.frame_mass_kg * rc.gravity_m_per_s2 * rc.lever_length_m
+    p[P_KGC] = rc.gravity_compensator_stiffness_N_per_m * rc.gravity_compensator_arm_m ** 2
+    p[P_PHIGC] = rc.compensator_neutral_sphere_angle_rad()
+    p[P_S0] = rc.lugre_stiffness_Nm_per_rad
+    p[P_S1] = rc.lugre_damping_Nm_s_per_rad
+    p[P_S2] = rc.lugre_viscous_Nm_s_per_rad
+    p[P_FC] = rc.lugre_coulomb_torque_Nm
+    p[P_FS] = rc.lugre_static_torque_Nm
+    p[P_VS] = rc.lugre_stribeck_velocity_rad_per_s
+    p[P_AGAIN] = rc.contact_force_angle_gain
+    p[P_MC] = rc.motor_coulomb_torque_Nm
+    p[P_MB] = rc.motor_viscous_Nm_s_per_rad
+    p[P_MEPS] = rc.motor_smoothing_velocity_rad_per_s
+    p[P_MLIM] = rc.motor_torque_limit_Nm
+    p[P_KES] = rc.end_stop_stiffness_Nm_per_rad
+    p[P_CES] = rc.end_stop_damping_Nm_s_per_rad
+    p[P_PHIMIN] = params.sphere_angle_min_rad
+    p[P_PHIMAX] = params.sphere_angle_max_rad
+    p[P_DLIM] = params.drive_torque_limit_Nm
+    p[P_DNL] = params.drive_no_load_speed_rad_per_s
+    return p
+
+
+@njit(cache=True)
+def ratio_of_sphere_angle(p, phi):
+    """Eq. 5.1: r = (−r_fr²(1 + X) + X·tan φ)/r_fr²."""
+    return (-p[P_RFR2] * (1.0 + p[P_X]) + p[P_X] * math.tan(phi)) / p[P_RFR2]
+
+
+@njit(cache=True)
+def smooth_friction(v, fc, b, fs, vs, eps):
+    """Friction torque opposing v and its derivative dτ/dv (see FrictionParams)."""
+    e = math.exp(-(v / vs) ** 2)
+    level = fc + fs * e
+    th = math.tanh(v / eps)
+    tau = level * th + b * v
+    dlevel = fs * e * (-2.0 * v / (vs * vs))
+    dtau = dlevel * th + level * (1.0 - th * th) / eps + b
+    return tau, dtau
+
+
+@njit(cache=True)
+def _solve5(a, rhs):
+    """Gaussian elimination with partial pivoting for the 5×5 midpoint system (in place)."""
+    n = 5
+    for k in range(n):
+        piv = k
+        best = abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > best:
+                best = abs(a[i, k])
+                piv = i
+        if piv != k:
+            for j in range(n):
+                t = a[k, j]
+                a[k, j] = a[piv, j]
+                a[piv, j] = t
+            t = rhs[k]
+            rhs[k] = rhs[piv]
+            rhs[piv] = t
+        for i in range(k + 1, n):
+            f = a[i, k] / a[k, k]
+            if f != 0.0:
+                for j in range(k, n):
+                    a[i, j] -= f * a[k, j]
+                rhs[i] -= f * rhs[k]
+    for k in range(n - 1, -1, -1):
+        acc = rhs[k]
+        for j in range(k + 1, n):
+            acc -= a[k, j] * rhs[j]
+        rhs[k] = acc / a[k, k]
+    return rhs
+
+
+@njit(cache=True)
+def drive_train_step(s, p, r, drive_torque_Nm, h, a, rhs, y0):
+    """One implicit-midpoint step of the drive train at ratio r (updates s in place)."""
+    If = p[P_IF]
+    Jh = p[P_JH]
+    Jl = p[P_JL]
+    k1 = p[P_K1]
+    c1 = p[P_C1]
+    k2 = p[P_K2]
+    c2 = p[P_C2]
+    y0[0] = s[S_FLYWHEEL_VEL]
+    y0[1] = s[S_HEMI_VEL]
+    y0[2] = s[S_LOAD_VEL]
+    y0[3] = s[S_DEFL1]
+    y0[4] = s[S_DEFL2]
+    # friction linearised about the start of the step: tau ~ f0 + d0*(w - w0), w at mid-step
+    fi0, dfi = smooth_friction(y0[0], p[P_FI_C], p[P_FI_B], p[P_FI_S], p[P_FI_VS], p[P_FI_EPS])
+    fo0, dfo = smooth_friction(y0[2], p[P_FO_C], p[P_FO_B], p[P_FO_S], p[P_FO_VS], p[P_FO_EPS])
+    if dfi < 0.0:
+        dfi = 0.0
+    if dfo < 0.0:
+        dfo = 0.0
+    # M y' = A y + F ; M = diag(If, Jh, Jl, 1, 1) with the deflection rows unscaled
+    for i in range(5):
+        for j in range(5):
+            a[i, j] = 0.0
+    A00 = -c1 * r * r - dfi
+    A01 = c1 * r
+    A03 = -r * k1
+    A10 = c1 * r
+    A11 = -c1 - c2
+    A12 = c2
+    A13 = k1
+    A14 = -k2
+    A21 = c2
+    A22 = -c2 - dfo
+    A24 = k2
+    F0 = drive_torque_Nm - (fi0 - dfi * y0[0])
+    F2 = -(fo0 - dfo * y0[2])
+    hh = 0.5 * h
+    # (M - h/2 A) y1 = (M + h/2 A) y0 + h F
+    a[0, 0] = If - hh * A00
+    a[0, 1] = -hh * A01
+    a[0, 3] = -hh * A03
+    a[1, 0] = -hh * A10
+    a[1, 1] = Jh - hh * A11
+    a[1, 2] = -hh * A12
+    a[1, 3] = -hh * A13
+    a[1, 4] = -hh * A14
+    a[2, 1] = -hh * A21
+    a[2, 2] = Jl - hh * A22
+    a[2, 4] = -hh * A24
+    a[3, 0] = -hh * r
+    a[3, 1] = hh
+    a[3, 3] = 1.0
+    a[4, 1] = -hh
+    a[4, 2] = hh
+    a[4, 4] = 1.0
+    rhs[0] = If * y0[0] + hh * (A00 * y0[0] + A01 * y0[1] + A03 * y0[3]) + h * F0
+    rhs[1] = Jh * y0[1] + hh * (A10 * y0[0] + A11 * y0[1] + A12 * y0[2] + A13 * y0[3] + A14 * y0[4])
+    rhs[2] = Jl * y0[2] + hh * (A21 * y0[1] + A22 * y0[2] + A24 * y0[4]) + h * F2
+    rhs[3] = y0[3] + hh * (r * y0[0] - y0[1])
+    rhs[4] = y0[4] + hh * (y0[1] - y0[2])
+    y1 = _solve5(a, rhs)
+    wf = 0.5 * (y0[0] + y1[0])
+    wh = 0.5 * (y0[1] + y1[1])
+    wl = 0.5 * (y0[2] + y1[2])
+    tau_fi = fi0 + dfi * (wf - y0[0])
+    tau_fo = fo0 + dfo * (wl - y0[2])
+    s[S_FLYWHEEL_ANGLE] += h * wf
+    s[S_HEMI_ANGLE] += h * wh
+    s[S_LOAD_ANGLE] += h * wl
+    s[S_FLYWHEEL_VEL] = y1[0]
+    s[S_HEMI_VEL] = y1[1]
+    s[S_LOAD_VEL] = y1[2]
+    s[S_DEFL1] = y1[3]
+    s[S_DEFL2] = y1[4]
+    v1 = r * wf - wh
+    v2 = wh - wl
+    s[S_E_DAMPER] += h * (c1 * v1 * v1 + c2 * v2 * v2)
+    s[S_E_FRICTION_IN] += h * tau_fi * wf
+    s[S_E_FRICTION_OUT] += h * tau_fo * wl
+    s[S_W_DRIVE] += h * drive_torque_Nm * wf
+    s[S_TAU_FRICTION_IN] = tau_fi
+    s[S_TAU_FRICTION_OUT] = tau_fo
+
+
+@njit(cache=True)
+def gravity_residual_at_lever(p, phi):
+    """τ_res(φ) = −m·g·L·cos φ + k_gc·L²·(φ_gc − φ), N·m."""
+    return -p[P_MGL] * math.cos(phi) + p[P_KGC] * (p[P_PHIGC] - phi)
+
+
+@njit(cache=True)
+def mechanism_step(s, p, motor_torque_Nm, h):
+    """One semi-implicit Euler step of the reconfiguration mechanism (updates s in place)."""
+    N = p[P_N]
+    thm = s[S_MOTOR_ANGLE]
+    wm = s[S_MOTOR_VEL]
+    phi = s[S_SPHERE_ANGLE]
+    wphi = s[S_SPHERE_VEL]
+    z = s[S_LUGRE_Z]
+    # transmission: backlash dead zone in series with belt + flex-arm spring, lever side
+    d = p[P_PHI0] + thm / N - phi
+    b = p[P_BL]
+    if d > b:
+        T = p[P_KT] * (d - b) + p[P_CT] * (wm / N - wphi)
+    elif d < -b:
+        T = p[P_KT] * (d + b) + p[P_CT] * (wm / N - wphi)
+    else:
+        T = 0.0
+    # motor with smooth Coulomb + viscous friction
+    tmf = p[P_MC] * math.tanh(wm / p[P_MEPS]) + p[P_MB] * wm
+    wm_new = wm + h * (motor_torque_Nm - T / N - tmf) / p[P_JM]
+    # LuGre friction at the contact/rail, level scaled by the contact normal force
+    scale = 1.0 + p[P_AGAIN] * math.sin(phi)
+    g = scale * (p[P_FC] + (p[P_FS] - p[P_FC]) * math.exp(-(wphi / p[P_VS]) ** 2))
+    av = abs(wphi)
+    zdot = wphi - p[P_S0] * av * z / g
+    F = p[P_S0] * z + p[P_S1] * zdot + p[P_S2] * wphi
+    if av > 0.0:
+        zss = g / p[P_S0] * (1.0 if wphi > 0.0 else -1.0)
+        z = zss + (z - zss) * math.exp(-p[P_S0] * av / g * h)
+    # gravity minus compensator, end stops
+    tres = gravity_residual_at_lever(p, phi)
+    tstop = 0.0
+    if phi < p[P_PHIMIN]:
+        tstop = p[P_KES] * (p[P_PHIMIN] - phi) - p[P_CES] * wphi
+    elif phi > p[P_PHIMAX]:
+        tstop = p[P_KES] * (p[P_PHIMAX] - phi) - p[P_CES] * wphi
+    wphi_new = wphi + h * (T - F + tres + tstop) / p[P_JFR]
+    s[S_MOTOR_VEL] = wm_new
+    s[S_MOTOR_ANGLE] = thm + h * wm_new
+    s[S_SPHERE_VEL] = wphi_new
+    s[S_SPHERE_ANGLE] = phi + h * wphi_new
+    s[S_LUGRE_Z] = z
+    s[S_TAU_LUGRE] = F
+    s[S_TAU_TRANSMISSION] = T
+
+
+@njit(cache=True)
+def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub, h):
+    """Integrate ``n_sub`` physics steps of length ``h`` s under held commands.
+
+    Returns True when the state is finite afterwards.
+    """
+    a = np.empty((5, 5))
+    rhs = np.empty(5)
+    y0 = np.empty(5)
+    lim = p[P_MLIM]
+    tm = min(max(motor_torque_cmd_Nm, -lim), lim)
+    dlim = p[P_DLIM]
+    td_cmd = min(max(drive_torque_cmd_Nm, -dlim), dlim)
+    s[S_TAU_MOTOR] = tm
+    for _ in range(n_sub):
+        phi_old = s[S_SPHERE_ANGLE]
+        mechanism_step(s, p, tm, h)
+        r_mid = ratio_of_sphere_angle(p, 0.5 * (phi_old + s[S_SPHERE_ANGLE]))
+        # hand drill: torque falls linearly to zero at its no-load speed
+        wf = s[S_FLYWHEEL_VEL]
+        if td_cmd >= 0.0:
+            fac = 1.0 - wf / p[P_DNL]
+        else:
+            fac = 1.0 + wf / p[P_DNL]
+        fac = min(max(fac, 0.0), 1.0)
+        td = td_cmd * fac
+        drive_train_step(s, p, r_mid, td, h, a, rhs, y0)
+        s[S_TAU_DRIVE] = td
+        s[S_RATIO] = r_mid
+    ok = True
+    for i in range(N_STATE):
+        if not math.isfinite(s[i]):
+            ok = False
+    return ok
+
+
+@njit(cache=True)
+def run_open_loop(s, p, motor_torque_Nm, drive_torque_Nm, n_sub, h, record):
+    """Advance len(motor_torque_Nm) control periods and record the state after each.
+
+    For benchmarks and tests: ``record`` is (n_periods, N_STATE) and is filled in place.
+    """
+    for k in range(motor_torque_Nm.shape[0]):
+        advance_control_period(s, p, motor_torque_Nm[k], drive_torque_Nm[k], n_sub, h)
+        for i in range(N_STATE):
+            record[k, i] = s[i]
+
+
+def drive_train_energy_J(s: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    """(kinetic, spring) energy of the drive train in J for a state ``s``."""
+    kin = 0.5 * (p[P_IF] * s[S_FLYWHEEL_VEL] ** 2 + p[P_JH] * s[S_HEMI_VEL] ** 2 + p[P_JL] * s[S_LOAD_VEL] ** 2)
+    spring = 0.5 * (p[P_K1] * s[S_DEFL1] ** 2 + p[P_K2] * s[S_DEFL2] ** 2)
+    return float(kin), float(spring)

@@ -1,0 +1,265 @@
+"""SimRig: the digital twin of the DH-CVT behind the :class:`acquisition.rig.Rig` protocol.
+
+Examples
+--------
+>>> from acquisition.rig_params import load_rig_params
+>>> from acquisition.rig import RigCommand
+>>> rig = SimRig(load_rig_params("as-built"), seed=1, encoder_noise=False)
+>>> s = rig.read()
+>>> (s.t_s, s.flywheel_counts, s.load_counts)
+(0.0, 0, 0)
+>>> rig.write(RigCommand(drive_torque_Nm=1.0))
+>>> for _ in range(100):
+...     rig.advance()
+>>> rig.read().t_s
+0.1
+>>> rig.read().truth["flywheel_velocity_rad_per_s"] > 0
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from acquisition.errors import RigError
+from acquisition.rig import ENCODER_NAMES, EncoderSpec, RigCommand, RigSample, SAFE_COMMAND
+from acquisition.rig_params import RigParams
+from acquisition.sim import physics as ph
+
+TRUTH_KEYS = (
+    "sphere_angle_rad",
+    "sphere_velocity_rad_per_s",
+    "ratio",
+    "flywheel_angle_rad",
+    "flywheel_velocity_rad_per_s",
+    "load_angle_rad",
+    "load_velocity_rad_per_s",
+    "motor_angle_rad",
+    "motor_velocity_rad_per_s",
+    "motor_torque_applied_Nm",
+    "drive_torque_applied_Nm",
+    "input_friction_torque_Nm",
+    "output_friction_torque_Nm",
+    "contact_friction_torque_Nm",
+    "transmission_torque_Nm",
+    "kinetic_energy_J",
+    "spring_energy_J",
+    "dissipated_energy_J",
+    "drive_work_J",
+)
+
+
+class SimRig:
+    """Simulated DH-CVT rig (flywheel → CVT → load disc, reconfiguration mechanism).
+
+    Parameters
+    ----------
+    params : RigParams
+        Rig parameters (``load_rig_params('as-built')``).
+    seed : int
+        Seed of the encoder-noise generator; runs are deterministic for a seed.
+    encoder_noise : bool
+        Add Gaussian read noise of ``params.encoder_noise_std_counts`` counts before
+        quantisation.
+    initial_ratio : float
+        Ratio at t = 0; the sphere angle starts at the inverse of eq. 5.1, the motor at the
+        nominal motor angle for it, and the LuGre state holds the gravity residual.
+    initial_flywheel_velocity_rad_per_s : float
+        Flywheel velocity at t = 0 (the load and hemisphere start at r·ω_f).
+
+    Notes
+    -----
+    Physics runs at ``params.physics_steps_per_control / params.control_period_s`` Hz; one
+    :meth:`advance` is one call into the compiled kernel. Encoder counts are
+    ``floor(angle·counts_per_rev/2π + noise)`` modulo ``2**counter_bits``.
+    """
+
+    backend = "sim"
+
+    def __init__(
+        self,
+        params: RigParams,
+        *,
+        seed: int = 0,
+        encoder_noise: bool = True,
+        initial_ratio: float = 0.0,
+        initial_flywheel_velocity_rad_per_s: float = 0.0,
+    ) -> None:
+        if not isinstance(params, RigParams):
+            raise TypeError(f"SimRig: params must be a RigParams, got {type(params).__name__}")
+        if not (params.ratio_min <= initial_ratio <= params.ratio_max):
+            raise ValueError(
+                f"SimRig: initial_ratio must be within [{params.ratio_min}, {params.ratio_max}], got {initial_ratio!r}"
+            )
+        if not math.isfinite(initial_flywheel_velocity_rad_per_s):
+            raise ValueError("SimRig: initial_flywheel_velocity_rad_per_s must be finite")
+        self._params = params
+        self._seed = int(seed)
+        self._noise = bool(encoder_noise)
+        self._initial_ratio = float(initial_ratio)
+        self._initial_wf = float(initial_flywheel_velocity_rad_per_s)
+        self._p = ph.pack_params(params)
+        self._n_sub = params.physics_steps_per_control
+        self._h = params.control_period_s / params.physics_steps_per_control
+        self._closed = False
+        self.reset()
+
+    # --- lifecycle ----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to t = 0 with the initial conditions and the seed given at construction."""
+        p, params = self._p, self._params
+        s = np.zeros(ph.N_STATE)
+        phi = float(params.ratio_map.sphere_angle_rad(self._initial_ratio))
+        s[ph.S_SPHERE_ANGLE] = phi
+        s[ph.S_MOTOR_ANGLE] = (phi - p[ph.P_PHI0]) * p[ph.P_N]
+        # friction holds the gravity residual (as far as it can): sigma0*z = tau_res
+        g = (1.0 + p[ph.P_AGAIN] * math.sin(phi)) * p[ph.P_FS]
+        tres = float(ph.gravity_residual_at_lever(p, phi))
+        s[ph.S_LUGRE_Z] = max(-g, min(g, tres)) / p[ph.P_S0]
+        r = float(ph.ratio_of_sphere_angle(p, phi))
+        s[ph.S_RATIO] = r
+        s[ph.S_FLYWHEEL_VEL] = self._initial_wf
+        s[ph.S_HEMI_VEL] = r * self._initial_wf
+        s[ph.S_LOAD_VEL] = r * self._initial_wf
+        self._s = s
+        self._k = 0
+        self._command = SAFE_COMMAND
+        self._rng = np.random.default_rng(self._seed)
+        self._energy0 = self._total_energy()
+        self._sample = self._make_sample()
+
+    def close(self) -> None:
+        """Release the backend; later calls raise RigError."""
+        self._closed = True
+
+    def __enter__(self) -> "SimRig":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RigError("SimRig: the rig is closed")
+
+    # --- Rig protocol -----------------------------------------------------------------------
+    @property
+    def control_period_s(self) -> float:
+        return self._params.control_period_s
+
+    @property
+    def encoders(self) -> Mapping[str, EncoderSpec]:
+        return self._params.encoders
+
+    @property
+    def parameters(self) -> RigParams:
+        return self._params
+
+    @property
+    def t_s(self) -> float:
+        return self._k * self._params.control_period_s
+
+    def read(self) -> RigSample:
+        """Sensor sample at the start of the current period (the same until :meth:`advance`)."""
+        self._check_open()
+        return self._sample
+
+    def write(self, command: RigCommand) -> None:
+        """Hold ``command`` over the current period (torques are clipped to the rig's limits)."""
+        self._check_open()
+        if not isinstance(command, RigCommand):
+            raise TypeError(f"SimRig.write: expected a RigCommand, got {type(command).__name__}")
+        for name in ("motor_torque_Nm", "drive_torque_Nm"):
+            v = getattr(command, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"SimRig.write: command.{name} must be a finite number, got {v!r}")
+        self._command = command
+
+    def advance(self) -> None:
+        """Integrate one control period (all physics sub-steps in one compiled call)."""
+        self._check_open()
+        ok = ph.advance_control_period(
+            self._s, self._p, float(self._command.motor_torque_Nm), float(self._command.drive_torque_Nm),
+            self._n_sub, self._h,
+        )
+        self._k += 1
+        if not ok:
+            raise RigError(f"SimRig: state became non-finite at t = {self.t_s:.4f} s (numerical blow-up)")
+        self._sample = self._make_sample()
+
+    def enter_safe_state(self) -> None:
+        """Drive off, reconfiguration motor unpowered. Never raises."""
+        self._command = SAFE_COMMAND
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "backend": self.backend,
+            "identity": f"SimRig({self._params.name})",
+            "seed": self._seed,
+            "encoder_noise": self._noise,
+            "initial_ratio": self._initial_ratio,
+            "initial_flywheel_velocity_rad_per_s": self._initial_wf,
+            "physics_rate_Hz": 1.0 / self._h,
+            "parameter_hash": self._params.parameter_hash(),
+            "parameters": self._params.to_dict(),
+        }
+
+    # --- internals ----------------------------------------------------------------------------
+    def _counts(self, name: str, angle_rad: float) -> int:
+        spec = self._params.encoders[name]
+        x = angle_rad * spec.counts_per_rev / (2.0 * math.pi)
+        if self._noise and self._params.encoder_noise_std_counts > 0:
+            x += self._params.encoder_noise_std_counts * self._rng.standard_normal()
+        return int(math.floor(x)) % (1 << spec.counter_bits)
+
+    def _total_energy(self) -> float:
+        kin, spring = ph.drive_train_energy_J(self._s, self._p)
+        return kin + spring
+
+    def _make_sample(self) -> RigSample:
+        s = self._s
+        kin, spring = ph.drive_train_energy_J(s, self._p)
+        truth = {
+            "sphere_angle_rad": float(s[ph.S_SPHERE_ANGLE]),
+            "sphere_velocity_rad_per_s": float(s[ph.S_SPHERE_VEL]),
+            "ratio": float(ph.ratio_of_sphere_angle(self._p, s[ph.S_SPHERE_ANGLE])),
+            "flywheel_angle_rad": float(s[ph.S_FLYWHEEL_ANGLE]),
+            "flywheel_velocity_rad_per_s": float(s[ph.S_FLYWHEEL_VEL]),
+            "load_angle_rad": float(s[ph.S_LOAD_ANGLE]),
+            "load_velocity_rad_per_s": float(s[ph.S_LOAD_VEL]),
+            "motor_angle_rad": float(s[ph.S_MOTOR_ANGLE]),
+            "motor_velocity_rad_per_s": float(s[ph.S_MOTOR_VEL]),
+            "motor_torque_applied_Nm": float(s[ph.S_TAU_MOTOR]),
+            "drive_torque_applied_Nm": float(s[ph.S_TAU_DRIVE]),
+            "input_friction_torque_Nm": float(s[ph.S_TAU_FRICTION_IN]),
+            "output_friction_torque_Nm": float(s[ph.S_TAU_FRICTION_OUT]),
+            "contact_friction_torque_Nm": float(s[ph.S_TAU_LUGRE]),
+            "transmission_torque_Nm": float(s[ph.S_TAU_TRANSMISSION]),
+            "kinetic_energy_J": kin,
+            "spring_energy_J": spring,
+            "dissipated_energy_J": float(s[ph.S_E_DAMPER] + s[ph.S_E_FRICTION_IN] + s[ph.S_E_FRICTION_OUT]),
+            "drive_work_J": float(s[ph.S_W_DRIVE]),
+        }
+        return RigSample(
+            t_s=self.t_s,
+            flywheel_counts=self._counts("flywheel", s[ph.S_FLYWHEEL_ANGLE]),
+            load_counts=self._counts("load", s[ph.S_LOAD_ANGLE]),
+            motor_counts=self._counts("motor", s[ph.S_MOTOR_ANGLE]),
+            truth=truth,
+        )
+
+    def energy_balance_J(self) -> float:
+        """E(t) + dissipated − drive work − E(0), J: zero to round-off (see physics module)."""
+        s = self._s
+        return (
+            self._total_energy() + s[ph.S_E_DAMPER] + s[ph.S_E_FRICTION_IN] + s[ph.S_E_FRICTION_OUT]
+            - s[ph.S_W_DRIVE] - self._energy0
+        )
+
+    def state_array(self) -> np.ndarray:
+        """A copy of the raw physics state (layout: ``acquisition.sim.physics.S_*``)."""
+        return self._s.copy()
