@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import signal
-import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -220,7 +219,7 @@ def run_plan(
             meta_extra = {"interlock_limits": limits.to_dict(), "planned_duration_s": duration_s}
             if extra_meta:
                 meta_extra.update(extra_meta)
-            writer = DatasetWriter(
+            new_writer = DatasetWriter(
                 out_dir,
                 columns,
                 experiment=plan.name,
@@ -234,7 +233,7 @@ def run_plan(
                 control_period_s=period_s,
                 extra=meta_extra,
             )
-            writer.open()
+            writer = new_writer.open()  # only an opened writer is ever closed below
             if progress:
                 bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)
             n_logged = len(command_columns)

@@ -1,0 +1,139 @@
+"""Run loop on the fake rig: complete runs, errors, interrupts, flush cadence, progress bar."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import pytest
+
+from acquisition.rig import RigCommand
+from acquisition.run_loop import RunResult, run_plan
+from ident.dataset import read_dataset
+from test_runloop_fakes import ConstantPlan, FakeRig
+
+
+def test_complete_run_logs_every_period(tmp_path):
+    out = tmp_path / "run"
+    rig = FakeRig(watch_dir=out, seed=7)
+    plan = ConstantPlan(duration_s=0.5, motor_torque_Nm=0.01, drive_torque_Nm=0.02)
+    result = run_plan(rig, plan, out, progress=False)
+    assert result.status == "complete" and result.complete
+    # 0 … 0.5 s at 1 kHz inclusive: 501 rows
+    assert result.n_rows == 501
+    assert result.run_time_s == pytest.approx(0.5)
+    ds = read_dataset(out)
+    assert list(ds.data.columns) == [
+        "t_s", "flywheel_counts", "load_counts", "motor_counts",
+        "motor_torque_cmd_Nm", "drive_torque_Nm", "ratio_desired",
+        "truth_motor_angle_rad", "truth_flywheel_velocity_rad_per_s",
+    ]
+    assert ds.experiment == "constant"
+    assert ds.parameters["motor_torque_Nm"] == 0.01
+    assert ds.meta["seed"] == 7
+    assert ds.meta["rig"]["backend"] == "fake"
+    assert ds.meta["rig"]["parameters"]["reconfiguration"]["motor_torque_limit_Nm"] == 0.5
+    assert len(ds.meta["rig"]["parameter_hash"]) == 64
+    assert ds.meta["software"]["name"] == "dhcvt"
+    assert ds.meta["control_period_s"] == 0.001
+    assert ds.counts_per_rev("motor") == 2000 and ds.counter_bits("flywheel") == 32
+    # the last command of a complete run is the safe one, and the safe state was entered
+    assert rig.safe_state_calls == 1
+    assert rig.commands[-1] == RigCommand(0.0, 0.0)
+    # truth logged as the rig reported it: motor angle after k periods = 500·0.01·k·dt
+    assert ds.data["truth_motor_angle_rad"].iloc[-1] == pytest.approx(500 * 0.01 * 0.5)
+
+
+def test_plan_done_stops_early(tmp_path):
+    result = run_plan(FakeRig(), ConstantPlan(duration_s=1.0, misbehave=(0.2, "done")), tmp_path / "r",
+                      progress=False)
+    assert result.status == "complete"
+    assert result.n_rows == 201
+    assert result.reason is None
+
+
+def test_duration_cap_is_recorded(tmp_path):
+    result = run_plan(FakeRig(), ConstantPlan(duration_s=1.0), tmp_path / "r", progress=False,
+                      max_duration_s=0.1)
+    assert result.n_rows == 101
+    assert "planned duration 0.1 s reached" in result.reason
+
+
+def test_plan_exception_enters_safe_state_then_aborts(tmp_path):
+    out = tmp_path / "run"
+    rig = FakeRig(watch_dir=out)
+    with pytest.raises(ZeroDivisionError):
+        run_plan(rig, ConstantPlan(duration_s=1.0, misbehave=(0.1, "raise")), out, progress=False)
+    assert rig.safe_state_calls == 1 and rig.meta_status_at_safe_state == "running"
+    ds = read_dataset(out)
+    assert ds.status == "aborted"
+    assert ds.reason == "error: ZeroDivisionError: plan bug"
+    assert len(ds.data) == 100
+
+
+def test_rig_exception_enters_safe_state_then_aborts(tmp_path):
+    out = tmp_path / "run"
+    rig = FakeRig(watch_dir=out, faults={"raise_in_read": 0.05})
+    with pytest.raises(RuntimeError, match="connection lost"):
+        run_plan(rig, ConstantPlan(duration_s=1.0), out, progress=False)
+    assert rig.meta_status_at_safe_state == "running"
+    assert read_dataset(out).reason == "error: RuntimeError: fake rig: connection lost"
+
+
+def test_ctrl_c_enters_safe_state_then_aborts(tmp_path):
+    out = tmp_path / "run"
+    rig = FakeRig(watch_dir=out)
+    with pytest.raises(KeyboardInterrupt):
+        run_plan(rig, ConstantPlan(duration_s=1.0, misbehave=(0.3, "interrupt")), out, progress=False)
+    assert rig.safe_state_calls == 1 and rig.meta_status_at_safe_state == "running"
+    ds = read_dataset(out)
+    assert ds.status == "aborted" and ds.reason.startswith("interrupted: Ctrl-C")
+    assert len(ds.data) == 300
+
+
+def test_rows_reach_the_os_within_half_a_second_of_run_time(tmp_path):
+    """While running, data.csv on disk holds every row older than the flush interval."""
+    out = tmp_path / "run"
+    seen: list[tuple[float, int]] = []
+
+    def probe(sample):
+        if sample.t_s > 0 and round(sample.t_s * 1000) % 97 == 0:
+            lines = (out / "data.csv").read_bytes().count(b"\n") - 1  # minus the header
+            seen.append((sample.t_s, lines))
+
+    run_plan(FakeRig(), ConstantPlan(duration_s=2.0, on_step=probe), out, progress=False,
+             flush_interval_s=0.5)
+    assert len(seen) > 15
+    for t_s, rows_on_disk in seen:
+        # rows with t ≤ t_s − 0.5 s are ≈ (t_s − 0.5)/dt + 1; all of them must be on disk
+        assert rows_on_disk >= int((t_s - 0.5) / 0.001) + 1 - 1, (t_s, rows_on_disk)
+    # and the writer does buffer (not one write per row)
+    assert any(rows < round(t * 1000) for t, rows in seen)
+    meta_while_running = json.loads((out / "meta.json").read_text())
+    assert meta_while_running["status"] == "complete"
+
+
+def test_existing_dataset_is_not_overwritten(tmp_path):
+    out = tmp_path / "run"
+    run_plan(FakeRig(), ConstantPlan(duration_s=0.01), out, progress=False)
+    with pytest.raises(FileExistsError, match="already holds a dataset"):
+        run_plan(FakeRig(), ConstantPlan(duration_s=0.01), out, progress=False)
+
+
+def test_progress_bar_reports_plan_and_end(tmp_path):
+    stream = io.StringIO()
+    run_plan(FakeRig(), ConstantPlan(duration_s=0.2), tmp_path / "r", progress=True, progress_stream=stream)
+    text = stream.getvalue()
+    assert "constant [" in text and "100%" in text
+    assert "flywheel_rad_per_s" in text and "remaining" in text
+    assert text.rstrip().endswith("constant: complete")
+
+
+def test_no_progress_output_when_off(tmp_path, capsys):
+    run_plan(FakeRig(), ConstantPlan(duration_s=0.05), tmp_path / "r", progress=False)
+    assert capsys.readouterr().err == ""
+
+
+def test_run_result_round_trip(tmp_path):
+    result = run_plan(FakeRig(), ConstantPlan(duration_s=0.01), tmp_path / "r", progress=False)
+    assert RunResult.from_dict(result.to_dict()) == result
