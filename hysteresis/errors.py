@@ -17,3 +17,8 @@ class NotInvertibleError(ValueError):
 
 class CompensatorFormatError(ValueError):
     """A compensator document is malformed, of an unknown version, or carries bad values."""
+
+
+class UnrepresentableDataError(ValueError):
+    """The data show what a rate-independent monotone hysteresis model cannot represent
+    (non-monotone branch, butterfly or inverted loop, strong rate dependence)."""

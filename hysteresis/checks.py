@@ -1,0 +1,282 @@
+"""Detection of data that a rate-independent, monotone hysteresis model cannot represent.
+
+A PI-type model (classical or modified, with the constraints of this package) has three
+properties that data must share for a fit to mean anything:
+
+1. along any stretch where the input only rises (falls), the output only rises (falls): every
+   branch is monotone (Brokate & Sprekels 1996, sec. 2.3, the PI operator is monotone for
+   non-negative weights). A non-monotone loading curve or a *butterfly* loop (piezo strain
+   against field) breaks it;
+2. the falling branch lies above the rising one (the play operator's loops are traversed
+   counter-clockwise in the (u, y) plane); an inverted loop means the output leads the input;
+3. the output depends on the input path, not its speed: if what a rate-independent fit leaves
+   unexplained correlates with the input rate, the data are rate dependent (a lag, a viscous
+   term) and need a dynamic model.
+
+:func:`check_representable` tests all three and returns a report; the estimators call it in
+``fit`` and, depending on their ``check`` setting, raise :class:`UnrepresentableDataError`,
+warn with :class:`HysteresisDataWarning` or ignore.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hysteresis.errors import InvalidParameterError, UnrepresentableDataError
+from hysteresis.play import _as_signal
+
+__all__ = ["Finding", "RepresentabilityReport", "check_representable", "HysteresisDataWarning"]
+
+
+class HysteresisDataWarning(UserWarning):
+    """The data show a feature a rate-independent monotone model cannot represent."""
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One problem found in the data.
+
+    Attributes
+    ----------
+    code : str
+        ``"decreasing"``, ``"non-monotone-branch"``, ``"inverted-loop"``,
+        ``"crossing-loops"`` or ``"rate-dependent"``.
+    severity : str
+        ``"error"`` (no monotone rate-independent model can fit) or ``"warning"``.
+    message : str
+        What was found, with numbers and where.
+    """
+
+    code: str
+    severity: str
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"code": self.code, "severity": self.severity, "message": self.message}
+
+
+@dataclass(frozen=True)
+class RepresentabilityReport:
+    """Result of :func:`check_representable`.
+
+    Attributes
+    ----------
+    findings : tuple of Finding
+        Empty when nothing was found.
+    noise_level : float
+        Robust estimate of the output noise standard deviation, output units.
+    output_span : float
+        Output units.
+    """
+
+    findings: tuple[Finding, ...]
+    noise_level: float
+    output_span: float
+
+    @property
+    def ok(self) -> bool:
+        """True when there are no findings at all."""
+        return not self.findings
+
+    @property
+    def errors(self) -> tuple[Finding, ...]:
+        return tuple(f for f in self.findings if f.severity == "error")
+
+    def enforce(self, policy: str) -> None:
+        """Act on the findings: ``"raise"`` raises on errors and warns on warnings,
+        ``"warn"`` warns on everything, ``"ignore"`` does nothing."""
+        if policy not in ("raise", "warn", "ignore"):
+            raise InvalidParameterError(f"check: expected 'raise', 'warn' or 'ignore', got {policy!r}")
+        if policy == "ignore":
+            return
+        errs = self.errors
+        if policy == "raise" and errs:
+            raise UnrepresentableDataError(
+                "data not representable by a rate-independent monotone hysteresis model: "
+                + "; ".join(f"[{f.code}] {f.message}" for f in errs)
+                + " (pass check='warn' to fit anyway)"
+            )
+        for f in self.findings:
+            if policy == "warn" or f.severity == "warning":
+                warnings.warn(f"[{f.code}] {f.message}", HysteresisDataWarning, stacklevel=4)
+
+
+def _noise_level(y: np.ndarray) -> float:
+    """Noise std from the median absolute second difference (robust to slow signals)."""
+    if y.size < 5:
+        return 0.0
+    d2 = np.diff(y, 2)
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
+
+
+def _runs(u: np.ndarray) -> list[tuple[int, int, int]]:
+    """Maximal monotone input runs as (start, stop_inclusive, direction ±1)."""
+    du = np.sign(np.diff(u))
+    runs = []
+    start = 0
+    direction = 0
+    for k, s in enumerate(du):
+        if s == 0:
+            continue
+        if direction == 0:
+            direction = int(s)
+        elif s != direction:
+            runs.append((start, k, direction))
+            start = k
+            direction = int(s)
+    if direction != 0:
+        runs.append((start, u.size - 1, direction))
+    return runs
+
+
+def check_representable(
+    u: np.ndarray,
+    y: np.ndarray,
+    *,
+    t_s: np.ndarray | None = None,
+    branch_tolerance: float = 0.02,
+    rate_r2_threshold: float = 0.5,
+    rate_rms_threshold: float = 0.02,
+) -> RepresentabilityReport:
+    """Look for what no rate-independent monotone (increasing) hysteresis model can fit.
+
+    Parameters
+    ----------
+    u, y : array_like, shape (n_samples,)
+        Input and output.
+    t_s : array_like, shape (n_samples,), optional
+        Sample times, s (strictly increasing). Without it the samples are taken as equally
+        spaced, so the input rate is the input change per sample.
+    branch_tolerance : float
+        A branch counts as non-monotone when the output moves against the input by more than
+        ``max(branch_tolerance * span, 6 * noise)``; loop orientation uses the same margin.
+    rate_r2_threshold, rate_rms_threshold : float
+        Rate dependence is reported when a linear regression of a classical PI fit's residual
+        on the input rate has R² above ``rate_r2_threshold`` *and* the rate-explained part has
+        an RMS above ``rate_rms_threshold * span``.
+
+    Returns
+    -------
+    RepresentabilityReport
+
+    Examples
+    --------
+    >>> u = np.concatenate([np.linspace(0, 1, 50), np.linspace(1, 0, 50)])
+    >>> check_representable(u, np.sin(6 * u)).errors[0].code
+    'non-monotone-branch'
+    """
+    u_arr = _as_signal(u, "u")
+    y_arr = _as_signal(y, "y")
+    if u_arr.shape != y_arr.shape:
+        raise InvalidParameterError(f"u and y: expected equal lengths, got {u_arr.size} and {y_arr.size}")
+    span = float(np.ptp(y_arr)) if y_arr.size else 0.0
+    noise = _noise_level(y_arr)
+    findings: list[Finding] = []
+    if u_arr.size < 3 or np.ptp(u_arr) == 0 or span == 0:
+        return RepresentabilityReport((), noise, span)
+    margin = max(branch_tolerance * span, 6.0 * noise)
+
+    # 0. overall direction
+    slope = float(np.polyfit(u_arr, y_arr, 1)[0])
+    if slope <= 0:
+        findings.append(
+            Finding(
+                "decreasing",
+                "error",
+                f"output decreases with input overall (least-squares slope {slope:.6g} output units per input unit); "
+                "the models are increasing: negate the output or the input",
+            )
+        )
+
+    # 1. monotone branches
+    worst = (0.0, -1, 0)
+    for start, stop, direction in _runs(u_arr):
+        seg = y_arr[start : stop + 1] * direction
+        against = np.maximum.accumulate(seg) - seg
+        k = int(np.argmax(against))
+        if against[k] > worst[0]:
+            worst = (float(against[k]), start + k, direction)
+    if worst[0] > margin:
+        k = worst[1]
+        findings.append(
+            Finding(
+                "non-monotone-branch",
+                "error",
+                f"output moves against the input by {worst[0]:.6g} ({100 * worst[0] / span:.3g}% of span) while the "
+                f"input {'rises' if worst[2] > 0 else 'falls'} (sample {k}, input {u_arr[k]:.6g}); a monotone model "
+                "cannot follow a non-monotone loading curve or butterfly loop",
+            )
+        )
+
+    # 2. loop orientation: falling branch above rising branch
+    du = np.diff(u_arr)
+    direction = np.concatenate([[0.0], np.sign(du)])
+    edges = np.linspace(u_arr.min(), u_arr.max(), 21)
+    idx = np.clip(np.searchsorted(edges, u_arr, side="right") - 1, 0, 19)
+    gaps = []
+    for b in range(20):
+        up = (idx == b) & (direction > 0)
+        down = (idx == b) & (direction < 0)
+        if up.sum() >= 3 and down.sum() >= 3:
+            gaps.append(float(np.mean(y_arr[down]) - np.mean(y_arr[up])))
+    gaps_arr = np.array(gaps)
+    if gaps_arr.size >= 3:
+        n_neg = int(np.sum(gaps_arr < -margin))
+        n_pos = int(np.sum(gaps_arr > margin))
+        if n_neg and n_pos:
+            findings.append(
+                Finding(
+                    "crossing-loops",
+                    "error",
+                    f"rising and falling branches cross: falling above rising in {n_pos} and below in {n_neg} of "
+                    f"{gaps_arr.size} input bins (butterfly-shaped loop)",
+                )
+            )
+        elif n_neg and n_neg >= max(1, gaps_arr.size // 4):
+            findings.append(
+                Finding(
+                    "inverted-loop",
+                    "error",
+                    f"falling branch lies below the rising branch by up to {-gaps_arr.min():.6g} in {n_neg} of "
+                    f"{gaps_arr.size} input bins (loop traversed clockwise: the output leads the input)",
+                )
+            )
+
+    # 3. rate dependence
+    if u_arr.size >= 50:
+        if t_s is None:
+            dt = np.ones(u_arr.size - 1)
+        else:
+            t = _as_signal(t_s, "t_s")
+            if t.shape != u_arr.shape:
+                raise InvalidParameterError(f"t_s: expected {u_arr.size} samples, got {t.size}")
+            dt = np.diff(t)
+            if np.any(dt <= 0):
+                raise InvalidParameterError("t_s: expected strictly increasing sample times")
+        rate = np.concatenate([[0.0], du / dt])
+        if np.ptp(np.abs(rate)) > 0:
+            from hysteresis.models import PrandtlIshlinskii
+
+            model = PrandtlIshlinskii(n_operators=12, check="ignore").fit(u_arr, y_arr)
+            resid = y_arr - model.predict(u_arr)
+            A = np.column_stack([np.ones_like(rate), rate])
+            coef, *_ = np.linalg.lstsq(A, resid, rcond=None)
+            explained = A @ coef - coef[0]
+            ss_res = float(np.sum((resid - A @ coef) ** 2))
+            ss_tot = float(np.sum((resid - resid.mean()) ** 2))
+            r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else 0.0
+            rms = float(np.sqrt(np.mean(explained**2)))
+            if r2 > rate_r2_threshold and rms > rate_rms_threshold * span:
+                findings.append(
+                    Finding(
+                        "rate-dependent",
+                        "warning",
+                        f"a rate-independent fit leaves a residual that follows the input rate (R² = {r2:.3g}, "
+                        f"rate-explained RMS {rms:.6g} = {100 * rms / span:.3g}% of span): the data look rate dependent",
+                    )
+                )
+    return RepresentabilityReport(tuple(findings), noise, span)

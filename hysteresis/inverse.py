@@ -1,0 +1,339 @@
+"""Inverses of the PI models and the streaming compensator.
+
+* :class:`InversePrandtlIshlinskii`: the analytic inverse of a classical PI model (itself a PI
+  model of the output, Kuhnen 2003 eqs. 9-10).
+* :class:`BracketingInverse`: the exact per-sample inverse of any model of this package whose
+  next-step map is strictly increasing (the modified PI, and the classical PI too): at each
+  sample solve ``model(u_next | state) = target`` for ``u_next`` by bracketing on the valid
+  input range, to an absolute output tolerance.
+* :class:`Compensator`: the thin stateful runner for a control loop, ``step(target) ->
+  command``, ``reset(...)``, ``clamped``, ``apply(targets)``.
+
+Both inverse objects are immutable and also offer the explicit-state form
+``step(target, state) -> (command, state)``. Their state is the *forward* model's state (the
+play outputs of the plant model, input units): the compensator tracks what it believes the
+plant's hysteresis state is, so it can be reset to a known input position.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Union
+
+import numpy as np
+
+from hysteresis import play as _k
+from hysteresis.errors import InvalidParameterError
+from hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
+from hysteresis.play import _as_signal
+
+__all__ = ["InversePrandtlIshlinskii", "BracketingInverse", "Compensator", "InverseModel", "resting_input"]
+
+DEFAULT_RELATIVE_TOLERANCE = 1e-12
+
+
+def _check_range(valid_input_range: tuple[float, float]) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in valid_input_range)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(
+            f"valid_input_range: expected (low, high) in input units, got {valid_input_range!r}"
+        ) from exc
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise InvalidParameterError(f"valid_input_range: expected finite low < high, got ({lo!r}, {hi!r})")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class InversePrandtlIshlinskii:
+    """Analytic inverse of a classical PI model, clamped to a valid input range.
+
+    Attributes
+    ----------
+    forward : PIParameters
+        The forward model :math:`y = H[u]`.
+    parameters : PIParameters
+        The inverse :math:`u = H^{-1}[y]` (thresholds r'_i in output units, weights w'_i).
+    valid_input_range : tuple of float
+        (low, high) input units; commands outside are clamped.
+
+    Examples
+    --------
+    Worked example (STYLE.md; Kuhnen 2003 eqs. 9-10): thresholds (0, 1), weights (1, 1).
+
+    >>> inv = InversePrandtlIshlinskii.from_forward(PIParameters((0.0, 1.0), (1.0, 1.0)), (-10.0, 10.0))
+    >>> inv.parameters.weights
+    (1.0, -0.5)
+    >>> inv.predict([0.0, 1.0, 3.0, 5.0, 4.0, 3.0, 1.0], initial_state=[0.0, 0.0]).tolist()
+    [0.0, 1.0, 2.0, 3.0, 2.0, 1.0, 0.0]
+    """
+
+    forward: PIParameters
+    parameters: PIParameters
+    valid_input_range: tuple[float, float]
+    _Q: np.ndarray = field(init=False, repr=False, compare=False)
+
+    kind = "analytic"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "valid_input_range", _check_range(self.valid_input_range))
+        self.forward.check_invertible()
+        Q = np.ascontiguousarray(
+            np.vstack([self.forward.thresholds, self.forward.weights, self.parameters.thresholds, self.parameters.weights]),
+            dtype=float,
+        )
+        Q.setflags(write=False)
+        object.__setattr__(self, "_Q", Q)
+
+    @classmethod
+    def from_forward(cls, forward: PIParameters, valid_input_range: tuple[float, float]) -> InversePrandtlIshlinskii:
+        """Build from the forward parameters (raises ``NotInvertibleError`` if no inverse)."""
+        return cls(forward=forward, parameters=forward.inverse_parameters(), valid_input_range=valid_input_range)
+
+    def _initial(self, initial_state: object, targets: np.ndarray) -> np.ndarray:
+        if initial_state is None:
+            return self.forward.virgin_state(resting_input(self.forward, float(targets[0]), self.valid_input_range))
+        return as_state(self.forward, initial_state)
+
+    def predict(self, targets: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
+        """Commands u for output targets y, shape (n_samples,).
+
+        Parameters
+        ----------
+        targets : array_like, shape (n_samples,)
+            Desired outputs, output units.
+        initial_state : array_like, shape (n_operators,), optional
+            Forward model state before the first sample (input units). Default: virgin plant
+            at rest at the input whose resting output is ``targets[0]``
+            (:func:`resting_input`).
+        """
+        y = _as_signal(targets, "targets")
+        z = self._initial(initial_state, y)
+        clamped = np.zeros(y.size, dtype=np.bool_)
+        lo, hi = self.valid_input_range
+        return _k._analytic_apply(y, self._Q, self.forward.offset, z, lo, hi, clamped)
+
+    def step(self, target: float, state: np.ndarray) -> tuple[float, np.ndarray, bool]:
+        """Pure step: ``(command, new_state, clamped)``; ``state`` is not modified."""
+        z = as_state(self.forward, state, "state")
+        flag = np.zeros(1 + self._Q.shape[1])
+        lo, hi = self.valid_input_range
+        u = _k._analytic_step(float(target), self._Q, self.forward.offset, z, lo, hi, flag)
+        return float(u), z, bool(flag[0])
+
+    def compensator(self, initial_input: float | None = None) -> Compensator:
+        """A streaming :class:`Compensator` starting virgin at ``initial_input`` (default: the
+        middle of the valid input range)."""
+        return Compensator(self, initial_input=initial_input)
+
+
+def resting_input(
+    forward: PIParameters | ModifiedPIParameters, target: float, valid_input_range: tuple[float, float]
+) -> float:
+    """Input u0 at which a virgin plant at rest outputs ``target``, clamped to the range.
+
+    At rest every channel output equals its clipped input, so the resting curve
+    :math:`R(u) = o + \\sum_c w_c \\min(\\max(u, \\ell_c), h_c)` is piecewise linear and
+    increasing (for an invertible model); it is inverted exactly by interpolation between its
+    breakpoints. For the classical PI, :math:`u_0 = (y^* - o) / W_{n-1}`.
+    """
+    lo, hi = valid_input_range
+    P = forward.channels()
+    knots = np.concatenate([[lo, hi], P[0][np.isfinite(P[0])], P[1][np.isfinite(P[1])]])
+    knots = np.unique(knots[(knots >= lo) & (knots <= hi)])
+    values = forward.offset + np.clip(knots[:, None], P[0], P[1]) @ P[3]
+    return float(np.interp(float(target), values, knots))
+
+
+@dataclass(frozen=True)
+class BracketingInverse:
+    """Exact per-sample inverse of a strictly increasing rate-independent model.
+
+    At each sample, with the forward state z fixed, the next-step map
+    :math:`f(u) = o + \\sum_c w_c F_{r_c}[\\phi_c(u)]` (given z) is strictly increasing, so
+    :math:`f(u) = y^*` has one root on the valid range; it is bracketed by the range ends and
+    found by Illinois regula falsi until :math:`|f(u) - y^*| \\le` ``tolerance``. The map is
+    piecewise linear, so the secant step is exact once both bracket ends lie on one piece.
+    A target outside :math:`[f(u_{lo}), f(u_{hi})]` gives the range end and sets the clamp flag.
+
+    Attributes
+    ----------
+    forward : PIParameters or ModifiedPIParameters
+        A model whose :meth:`check_invertible` passes (strictly increasing next-step map).
+    valid_input_range : tuple of float
+        (low, high), input units.
+    tolerance : float
+        Absolute tolerance on the output, output units (> 0).
+    """
+
+    forward: Union[PIParameters, ModifiedPIParameters]
+    valid_input_range: tuple[float, float]
+    tolerance: float
+    _P: np.ndarray = field(init=False, repr=False, compare=False)
+
+    kind = "bracketing"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "valid_input_range", _check_range(self.valid_input_range))
+        tol = float(self.tolerance)
+        if not (math.isfinite(tol) and tol > 0):
+            raise InvalidParameterError(f"tolerance: expected a finite value > 0 (output units), got {self.tolerance!r}")
+        object.__setattr__(self, "tolerance", tol)
+        self.forward.check_invertible()
+        P = self.forward.channels()
+        P.setflags(write=False)
+        object.__setattr__(self, "_P", P)
+
+    @classmethod
+    def from_forward(
+        cls,
+        forward: PIParameters | ModifiedPIParameters,
+        valid_input_range: tuple[float, float],
+        tolerance: float | None = None,
+    ) -> BracketingInverse:
+        """Build with the default tolerance ``1e-12 * (f(high) - f(low))`` on the virgin
+        loading curve when ``tolerance`` is None."""
+        lo, hi = _check_range(valid_input_range)
+        if tolerance is None:
+            P = forward.channels()
+            span = abs(float(_k._forward(np.array([lo, hi]), P, forward.offset, forward.virgin_state(lo))[1]
+                             - _k._forward(np.array([lo]), P, forward.offset, forward.virgin_state(lo))[0]))
+            tolerance = DEFAULT_RELATIVE_TOLERANCE * max(span, 1e-300)
+        return cls(forward=forward, valid_input_range=(lo, hi), tolerance=tolerance)
+
+    def _initial(self, initial_state: object, targets: np.ndarray) -> np.ndarray:
+        if initial_state is None:
+            return self.forward.virgin_state(resting_input(self.forward, float(targets[0]), self.valid_input_range))
+        return as_state(self.forward, initial_state)
+
+    def predict(self, targets: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
+        """Commands u for output targets y, shape (n_samples,); see
+        :meth:`InversePrandtlIshlinskii.predict` for the arguments."""
+        y = _as_signal(targets, "targets")
+        z = self._initial(initial_state, y)
+        clamped = np.zeros(y.size, dtype=np.bool_)
+        lo, hi = self.valid_input_range
+        return _k._bracket_apply(y, self._P, self.forward.offset, z, lo, hi, self.tolerance, clamped)
+
+    def step(self, target: float, state: np.ndarray) -> tuple[float, np.ndarray, bool]:
+        """Pure step: ``(command, new_state, clamped)``; ``state`` is not modified."""
+        z = as_state(self.forward, state, "state")
+        flag = np.zeros(1)
+        lo, hi = self.valid_input_range
+        u = _k._bracket_step(float(target), self._P, self.forward.offset, z, lo, hi, self.tolerance, flag)
+        return float(u), z, bool(flag[0])
+
+    def compensator(self, initial_input: float | None = None) -> Compensator:
+        """A streaming :class:`Compensator` starting virgin at ``initial_input``."""
+        return Compensator(self, initial_input=initial_input)
+
+
+InverseModel = Union[InversePrandtlIshlinskii, BracketingInverse]
+
+
+class Compensator:
+    """Streaming hysteresis compensator: desired output → input command, one sample at a time.
+
+    For the rig: target = desired sphere angle (rad), command = motor angle (rad). The state
+    is the forward model's play state (what the plant's hysteresis is believed to hold).
+
+    Parameters
+    ----------
+    inverse : InversePrandtlIshlinskii or BracketingInverse
+        The immutable inverse to run.
+    initial_input : float, optional
+        Input at which the plant rests, virgin, at start and on :meth:`reset` without
+        arguments (input units). Default: middle of the valid input range.
+
+    Attributes
+    ----------
+    clamped : bool
+        True when the last :meth:`step` clamped the command to the valid input range (the
+        target was not reachable from the current state).
+
+    Examples
+    --------
+    >>> inv = InversePrandtlIshlinskii.from_forward(PIParameters((0.0, 1.0), (1.0, 1.0)), (-10.0, 10.0))
+    >>> comp = inv.compensator(initial_input=0.0)
+    >>> [comp.step(y) for y in (1.0, 3.0, 5.0, 4.0)]
+    [1.0, 2.0, 3.0, 2.0]
+    >>> comp.step(100.0), comp.clamped
+    (10.0, True)
+    """
+
+    __slots__ = ("inverse", "clamped", "_z", "_flag", "_step", "_P", "_offset", "_lo", "_hi", "_tol", "_initial_input", "_analytic")
+
+    def __init__(self, inverse: InverseModel, initial_input: float | None = None) -> None:
+        self.inverse = inverse
+        lo, hi = inverse.valid_input_range
+        self._lo = lo
+        self._hi = hi
+        self._offset = float(inverse.forward.offset)
+        self._analytic = isinstance(inverse, InversePrandtlIshlinskii)
+        if self._analytic:
+            self._P = inverse._Q
+            self._flag = np.zeros(1 + self._P.shape[1])
+            self._tol = 0.0
+        else:
+            self._P = inverse._P
+            self._flag = np.zeros(1)
+            self._tol = inverse.tolerance
+        self._initial_input = 0.5 * (lo + hi) if initial_input is None else float(initial_input)
+        self.clamped = False
+        self._z = np.empty(0)
+        self.reset()
+        # warm the compiled kernels so the first control period is not a compile
+        z_save = self._z.copy()
+        self.step(self._z_output())
+        self._z[:] = z_save
+        self.clamped = False
+
+    def _z_output(self) -> float:
+        P = self.inverse.forward.channels()
+        return float(self._offset + np.dot(P[3], self._z))
+
+    def reset(self, input_value: float | None = None, state: np.ndarray | None = None) -> None:
+        """Restart from a virgin plant at rest at ``input_value`` (input units; default: the
+        constructor's ``initial_input``), or from an explicit forward ``state``."""
+        if state is not None and input_value is not None:
+            raise TypeError("reset: give input_value or state, not both")
+        fwd = self.inverse.forward
+        if state is not None:
+            z = as_state(fwd, state, "state")
+        else:
+            u0 = self._initial_input if input_value is None else float(input_value)
+            if not math.isfinite(u0):
+                raise InvalidParameterError(f"input_value: expected a finite input, got {input_value!r}")
+            z = fwd.virgin_state(min(max(u0, self._lo), self._hi))
+        self._z = np.ascontiguousarray(z, dtype=float)
+        self.clamped = False
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the forward model state (input units)."""
+        return self._z.copy()
+
+    def step(self, target: float) -> float:
+        """Command for one control period: the input that makes the model output ``target``.
+
+        Advances the state; sets :attr:`clamped`. Cost: one compiled call, no allocation.
+        """
+        if self._analytic:
+            u = _k._analytic_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._flag)
+        else:
+            u = _k._bracket_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._tol, self._flag)
+        self.clamped = self._flag[0] != 0.0
+        return u
+
+    def apply(self, targets: np.ndarray) -> np.ndarray:
+        """Commands for a whole target signal (shape (n_samples,)), continuing from the
+        current state; :attr:`clamped` reports the last sample."""
+        y = _as_signal(targets, "targets")
+        clamped = np.zeros(y.size, dtype=np.bool_)
+        if self._analytic:
+            out = _k._analytic_apply(y, self._P, self._offset, self._z, self._lo, self._hi, clamped)
+        else:
+            out = _k._bracket_apply(y, self._P, self._offset, self._z, self._lo, self._hi, self._tol, clamped)
+        self.clamped = bool(clamped[-1]) if y.size else False
+        return out

@@ -1,0 +1,351 @@
+"""Play (backlash) operators with explicit state, and the compiled kernels built on them.
+
+Every model of this package is written as a sum of *channels*. A channel is a play operator
+applied to the input clipped to a window,
+
+.. math::
+
+    x_k = \\min(\\max(u_k, \\ell_c), h_c), \\qquad
+    z_{c,k} = \\max\\bigl(x_k - r_c,\\ \\min(x_k + r_c,\\ z_{c,k-1})\\bigr),
+
+and the model output is :math:`y_k = o + \\sum_c w_c z_{c,k}`. The play update is the discrete
+form of Krasnosel'skii-Pokrovskii's play (Brokate & Sprekels 1996, eq. 2.2.8; Gu et al. 2012,
+eq. 2). A classical PI model has one unbounded window (:math:`\\ell=-\\infty, h=+\\infty`) per
+threshold; a channel with threshold 0 is the (clipped) input itself, which is how the
+piecewise-linear monotone input function of the modified model is written.
+
+Array convention: a signal is shape ``(n_samples,)``; a state is shape ``(n_channels,)`` and
+holds the play outputs after the last sample. Rate-independent models take no time argument.
+
+The compiled kernels (numba, ``cache=True``) are private: the estimators and the compensator in
+this package are their public face. Channel parameters are packed in one C-contiguous array
+``P`` of shape ``(4, n_channels)`` (rows: window low, window high, threshold, weight) so a call
+unboxes few arguments.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from hysteresis.errors import InvalidParameterError
+
+ROW_LO = 0
+ROW_HI = 1
+ROW_R = 2
+ROW_W = 3
+
+__all__ = ["play_operator", "pack_channels"]
+
+
+@njit(cache=True, inline="always")
+def _play(x, r, z):
+    # z_k = max(x - r, min(x + r, z_{k-1}))
+    a = x + r
+    if z < a:
+        a = z
+    b = x - r
+    if a > b:
+        return a
+    return b
+
+
+@njit(cache=True, inline="always")
+def _clip(u, lo, hi):
+    if u < lo:
+        return lo
+    if u > hi:
+        return hi
+    return u
+
+
+@njit(cache=True)
+def _play_matrix(u, thresholds, z):
+    """Outputs of many plays on one input; ``z`` (n_operators,) is advanced in place."""
+    n = u.shape[0]
+    m = thresholds.shape[0]
+    out = np.empty((n, m))
+    for k in range(n):
+        x = u[k]
+        for i in range(m):
+            zi = _play(x, thresholds[i], z[i])
+            z[i] = zi
+            out[k, i] = zi
+    return out
+
+
+@njit(cache=True)
+def _channel_matrix(u, P, z):
+    """Channel outputs z_{c,k} for all samples, shape (n, m); ``z`` advanced in place."""
+    n = u.shape[0]
+    m = P.shape[1]
+    out = np.empty((n, m))
+    for k in range(n):
+        uk = u[k]
+        for c in range(m):
+            x = _clip(uk, P[0, c], P[1, c])
+            zc = _play(x, P[2, c], z[c])
+            z[c] = zc
+            out[k, c] = zc
+    return out
+
+
+@njit(cache=True)
+def _forward(u, P, offset, z):
+    """Model output y_k = offset + sum_c w_c z_{c,k}; ``z`` advanced in place."""
+    n = u.shape[0]
+    m = P.shape[1]
+    y = np.empty(n)
+    for k in range(n):
+        uk = u[k]
+        s = 0.0
+        for c in range(m):
+            x = _clip(uk, P[0, c], P[1, c])
+            zc = _play(x, P[2, c], z[c])
+            z[c] = zc
+            s += P[3, c] * zc
+        y[k] = offset + s
+    return y
+
+
+@njit(cache=True)
+def _forward_step(u, P, offset, z):
+    """One sample of :func:`_forward` (state advanced in place)."""
+    m = P.shape[1]
+    s = 0.0
+    for c in range(m):
+        x = _clip(u, P[0, c], P[1, c])
+        zc = _play(x, P[2, c], z[c])
+        z[c] = zc
+        s += P[3, c] * zc
+    return offset + s
+
+
+@njit(cache=True, inline="always")
+def _next_output(u, P, offset, z):
+    """Next-step map: output if the next input were ``u``, state left unchanged."""
+    m = P.shape[1]
+    s = 0.0
+    for c in range(m):
+        x = _clip(u, P[0, c], P[1, c])
+        s += P[3, c] * _play(x, P[2, c], z[c])
+    return offset + s
+
+
+@njit(cache=True, inline="always")
+def _commit(u, P, z):
+    m = P.shape[1]
+    for c in range(m):
+        x = _clip(u, P[0, c], P[1, c])
+        z[c] = _play(x, P[2, c], z[c])
+
+
+@njit(cache=True, inline="always")
+def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, flag):
+    """Solve next_output(u) = target on [u_lo, u_hi] (Illinois regula falsi).
+
+    The next-step map is non-decreasing (strictly, for the models of this package) and
+    piecewise linear, so once both bracket ends lie on one linear piece the secant is exact.
+    Stops when |f(u) - target| <= tol or the bracket has collapsed to adjacent doubles.
+    ``flag[0]`` is set to 1.0 when the target lies outside [f(u_lo), f(u_hi)] by more than tol
+    (the command is then clamped to the range end), else 0.0.
+    """
+    f_lo = _next_output(u_lo, P, offset, z) - target
+    if f_lo >= 0.0:
+        flag[0] = 1.0 if f_lo > tol else 0.0
+        return u_lo
+    f_hi = _next_output(u_hi, P, offset, z) - target
+    if f_hi <= 0.0:
+        flag[0] = 1.0 if -f_hi > tol else 0.0
+        return u_hi
+    flag[0] = 0.0
+    a = u_lo
+    fa = f_lo
+    b = u_hi
+    fb = f_hi
+    side = 0
+    c = a
+    for _ in range(200):
+        c = (a * fb - b * fa) / (fb - fa)
+        if not (c > a and c < b):
+            c = 0.5 * (a + b)
+            if not (c > a and c < b):
+                break
+        fc = _next_output(c, P, offset, z) - target
+        if fc == 0.0 or abs(fc) <= tol:
+            return c
+        if fc < 0.0:
+            a = c
+            fa = fc
+            if side == -1:
+                fb *= 0.5
+            side = -1
+        else:
+            b = c
+            fb = fc
+            if side == 1:
+                fa *= 0.5
+            side = 1
+    # bracket collapsed: return the end with the smaller residual
+    if -fa <= fb:
+        return a
+    return b
+
+
+@njit(cache=True)
+def _bracket_step(target, P, offset, z, u_lo, u_hi, tol, flag):
+    u = _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, flag)
+    _commit(u, P, z)
+    return u
+
+
+@njit(cache=True)
+def _bracket_apply(targets, P, offset, z, u_lo, u_hi, tol, clamped):
+    n = targets.shape[0]
+    out = np.empty(n)
+    flag = np.zeros(1)
+    for k in range(n):
+        u = _bracket_solve(targets[k], P, offset, z, u_lo, u_hi, tol, flag)
+        _commit(u, P, z)
+        out[k] = u
+        clamped[k] = flag[0] != 0.0
+    return out
+
+
+@njit(cache=True, inline="always")
+def _analytic_solve(target, Q, offset, z, u_lo, u_hi, flag):
+    """Analytic inverse of a classical PI model, from the *forward* play states ``z``.
+
+    ``Q`` rows: forward thresholds r_i (r_0 = 0), forward weights w_i, inverse thresholds r'_i,
+    inverse weights w'_i. The inverse play states follow from the forward ones
+    (Brokate & Sprekels 1996, sec. 2.5; Al Janaideh & Krejci 2013, eq. 14):
+    z'_i = W_i z_i + sum_{j>i} w_j z_j with W_i = sum_{j<=i} w_j. The command is
+    u = sum_i w'_i F_{r'_i}[y - offset], clamped to [u_lo, u_hi].
+    """
+    n = Q.shape[1]
+    v = target - offset
+    # suffix sums S_i = sum_{j>i} w_j z_j, walking backwards
+    s_after = 0.0
+    for i in range(n - 1, -1, -1):
+        flag[1 + i] = s_after
+        s_after += Q[1, i] * z[i]
+    W = 0.0
+    u = 0.0
+    for i in range(n):
+        W += Q[1, i]
+        zi_inv = W * z[i] + flag[1 + i]
+        u += Q[3, i] * _play(v, Q[2, i], zi_inv)
+    if u < u_lo:
+        flag[0] = 1.0
+        return u_lo
+    if u > u_hi:
+        flag[0] = 1.0
+        return u_hi
+    flag[0] = 0.0
+    return u
+
+
+@njit(cache=True, inline="always")
+def _analytic_commit(u, Q, z):
+    n = Q.shape[1]
+    for i in range(n):
+        z[i] = _play(u, Q[0, i], z[i])
+
+
+@njit(cache=True)
+def _analytic_step(target, Q, offset, z, u_lo, u_hi, flag):
+    u = _analytic_solve(target, Q, offset, z, u_lo, u_hi, flag)
+    _analytic_commit(u, Q, z)
+    return u
+
+
+@njit(cache=True)
+def _analytic_apply(targets, Q, offset, z, u_lo, u_hi, clamped):
+    n = targets.shape[0]
+    out = np.empty(n)
+    flag = np.zeros(1 + Q.shape[1])
+    for k in range(n):
+        u = _analytic_solve(targets[k], Q, offset, z, u_lo, u_hi, flag)
+        _analytic_commit(u, Q, z)
+        out[k] = u
+        clamped[k] = flag[0] != 0.0
+    return out
+
+
+def pack_channels(
+    window_lo: np.ndarray, window_hi: np.ndarray, thresholds: np.ndarray, weights: np.ndarray
+) -> np.ndarray:
+    """Pack channel parameters into the ``(4, n_channels)`` array the kernels take.
+
+    Parameters
+    ----------
+    window_lo, window_hi : array_like, shape (n_channels,)
+        Input window of each channel, in input units (``-inf``/``+inf`` for unbounded).
+    thresholds : array_like, shape (n_channels,)
+        Play thresholds r_c >= 0, in input units.
+    weights : array_like, shape (n_channels,)
+        Weights w_c, in output units per input unit.
+    """
+    P = np.ascontiguousarray(np.vstack([window_lo, window_hi, thresholds, weights]), dtype=float)
+    if P.ndim != 2 or P.shape[0] != 4:
+        raise InvalidParameterError(f"channel parameters: expected 4 rows of equal length, got shape {P.shape}")
+    return P
+
+
+def play_operator(
+    u: np.ndarray, thresholds: np.ndarray, initial_state: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Play operators F_r[u] for many thresholds at once, with explicit state.
+
+    .. math:: z_{i,k} = \\max(u_k - r_i, \\min(u_k + r_i, z_{i,k-1}))
+
+    (Gu et al. 2012, eq. 2; Brokate & Sprekels 1996, eq. 2.2.8).
+
+    Parameters
+    ----------
+    u : array_like, shape (n_samples,)
+        Input signal (any unit).
+    thresholds : array_like, shape (n_operators,)
+        Thresholds r_i >= 0, in input units.
+    initial_state : array_like, shape (n_operators,), optional
+        Play outputs before the first sample. Default: the virgin state at rest at ``u[0]``
+        (z_{i,-1} = u_0, so every operator starts with zero memory).
+
+    Returns
+    -------
+    outputs : ndarray, shape (n_samples, n_operators)
+        z_{i,k}, in input units.
+    final_state : ndarray, shape (n_operators,)
+        State after the last sample; pass it as ``initial_state`` to continue the signal.
+
+    Examples
+    --------
+    >>> z, state = play_operator([0.0, 1.0, 2.0, 3.0, 2.0, 1.0, 0.0], [0.0, 1.0])
+    >>> z[:, 1].tolist()
+    [0.0, 0.0, 1.0, 2.0, 2.0, 2.0, 1.0]
+    >>> state.tolist()
+    [0.0, 1.0]
+    """
+    u_arr = _as_signal(u, "u")
+    r = np.ascontiguousarray(thresholds, dtype=float).ravel()
+    if r.size == 0 or not np.all(np.isfinite(r)) or np.any(r < 0):
+        raise InvalidParameterError(f"thresholds: expected finite values >= 0, got {r.tolist()}")
+    if initial_state is None:
+        z = np.full(r.shape, u_arr[0] if u_arr.size else 0.0)
+    else:
+        z = np.array(initial_state, dtype=float).ravel()
+        if z.shape != r.shape or not np.all(np.isfinite(z)):
+            raise InvalidParameterError(
+                f"initial_state: expected {r.size} finite values (one per threshold), got shape {z.shape}"
+            )
+    out = _play_matrix(u_arr, r, z)
+    return out, z
+
+
+def _as_signal(u: object, name: str) -> np.ndarray:
+    arr = np.ascontiguousarray(u, dtype=float)
+    if arr.ndim != 1:
+        raise InvalidParameterError(f"{name}: expected a signal of shape (n_samples,), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidParameterError(f"{name}: contains non-finite values (NaN or inf)")
+    return arr
