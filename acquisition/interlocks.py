@@ -149,11 +149,10 @@ class InterlockLimits:
 
         Reads ``params.max_flywheel_speed_rad_per_s`` and
         ``params.reconfiguration.motor_torque_limit_Nm`` (required), and where present the end
-        stops and kinematics (``sphere_angle_min_rad``/``sphere_angle_max_rad``,
-        ``planetary_constant``, ``fixed_ratio``, ``motor_to_sphere_reduction``,
-        ``sphere_angle_at_motor_zero_rad``, ``drive_torque_limit_Nm``, searched on ``params``
-        and its ``kinematics``, ``reconfiguration`` and ``drive`` parts). ``overrides`` replace
-        any field.
+        stops ``params.sphere_angle_min_rad``/``sphere_angle_max_rad``, the drive torque limit
+        ``params.drive_torque_limit_Nm`` and the nominal kinematics ``params.ratio_map``
+        (``RatioMap``) and ``params.motor_to_sphere`` (``MotorToSphere``). ``overrides``
+        replace any field.
         """
         if params is None:
             raise InvalidParameterError("InterlockLimits.from_rig_params: params is None; expected rig parameters")
@@ -172,17 +171,21 @@ class InterlockLimits:
                 raise InvalidParameterError(
                     "rig parameters have no 'reconfiguration.motor_torque_limit_Nm'; expected the motor torque limit"
                 ) from None
-        parts = [params] + [getattr(params, p) for p in ("kinematics", "reconfiguration", "drive", "limits") if hasattr(params, p)]
-        optional = (
-            "sphere_angle_min_rad", "sphere_angle_max_rad", "planetary_constant", "fixed_ratio",
-            "motor_to_sphere_reduction", "sphere_angle_at_motor_zero_rad", "drive_torque_limit_Nm",
-        )
-        for name in optional:
-            for part in parts:
-                value = getattr(part, name, None)
-                if isinstance(value, (int, float)) and not isinstance(value, bool):
-                    values[name] = float(value)
-                    break
+        ratio_map = getattr(params, "ratio_map", None)
+        motor_to_sphere = getattr(params, "motor_to_sphere", None)
+        sources = {
+            "sphere_angle_min_rad": (params, "sphere_angle_min_rad"),
+            "sphere_angle_max_rad": (params, "sphere_angle_max_rad"),
+            "drive_torque_limit_Nm": (params, "drive_torque_limit_Nm"),
+            "planetary_constant": (ratio_map, "planetary_constant"),
+            "fixed_ratio": (ratio_map, "fixed_ratio"),
+            "motor_to_sphere_reduction": (motor_to_sphere, "reduction"),
+            "sphere_angle_at_motor_zero_rad": (motor_to_sphere, "sphere_angle_at_motor_zero_rad"),
+        }
+        for name, (part, attr) in sources.items():
+            value = getattr(part, attr, None) if part is not None else None
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                values[name] = float(value)
         values.update(overrides)
         return cls(**values)
 

@@ -112,6 +112,16 @@ def _rig_parameters_dict(rig: Rig, description: Mapping[str, Any]) -> dict[str, 
     return dict(described) if isinstance(described, Mapping) else None
 
 
+def _rig_parameter_hash(rig: Rig) -> str | None:
+    method = getattr(getattr(rig, "parameters", None), "parameter_hash", None)
+    if callable(method):
+        try:
+            return str(method())
+        except Exception:  # noqa: BLE001 - fall back to the format's own hash
+            return None
+    return None
+
+
 class _SigtermAsInterrupt:
     """Turn SIGTERM into ``KeyboardInterrupt`` while the loop runs (main thread only)."""
 
@@ -229,6 +239,7 @@ def run_plan(
                 backend=str(description.get("backend", type(rig).__name__)),
                 rig_description={k: v for k, v in description.items() if k != "parameters"},
                 rig_parameters=_rig_parameters_dict(rig, description),
+                rig_parameter_hash=_rig_parameter_hash(rig),
                 seed=description.get("seed"),
                 control_period_s=period_s,
                 extra=meta_extra,

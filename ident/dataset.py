@@ -189,6 +189,11 @@ def validate_columns(columns: Sequence[str], *, where: str = DATA_FILE) -> None:
 
 def format_value(value: Any) -> str:
     """Text of one CSV cell: integers as integers, floats as the shortest exact repr."""
+    kind = type(value)
+    if kind is float:  # fast paths for the per-row hot loop
+        return repr(value)
+    if kind is int:
+        return str(value)
     if isinstance(value, (bool, np.bool_)):
         return "1" if value else "0"
     if isinstance(value, (int, np.integer)):
@@ -277,12 +282,17 @@ def new_meta(
     backend: str,
     rig_description: Mapping[str, Any] | None = None,
     rig_parameters: Mapping[str, Any] | None = None,
+    rig_parameter_hash: str | None = None,
     seed: int | None = None,
     control_period_s: float | None = None,
     software: Mapping[str, Any] | None = None,
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """A ``meta.json`` document with status ``running`` (the writer's starting point)."""
+    """A ``meta.json`` document with status ``running`` (the writer's starting point).
+
+    ``rig_parameter_hash`` defaults to :func:`parameter_hash` of ``rig_parameters``; pass the
+    rig's own (``RigParams.parameter_hash()``) so datasets and parameter files agree.
+    """
     if software is None:
         software = software_provenance()
     meta: dict[str, Any] = {
@@ -295,7 +305,7 @@ def new_meta(
             "backend": str(backend),
             "description": dict(rig_description) if rig_description is not None else {},
             "parameters": dict(rig_parameters) if rig_parameters is not None else None,
-            "parameter_hash": parameter_hash(rig_parameters),
+            "parameter_hash": rig_parameter_hash if rig_parameter_hash is not None else parameter_hash(rig_parameters),
         },
         "seed": seed,
         "control_period_s": control_period_s,
