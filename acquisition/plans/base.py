@@ -1,0 +1,422 @@
+"""Shared machinery of the experiment plans: option objects and the controlled-plan base class.
+
+Every plan is a :class:`acquisition.plan.Plan`. Its parameters are a frozen dataclass
+(:class:`PlanOptions` subclass) with documented defaults and units, so the command line can list
+and set them (``dhcvt acquire PLAN --option KEY=VALUE``; string values are converted by
+:meth:`PlanOptions.from_options`).
+
+:class:`ControlledPlan` does what every plan needs each control period:
+
+1. raw counters → unwrapped angles → velocity estimates (:class:`~acquisition.control.EncoderChannel`);
+2. the plan's own logic (:meth:`ControlledPlan.control`) picks a desired ratio *or* a motor angle
+   command, and a drive torque;
+3. the :class:`~acquisition.control.RatioController` turns that into the motor torque.
+
+Logged command columns (always, in this order)::
+
+    motor_angle_cmd_rad, ratio_desired, drive_torque_Nm, motor_torque_Nm,
+    phase_index, ratio_measured, flywheel_velocity_est_rad_per_s, load_velocity_est_rad_per_s
+
+then the plan's own. ``ratio_measured`` is ω_load/ω_flywheel from the velocity estimates (report
+eq. 5.2) where |ω_flywheel| ≥ ``MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S``, else 0 (columns
+must be finite). ``phase_index`` numbers the plan's phases (documented per plan).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from acquisition.control import EncoderChannel, FlywheelDrive, RatioController
+from acquisition.plan import PlanStep, RigInfo
+from acquisition.rig import RigCommand, RigSample
+from hysteresis.errors import InvalidParameterError
+
+BASE_COLUMNS = (
+    "motor_angle_cmd_rad",
+    "ratio_desired",
+    "drive_torque_Nm",
+    "motor_torque_Nm",
+    "phase_index",
+    "ratio_measured",
+    "flywheel_velocity_est_rad_per_s",
+    "load_velocity_est_rad_per_s",
+)
+
+#: Below this flywheel speed the measured ratio ω_l/ω_f is logged as 0 (rad/s).
+MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S = 2.0
+
+#: Drive torque limit used when the rig parameters do not give ``drive_torque_limit_Nm`` (N·m).
+DEFAULT_DRIVE_TORQUE_LIMIT_NM = 0.5
+
+
+class UnknownPlanError(InvalidParameterError):
+    """A plan name that is not in the registry (the message lists the known ones)."""
+
+
+class UnknownPlanOptionError(InvalidParameterError, TypeError):
+    """An option the plan does not have (a TypeError, like an unknown keyword; also a ValueError)."""
+
+
+def _convert(name: str, text: str, annotation: Any) -> Any:
+    """Convert a command-line string to the option's declared type."""
+    s = text.strip()
+    ann = str(annotation)
+    try:
+        if ann.startswith("tuple"):
+            if not s:
+                return ()
+            return tuple(float(x) for x in s.replace(";", ",").split(","))
+        if ann == "bool":
+            low = s.lower()
+            if low in ("1", "true", "yes", "on"):
+                return True
+            if low in ("0", "false", "no", "off"):
+                return False
+            raise ValueError(s)
+        if ann.startswith("int"):
+            if "None" in ann and s.lower() == "none":
+                return None
+            return int(s)
+        if ann.startswith("float"):
+            if "None" in ann and s.lower() == "none":
+                return None
+            return float(s)
+    except ValueError:
+        raise InvalidParameterError(f"plan option {name!r}: cannot read {text!r} as {ann}") from None
+    return text
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Base of the plans' parameter dataclasses (frozen; tuples, not lists)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, tuple):
+                v = list(v)
+            elif not (v is None or isinstance(v, (bool, int, float, str))):
+                v = describe_object(v)
+            out[f.name] = v
+        return out
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "PlanOptions":
+        return cls.from_options(**d)
+
+    @classmethod
+    def from_options(cls, **options: Any) -> "PlanOptions":
+        """Build from keyword options; strings are converted to the declared types.
+
+        Raises
+        ------
+        UnknownPlanOptionError
+            For a name the options do not have (the message lists the valid ones).
+        """
+        names = cls.field_names()
+        unknown = sorted(set(options) - set(names))
+        if unknown:
+            raise UnknownPlanOptionError(
+                f"{cls.__name__}: unknown option(s) {unknown}; valid options are {list(names)}"
+            )
+        hints = typing.get_type_hints(cls)
+        values = {}
+        for k, v in options.items():
+            if isinstance(v, str):
+                v = _convert(k, v, hints.get(k, str))
+            elif isinstance(v, list):
+                v = tuple(v)
+            values[k] = v
+        return cls(**values)
+
+
+def describe_object(obj: Any) -> str:
+    """A JSON-friendly description of a plugged-in object (compensator, friction model)."""
+    to_dict = getattr(obj, "to_dict", None)
+    if callable(to_dict):
+        try:
+            return f"{type(obj).__name__}({to_dict()!r})"
+        except Exception:  # noqa: BLE001 - description only
+            pass
+    return type(obj).__name__
+
+
+def check_positive(owner: str, **values: float) -> None:
+    for k, v in values.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise InvalidParameterError(f"{owner}.{k} must be finite and > 0, got {v!r}")
+
+
+def check_nonnegative(owner: str, **values: float) -> None:
+    for k, v in values.items():
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise InvalidParameterError(f"{owner}.{k} must be finite and >= 0, got {v!r}")
+
+
+def check_ratio(owner: str, ratio_min: float = -3.5, ratio_max: float = 3.5, **values: float) -> None:
+    for k, v in values.items():
+        vs = v if isinstance(v, tuple) else (v,)
+        for x in vs:
+            if not (isinstance(x, (int, float)) and math.isfinite(x) and ratio_min <= x <= ratio_max):
+                raise InvalidParameterError(
+                    f"{owner}.{k} must lie in the ratio range [{ratio_min}, {ratio_max}], got {v!r}"
+                )
+
+
+def smoothstep(x: float) -> float:
+    """0 → 1 on x ∈ [0, 1] with zero slope at both ends (3x² − 2x³)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * (3.0 - 2.0 * x)
+
+
+@dataclass
+class ControlDecision:
+    """What a plan's :meth:`ControlledPlan.control` decides for one period.
+
+    Exactly one of ``ratio_desired`` and ``motor_angle_cmd_rad`` is set.
+    """
+
+    ratio_desired: float | None = None
+    motor_angle_cmd_rad: float | None = None
+    drive_torque_Nm: float = 0.0
+    phase_index: int = 0
+    extra: tuple[float, ...] = ()
+    done: bool = False
+
+
+class ControlledPlan:
+    """Base class: encoders → plan logic → ratio controller → :class:`PlanStep`.
+
+    Subclasses set ``name``, ``options_class``, ``extra_columns`` and implement
+    :meth:`duration_s`, :meth:`control` and optionally :meth:`on_start`.
+    """
+
+    name: ClassVar[str] = ""
+    options_class: ClassVar[type[PlanOptions]] = PlanOptions
+    extra_columns: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, options: PlanOptions | None = None, **kwargs: Any) -> None:
+        if options is None:
+            options = self.options_class.from_options(**kwargs)
+        elif kwargs:
+            raise UnknownPlanOptionError(f"{type(self).__name__}: pass either options or keywords, not both")
+        if not isinstance(options, self.options_class):
+            raise InvalidParameterError(
+                f"{type(self).__name__}: options must be {self.options_class.__name__}, got {type(options).__name__}"
+            )
+        self.options = options
+        self.rig_info: RigInfo | None = None
+
+    # -- Plan protocol -------------------------------------------------------------------------
+    def parameters(self) -> dict[str, Any]:
+        return self.options.to_dict()
+
+    def duration_s(self) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def command_columns(self) -> tuple[str, ...]:
+        return BASE_COLUMNS + self.extra_columns
+
+    def start(self, rig: RigInfo) -> None:
+        self.rig_info = rig
+        self.dt_s = float(rig.control_period_s)
+        params = rig.parameters
+        self.rig_params = params
+        self.channels = {name: EncoderChannel(spec, self.dt_s) for name, spec in rig.encoders.items()}
+        self.controller = self.make_ratio_controller(params)
+        limit = float(getattr(params, "drive_torque_limit_Nm", DEFAULT_DRIVE_TORQUE_LIMIT_NM))
+        self.drive_torque_limit_Nm = limit
+        self.drill = FlywheelDrive(gain_Nm_s_per_rad=0.05, torque_limit_Nm=limit)
+        self.ratio_min = float(getattr(params, "ratio_min", -3.5))
+        self.ratio_max = float(getattr(params, "ratio_max", 3.5))
+        self._t0: float | None = None
+        self._first_step = True
+        self.on_start()
+
+    def step(self, sample: RigSample) -> PlanStep:
+        if self._t0 is None:
+            self._t0 = float(sample.t_s)
+        t = float(sample.t_s) - self._t0
+        self.t_s = t
+        self.flywheel_angle_rad, self.flywheel_velocity_rad_per_s = self.channels["flywheel"].update(sample.flywheel_counts)
+        self.load_angle_rad, self.load_velocity_rad_per_s = self.channels["load"].update(sample.load_counts)
+        self.motor_angle_rad, self.motor_velocity_rad_per_s = self.channels["motor"].update(sample.motor_counts)
+        if self._first_step:
+            self.initial_motor_angle_rad = self.motor_angle_rad
+            self.initial_ratio = float(
+                self.rig_params.ratio_map.ratio(self.rig_params.motor_to_sphere.sphere_angle_rad(self.motor_angle_rad))
+            )
+            self._first_step = False
+        decision = self.control(t)
+        if decision.motor_angle_cmd_rad is not None:
+            out = self.controller.track(decision.motor_angle_cmd_rad, self.motor_angle_rad)
+        else:
+            out = self.controller.step(float(decision.ratio_desired), self.motor_angle_rad)
+        drive = min(max(float(decision.drive_torque_Nm), -self.drive_torque_limit_Nm), self.drive_torque_limit_Nm)
+        logged = (
+            out.motor_angle_cmd_rad,
+            out.ratio_desired,
+            drive,
+            out.motor_torque_Nm,
+            float(decision.phase_index),
+            self.measured_ratio(),
+            self.flywheel_velocity_rad_per_s,
+            self.load_velocity_rad_per_s,
+        ) + tuple(float(x) for x in decision.extra)
+        done = bool(decision.done) or t >= self.duration_s() - 0.5 * self.dt_s
+        return PlanStep(RigCommand(motor_torque_Nm=out.motor_torque_Nm, drive_torque_Nm=drive), logged, done)
+
+    # -- for subclasses ------------------------------------------------------------------------
+    _first_step = True
+
+    def on_start(self) -> None:
+        """Reset the subclass's state (called at the end of :meth:`start`)."""
+
+    def control(self, t_s: float) -> ControlDecision:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def make_ratio_controller(self, params: Any) -> RatioController:
+        """The ratio controller for this rig (subclasses may plug in a compensator)."""
+        return RatioController.from_rig(params, self.dt_s)
+
+    def measured_ratio(self) -> float:
+        """ω_load/ω_flywheel from the velocity estimates (eq. 5.2), 0 when the flywheel is slow."""
+        w = self.flywheel_velocity_rad_per_s
+        if abs(w) < MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S:
+            return 0.0
+        return self.load_velocity_rad_per_s / w
+
+    def soft_init_ratio(self, t_s: float, init_time_s: float, target_ratio: float) -> float:
+        """Soft initialisation (report §5.3): smoothstep from the start ratio to the target."""
+        if init_time_s <= 0.0:
+            return target_ratio
+        w = smoothstep(t_s / init_time_s)
+        return (1.0 - w) * self.initial_ratio + w * target_ratio
+
+    def drill_torque_Nm(self, target_velocity_rad_per_s: float) -> float:
+        """Drive torque holding the flywheel at a target speed (push only)."""
+        if target_velocity_rad_per_s == 0.0:
+            return 0.0
+        return self.drill.torque_Nm(target_velocity_rad_per_s, self.flywheel_velocity_rad_per_s)
+
+
+class RatioSchedule:
+    """Piecewise-linear desired ratio through knots (t_s, ratio); constant outside.
+
+    >>> s = RatioSchedule([(0.0, 0.0), (1.0, 1.0), (3.0, -1.0)])
+    >>> s(0.5), s(2.0), s(9.0), s.end_s
+    (0.5, 0.0, -1.0, 3.0)
+    """
+
+    def __init__(self, knots: list[tuple[float, float]]) -> None:
+        if not knots:
+            raise InvalidParameterError("RatioSchedule: need at least one knot")
+        ts = [float(k[0]) for k in knots]
+        if any(b < a for a, b in zip(ts, ts[1:])):
+            raise InvalidParameterError(f"RatioSchedule: knot times must not decrease, got {ts}")
+        self.t_s = ts
+        self.values = [float(k[1]) for k in knots]
+        self._i = 0
+
+    @property
+    def end_s(self) -> float:
+        return self.t_s[-1]
+
+    def __call__(self, t_s: float) -> float:
+        ts, vs = self.t_s, self.values
+        if t_s <= ts[0]:
+            return vs[0]
+        if t_s >= ts[-1]:
+            return vs[-1]
+        i = self._i if ts[self._i] <= t_s else 0  # calls come in time order: resume the search
+        while ts[i + 1] < t_s:
+            i += 1
+        self._i = i
+        t0, t1 = ts[i], ts[i + 1]
+        if t1 == t0:
+            return vs[i + 1]
+        return vs[i] + (vs[i + 1] - vs[i]) * (t_s - t0) / (t1 - t0)
+
+
+class ScheduleBuilder:
+    """Builds knots for :class:`RatioSchedule`: ramps at a rate, holds, from a start point."""
+
+    def __init__(self, t0_s: float, value: float) -> None:
+        self.knots: list[tuple[float, float]] = [(t0_s, value)]
+
+    @property
+    def t_s(self) -> float:
+        return self.knots[-1][0]
+
+    @property
+    def value(self) -> float:
+        return self.knots[-1][1]
+
+    def ramp_to(self, value: float, rate_per_s: float) -> "ScheduleBuilder":
+        dt = abs(value - self.value) / rate_per_s
+        self.knots.append((self.t_s + dt, float(value)))
+        return self
+
+    def step_to(self, value: float) -> "ScheduleBuilder":
+        self.knots.append((self.t_s, float(value)))
+        return self
+
+    def hold(self, duration_s: float) -> "ScheduleBuilder":
+        if duration_s > 0:
+            self.knots.append((self.t_s + duration_s, self.value))
+        return self
+
+    def build(self) -> RatioSchedule:
+        return RatioSchedule(self.knots)
+
+
+class ScheduledRatioPlan(ControlledPlan):
+    """A plan that follows a precomputed :class:`RatioSchedule` after a soft initialisation.
+
+    Options used from the subclass's options: ``init_time_s`` (soft initialisation from the
+    rig's start ratio to the schedule's first value), ``flywheel_speed_rad_per_s`` (drill target
+    while the plan runs; 0: drive off), ``settle_s`` (hold at the end).
+
+    Phases: 0 soft initialisation, 1 schedule.
+    """
+
+    extra_columns: ClassVar[tuple[str, ...]] = ("flywheel_speed_target_rad_per_s",)
+
+    def __init__(self, options: PlanOptions | None = None, **kwargs: Any) -> None:
+        super().__init__(options, **kwargs)
+        self.schedule = self.build_schedule(float(self.options.init_time_s))
+
+    def build_schedule(self, t0_s: float) -> RatioSchedule:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def duration_s(self) -> float:
+        return self.schedule.end_s + float(getattr(self.options, "settle_s", 0.0))
+
+    def control(self, t_s: float) -> ControlDecision:
+        o = self.options
+        init = float(o.init_time_s)
+        target_speed = float(o.flywheel_speed_rad_per_s)
+        if t_s < init:
+            r = self.soft_init_ratio(t_s, init, self.schedule(init))
+            phase = 0
+        else:
+            r = self.schedule(t_s)
+            phase = 1
+        return ControlDecision(
+            ratio_desired=r,
+            drive_torque_Nm=self.drill_torque_Nm(target_speed),
+            phase_index=phase,
+            extra=(target_speed,),
+        )

@@ -1,0 +1,268 @@
+"""``cpa``: the inertia-driven controlled-passive-actuation run (report table 5.1, §5.2–5.3).
+
+Phases (table 5.1; ``phase_index`` in brackets)::
+
+    [0] 0–2 s    ratio initialisation: soft move from the start ratio up to ``init_peak_ratio``
+                 and back down to 0, so that 0 is approached from positive ratios (the report's
+                 failure: 0 commanded after the ratio came down from positive values, fig. 5.6)
+    [1] 2–4 s    zero ratio
+    [2] 4–10 s   zero ratio, flywheel spun to 350 rpm (36.65 rad/s) by the drive torque (drill)
+    [3] 10 s –   motion: drill removed; the three control layers track the load profile
+                 servo PD (modified tuning, eq. 4.14) → torque abstraction (eq. 4.2) → ratio
+                 controller (with the optional hysteresis compensator) → motor torque
+
+The load reference is the load angle at 10 s plus a repeated second-order stroke (h_m = 4 rad
+in t_m = 2 s, fig. 4.5, with ``dwell_s`` rests). During the motion phase an optional input
+friction feed-forward (report §6.2 rec. 3) sets the drive torque from the flywheel velocity.
+
+Plug-ins (options ``compensator`` and ``input_friction``): objects, or paths to a compensator
+JSON (``hysteresis.load_compensator``) and a friction JSON (``dhcvt fit friction``, keys
+``input.coulomb_torque_Nm`` and ``input.viscous_Nm_s_per_rad``).
+
+Examples
+--------
+>>> plan = CPAPlan()
+>>> plan.duration_s(), plan.command_columns()[:4]
+(40.0, ('motor_angle_cmd_rad', 'ratio_desired', 'drive_torque_Nm', 'motor_torque_Nm'))
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+from acquisition.control import (
+    CPA_FLYWHEEL_SPEED_RAD_PER_S,
+    CoulombViscousFeedForward,
+    RatioController,
+    ServoPD,
+    StrokeProfile,
+    TorqueAbstraction,
+    TorqueAbstractionParams,
+    modified_servo_pd,
+)
+from acquisition.plans.base import (
+    ControlDecision,
+    ControlledPlan,
+    PlanOptions,
+    check_nonnegative,
+    check_positive,
+    smoothstep,
+)
+from hysteresis.errors import InvalidParameterError
+
+
+def load_compensator_object(spec: Any) -> Any:
+    """A streaming hysteresis compensator from an object (returned as is) or a JSON path.
+
+    The object must have ``step(desired_sphere_angle_rad) -> motor_angle_cmd_rad`` and
+    ``reset()`` (see :mod:`acquisition.control.ratio_controller`).
+    """
+    if spec is None:
+        return None
+    if isinstance(spec, (str, Path)):
+        import hysteresis
+
+        loaded = hysteresis.load_compensator(spec)
+        for attr in ("streaming", "compensator", "streaming_compensator"):
+            factory = getattr(loaded, attr, None)
+            if callable(factory) and not (hasattr(loaded, "step") and hasattr(loaded, "reset")):
+                loaded = factory()
+                break
+        spec = loaded
+    if not (callable(getattr(spec, "step", None)) and callable(getattr(spec, "reset", None))):
+        raise InvalidParameterError(
+            f"cpa option 'compensator': expected an object with step(desired_sphere_angle_rad) and reset() "
+            f"or a compensator JSON path, got {type(spec).__name__}"
+        )
+    return spec
+
+
+def load_input_friction(spec: Any, fraction: float = 1.0) -> Any:
+    """An input-friction feed-forward from an object (as is) or a friction JSON path.
+
+    The JSON (``dhcvt fit friction``) must hold ``input.coulomb_torque_Nm`` and
+    ``input.viscous_Nm_s_per_rad``; they become a :class:`CoulombViscousFeedForward` offsetting
+    ``fraction`` of the identified friction.
+    """
+    if spec is None:
+        return None
+    if isinstance(spec, (str, Path)):
+        path = Path(spec)
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            section = doc["input"]
+            return CoulombViscousFeedForward(
+                coulomb_torque_Nm=float(section["coulomb_torque_Nm"]),
+                viscous_Nm_s_per_rad=float(section["viscous_Nm_s_per_rad"]),
+                fraction=fraction,
+            )
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InvalidParameterError(f"{path}: cannot read friction JSON ({exc})") from exc
+        except (KeyError, TypeError) as exc:
+            raise InvalidParameterError(
+                f"{path}: key {exc} missing; expected input.coulomb_torque_Nm and input.viscous_Nm_s_per_rad"
+            ) from exc
+    if not callable(getattr(spec, "torque_Nm", None)):
+        raise InvalidParameterError(
+            f"cpa option 'input_friction': expected an object with torque_Nm(flywheel_velocity_rad_per_s) "
+            f"or a friction JSON path, got {type(spec).__name__}"
+        )
+    return spec
+
+
+@dataclass(frozen=True)
+class CPAOptions(PlanOptions):
+    """Options of ``cpa`` (times from the plan start, s).
+
+    Parameters
+    ----------
+    init_time_s : float
+        End of the ratio initialisation (table 5.1: 2).
+    init_peak_ratio : float
+        Highest ratio of the initialisation before coming down to 0 (dimensionless; 0: ramp
+        straight to 0).
+    spin_up_start_s : float
+        Drill on (table 5.1: 4).
+    motion_start_s : float
+        Drill removed, motion phase starts (table 5.1: 10).
+    motion_time_s : float
+        Length of the motion phase, s.
+    flywheel_speed_rad_per_s : float
+        Spin-up target, rad/s (350 rpm = 36.65).
+    stroke_rad, stroke_time_s, dwell_s : float
+        Load profile: stroke h_m (rad), stroke time t_m (s), rest between strokes (s).
+    servo_proportional_gain_Nm_per_rad, servo_zero_time_constant_s, servo_beta : float
+        Servo PD tuning (default: the modified tuning, eq. 4.14).
+    servo_torque_limit_Nm : float
+        Clamp on the desired actuation torque τ_ad, N·m.
+    max_ratio_rate_per_s : float
+        Rate limit of the torque abstraction, 1/s.
+    min_flywheel_speed_rad_per_s : float
+        Below this the abstraction does not actuate, rad/s.
+    compensator : object or str or None
+        Hysteresis compensator (object with step/reset, or a compensator JSON path).
+    input_friction : object or str or None
+        Input-friction feed-forward (object with torque_Nm, or a friction JSON path).
+    input_friction_fraction : float
+        Share of a loaded friction JSON to offset (0…1).
+    """
+
+    init_time_s: float = 2.0
+    init_peak_ratio: float = 1.0
+    spin_up_start_s: float = 4.0
+    motion_start_s: float = 10.0
+    motion_time_s: float = 30.0
+    flywheel_speed_rad_per_s: float = CPA_FLYWHEEL_SPEED_RAD_PER_S
+    stroke_rad: float = 4.0
+    stroke_time_s: float = 2.0
+    dwell_s: float = 1.0
+    servo_proportional_gain_Nm_per_rad: float = 9.0
+    servo_zero_time_constant_s: float = 0.0141
+    servo_beta: float = 15.0
+    servo_torque_limit_Nm: float = 0.05
+    max_ratio_rate_per_s: float = 2.0
+    min_flywheel_speed_rad_per_s: float = 2.0
+    compensator: Any = None
+    input_friction: Any = None
+    input_friction_fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_positive("CPAOptions", init_time_s=self.init_time_s, motion_time_s=self.motion_time_s,
+                       flywheel_speed_rad_per_s=self.flywheel_speed_rad_per_s, stroke_time_s=self.stroke_time_s,
+                       servo_proportional_gain_Nm_per_rad=self.servo_proportional_gain_Nm_per_rad,
+                       servo_zero_time_constant_s=self.servo_zero_time_constant_s, servo_beta=self.servo_beta,
+                       servo_torque_limit_Nm=self.servo_torque_limit_Nm,
+                       max_ratio_rate_per_s=self.max_ratio_rate_per_s,
+                       min_flywheel_speed_rad_per_s=self.min_flywheel_speed_rad_per_s)
+        check_nonnegative("CPAOptions", init_peak_ratio=self.init_peak_ratio, dwell_s=self.dwell_s,
+                          input_friction_fraction=self.input_friction_fraction)
+        if not (self.init_time_s <= self.spin_up_start_s <= self.motion_start_s):
+            raise InvalidParameterError(
+                "CPAOptions: need init_time_s <= spin_up_start_s <= motion_start_s, got "
+                f"{self.init_time_s}, {self.spin_up_start_s}, {self.motion_start_s}"
+            )
+        if not math.isfinite(self.stroke_rad):
+            raise InvalidParameterError(f"CPAOptions.stroke_rad must be finite, got {self.stroke_rad!r}")
+        if self.input_friction_fraction > 1.0:
+            raise InvalidParameterError(
+                f"CPAOptions.input_friction_fraction must be in [0, 1], got {self.input_friction_fraction!r}"
+            )
+
+
+class CPAPlan(ControlledPlan):
+    """Inertia-driven CPA run of table 5.1 with the three control layers."""
+
+    name = "cpa"
+    options_class = CPAOptions
+    extra_columns: ClassVar[tuple[str, ...]] = (
+        "load_angle_ref_rad",
+        "servo_torque_Nm",
+        "flywheel_speed_target_rad_per_s",
+        "compensator_enabled_flag",
+    )
+
+    def __init__(self, options: CPAOptions | None = None, **kwargs: Any) -> None:
+        super().__init__(options, **kwargs)
+        o = self.options
+        self.compensator = load_compensator_object(o.compensator)
+        self.input_friction = load_input_friction(o.input_friction, o.input_friction_fraction)
+        self.profile = StrokeProfile(o.stroke_rad, o.stroke_time_s, o.dwell_s)
+        self.servo_params = modified_servo_pd(o.servo_proportional_gain_Nm_per_rad, o.servo_zero_time_constant_s, o.servo_beta)
+
+    def duration_s(self) -> float:
+        return self.options.motion_start_s + self.options.motion_time_s
+
+    def make_ratio_controller(self, params: Any) -> RatioController:
+        return RatioController.from_rig(params, self.dt_s, compensator=self.compensator)
+
+    def on_start(self) -> None:
+        o = self.options
+        self.servo = ServoPD(self.servo_params, self.dt_s, torque_limit_Nm=o.servo_torque_limit_Nm)
+        self.abstraction = TorqueAbstraction(
+            TorqueAbstractionParams.from_rig(
+                self.rig_params,
+                max_ratio_rate_per_s=o.max_ratio_rate_per_s,
+                min_flywheel_speed_rad_per_s=o.min_flywheel_speed_rad_per_s,
+            ),
+            self.dt_s,
+        )
+        self._motion_started = False
+        self._load_origin_rad = 0.0
+
+    def _init_ratio(self, t_s: float) -> float:
+        o = self.options
+        half = 0.5 * o.init_time_s
+        peak = o.init_peak_ratio
+        if t_s < half:
+            w = smoothstep(t_s / half)
+            return (1.0 - w) * self.initial_ratio + w * peak
+        return (1.0 - smoothstep((t_s - half) / half)) * peak
+
+    def control(self, t_s: float) -> ControlDecision:
+        o = self.options
+        flag = 0.0 if self.compensator is None else 1.0
+        if t_s < o.init_time_s:
+            return ControlDecision(ratio_desired=self._init_ratio(t_s), phase_index=0,
+                                   extra=(self.load_angle_rad, 0.0, 0.0, flag))
+        if t_s < o.spin_up_start_s:
+            return ControlDecision(ratio_desired=0.0, phase_index=1, extra=(self.load_angle_rad, 0.0, 0.0, flag))
+        if t_s < o.motion_start_s:
+            target = o.flywheel_speed_rad_per_s
+            return ControlDecision(ratio_desired=0.0, drive_torque_Nm=self.drill_torque_Nm(target), phase_index=2,
+                                   extra=(self.load_angle_rad, 0.0, target, flag))
+        if not self._motion_started:
+            self._motion_started = True
+            self._load_origin_rad = self.load_angle_rad
+            self.servo.reset()
+            self.abstraction.reset(0.0)
+        ref = self._load_origin_rad + self.profile.position_rad(t_s - o.motion_start_s)
+        tau = self.servo.step(ref - self.load_angle_rad)
+        r = self.abstraction.step(tau, self.flywheel_velocity_rad_per_s)
+        drive = 0.0
+        if self.input_friction is not None:
+            drive = float(self.input_friction.torque_Nm(self.flywheel_velocity_rad_per_s))
+        return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=3, extra=(ref, tau, 0.0, flag))

@@ -1,0 +1,57 @@
+"""A minimal plan driver: read → step → write → advance, results in memory.
+
+For tests, notebooks and quick looks. It has no interlocks, no dataset file and no progress bar:
+``acquisition.run_loop.run_plan`` is the production loop. On any exception the rig is put in its
+safe state before the exception propagates.
+
+Columns of the returned frame: ``t_s``, the three raw counters, the plan's command columns, and
+the sample's ``truth`` channels prefixed ``truth_``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pandas as pd
+
+from acquisition.plan import RigInfo
+
+
+def drive_plan(rig: Any, plan: Any, *, max_duration_s: float | None = None) -> pd.DataFrame:
+    """Run ``plan`` on ``rig`` until it is done (or ``max_duration_s``); return the log.
+
+    Parameters
+    ----------
+    rig : acquisition.rig.Rig
+    plan : acquisition.plan.Plan
+    max_duration_s : float | None
+        Stop after this much run time, s (None: the plan's ``duration_s()`` plus one period).
+    """
+    dt = float(rig.control_period_s)
+    plan.start(RigInfo(control_period_s=dt, encoders=rig.encoders, parameters=rig.parameters))
+    limit = plan.duration_s() + dt if max_duration_s is None else float(max_duration_s)
+    n_max = int(round(limit / dt))
+    columns = tuple(plan.command_columns())
+    rows: list[tuple] = []
+    truth_keys: tuple[str, ...] | None = None
+    try:
+        for _ in range(n_max):
+            sample = rig.read()
+            step = plan.step(sample)
+            rig.write(step.command)
+            if truth_keys is None:
+                truth_keys = tuple(sample.truth)
+            rows.append(
+                (sample.t_s, sample.flywheel_counts, sample.load_counts, sample.motor_counts)
+                + tuple(step.logged)
+                + tuple(float(sample.truth.get(k, float("nan"))) for k in truth_keys)
+            )
+            if step.done:
+                break
+            rig.advance()
+    except BaseException:
+        rig.enter_safe_state()
+        raise
+    names = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + columns
+    names += tuple(f"truth_{k}" for k in (truth_keys or ()))
+    return pd.DataFrame.from_records(rows, columns=list(names))

@@ -1,0 +1,157 @@
+"""``staircase``: static hysteresis staircase (report exp. 3, figs. 5.12–5.13).
+
+Steady states every ``step`` in ratio from ``ratio_min`` to ``ratio_max`` and back down, with the
+flywheel driven. Each level is reached by a ramp at ``transition_rate_per_s`` and then held for at
+least ``min_hold_s`` and until the *measured* ratio ω_l/ω_f has settled — its spread (max − min)
+over the last ``settle_window_s`` is below ``settle_tolerance`` — or ``max_hold_s`` has passed.
+The logged ``level_settled_flag`` is 1 on hold samples where the measured ratio has been steady
+over the preceding ``settle_window_s``: those samples are the static points of the hysteresis
+curve.
+
+Phases: 0 soft initialisation to ``ratio_min``, 1 transition, 2 hold.
+
+Examples
+--------
+>>> plan = StaircasePlan()
+>>> plan.levels[:3], plan.levels[14], len(plan.levels)
+((-3.5, -3.0, -2.5), 3.5, 29)
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import ClassVar
+
+from acquisition.plans.base import (
+    ControlDecision,
+    ControlledPlan,
+    PlanOptions,
+    check_nonnegative,
+    check_positive,
+    check_ratio,
+)
+
+
+@dataclass(frozen=True)
+class StaircaseOptions(PlanOptions):
+    """Options of ``staircase``.
+
+    Parameters
+    ----------
+    ratio_min, ratio_max : float
+        Ends of the staircase (dimensionless; report: −3.5, 3.5).
+    step : float
+        Level spacing in ratio (report: 0.5).
+    init_time_s : float
+        Soft initialisation to ``ratio_min`` (flywheel spin-up meanwhile), s.
+    transition_rate_per_s : float
+        Ramp rate between levels, ratio per second.
+    min_hold_s, max_hold_s : float
+        Shortest and longest hold of a level, s.
+    settle_window_s : float
+        Window over which the measured ratio must be steady, s.
+    settle_tolerance : float
+        Allowed spread of the measured ratio over the window (dimensionless).
+    flywheel_speed_rad_per_s : float
+        Drill target speed, rad/s.
+    """
+
+    ratio_min: float = -3.5
+    ratio_max: float = 3.5
+    step: float = 0.5
+    init_time_s: float = 5.0
+    transition_rate_per_s: float = 0.5
+    min_hold_s: float = 1.5
+    max_hold_s: float = 6.0
+    settle_window_s: float = 0.5
+    settle_tolerance: float = 0.02
+    flywheel_speed_rad_per_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        check_ratio("StaircaseOptions", ratio_min=self.ratio_min, ratio_max=self.ratio_max)
+        check_positive("StaircaseOptions", step=self.step, transition_rate_per_s=self.transition_rate_per_s,
+                       max_hold_s=self.max_hold_s, settle_window_s=self.settle_window_s,
+                       settle_tolerance=self.settle_tolerance, ratio_span=self.ratio_max - self.ratio_min)
+        check_nonnegative("StaircaseOptions", init_time_s=self.init_time_s, min_hold_s=self.min_hold_s,
+                          flywheel_speed_rad_per_s=self.flywheel_speed_rad_per_s)
+        if self.min_hold_s > self.max_hold_s:
+            raise ValueError(
+                f"StaircaseOptions: min_hold_s ({self.min_hold_s}) must not exceed max_hold_s ({self.max_hold_s})"
+            )
+
+
+class StaircasePlan(ControlledPlan):
+    """Hold-until-settled ratio levels up and down the range."""
+
+    name = "staircase"
+    options_class = StaircaseOptions
+    extra_columns: ClassVar[tuple[str, ...]] = ("level_index", "level_settled_flag")
+
+    def __init__(self, options: StaircaseOptions | None = None, **kwargs) -> None:
+        super().__init__(options, **kwargs)
+        o = self.options
+        n = int(math.floor((o.ratio_max - o.ratio_min) / o.step + 1e-9))
+        up = [o.ratio_min + k * o.step for k in range(n + 1)]
+        down = up[-2::-1]
+        self.levels: tuple[float, ...] = tuple(round(x, 12) for x in up + down)
+
+    def duration_s(self) -> float:
+        """Upper bound: every level held ``max_hold_s`` (the plan ends earlier when levels settle)."""
+        o = self.options
+        transitions = sum(abs(b - a) for a, b in zip(self.levels, self.levels[1:])) / o.transition_rate_per_s
+        return o.init_time_s + transitions + len(self.levels) * o.max_hold_s
+
+    def on_start(self) -> None:
+        self._level = 0
+        self._from = self.levels[0]
+        self._t_level = self.options.init_time_s  # time the current level's transition began
+        self._hold_start: float | None = self.options.init_time_s
+        self._window: deque[tuple[float, float]] = deque()
+        self._settled_flag = 0.0
+        self._finished = False
+
+    def _settled(self, t_s: float) -> bool:
+        o = self.options
+        if not self._window or t_s - self._window[0][0] < o.settle_window_s - 1.5 * self.dt_s:
+            return False
+        values = [v for _, v in self._window]
+        return max(values) - min(values) < o.settle_tolerance
+
+    def control(self, t_s: float) -> ControlDecision:
+        o = self.options
+        drive = self.drill_torque_Nm(o.flywheel_speed_rad_per_s)
+        if t_s < o.init_time_s:
+            r = self.soft_init_ratio(t_s, o.init_time_s, self.levels[0])
+            return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=0, extra=(0.0, 0.0))
+        target = self.levels[self._level]
+        if self._hold_start is None:  # in transition
+            dist = abs(target - self._from)
+            elapsed = t_s - self._t_level
+            if elapsed * o.transition_rate_per_s >= dist:
+                self._hold_start = t_s
+                self._window.clear()
+                r = target
+            else:
+                r = self._from + math.copysign(elapsed * o.transition_rate_per_s, target - self._from)
+                return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=1,
+                                       extra=(float(self._level), 0.0))
+        # holding
+        self._window.append((t_s, self.measured_ratio()))
+        while self._window and t_s - self._window[0][0] > o.settle_window_s:
+            self._window.popleft()
+        held = t_s - self._hold_start
+        settled = held >= o.min_hold_s and self._settled(t_s)
+        if settled or held >= o.max_hold_s:
+            done = self._level + 1 >= len(self.levels)
+            if not done:
+                self._from = target
+                self._level += 1
+                self._t_level = t_s
+                self._hold_start = None
+            return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
+                                   extra=(float(self._level), 1.0 if settled else 0.0), done=done)
+        steady_now = held >= o.settle_window_s and self._settled(t_s)
+        return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
+                               extra=(float(self._level), 1.0 if steady_now else 0.0))
