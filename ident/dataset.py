@@ -730,7 +730,7 @@ def _parse_data(raw: bytes, meta: Mapping[str, Any], data_path: Path) -> pd.Data
         if not finite.all():
             row = int(np.argmin(finite))
             raise DatasetError(
-                f"{data_path}: column {c!r} row {row} (line {row + 2}) is {values[row]!r}; expected a "
+                f"{data_path}: column {c!r} row {row} (line {row + 2}) is {float(values[row])!r}; expected a "
                 "finite number"
             )
     for c in count_cols:
