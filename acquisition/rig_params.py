@@ -177,7 +177,8 @@ class ReconfigurationParams:
     Chain: motor + gearbox inertia → 1:35 gearbox with backlash → belt 4.9/28.22 mm (compliant
     or rigid) → lever 0.12 m → flex arm (compliant) → 4.5 kg mobile sphere frame, pulled by
     gravity and the 1800 N/m gravity compensator, with LuGre friction (Canudas de Wit et al.
-    1995) at the sphere contact and rail whose level follows the contact normal force. The
+    1995) at the sphere contact and rail whose level follows the contact normal force: a factor
+    (1 + a·sin φ) along the stroke and (1 + β·T) with the lever load T (N·m). The
     lever/belt pulley inertia is tiny against its springs, so the belt and flex-arm
     compliances act in series (:meth:`transmission_stiffness_Nm_per_rad`).
 
@@ -213,6 +214,7 @@ class ReconfigurationParams:
     lugre_static_torque_Nm: float = field(default=28.0, metadata={"bounds": NONNEG})
     lugre_stribeck_velocity_rad_per_s: float = field(default=0.01, metadata={"bounds": POS})
     contact_force_angle_gain: float = field(default=0.3, metadata={"bounds": _bounds(-0.9, 10.0)})
+    contact_force_load_gain_per_Nm: float = field(default=0.004, metadata={"bounds": _bounds(-0.1, 0.1)})
     motor_coulomb_torque_Nm: float = field(default=0.002, metadata={"bounds": NONNEG})
     motor_viscous_Nm_s_per_rad: float = field(default=1e-5, metadata={"bounds": NONNEG})
     motor_smoothing_velocity_rad_per_s: float = field(default=1.0, metadata={"bounds": POS})
@@ -297,9 +299,11 @@ class ReconfigurationParams:
         """
         return -self.gravity_residual_torque_at_lever_Nm(sphere_angle_rad) / self.reduction()
 
-    def contact_force_scale(self, sphere_angle_rad: float) -> float:
-        """Friction level factor from the contact normal force, (1 + a·sin φ), dimensionless."""
-        return 1.0 + self.contact_force_angle_gain * math.sin(float(sphere_angle_rad))
+    def contact_force_scale(self, sphere_angle_rad: float, lever_torque_Nm: float = 0.0) -> float:
+        """Friction level factor from the contact normal force, (1 + a·sin φ)·max(0.2, 1 + β·T)."""
+        return (1.0 + self.contact_force_angle_gain * math.sin(float(sphere_angle_rad))) * max(
+            0.2, 1.0 + self.contact_force_load_gain_per_Nm * float(lever_torque_Nm)
+        )
 
     def frame_mode_rad_per_s(self) -> float:
         """Natural frequency of motor inertia against frame inertia through the transmission, rad/s."""

@@ -16,8 +16,8 @@ The transformer is power conserving: port velocity r·ω_f, flywheel torque −r
     I_l ω̇_l = τ2 − τ_fo(ω_l)
     δ̇1 = r·ω_f − ω_h,   δ̇2 = ω_h − ω_l
 
-integrated with the implicit midpoint rule, r held at its mid-step value and friction
-linearised about the start of the step. The midpoint rule keeps the quadratic energy
+integrated with the implicit midpoint rule (a tridiagonal 3×3 solve per step), r held at its
+mid-step value and friction linearised about the start of the step. The midpoint rule keeps the quadratic energy
 E = ½I_fω_f² + ½J_hω_h² + ½I_lω_l² + ½k1δ1² + ½k2δ2² exactly, so the energy ledger
 (E + dissipated − drive work) is constant to round-off; in the rigid limit (k → ∞) the
 lossless dynamics reduce to eq. 4.1: ω_f² (I_f + (J_h + I_l) r²) = const.
@@ -27,14 +27,19 @@ Reconfiguration mechanism (report §2.2.3, §3.4, table A.2)
 Motor (J_m + J_gb) —[gearbox 1:35 with backlash, belt, flex arm: springs in series]— frame
 (m·L²), with φ the sphere (lever) angle, N = 35·28.22/4.9 and Δ = φ0 + θ_m/N − φ::
 
-    T = k_t·dz(Δ, b) + c_t·(ω_m/N − ω_φ)·[|Δ| > b]            (dz: dead zone of half-width b)
+    T = k_t·dz(Δ, b) + c_t·dz'(Δ, b)·(ω_m/N − ω_φ)
+
+with dz the backlash dead zone of half-width b, softened to C¹ (soft flank contact):
+dz = Δ − b·sign Δ for |Δ| ≥ 2b, dz = sign(Δ)·Δ²/(4b) inside.
     J_m ω̇_m = τ_m − T/N − τ_mf(ω_m)
     J_fr ω̇_φ = T − F_LuGre + τ_res(φ) + τ_stop(φ, ω_φ)
     τ_res(φ) = −m·g·L·cos φ + k_gc·L²·(φ_gc − φ)
 
-LuGre (Canudas de Wit et al. 1995), level scaled with the contact normal force::
+LuGre (Canudas de Wit et al. 1995), level scaled with the contact normal force, which varies
+along the stroke (flex-arm preload, a·sin φ) and with the lever load (the belt pull presses the
+friction wheels together when it raises φ and relieves them when it lowers φ, β·T)::
 
-    g(v) = (1 + a·sin φ)·(F_c + (F_s − F_c)·exp(−(v/v_s)²))
+    g(v) = (1 + a·sin φ)·max(0.2, 1 + β·T)·(F_c + (F_s − F_c)·exp(−(v/v_s)²))
     ż = v − σ0·|v|·z/g(v),    F = σ0·z + σ1·ż + σ2·v
 
 z is advanced with the exact exponential solution for frozen v (stable for any step), the
@@ -86,8 +91,8 @@ N_STATE = 24
  P_S0, P_S1, P_S2, P_FC, P_FS, P_VS, P_AGAIN,
  P_MC, P_MB, P_MEPS, P_MLIM,
  P_KES, P_CES, P_PHIMIN, P_PHIMAX,
- P_DLIM, P_DNL) = range(46)
-N_PARAM = 46
+ P_DLIM, P_DNL, P_LGAIN) = range(47)
+N_PARAM = 47
 
 
 def pack_params(params) -> np.ndarray:
@@ -136,6 +141,7 @@ def pack_params(params) -> np.ndarray:
     p[P_PHIMAX] = params.sphere_angle_max_rad
     p[P_DLIM] = params.drive_torque_limit_Nm
     p[P_DNL] = params.drive_no_load_speed_rad_per_s
+    p[P_LGAIN] = rc.contact_force_load_gain_per_Nm
     return p
 
 
@@ -148,7 +154,8 @@ def ratio_of_sphere_angle(p, phi):
 @njit(cache=True)
 def smooth_friction(v, fc, b, fs, vs, eps):
     """Friction torque opposing v and its derivative dτ/dv (see FrictionParams)."""
-    e = math.exp(-(v / vs) ** 2)
+    q = (v / vs) ** 2
+    e = math.exp(-q) if (fs != 0.0 and q < 60.0) else 0.0
     level = fc + fs * e
     th = math.tanh(v / eps)
     tau = level * th + b * v
@@ -158,41 +165,19 @@ def smooth_friction(v, fc, b, fs, vs, eps):
 
 
 @njit(cache=True)
-def _solve5(a, rhs):
-    """Gaussian elimination with partial pivoting for the 5×5 midpoint system (in place)."""
-    n = 5
-    for k in range(n):
-        piv = k
-        best = abs(a[k, k])
-        for i in range(k + 1, n):
-            if abs(a[i, k]) > best:
-                best = abs(a[i, k])
-                piv = i
-        if piv != k:
-            for j in range(n):
-                t = a[k, j]
-                a[k, j] = a[piv, j]
-                a[piv, j] = t
-            t = rhs[k]
-            rhs[k] = rhs[piv]
-            rhs[piv] = t
-        for i in range(k + 1, n):
-            f = a[i, k] / a[k, k]
-            if f != 0.0:
-                for j in range(k, n):
-                    a[i, j] -= f * a[k, j]
-                rhs[i] -= f * rhs[k]
-    for k in range(n - 1, -1, -1):
-        acc = rhs[k]
-        for j in range(k + 1, n):
-            acc -= a[k, j] * rhs[j]
-        rhs[k] = acc / a[k, k]
-    return rhs
+def _flush(x):
+    """Zero values below 1e-200 so that decays never reach subnormal floats (slow on x86)."""
+    return 0.0 if abs(x) < 1e-200 else x
 
 
 @njit(cache=True)
-def drive_train_step(s, p, r, drive_torque_Nm, h, a, rhs, y0):
-    """One implicit-midpoint step of the drive train at ratio r (updates s in place)."""
+def drive_train_step(s, p, r, drive_torque_Nm, h):
+    """One implicit-midpoint step of the drive train at ratio r (updates s in place).
+
+    With mid-step velocities w̄ (w1 = 2w̄ − w0) and deflections δ̄ = δ0 + (h/2)·v̄ the midpoint
+    rule M(w1 − w0) = h·f(w̄, δ̄) is a symmetric tridiagonal 3×3 system in w̄, solved directly.
+    Friction is linearised about w0: τ ≈ τ(w0) + τ'(w0)·(w̄ − w0) (τ' clipped at 0).
+    """
     If = p[P_IF]
     Jh = p[P_JH]
     Jl = p[P_JL]
@@ -200,75 +185,53 @@ def drive_train_step(s, p, r, drive_torque_Nm, h, a, rhs, y0):
     c1 = p[P_C1]
     k2 = p[P_K2]
     c2 = p[P_C2]
-    y0[0] = s[S_FLYWHEEL_VEL]
-    y0[1] = s[S_HEMI_VEL]
-    y0[2] = s[S_LOAD_VEL]
-    y0[3] = s[S_DEFL1]
-    y0[4] = s[S_DEFL2]
-    # friction linearised about the start of the step: tau ~ f0 + d0*(w - w0), w at mid-step
-    fi0, dfi = smooth_friction(y0[0], p[P_FI_C], p[P_FI_B], p[P_FI_S], p[P_FI_VS], p[P_FI_EPS])
-    fo0, dfo = smooth_friction(y0[2], p[P_FO_C], p[P_FO_B], p[P_FO_S], p[P_FO_VS], p[P_FO_EPS])
+    wf0 = s[S_FLYWHEEL_VEL]
+    wh0 = s[S_HEMI_VEL]
+    wl0 = s[S_LOAD_VEL]
+    d10 = s[S_DEFL1]
+    d20 = s[S_DEFL2]
+    fi0, dfi = smooth_friction(wf0, p[P_FI_C], p[P_FI_B], p[P_FI_S], p[P_FI_VS], p[P_FI_EPS])
+    fo0, dfo = smooth_friction(wl0, p[P_FO_C], p[P_FO_B], p[P_FO_S], p[P_FO_VS], p[P_FO_EPS])
     if dfi < 0.0:
         dfi = 0.0
     if dfo < 0.0:
         dfo = 0.0
-    # M y' = A y + F ; M = diag(If, Jh, Jl, 1, 1) with the deflection rows unscaled
-    for i in range(5):
-        for j in range(5):
-            a[i, j] = 0.0
-    A00 = -c1 * r * r - dfi
-    A01 = c1 * r
-    A03 = -r * k1
-    A10 = c1 * r
-    A11 = -c1 - c2
-    A12 = c2
-    A13 = k1
-    A14 = -k2
-    A21 = c2
-    A22 = -c2 - dfo
-    A24 = k2
-    F0 = drive_torque_Nm - (fi0 - dfi * y0[0])
-    F2 = -(fo0 - dfo * y0[2])
     hh = 0.5 * h
-    # (M - h/2 A) y1 = (M + h/2 A) y0 + h F
-    a[0, 0] = If - hh * A00
-    a[0, 1] = -hh * A01
-    a[0, 3] = -hh * A03
-    a[1, 0] = -hh * A10
-    a[1, 1] = Jh - hh * A11
-    a[1, 2] = -hh * A12
-    a[1, 3] = -hh * A13
-    a[1, 4] = -hh * A14
-    a[2, 1] = -hh * A21
-    a[2, 2] = Jl - hh * A22
-    a[2, 4] = -hh * A24
-    a[3, 0] = -hh * r
-    a[3, 1] = hh
-    a[3, 3] = 1.0
-    a[4, 1] = -hh
-    a[4, 2] = hh
-    a[4, 4] = 1.0
-    rhs[0] = If * y0[0] + hh * (A00 * y0[0] + A01 * y0[1] + A03 * y0[3]) + h * F0
-    rhs[1] = Jh * y0[1] + hh * (A10 * y0[0] + A11 * y0[1] + A12 * y0[2] + A13 * y0[3] + A14 * y0[4])
-    rhs[2] = Jl * y0[2] + hh * (A21 * y0[1] + A22 * y0[2] + A24 * y0[4]) + h * F2
-    rhs[3] = y0[3] + hh * (r * y0[0] - y0[1])
-    rhs[4] = y0[4] + hh * (y0[1] - y0[2])
-    y1 = _solve5(a, rhs)
-    wf = 0.5 * (y0[0] + y1[0])
-    wh = 0.5 * (y0[1] + y1[1])
-    wl = 0.5 * (y0[2] + y1[2])
-    tau_fi = fi0 + dfi * (wf - y0[0])
-    tau_fo = fo0 + dfo * (wl - y0[2])
+    kap1 = k1 * hh + c1
+    kap2 = k2 * hh + c2
+    F0 = drive_torque_Nm - (fi0 - dfi * wf0)
+    F2 = -(fo0 - dfo * wl0)
+    # tridiagonal system: diagonal d*, off-diagonals o01, o12, right-hand side b*
+    d0 = If + hh * (kap1 * r * r + dfi)
+    d1 = Jh + hh * (kap1 + kap2)
+    d2 = Jl + hh * (kap2 + dfo)
+    o01 = -hh * kap1 * r
+    o12 = -hh * kap2
+    b0 = If * wf0 + hh * (F0 - r * k1 * d10)
+    b1 = Jh * wh0 + hh * (k1 * d10 - k2 * d20)
+    b2 = Jl * wl0 + hh * (F2 + k2 * d20)
+    # Thomas algorithm
+    m1 = o01 / d0
+    d1p = d1 - m1 * o01
+    b1p = b1 - m1 * b0
+    m2 = o12 / d1p
+    d2p = d2 - m2 * o12
+    b2p = b2 - m2 * b1p
+    wl = b2p / d2p
+    wh = (b1p - o12 * wl) / d1p
+    wf = (b0 - o01 * wh) / d0
+    v1 = r * wf - wh
+    v2 = wh - wl
+    tau_fi = fi0 + dfi * (wf - wf0)
+    tau_fo = fo0 + dfo * (wl - wl0)
     s[S_FLYWHEEL_ANGLE] += h * wf
     s[S_HEMI_ANGLE] += h * wh
     s[S_LOAD_ANGLE] += h * wl
-    s[S_FLYWHEEL_VEL] = y1[0]
-    s[S_HEMI_VEL] = y1[1]
-    s[S_LOAD_VEL] = y1[2]
-    s[S_DEFL1] = y1[3]
-    s[S_DEFL2] = y1[4]
-    v1 = r * wf - wh
-    v2 = wh - wl
+    s[S_FLYWHEEL_VEL] = _flush(2.0 * wf - wf0)
+    s[S_HEMI_VEL] = _flush(2.0 * wh - wh0)
+    s[S_LOAD_VEL] = _flush(2.0 * wl - wl0)
+    s[S_DEFL1] = _flush(d10 + h * v1)
+    s[S_DEFL2] = _flush(d20 + h * v2)
     s[S_E_DAMPER] += h * (c1 * v1 * v1 + c2 * v2 * v2)
     s[S_E_FRICTION_IN] += h * tau_fi * wf
     s[S_E_FRICTION_OUT] += h * tau_fo * wl
@@ -284,8 +247,12 @@ def gravity_residual_at_lever(p, phi):
 
 
 @njit(cache=True)
-def mechanism_step(s, p, motor_torque_Nm, h):
-    """One semi-implicit Euler step of the reconfiguration mechanism (updates s in place)."""
+def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
+    """One semi-implicit Euler step of the reconfiguration mechanism (updates s in place).
+
+    ``sin_phi``/``cos_phi`` are taken once per control period by the caller: φ moves by less
+    than 1e-3 rad in a period, so gravity and the contact-force factor change by < 0.1 %.
+    """
     N = p[P_N]
     thm = s[S_MOTOR_ANGLE]
     wm = s[S_MOTOR_VEL]
@@ -295,18 +262,22 @@ def mechanism_step(s, p, motor_torque_Nm, h):
     # transmission: backlash dead zone in series with belt + flex-arm spring, lever side
     d = p[P_PHI0] + thm / N - phi
     b = p[P_BL]
-    if d > b:
-        T = p[P_KT] * (d - b) + p[P_CT] * (wm / N - wphi)
-    elif d < -b:
-        T = p[P_KT] * (d + b) + p[P_CT] * (wm / N - wphi)
+    ad = abs(d)
+    if ad >= 2.0 * b:
+        dz = d - b if d > 0.0 else d + b
+        slope = 1.0
     else:
-        T = 0.0
+        # soft flank contact: C¹ quadratic dead zone, dz = sign(d)·d²/(4b) for |d| < 2b
+        dz = d * ad / (4.0 * b) if b > 0.0 else d
+        slope = ad / (2.0 * b) if b > 0.0 else 1.0
+    T = p[P_KT] * dz + p[P_CT] * slope * (wm / N - wphi)
     # motor with smooth Coulomb + viscous friction
     tmf = p[P_MC] * math.tanh(wm / p[P_MEPS]) + p[P_MB] * wm
     wm_new = wm + h * (motor_torque_Nm - T / N - tmf) / p[P_JM]
     # LuGre friction at the contact/rail, level scaled by the contact normal force
-    scale = 1.0 + p[P_AGAIN] * math.sin(phi)
-    g = scale * (p[P_FC] + (p[P_FS] - p[P_FC]) * math.exp(-(wphi / p[P_VS]) ** 2))
+    scale = (1.0 + p[P_AGAIN] * sin_phi) * max(0.2, 1.0 + p[P_LGAIN] * T)
+    q = (wphi / p[P_VS]) ** 2
+    g = scale * (p[P_FC] + ((p[P_FS] - p[P_FC]) * math.exp(-q) if q < 60.0 else 0.0))
     av = abs(wphi)
     zdot = wphi - p[P_S0] * av * z / g
     F = p[P_S0] * z + p[P_S1] * zdot + p[P_S2] * wphi
@@ -314,18 +285,20 @@ def mechanism_step(s, p, motor_torque_Nm, h):
         zss = g / p[P_S0] * (1.0 if wphi > 0.0 else -1.0)
         z = zss + (z - zss) * math.exp(-p[P_S0] * av / g * h)
     # gravity minus compensator, end stops
-    tres = gravity_residual_at_lever(p, phi)
+    tres = -p[P_MGL] * cos_phi + p[P_KGC] * (p[P_PHIGC] - phi)
     tstop = 0.0
     if phi < p[P_PHIMIN]:
         tstop = p[P_KES] * (p[P_PHIMIN] - phi) - p[P_CES] * wphi
     elif phi > p[P_PHIMAX]:
         tstop = p[P_KES] * (p[P_PHIMAX] - phi) - p[P_CES] * wphi
     wphi_new = wphi + h * (T - F + tres + tstop) / p[P_JFR]
+    wm_new = _flush(wm_new)
+    wphi_new = _flush(wphi_new)
     s[S_MOTOR_VEL] = wm_new
     s[S_MOTOR_ANGLE] = thm + h * wm_new
     s[S_SPHERE_VEL] = wphi_new
     s[S_SPHERE_ANGLE] = phi + h * wphi_new
-    s[S_LUGRE_Z] = z
+    s[S_LUGRE_Z] = _flush(z)
     s[S_TAU_LUGRE] = F
     s[S_TAU_TRANSMISSION] = T
 
@@ -336,17 +309,16 @@ def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub
 
     Returns True when the state is finite afterwards.
     """
-    a = np.empty((5, 5))
-    rhs = np.empty(5)
-    y0 = np.empty(5)
     lim = p[P_MLIM]
     tm = min(max(motor_torque_cmd_Nm, -lim), lim)
     dlim = p[P_DLIM]
     td_cmd = min(max(drive_torque_cmd_Nm, -dlim), dlim)
     s[S_TAU_MOTOR] = tm
+    sin_phi = math.sin(s[S_SPHERE_ANGLE])
+    cos_phi = math.cos(s[S_SPHERE_ANGLE])
     for _ in range(n_sub):
         phi_old = s[S_SPHERE_ANGLE]
-        mechanism_step(s, p, tm, h)
+        mechanism_step(s, p, tm, h, sin_phi, cos_phi)
         r_mid = ratio_of_sphere_angle(p, 0.5 * (phi_old + s[S_SPHERE_ANGLE]))
         # hand drill: torque falls linearly to zero at its no-load speed
         wf = s[S_FLYWHEEL_VEL]
@@ -356,7 +328,7 @@ def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub
             fac = 1.0 + wf / p[P_DNL]
         fac = min(max(fac, 0.0), 1.0)
         td = td_cmd * fac
-        drive_train_step(s, p, r_mid, td, h, a, rhs, y0)
+        drive_train_step(s, p, r_mid, td, h)
         s[S_TAU_DRIVE] = td
         s[S_RATIO] = r_mid
     ok = True
