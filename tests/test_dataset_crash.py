@@ -1,0 +1,117 @@
+"""Crash safety with real processes: SIGKILL at random points, SIGTERM and SIGINT.
+
+A child process runs the real run loop and writer on the fake rig (a 120 s plan that never
+finishes in the test) and prints the run time its plan has reached. After the kill:
+
+* ``meta.json`` exists and says ``running`` (nothing closed it);
+* ``read_dataset(..., allow_incomplete=True)`` returns contiguous rows ``t_s = k·1 ms``;
+* every row older than the flush interval (0.25 s) plus one period before the last run time
+  the child printed is on disk (the writer flushed it to the OS);
+* ``recover_dataset`` marks it ``aborted`` and a plain ``read_dataset`` then succeeds.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ident.dataset import DatasetError, read_dataset, read_meta, recover_dataset
+
+TESTS_DIR = Path(__file__).resolve().parent
+
+CHILD = r"""
+import sys
+from acquisition.run_loop import run_plan
+from test_runloop_fakes import ConstantPlan, FakeRig
+
+def report(sample):
+    k = round(sample.t_s * 1000)
+    if k % 50 == 0:
+        sys.stdout.write(f"t={sample.t_s!r}\n")
+        sys.stdout.flush()
+
+out = sys.argv[1]
+sys.stdout.write("ready\n"); sys.stdout.flush()
+try:
+    run_plan(FakeRig(), ConstantPlan(duration_s=120.0, drive_torque_Nm=0.001, on_step=report), out,
+             progress=False, flush_interval_s=0.25)
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+def _spawn(out: Path) -> subprocess.Popen:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS_DIR), env.get("PYTHONPATH", "")])
+    return subprocess.Popen(
+        [sys.executable, "-c", CHILD, str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, cwd=str(out.parent),
+    )
+
+
+def _wait_until_running(proc: subprocess.Popen, out: Path, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not (out / "data.csv").exists():
+        if proc.poll() is not None:
+            raise AssertionError(f"child exited early: {proc.stderr.read().decode()}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError("child did not start writing within 30 s")
+        time.sleep(0.01)
+
+
+def _last_reported_t_s(stdout: bytes) -> float | None:
+    times = [float(line[2:]) for line in stdout.decode().splitlines() if line.startswith("t=")]
+    return times[-1] if times else None
+
+
+@pytest.mark.slow
+def test_sigkill_at_random_points_keeps_every_flushed_row(tmp_path, rng):
+    delays_s = rng.uniform(0.0, 1.5, size=5)
+    for i, delay_s in enumerate(delays_s):
+        out = tmp_path / f"run{i}"
+        proc = _spawn(out)
+        _wait_until_running(proc, out)
+        time.sleep(float(delay_s))
+        proc.send_signal(signal.SIGKILL)
+        stdout, _ = proc.communicate(timeout=30)
+        assert proc.returncode == -signal.SIGKILL
+
+        assert read_meta(out)["status"] == "running"
+        with pytest.raises(DatasetError, match="'running'"):
+            read_dataset(out)
+        ds = read_dataset(out, allow_incomplete=True)
+        n = len(ds.data)
+        np.testing.assert_allclose(ds.data["t_s"].to_numpy(), np.arange(n) * 0.001, atol=1e-9)
+        t_reported = _last_reported_t_s(stdout)
+        if t_reported is not None:
+            must_have = int(np.floor((t_reported - 0.25 - 0.001) / 0.001)) + 1
+            assert n >= must_have, (delay_s, t_reported, n)
+
+        meta = recover_dataset(out)
+        assert meta["status"] == "aborted" and meta["n_rows"] == n
+        assert "did not finish" in meta["reason"]
+        recovered = read_dataset(out)
+        assert recovered.status == "aborted" and len(recovered.data) == n
+
+
+@pytest.mark.parametrize("sig, words", [(signal.SIGTERM, "signal SIGTERM"), (signal.SIGINT, "Ctrl-C")])
+def test_sigterm_and_sigint_close_the_dataset_aborted(tmp_path, sig, words):
+    out = tmp_path / "run"
+    proc = _spawn(out)
+    _wait_until_running(proc, out)
+    time.sleep(0.3)
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr.decode()
+    ds = read_dataset(out)  # closed properly: no recovery needed
+    assert ds.status == "aborted"
+    assert ds.reason.startswith("interrupted: ") and words in ds.reason
+    assert len(ds.data) > 0
