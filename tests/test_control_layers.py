@@ -15,6 +15,7 @@ from acquisition.control import (
     CoulombViscousFeedForward,
     EncoderChannel,
     FlywheelDrive,
+    FlywheelDriveParams,
     RatioController,
     RatioControllerParams,
     ServoPD,
@@ -288,7 +289,14 @@ def test_feedforward_objects():
     assert ff.torque_Nm(-30.0) == pytest.approx(-ff.torque_Nm(30.0))
     with pytest.raises(InvalidParameterError, match="fraction"):
         CoulombViscousFeedForward(0.1, fraction=2.0)
-    drill = FlywheelDrive(0.05, 0.5)
-    assert drill.torque_Nm(36.0, 35.0) == pytest.approx(0.05)
+    drill = FlywheelDrive(FlywheelDriveParams(gain_Nm_s_per_rad=0.05, integral_time_s=1.0, torque_limit_Nm=0.5), 0.001)
+    assert drill.torque_Nm(36.0, 35.0) == pytest.approx(0.05 + 0.05 * 0.001)  # P + one step of I
+    drill.reset()
     assert drill.torque_Nm(36.0, 50.0) == 0.0  # a drill does not brake
     assert drill.torque_Nm(36.0, -100.0) == 0.5
+    # Integral action removes the offset against a constant friction on a flywheel.
+    drill.reset()
+    w = 0.0
+    for _ in range(20000):
+        w += 0.001 * (drill.torque_Nm(36.65, w) - 0.3 - 0.004 * w) / 0.0155
+    assert w == pytest.approx(36.65, abs=0.01)

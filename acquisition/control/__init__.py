@@ -15,7 +15,7 @@ Helpers: :mod:`~acquisition.control.profile` (second-order stroke profile, fig. 
 :mod:`~acquisition.control.drive` (the hand drill as a push-only speed controller).
 """
 
-from acquisition.control.drive import CPA_FLYWHEEL_SPEED_RAD_PER_S, FlywheelDrive
+from acquisition.control.drive import CPA_FLYWHEEL_SPEED_RAD_PER_S, FlywheelDrive, FlywheelDriveParams
 from acquisition.control.encoders import EncoderChannel
 from acquisition.control.profile import StrokeProfile
 from acquisition.control.ratio_controller import (
@@ -46,6 +46,7 @@ __all__ = [
     "CoulombViscousFeedForward",
     "EncoderChannel",
     "FlywheelDrive",
+    "FlywheelDriveParams",
     "HysteresisCompensator",
     "InputFrictionFeedForward",
     "LoopMargins",

@@ -26,11 +26,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import typing
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from acquisition.control import EncoderChannel, FlywheelDrive, RatioController
+from acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
 from acquisition.plan import PlanStep, RigInfo
 from acquisition.rig import RigCommand, RigSample
 from hysteresis.errors import InvalidParameterError
@@ -128,7 +127,10 @@ class PlanOptions:
             raise UnknownPlanOptionError(
                 f"{cls.__name__}: unknown option(s) {unknown}; valid options are {list(names)}"
             )
-        hints = typing.get_type_hints(cls)
+        # Declared types as written (this module and the plans use postponed annotations, so
+        # ``field.type`` is the source text: "float", "tuple[float, ...]", "int | None", ...).
+        hints = {f.name: (f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type)))
+                 for f in dataclasses.fields(cls)}
         values = {}
         for k, v in options.items():
             if isinstance(v, str):
@@ -238,7 +240,7 @@ class ControlledPlan:
         self.controller = self.make_ratio_controller(params)
         limit = float(getattr(params, "drive_torque_limit_Nm", DEFAULT_DRIVE_TORQUE_LIMIT_NM))
         self.drive_torque_limit_Nm = limit
-        self.drill = FlywheelDrive(gain_Nm_s_per_rad=0.05, torque_limit_Nm=limit)
+        self.drill = FlywheelDrive(FlywheelDriveParams(torque_limit_Nm=limit), self.dt_s)
         self.ratio_min = float(getattr(params, "ratio_min", -3.5))
         self.ratio_max = float(getattr(params, "ratio_max", 3.5))
         self._t0: float | None = None

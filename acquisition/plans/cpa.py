@@ -11,6 +11,17 @@ Phases (table 5.1; ``phase_index`` in brackets)::
                  servo PD (modified tuning, eq. 4.14) → torque abstraction (eq. 4.2) → ratio
                  controller (with the optional hysteresis compensator) → motor torque
 
+Servo tuning (a deviation from the report, measured on the simulator)
+---------------------------------------------------------------------
+The report tuned the servo on its plant P = 1/(I_total·s²), I_total = 2.38e-3 kg·m² (eq. 4.8)
+with an ideal ratio actuator. Through the torque abstraction the load behaves as its own
+inertia (load disc + fixed hemisphere, 7.7e-4 kg·m² on the shipped rigs), and the real ratio
+loop (≈100 rad/s) adds lag. The report's modified gains (K_p = 9) then cross over at ≈190 rad/s,
+above the ratio loop, and on the simulator (hysteresis removed) the load limit-cycles at
+≈50 rad/s with the servo torque saturated and ≈0.05 rad error. The default therefore designs
+the PD by the same rules of thumb on the rig's load-side inertia at 40 rad/s, with an
+acceleration feed-forward; ``servo_tuning="modified"`` reproduces the report's gains.
+
 The load reference is the load angle at 10 s plus a repeated second-order stroke (h_m = 4 rad
 in t_m = 2 s, fig. 4.5, with ``dwell_s`` rests). During the motion phase an optional input
 friction feed-forward (report §6.2 rec. 3) sets the drive torque from the flywheel velocity.
@@ -44,6 +55,7 @@ from acquisition.control import (
     TorqueAbstractionParams,
     modified_servo_pd,
 )
+from acquisition.control.servo import rule_of_thumb_pd
 from acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -114,6 +126,15 @@ def load_input_friction(spec: Any, fraction: float = 1.0) -> Any:
     return spec
 
 
+SERVO_TUNINGS = ("rig", "modified", "manual")
+
+
+def load_side_inertia_kg_m2(rig_params: Any) -> float:
+    """Inertia the servo sees through the torque abstraction: load disc + fixed hemisphere, kg·m²."""
+    dt = rig_params.drive_train
+    return float(dt.load_inertia_kg_m2) + float(getattr(dt, "fixed_hemisphere_inertia_kg_m2", 0.0))
+
+
 @dataclass(frozen=True)
 class CPAOptions(PlanOptions):
     """Options of ``cpa`` (times from the plan start, s).
@@ -135,8 +156,19 @@ class CPAOptions(PlanOptions):
         Spin-up target, rad/s (350 rpm = 36.65).
     stroke_rad, stroke_time_s, dwell_s : float
         Load profile: stroke h_m (rad), stroke time t_m (s), rest between strokes (s).
+    servo_tuning : {"rig", "modified", "manual"}
+        ``"rig"`` (default): rules of thumb (eq. 2.6–2.8) at ``servo_crossover_rad_per_s`` with
+        ``servo_beta`` on the rig's load-side inertia (load disc + fixed hemisphere).
+        ``"modified"``: the report's modified tuning, K_p = 9, τ_z = 0.0141 s, β = 15 (eq. 4.14).
+        ``"manual"``: ``servo_proportional_gain_Nm_per_rad``, ``servo_zero_time_constant_s``,
+        ``servo_beta`` as given.
+    servo_crossover_rad_per_s : float
+        Servo crossover for ``"rig"`` tuning, rad/s (default 40: a factor 2.5 below the ratio
+        loop's 100 rad/s, see the notes).
     servo_proportional_gain_Nm_per_rad, servo_zero_time_constant_s, servo_beta : float
-        Servo PD tuning (default: the modified tuning, eq. 4.14).
+        Manual tuning (K_p in N·m/rad, τ_z in s, β); ``servo_beta`` is also used by ``"rig"``.
+    servo_acceleration_feedforward : bool
+        Add I·a_ref (load-side inertia times the profile's acceleration) to τ_ad.
     servo_torque_limit_Nm : float
         Clamp on the desired actuation torque τ_ad, N·m.
     max_ratio_rate_per_s : float
@@ -160,9 +192,12 @@ class CPAOptions(PlanOptions):
     stroke_rad: float = 4.0
     stroke_time_s: float = 2.0
     dwell_s: float = 1.0
+    servo_tuning: str = "rig"
+    servo_crossover_rad_per_s: float = 40.0
     servo_proportional_gain_Nm_per_rad: float = 9.0
     servo_zero_time_constant_s: float = 0.0141
-    servo_beta: float = 15.0
+    servo_beta: float = 10.0
+    servo_acceleration_feedforward: bool = True
     servo_torque_limit_Nm: float = 0.05
     max_ratio_rate_per_s: float = 2.0
     min_flywheel_speed_rad_per_s: float = 2.0
@@ -187,6 +222,13 @@ class CPAOptions(PlanOptions):
             )
         if not math.isfinite(self.stroke_rad):
             raise InvalidParameterError(f"CPAOptions.stroke_rad must be finite, got {self.stroke_rad!r}")
+        if self.servo_tuning not in SERVO_TUNINGS:
+            raise InvalidParameterError(
+                f"CPAOptions.servo_tuning must be one of {list(SERVO_TUNINGS)}, got {self.servo_tuning!r}"
+            )
+        check_positive("CPAOptions", servo_crossover_rad_per_s=self.servo_crossover_rad_per_s)
+        if self.servo_beta <= 1.0:
+            raise InvalidParameterError(f"CPAOptions.servo_beta must be > 1, got {self.servo_beta!r}")
         if self.input_friction_fraction > 1.0:
             raise InvalidParameterError(
                 f"CPAOptions.input_friction_fraction must be in [0, 1], got {self.input_friction_fraction!r}"
@@ -211,7 +253,14 @@ class CPAPlan(ControlledPlan):
         self.compensator = load_compensator_object(o.compensator)
         self.input_friction = load_input_friction(o.input_friction, o.input_friction_fraction)
         self.profile = StrokeProfile(o.stroke_rad, o.stroke_time_s, o.dwell_s)
-        self.servo_params = modified_servo_pd(o.servo_proportional_gain_Nm_per_rad, o.servo_zero_time_constant_s, o.servo_beta)
+        if o.servo_tuning == "modified":
+            self._servo_manual = modified_servo_pd()
+        elif o.servo_tuning == "manual":
+            self._servo_manual = modified_servo_pd(
+                o.servo_proportional_gain_Nm_per_rad, o.servo_zero_time_constant_s, o.servo_beta
+            )
+        else:
+            self._servo_manual = None
 
     def duration_s(self) -> float:
         return self.options.motion_start_s + self.options.motion_time_s
@@ -221,7 +270,12 @@ class CPAPlan(ControlledPlan):
 
     def on_start(self) -> None:
         o = self.options
-        self.servo = ServoPD(self.servo_params, self.dt_s, torque_limit_Nm=o.servo_torque_limit_Nm)
+        self.servo_inertia_kg_m2 = load_side_inertia_kg_m2(self.rig_params)
+        if self._servo_manual is None:
+            self.servo_params = rule_of_thumb_pd(o.servo_crossover_rad_per_s, self.servo_inertia_kg_m2, o.servo_beta)
+        else:
+            self.servo_params = self._servo_manual
+        self.servo = ServoPD(self.servo_params, self.dt_s, torque_limit_Nm=None)
         self.abstraction = TorqueAbstraction(
             TorqueAbstractionParams.from_rig(
                 self.rig_params,
@@ -259,8 +313,12 @@ class CPAPlan(ControlledPlan):
             self._load_origin_rad = self.load_angle_rad
             self.servo.reset()
             self.abstraction.reset(0.0)
-        ref = self._load_origin_rad + self.profile.position_rad(t_s - o.motion_start_s)
+        t_motion = t_s - o.motion_start_s
+        ref = self._load_origin_rad + self.profile.position_rad(t_motion)
         tau = self.servo.step(ref - self.load_angle_rad)
+        if o.servo_acceleration_feedforward:
+            tau += self.servo_inertia_kg_m2 * self.profile.acceleration_rad_per_s2(t_motion)
+        tau = min(max(tau, -o.servo_torque_limit_Nm), o.servo_torque_limit_Nm)
         r = self.abstraction.step(tau, self.flywheel_velocity_rad_per_s)
         drive = 0.0
         if self.input_friction is not None:
