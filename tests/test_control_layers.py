@@ -294,8 +294,9 @@ def test_feedforward_objects():
     drill.reset()
     assert drill.torque_Nm(36.0, 50.0) == 0.0  # a drill does not brake
     assert drill.torque_Nm(36.0, -100.0) == 0.5
-    # Integral action removes the offset against a constant friction on a flywheel.
-    drill.reset()
+    # Integral action removes the offset against a constant friction on a flywheel
+    # (P alone would settle at (0.5·36.65 − 0.3)/0.504 = 35.8 rad/s).
+    drill = FlywheelDrive(FlywheelDriveParams(torque_limit_Nm=0.5), 0.001)
     w = 0.0
     for _ in range(20000):
         w += 0.001 * (drill.torque_Nm(36.65, w) - 0.3 - 0.004 * w) / 0.0155
