@@ -336,6 +336,18 @@ class RatioSchedule:
     def end_s(self) -> float:
         return self.t_s[-1]
 
+    def slope_per_s(self, t_s: float) -> float:
+        """Slope of the segment that holds t_s (right-continuous: at a knot, the next segment).
+
+        >>> RatioSchedule([(0.0, 0.0), (1.0, 2.0), (2.0, 2.0)]).slope_per_s(1.0)
+        0.0
+        """
+        ts, vs = self.t_s, self.values
+        for i in range(len(ts) - 1):
+            if ts[i] <= t_s < ts[i + 1]:
+                return (vs[i + 1] - vs[i]) / (ts[i + 1] - ts[i])
+        return 0.0
+
     def __call__(self, t_s: float) -> float:
         ts, vs = self.t_s, self.values
         if t_s <= ts[0]:

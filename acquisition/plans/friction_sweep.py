@@ -115,5 +115,5 @@ class FrictionSweepPlan(ControlledPlan):
             cmd = (1.0 - w) * self.initial_motor_angle_rad + w * self.motor_low_rad
             return ControlDecision(motor_angle_cmd_rad=cmd, drive_torque_Nm=drive, phase_index=0, extra=(0.0,))
         cmd = self.schedule(t_s)
-        velocity = (self.schedule(t_s + 0.5 * self.dt_s) - self.schedule(t_s - 0.5 * self.dt_s)) / self.dt_s
+        velocity = self.schedule.slope_per_s(t_s)
         return ControlDecision(motor_angle_cmd_rad=cmd, drive_torque_Nm=drive, phase_index=1, extra=(velocity,))
