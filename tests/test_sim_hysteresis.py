@@ -21,8 +21,8 @@ PERIOD_S = 12.0
 AMPLITUDE_RAD = 30.0  # motor angle, ≈ ±8.5° of sphere angle around r = 0
 
 
-def sweep(period_s: float, n_periods: float, *, decay: float = 0.0, seed: int = 3):
-    p = load_rig_params("as-built")
+def sweep(period_s: float, n_periods: float, *, decay: float = 0.0, seed: int = 3, rig_name: str = "as-built"):
+    p = load_rig_params(rig_name)
     rig = SimRig(p, seed=seed, encoder_noise=True)
     period = int(round(period_s / p.control_period_s))
     cmd = triangle_profile(int(n_periods * period), AMPLITUDE_RAD, period,
@@ -66,6 +66,16 @@ def test_half_width_near_zero_ratio(major):
     # the nominal rigid relation sits inside the loop: the loop is a lag, not an offset
     nominal = float(p.motor_to_sphere.sphere_angle_rad(0.0))
     assert branch(u, y, up, 0.0) < nominal < branch(u, y, down, 0.0)
+
+
+def test_as_simulated_has_almost_no_hysteresis():
+    """The report's simulation model (as-simulated) tracks the ratio: half-width < 0.03 in ratio."""
+    p, period, log = sweep(PERIOD_S / 2, 1.25, rig_name="as-simulated")
+    u, y = log["motor_angle_rad"], log["sphere_angle_rad"]
+    down = slice(int(0.25 * period) + 200, int(0.75 * period))
+    up = slice(int(0.75 * period) + 200, u.size)
+    _, hw_ratio = half_width_at(p, u, y, up, down, 0.0)
+    assert 0 <= hw_ratio < 0.03
 
 
 def test_loop_is_rate_independent(major):

@@ -41,10 +41,15 @@ def test_shipped_sets_load_with_report_values(name):
 
 
 def test_shipped_sets_differ_only_where_documented():
+    """as-simulated is the report's simulation model (§4.7.3, fig. 3.15): no input friction, and a
+    reconfiguration mechanism without backlash and with rolling friction only."""
     a, b = load_rig_params("as-built"), load_rig_params("as-simulated")
-    assert a.reconfiguration == b.reconfiguration and a.drive_train == b.drive_train
-    assert a.output_friction == b.output_friction
+    assert a.drive_train == b.drive_train and a.output_friction == b.output_friction
     assert a.input_friction.coulomb_torque_Nm > 0.1 > b.input_friction.coulomb_torque_Nm
+    ra, rb = a.reconfiguration, b.reconfiguration
+    differing = {f.name for f in dataclasses.fields(ra) if getattr(ra, f.name) != getattr(rb, f.name)}
+    assert differing == {"gearbox_backlash_rad", "lugre_coulomb_torque_Nm", "lugre_static_torque_Nm"}
+    assert rb.gearbox_backlash_rad == 0.0 and rb.lugre_coulomb_torque_Nm < 0.1 * ra.lugre_coulomb_torque_Nm
 
 
 def test_round_trip_and_hash(tmp_path):
