@@ -1,19 +1,86 @@
 """Hysteresis models (Prandtl-Ishlinskii family), their inverses and export.
 
 Pure mathematics: this package never opens a rig or a port, and reads or writes only its own
-compensator document format.
+compensator document format (JSON) and the C source generated from it.
+
+Main names::
+
+    model = PrandtlIshlinskii(n_operators=24).fit(motor_angle_rad, sphere_angle_rad)
+    model = ModifiedPrandtlIshlinskii(n_operators=8, n_windows=3).fit(u, y)   # asymmetric
+    inverse = model.inverse()                 # immutable; analytic (PI) or bracketing (modified)
+    comp = inverse.compensator()              # comp.step(target) -> command, comp.clamped
+    save_compensator(path, model, input_name=..., input_unit=..., output_name=..., output_unit=...)
+    doc = load_compensator(path); doc.compensator()
 """
 
+from hysteresis.checks import (
+    Finding,
+    HysteresisDataWarning,
+    RepresentabilityReport,
+    check_representable,
+)
+from hysteresis.codegen import generate_c, write_c
 from hysteresis.errors import (
     CompensatorFormatError,
     InvalidParameterError,
     NotFittedError,
     NotInvertibleError,
+    UnrepresentableDataError,
 )
+from hysteresis.inverse import (
+    BracketingInverse,
+    Compensator,
+    InversePrandtlIshlinskii,
+    resting_input,
+)
+from hysteresis.io import (
+    SCHEMA,
+    SCHEMA_VERSION,
+    CompensatorDocument,
+    document_from_dict,
+    load_compensator,
+    save_compensator,
+)
+from hysteresis.metrics import FitMetrics, fit_metrics
+from hysteresis.models import ConvergenceWarning, ModifiedPrandtlIshlinskii, PrandtlIshlinskii
+from hysteresis.parameters import ModifiedPIParameters, PIParameters, parameters_from_dict
+from hysteresis.play import play_operator
+from hysteresis.selection import Candidate, CandidateResult, ModelSelection, default_candidates, select_model
 
 __all__ = [
+    "SCHEMA",
+    "SCHEMA_VERSION",
+    "BracketingInverse",
+    "Candidate",
+    "CandidateResult",
+    "Compensator",
+    "CompensatorDocument",
     "CompensatorFormatError",
+    "ConvergenceWarning",
+    "Finding",
+    "FitMetrics",
+    "HysteresisDataWarning",
     "InvalidParameterError",
+    "InversePrandtlIshlinskii",
+    "ModelSelection",
+    "ModifiedPIParameters",
+    "ModifiedPrandtlIshlinskii",
     "NotFittedError",
     "NotInvertibleError",
+    "PIParameters",
+    "PrandtlIshlinskii",
+    "RepresentabilityReport",
+    "UnrepresentableDataError",
+    "check_representable",
+    "default_candidates",
+    "document_from_dict",
+    "fit_metrics",
+    "generate_c",
+    "load_compensator",
+    "parameters_from_dict",
+    "play_operator",
+    "resting_input",
+    "save_compensator",
+    "select_model",
+    "write_c",
 ]

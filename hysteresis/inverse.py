@@ -142,7 +142,7 @@ def resting_input(
     P = forward.channels()
     knots = np.concatenate([[lo, hi], P[0][np.isfinite(P[0])], P[1][np.isfinite(P[1])]])
     knots = np.unique(knots[(knots >= lo) & (knots <= hi)])
-    values = forward.offset + np.clip(knots[:, None], P[0], P[1]) @ P[3]
+    values = forward.offset + (np.clip(knots[:, None], P[0], P[1]) - knots[:, None] * P[4]) @ P[3]
     return float(np.interp(float(target), values, knots))
 
 
@@ -154,7 +154,8 @@ class BracketingInverse:
     :math:`f(u) = o + \\sum_c w_c F_{r_c}[\\phi_c(u)]` (given z) is strictly increasing, so
     :math:`f(u) = y^*` has one root on the valid range; it is bracketed by the range ends and
     found by Illinois regula falsi until :math:`|f(u) - y^*| \\le` ``tolerance``. The map is
-    piecewise linear, so the secant step is exact once both bracket ends lie on one piece.
+    continuous and piecewise linear (classical PI) or piecewise quadratic (modified PI), so the
+    iteration converges superlinearly once both bracket ends lie on one piece.
     A target outside :math:`[f(u_{lo}), f(u_{hi})]` gives the range end and sets the clamp flag.
 
     Attributes
@@ -196,9 +197,8 @@ class BracketingInverse:
         loading curve when ``tolerance`` is None."""
         lo, hi = _check_range(valid_input_range)
         if tolerance is None:
-            P = forward.channels()
-            span = abs(float(_k._forward(np.array([lo, hi]), P, forward.offset, forward.virgin_state(lo))[1]
-                             - _k._forward(np.array([lo]), P, forward.offset, forward.virgin_state(lo))[0]))
+            ends = forward.evaluate(np.array([lo, hi]), forward.virgin_state(lo))
+            span = abs(float(ends[1] - ends[0]))
             tolerance = DEFAULT_RELATIVE_TOLERANCE * max(span, 1e-300)
         return cls(forward=forward, valid_input_range=(lo, hi), tolerance=tolerance)
 
@@ -290,8 +290,11 @@ class Compensator:
         self.clamped = False
 
     def _z_output(self) -> float:
-        P = self.inverse.forward.channels()
-        return float(self._offset + np.dot(P[3], self._z))
+        # output at the current (resting) state: the forward model evaluated at its last input
+        return float(self.inverse.forward.evaluate(np.array([self._initial_input_clamped()]), self._z.copy())[0])
+
+    def _initial_input_clamped(self) -> float:
+        return min(max(self._initial_input, self._lo), self._hi)
 
     def reset(self, input_value: float | None = None, state: np.ndarray | None = None) -> None:
         """Restart from a virgin plant at rest at ``input_value`` (input units; default: the
@@ -326,9 +329,10 @@ class Compensator:
         self.clamped = self._flag[0] != 0.0
         return u
 
-    def apply(self, targets: np.ndarray) -> np.ndarray:
+    def apply(self, targets: np.ndarray, *, return_clamped: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Commands for a whole target signal (shape (n_samples,)), continuing from the
-        current state; :attr:`clamped` reports the last sample."""
+        current state; :attr:`clamped` reports the last sample. With ``return_clamped``,
+        also return the per-sample clamp flags (bool array)."""
         y = _as_signal(targets, "targets")
         clamped = np.zeros(y.size, dtype=np.bool_)
         if self._analytic:
@@ -336,4 +340,4 @@ class Compensator:
         else:
             out = _k._bracket_apply(y, self._P, self._offset, self._z, self._lo, self._hi, self._tol, clamped)
         self.clamped = bool(clamped[-1]) if y.size else False
-        return out
+        return (out, clamped) if return_clamped else out

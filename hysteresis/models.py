@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-from scipy.optimize import lsq_linear
+from scipy.optimize import lsq_linear, minimize
 
 from hysteresis import play as _k
 from hysteresis.checks import check_representable
@@ -44,32 +44,33 @@ class ConvergenceWarning(UserWarning):
     """The bounded least-squares solver did not report success."""
 
 
-def _fit_channels(
-    u: np.ndarray, y: np.ndarray, P: np.ndarray, z0: np.ndarray, lower: np.ndarray, ridge: float
-) -> tuple[np.ndarray, float]:
-    """Bounded LS for ``y ≈ o + sum_c w_c z_c`` with ``w >= lower``; returns (w, o).
+def _normal_equations(
+    u: np.ndarray, y: np.ndarray, P: np.ndarray, z0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
+    """Normal equations (AᵀA, Aᵀy) of ``y ≈ o + sum_c w_c v_c`` in normalised units.
 
-    Works in normalised units (input centred and scaled to unit half-span, output
-    standardised) for conditioning; the normal equations are accumulated by chunks and
-    solved through their Cholesky factor: min ||A θ - y||² = ||Lᵀθ - L⁻¹b||² + const
-    with AᵀA = LLᵀ, b = Aᵀy.
+    The input is centred and scaled to unit half-span, the output standardised (for
+    conditioning); the last unknown is the offset. Accumulated by chunks of samples, so a
+    600 000-sample record needs no large design matrix.
     """
     centre = 0.5 * (float(u.max()) + float(u.min()))
     scale = 0.5 * float(np.ptp(u)) or 1.0
     y_mean = float(y.mean())
     y_scale = float(y.std()) or 1.0
     Pn = P.copy()
-    Pn[0] = (P[0] - centre) / scale
-    Pn[1] = (P[1] - centre) / scale
+    for row in (0, 1, 5, 6, 7):
+        Pn[row] = (P[row] - centre) / scale
     Pn[2] = P[2] / scale
     x = (u - centre) / scale
     yn = (y - y_mean) / y_scale
     z = (z0 - centre) / scale
+    plain = bool(np.all(P[4] == 0) and np.all(np.isneginf(P[5])) and np.all(np.isposinf(P[7])))
     m = P.shape[1]
     G = np.zeros((m + 1, m + 1))
     b = np.zeros(m + 1)
     for start in range(0, x.size, _CHUNK):
-        F = _k._channel_matrix(x[start : start + _CHUNK], Pn, z)
+        xs = x[start : start + _CHUNK]
+        F = _k._channel_matrix(xs, Pn, z) if plain else _k._gchannel_matrix(xs, Pn, z)
         ys = yn[start : start + _CHUNK]
         G[:m, :m] += F.T @ F
         colsum = F.sum(axis=0)
@@ -78,21 +79,50 @@ def _fit_channels(
         G[m, m] += F.shape[0]
         b[:m] += F.T @ ys
         b[m] += ys.sum()
-    lam = ridge * float(np.mean(np.diag(G)))
-    G[np.diag_indices_from(G)] += lam
-    L = scipy.linalg.cholesky(G, lower=True)
-    rhs = scipy.linalg.solve_triangular(L, b, lower=True)
-    lb = np.concatenate([lower * scale / y_scale, [-np.inf]])
-    ub = np.full(m + 1, np.inf)
-    res = lsq_linear(L.T, rhs, bounds=(lb, ub), method="bvls", tol=1e-12, max_iter=10 * (m + 1) + 100)
+    return G, b, (centre, scale, y_mean, y_scale)
+
+
+def _to_physical(full: np.ndarray, P: np.ndarray, norm: tuple[float, float, float, float]) -> tuple[np.ndarray, float]:
+    """Normalised [w; o] → physical (w, o). Channels with kappa = 0 carry the centre shift
+    (their hat is 1); a kappa = 1 channel (hat times play minus input) is shift-free."""
+    centre, scale, y_mean, y_scale = norm
+    m = P.shape[1]
+    w = full[:m] * y_scale / scale
+    shift = np.where(P[4] == 0, centre, 0.0)
+    return w, y_mean + y_scale * full[m] - float(np.sum(w * shift))
+
+
+def _bounded_solve(
+    G: np.ndarray,
+    b: np.ndarray,
+    lower: np.ndarray,
+    ridge: float,
+    T: np.ndarray | None = None,
+    e: np.ndarray | None = None,
+) -> np.ndarray:
+    """min θ'ᵀGθ' - 2bᵀθ' with θ' = Tθ + e and θ >= lower (offset free, last entry).
+
+    Solved through the Cholesky factor of the reduced normal equations,
+    min ||Lᵀθ - L⁻¹b_r||², by BVLS (``scipy.optimize.lsq_linear``).
+    """
+    n = G.shape[0]
+    T = np.eye(n) if T is None else T
+    e = np.zeros(n) if e is None else e
+    Gr = T.T @ G @ T
+    br = T.T @ (b - G @ e)
+    lam = ridge * float(np.mean(np.diag(Gr)))
+    Gr[np.diag_indices_from(Gr)] += lam
+    L = scipy.linalg.cholesky(Gr, lower=True)
+    rhs = scipy.linalg.solve_triangular(L, br, lower=True)
+    lb = np.concatenate([lower, [-np.inf]])
+    ub = np.full(lb.size, np.inf)
+    res = lsq_linear(L.T, rhs, bounds=(lb, ub), method="bvls", tol=1e-12, max_iter=10 * lb.size + 100)
     if not res.success:
         warnings.warn(
-            f"bounded least squares did not converge (status {res.status}: {res.message})", ConvergenceWarning, stacklevel=3
+            f"bounded least squares did not converge (status {res.status}: {res.message})", ConvergenceWarning, stacklevel=4
         )
     theta = np.maximum(res.x, lb)
-    w = theta[:m] * y_scale / scale
-    offset = y_mean + y_scale * theta[m] - float(np.sum(w * (centre - 0.0)))
-    return w, offset
+    return T @ theta + e
 
 
 def _threshold_grid(spec: object, n: int, u: np.ndarray, r_max: float, name: str) -> np.ndarray:
@@ -124,7 +154,10 @@ class _PIEstimator:
     _model_name = "model"
 
     # --- subclass hooks -------------------------------------------------------------------
-    def _structure(self, u: np.ndarray) -> tuple[Any, np.ndarray]:  # pragma: no cover
+    def _structure(self, u: np.ndarray) -> Any:  # pragma: no cover
+        raise NotImplementedError
+
+    def _solve(self, template: Any, G: np.ndarray, b: np.ndarray, norm: tuple, min_slope: float) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
 
     def _build(self, template: Any, w: np.ndarray, offset: float) -> Any:  # pragma: no cover
@@ -151,14 +184,15 @@ class _PIEstimator:
             report = check_representable(u_arr, y_arr, t_s=t_s)
             report.enforce(self.check)
             self.representability_ = report
-        template, lower = self._structure(u_arr)
+        template = self._structure(u_arr)
         P = template.channels()
         z0 = template.virgin_state(float(u_arr[0]))
         min_slope = self.min_slope
         if min_slope is None:
             min_slope = 1e-3 * max(float(np.ptp(y_arr)), 1e-300) / float(np.ptp(u_arr))
-        lower = lower * float(min_slope)
-        w, offset = _fit_channels(u_arr, y_arr, P, z0, lower, float(self.ridge))
+        G, b, norm = _normal_equations(u_arr, y_arr, P, z0)
+        full = self._solve(template, G, b, norm, float(min_slope))
+        w, offset = _to_physical(full, P, norm)
         self.parameters_ = self._build(template, w, offset)
         self.input_range_ = (float(u_arr.min()), float(u_arr.max()))
         y_hat = self.predict(u_arr)
@@ -194,14 +228,14 @@ class _PIEstimator:
         params = self._fitted()
         u_arr = _as_signal(u, "u")
         z = self._state(params, u_arr, initial_state)
-        return _k._forward(u_arr, params.channels(), params.offset, z)
+        return params.evaluate(u_arr, z)
 
     def state_after(self, u: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
         """State after running the model over ``u`` (for warming up from a recorded history)."""
         params = self._fitted()
         u_arr = _as_signal(u, "u")
         z = self._state(params, u_arr, initial_state)
-        _k._forward(u_arr, params.channels(), params.offset, z)
+        params.evaluate(u_arr, z)
         return z
 
     def score(self, u: np.ndarray, y: np.ndarray, initial_state: np.ndarray | None = None) -> float:
@@ -217,6 +251,11 @@ class _PIEstimator:
     def compensator(self, valid_input_range: tuple[float, float] | None = None, initial_input: float | None = None) -> Compensator:
         """Streaming :class:`Compensator` of the fitted model (see :meth:`inverse`)."""
         return self.inverse(valid_input_range).compensator(initial_input=initial_input)
+
+    def set_check(self, check: str) -> _PIEstimator:
+        """Set the ``check`` hyperparameter (returns self)."""
+        self.check = check
+        return self
 
     def get_params(self) -> dict[str, Any]:
         """Hyperparameters as given to ``__init__``."""
@@ -268,7 +307,7 @@ class PrandtlIshlinskii(_PIEstimator):
     --------
     >>> u = np.concatenate([np.linspace(0, 3, 31), np.linspace(3, -3, 61), np.linspace(-3, 3, 61)])
     >>> truth = PIParameters(thresholds=(0.0, 1.0), weights=(1.0, 1.0))
-    >>> y = truth_output = _k._forward(u, truth.channels(), 0.0, truth.virgin_state(0.0))
+    >>> y = truth.evaluate(u, truth.virgin_state(0.0))
     >>> model = PrandtlIshlinskii(n_operators=2, thresholds=[1.0]).fit(u, y)
     >>> np.round(model.weights_, 9).tolist()
     [1.0, 1.0]
@@ -294,7 +333,7 @@ class PrandtlIshlinskii(_PIEstimator):
         self.check = check
         self.ridge = ridge
 
-    def _structure(self, u: np.ndarray) -> tuple[PIParameters, np.ndarray]:
+    def _structure(self, u: np.ndarray) -> PIParameters:
         n = int(self.n_operators)
         if n != self.n_operators or n < 1:
             raise InvalidParameterError(f"n_operators: expected an integer >= 1, got {self.n_operators!r}")
@@ -310,10 +349,13 @@ class PrandtlIshlinskii(_PIEstimator):
                     f"thresholds: expected n_operators - 1 = {n - 1} positive values (r_0 = 0 is implied), got {r.size}"
                 )
         thresholds = np.concatenate([[0.0], r])
-        template = PIParameters(thresholds=tuple(thresholds), weights=tuple(np.zeros(n)))
-        lower = np.zeros(n)
-        lower[0] = 1.0
-        return template, lower
+        return PIParameters(thresholds=tuple(thresholds), weights=tuple(np.zeros(n)))
+
+    def _solve(self, template: PIParameters, G: np.ndarray, b: np.ndarray, norm: tuple, min_slope: float) -> np.ndarray:
+        _, scale, _, y_scale = norm
+        lower = np.zeros(template.n_operators)
+        lower[0] = min_slope * scale / y_scale  # p0 = w_0 >= min_slope > 0; w_i >= 0
+        return _bounded_solve(G, b, lower, float(self.ridge))
 
     def _build(self, template: PIParameters, w: np.ndarray, offset: float) -> PIParameters:
         return PIParameters(thresholds=template.thresholds, weights=tuple(w), offset=offset)
@@ -346,34 +388,39 @@ def _uniform_or_quantile(spec: str, n: int, u: np.ndarray, r_max: float, name: s
 
 
 class ModifiedPrandtlIshlinskii(_PIEstimator):
-    """Asymmetric modified PI model (monotone input function + windowed plays).
+    """Asymmetric modified PI: monotone input function plus an input-dependent stop density.
 
-    .. math:: y = o + g(u) + \\sum_k \\sum_i w_{k,i} F_{r_{k,i}}[\\phi_k(u)]
+    .. math:: y = o + g(u) - \\sum_k B_k(u) \\sum_i w_{k,i} E_{r_i}[u]
 
-    g is piecewise linear with slopes >= ``min_slope`` on ``n_segments`` equal segments of the
-    fit input range (Gu et al. 2012, eq. 5, with a monotone basis instead of a polynomial);
-    :math:`\\phi_k` clips the input to window k of ``n_windows`` overlapping windows (centres
-    equally spaced over the input range; with one window the plays see the whole input), so
-    the loop width can change along the input. Weights >= 0. See
-    :class:`hysteresis.parameters.ModifiedPIParameters`.
+    (see :class:`hysteresis.parameters.ModifiedPIParameters`). g is piecewise linear on
+    ``n_segments`` equal segments of the fit input range (Gu et al. 2012, eq. 5, with a
+    monotone basis instead of a polynomial); the hats :math:`B_k` sit on ``n_knots`` equally
+    spaced knots over the input range, so the loop width can change along the input; the
+    curvature of g and the different densities give an asymmetric up/down shape.
+
+    The fit is linear least squares with bounds: weights :math:`w_{k,i} \\ge 0`, and on each
+    segment j of g the slope is written :math:`s_j = \\varepsilon + \\sum_{k,i} w_{k,i} M_{j,k,i} + t_j`
+    with :math:`t_j \\ge 0` and :math:`M_{j,k,i} = \\max_{u \\in j} (|B_k'(u)| r_i + B_k(u))`, so the
+    next-step slope bound m(u) is at least :math:`\\varepsilon` = ``min_slope`` everywhere:
+    the fitted model is strictly increasing by construction of the constraints.
 
     Parameters
     ----------
     n_operators : int
-        Plays per window (>= 1).
-    n_windows : int
-        Number of windows (>= 1).
+        Number of stop thresholds (shared by all knots), >= 1.
+    n_knots : int
+        Number of density knots (>= 1; 1 gives Gu's modified PI with a uniform density).
     n_segments : int
-        Number of linear pieces of g (>= 1).
+        Number of linear pieces of g (>= 1). A multiple of ``n_knots - 1`` puts the knots on
+        breakpoints, which makes the slope constraint less conservative.
     thresholds : {'uniform', 'quantile'} or array_like
-        Thresholds within each window, as for :class:`PrandtlIshlinskii` (n_operators
-        positive values), capped at r_max.
+        As for :class:`PrandtlIshlinskii` (here n_operators positive values).
     max_threshold : float, optional
-        r_max, input units. Default: half the window spacing with several windows (window k
-        spans two spacings, and a play whose threshold exceeds half its window never
-        saturates inside it), a quarter of the input span with one window.
+        Largest threshold, input units; default a quarter of the input span (the
+        input-dependent density already shapes the major loop, so the stops only need to
+        cover the transition after a reversal).
     min_slope, check, ridge
-        As for :class:`PrandtlIshlinskii` (``min_slope`` bounds every slope of g).
+        As for :class:`PrandtlIshlinskii` (``min_slope`` bounds the next-step slope).
 
     Attributes
     ----------
@@ -383,13 +430,13 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
     """
 
     _model_name = ModifiedPIParameters.model_type
-    _param_names = ("n_operators", "n_windows", "n_segments", "thresholds", "max_threshold", "min_slope", "check", "ridge")
+    _param_names = ("n_operators", "n_knots", "n_segments", "thresholds", "max_threshold", "min_slope", "check", "ridge")
 
     def __init__(
         self,
         n_operators: int = 8,
         *,
-        n_windows: int = 3,
+        n_knots: int = 5,
         n_segments: int = 8,
         thresholds: str | np.ndarray = "uniform",
         max_threshold: float | None = None,
@@ -398,7 +445,7 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
         ridge: float = 1e-12,
     ) -> None:
         self.n_operators = n_operators
-        self.n_windows = n_windows
+        self.n_knots = n_knots
         self.n_segments = n_segments
         self.thresholds = thresholds
         self.max_threshold = max_threshold
@@ -406,17 +453,15 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
         self.check = check
         self.ridge = ridge
 
-    def _structure(self, u: np.ndarray) -> tuple[ModifiedPIParameters, np.ndarray]:
-        for name in ("n_operators", "n_windows", "n_segments"):
+    def _structure(self, u: np.ndarray) -> ModifiedPIParameters:
+        for name in ("n_operators", "n_knots", "n_segments"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise InvalidParameterError(f"{name}: expected an integer >= 1, got {v!r}")
-        n, K, G = int(self.n_operators), int(self.n_windows), int(self.n_segments)
+        n, K, G = int(self.n_operators), int(self.n_knots), int(self.n_segments)
         u_lo, u_hi = float(u.min()), float(u.max())
-        span = u_hi - u_lo
-        centres = np.linspace(u_lo, u_hi, K) if K > 1 else np.array([0.5 * (u_lo + u_hi)])
-        half_width = span / (K - 1) if K > 1 else 0.5 * span
-        r_max = 0.5 * half_width if self.max_threshold is None else float(self.max_threshold)
+        knots = np.linspace(u_lo, u_hi, K) if K > 1 else np.array([0.5 * (u_lo + u_hi)])
+        r_max = 0.25 * (u_hi - u_lo) if self.max_threshold is None else float(self.max_threshold)
         if not (math.isfinite(r_max) and r_max > 0):
             raise InvalidParameterError(f"max_threshold: expected a finite value > 0, got {self.max_threshold!r}")
         if isinstance(self.thresholds, str):
@@ -426,25 +471,75 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
             if r.size != n:
                 raise InvalidParameterError(f"thresholds: expected n_operators = {n} positive values, got {r.size}")
         breakpoints = np.linspace(u_lo, u_hi, G + 1)[1:-1]
-        template = ModifiedPIParameters(
+        return ModifiedPIParameters(
             slope_breakpoints=tuple(breakpoints),
             slopes=tuple(np.ones(G)),
-            window_centres=tuple(centres),
-            thresholds=tuple(tuple(r) for _ in range(K)),
+            density_knots=tuple(knots),
+            thresholds=tuple(r),
             weights=tuple(tuple(np.zeros(n)) for _ in range(K)),
         )
-        lower = np.concatenate([np.ones(G), np.zeros(K * n)])
-        return template, lower
+
+    def _solve(self, template: ModifiedPIParameters, G: np.ndarray, b: np.ndarray, norm: tuple, min_slope: float) -> np.ndarray:
+        _, scale, _, y_scale = norm
+        eps = min_slope * scale / y_scale
+        Gs = len(template.slopes)
+        K = len(template.density_knots)
+        n = len(template.thresholds)
+        m = Gs + K * n
+        # 1) conservative start, bounds only: s = eps + M w + t, t >= 0, w >= 0
+        M = _slope_coupling(template)
+        T = np.zeros((m + 1, m + 1))
+        T[:Gs, :Gs] = np.eye(Gs)
+        T[:Gs, Gs:m] = M
+        T[Gs:m, Gs:m] = np.eye(K * n)
+        T[m, m] = 1.0
+        e = np.concatenate([np.full(Gs, eps), np.zeros(K * n + 1)])
+        start = _bounded_solve(G, b, np.zeros(m), float(self.ridge), T, e)
+        if K == 1:
+            return start  # then the bound is exact: s_j >= eps + sum_i w_i
+        # 2) exact constraint m(u) >= eps as a QP (SLSQP), from the feasible start
+        A, c, n_aux = _slope_constraints(template, eps)
+        lam = float(self.ridge) * float(np.mean(np.diag(G)))
+        Gq = G + lam * np.eye(m + 1)
+        w_part = start[Gs:m].reshape(K, n)
+        aux0 = np.abs(np.diff(w_part, axis=0)).ravel()
+        x0 = np.concatenate([start, aux0])
+
+        def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
+            th = x[: m + 1]
+            g = Gq @ th
+            grad = np.concatenate([2.0 * (g - b), np.zeros(n_aux)])
+            return float(th @ g - 2.0 * b @ th), grad
+
+        bounds = [(None, None)] * Gs + [(0.0, None)] * (K * n) + [(None, None)] + [(0.0, None)] * n_aux
+        res = minimize(
+            fun, x0, jac=True, method="SLSQP", bounds=bounds,
+            constraints=[{"type": "ineq", "fun": lambda x: A @ x - c, "jac": lambda x: A}],
+            options={"maxiter": 500, "ftol": 1e-14},
+        )
+        x = res.x
+        feasible = bool(np.all(A @ x - c >= -1e-12 * max(1.0, eps)) and np.all(x[Gs:m] >= -1e-15))
+        if not (feasible and fun(x)[0] <= fun(x0)[0]):
+            if not res.success:
+                warnings.warn(f"SLSQP did not converge ({res.message}); using the conservative fit", ConvergenceWarning, stacklevel=4)
+            return start
+        out = x[: m + 1].copy()
+        out[Gs:m] = np.maximum(out[Gs:m], 0.0)
+        # restore strict feasibility lost to rounding: raise slopes by the worst violation
+        viol = np.minimum(A @ np.concatenate([out, x[m + 1 :]]) - c, 0.0)
+        if np.any(viol < 0):
+            out[:Gs] += float(-viol.min()) * (1 + 1e-9)
+        return out
 
     def _build(self, template: ModifiedPIParameters, w: np.ndarray, offset: float) -> ModifiedPIParameters:
         G = len(template.slopes)
-        n = len(template.thresholds[0])
-        K = len(template.window_centres)
+        n = len(template.thresholds)
+        K = len(template.density_knots)
         play_w = np.maximum(w[G:], 0.0).reshape(K, n)
         return ModifiedPIParameters(
             slope_breakpoints=template.slope_breakpoints,
             slopes=tuple(w[:G]),
-            window_centres=template.window_centres,
+            density_knots=template.density_knots,
             thresholds=template.thresholds,
             weights=tuple(tuple(row) for row in play_w),
             offset=offset,
@@ -456,3 +551,79 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
         span over the range)."""
         params = self._fitted()
         return BracketingInverse.from_forward(params, valid_input_range or self.input_range_, tolerance)
+
+
+def _slope_coupling(p: ModifiedPIParameters) -> np.ndarray:
+    """M[j, k*n + i] = max over segment j of g of (|B_k'(u)| r_i + B_k(u))."""
+    from hysteresis.parameters import _hat_np, _hat_slope_np
+
+    b = np.array(p.slope_breakpoints)
+    knots = np.array(p.density_knots)
+    r = np.array(p.thresholds)
+    K, n, G = knots.size, r.size, len(p.slopes)
+    finite = np.concatenate([b, knots])
+    far_lo = float(finite.min()) - 1.0
+    far_hi = float(finite.max()) + 1.0
+    seg_lo = np.concatenate([[far_lo], b])
+    seg_hi = np.concatenate([b, [far_hi]])
+    h_lo, h_pk, h_hi = p._hats()
+    M = np.zeros((G, K * n))
+    for j in range(G):
+        pts = np.unique(np.concatenate([[seg_lo[j], seg_hi[j]], knots[(knots > seg_lo[j]) & (knots < seg_hi[j])]]))
+        for k in range(K):
+            best = np.zeros(n)
+            for a, e in zip(pts[:-1], pts[1:]):
+                mid = 0.5 * (a + e)
+                dB = abs(_hat_slope_np(mid, h_lo[k], h_pk[k], h_hi[k]))
+                Bmax = max(_hat_np(a, h_lo[k], h_pk[k], h_hi[k]), _hat_np(e, h_lo[k], h_pk[k], h_hi[k]))
+                best = np.maximum(best, dB * r + Bmax)
+            M[j, k * n : (k + 1) * n] = best
+    return M
+
+
+def _slope_constraints(p: ModifiedPIParameters, eps: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Linear constraints A x >= c for the exact slope bound, x = [s; w; o; a].
+
+    a_{k,i} >= |w_{k+1,i} - w_{k,i}| (two rows each), and on every piece between consecutive
+    points of (breakpoints ∪ knots), at both ends u_e:
+    s_j - sum_i a_{k,i} r_i / Δ_k - sum_{k,i} w_{k,i} B_k(u_e) >= eps, where k is the knot interval
+    holding the piece (no a-term outside the knots, where the hats are flat).
+    Works in any consistent units (here the fit's normalised ones: r/Δ is scale free).
+    """
+    from hysteresis.parameters import _hat_np
+
+    b = np.array(p.slope_breakpoints)
+    knots = np.array(p.density_knots)
+    r = np.array(p.thresholds)
+    K, n, Gs = knots.size, r.size, len(p.slopes)
+    m = Gs + K * n
+    n_aux = (K - 1) * n
+    width = m + 1 + n_aux
+    rows, rhs = [], []
+    for k in range(K - 1):
+        for i in range(n):
+            for sign in (1.0, -1.0):
+                row = np.zeros(width)
+                row[m + 1 + k * n + i] = 1.0
+                row[Gs + (k + 1) * n + i] -= sign
+                row[Gs + k * n + i] += sign
+                rows.append(row)
+                rhs.append(0.0)
+    pts = np.unique(np.concatenate([b, knots]))
+    far = [float(pts.min()) - 1.0, float(pts.max()) + 1.0]
+    edges = np.concatenate([[far[0]], pts, [far[1]]])
+    h_lo, h_pk, h_hi = p._hats()
+    for a, e in zip(edges[:-1], edges[1:]):
+        mid = 0.5 * (a + e)
+        j = int(np.searchsorted(b, mid))
+        kint = int(np.searchsorted(knots, mid)) - 1  # knot interval index, -1 / K-1 outside
+        for u_e in (a, e):
+            row = np.zeros(width)
+            row[j] = 1.0
+            for k in range(K):
+                row[Gs + k * n : Gs + (k + 1) * n] -= _hat_np(u_e, h_lo[k], h_pk[k], h_hi[k])
+            if 0 <= kint < K - 1:
+                row[m + 1 + kint * n : m + 1 + (kint + 1) * n] -= r / (knots[kint + 1] - knots[kint])
+            rows.append(row)
+            rhs.append(eps)
+    return np.array(rows), np.array(rhs), n_aux

@@ -9,23 +9,36 @@ Two forward models share one evaluation scheme (see :mod:`hysteresis.play`):
   where :math:`w_0 F_{r_0}[u] = p_0 u` is the linear part.
 
 * :class:`ModifiedPIParameters`, the asymmetric model of this package: a modified PI in the
-  sense of Gu et al. 2012 (eq. 5: PI plus a monotone input function g(u)), with two changes
-  so that it captures a loop whose width varies along the input (the rig's friction depends on
-  the contact force) and so that monotonicity holds by construction:
+  sense of Gu et al. 2012 (eq. 5: PI plus a monotone input function g(u)) whose operator
+  density also depends on the input, so that it captures a loop whose width changes along the
+  input (the rig's friction depends on the contact force) and an asymmetric up/down shape:
 
-  .. math:: y = o + g(u) + \\sum_{k=0}^{K-1} \\sum_{i} w_{k,i}\\, F_{r_{k,i}}[\\phi_k(u)],
+  .. math::
 
-  - g is continuous piecewise linear with slopes :math:`s_j > 0` between the breakpoints
-    (Gu's polynomial g replaced by a monotone basis, so g' > 0 is a linear constraint);
-  - :math:`\\phi_k(u) = \\min(\\max(u, c_{k-1}), c_{k+1})` clips the input to the window
-    around centre :math:`c_k` (the first and last windows are open to -inf/+inf); plays on
-    overlapping windows carry their own weights, so the loop width can change along the input
-    and differ between the rising and falling branch.
+      y = o + g(u) - \\sum_{k=0}^{K-1} B_k(u) \\sum_{i=1}^{n} w_{k,i} E_{r_i}[u],
+      \\qquad E_r[u] = u - F_r[u] \\in [-r, r],
 
-  With :math:`s_j > 0` and :math:`w_{k,i} \\ge 0` every term of the next-step map is
-  non-decreasing in the next input and g is strictly increasing, so the next-step map is
-  strictly increasing with slope at least :math:`\\min_j s_j`: the model has an exact
-  per-sample inverse (:class:`hysteresis.inverse.BracketingInverse`).
+  - g is continuous piecewise linear with slopes :math:`s_j` between breakpoints (Gu's
+    polynomial g replaced by a monotone basis, so its slope is a linear constraint);
+  - :math:`E_r` is the stop operator (Brokate & Sprekels 1996, eq. 2.2.9) and
+    :math:`B_k` are piecewise-linear hats on the knots :math:`c_k` (a partition of unity:
+    :math:`B_0 = 1` below :math:`c_0`, :math:`B_{K-1} = 1` above :math:`c_{K-1}`), so the
+    weight of threshold r at input u is :math:`\\sum_k B_k(u) w_{k,i}`: the loop is as wide
+    as the data say at each end. With K = 1 the model is Gu's modified PI.
+
+  Strictly increasing next-step map. Given any state, the derivative of the output with
+  respect to the next input is
+  :math:`g'(u) - \\sum_i (\\omega_i'(u) E_i + \\omega_i(u) \\partial E_i/\\partial u)` with the
+  density :math:`\\omega_i(u) = \\sum_k w_{k,i} B_k(u)`, :math:`|E_i| \\le r_i` and
+  :math:`\\partial E_i/\\partial u \\in \\{0, 1\\}`, so with :math:`w_{k,i} \\ge 0` it is at least
+
+  .. math:: m(u) = g'(u) - \\sum_i \\left(|\\omega_i'(u)|\\, r_i + \\omega_i(u)\\right).
+
+  :meth:`ModifiedPIParameters.min_next_step_slope` computes :math:`\\min_u m(u)` exactly (m is
+  piecewise linear between the union of breakpoints and knots); the fit constrains it to be at
+  least ``min_slope`` > 0, and :meth:`~ModifiedPIParameters.check_invertible` refuses any
+  parameter set where it is not positive. Then the model has an exact per-sample inverse
+  (:class:`hysteresis.inverse.BracketingInverse`).
 """
 
 from __future__ import annotations
@@ -38,6 +51,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from hysteresis.errors import InvalidParameterError, NotInvertibleError
+from hysteresis import play as _k
 from hysteresis.play import pack_channels
 
 __all__ = ["PIParameters", "ModifiedPIParameters", "parameters_from_dict"]
@@ -117,13 +131,17 @@ class PIParameters:
         return len(self.thresholds)
 
     def channels(self) -> np.ndarray:
-        """Kernel channel array, shape (4, n_operators): unbounded windows."""
+        """Kernel channel array, shape (8, n_operators): unbounded windows, no hats."""
         n = self.n_operators
         return pack_channels(np.full(n, -np.inf), np.full(n, np.inf), np.array(self.thresholds), np.array(self.weights))
 
     def virgin_state(self, u0: float) -> np.ndarray:
         """State at rest at input ``u0`` with no memory: :math:`z_i = u_0`."""
         return np.full(self.n_operators, float(u0))
+
+    def evaluate(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Output for input ``u`` (shape (n_samples,)); ``state`` is advanced in place."""
+        return _k._forward(np.ascontiguousarray(u, dtype=float), self.channels(), self.offset, state)
 
     def weight_sums(self) -> np.ndarray:
         """:math:`W_i = \\sum_{j \\le i} w_j` (the slopes of the initial loading curve)."""
@@ -202,25 +220,24 @@ class ModifiedPIParameters:
     slopes : tuple of float, shape (n_segments,)
         Slopes :math:`s_j` of g on each segment (the first and last extend to -inf/+inf),
         output units per input unit.
-    window_centres : tuple of float, shape (n_windows,)
-        Centres :math:`c_k`, strictly increasing, input units. Window k spans
-        :math:`[c_{k-1}, c_{k+1}]`; the first and last are open at their outer end.
-    thresholds : tuple of tuple of float, shape (n_windows, n_operators)
-        Thresholds :math:`r_{k,i} > 0`, input units.
-    weights : tuple of tuple of float, shape (n_windows, n_operators)
-        Weights :math:`w_{k,i}`, output units per input unit.
+    density_knots : tuple of float, shape (n_knots,)
+        Knots :math:`c_k` of the hats :math:`B_k`, strictly increasing, input units.
+    thresholds : tuple of float, shape (n_operators,)
+        Stop thresholds :math:`r_i > 0`, strictly increasing, input units.
+    weights : tuple of tuple of float, shape (n_knots, n_operators)
+        :math:`w_{k,i} \\ge 0`, output units per input unit.
     offset : float
         Output units.
 
-    The state is the array of all channel outputs (shape ``(n_segments + n_windows *
-    n_operators,)``, input units): first the g channels (clipped input), then the plays by
-    window.
+    The state is the array of all channel play outputs (input units), shape
+    ``(n_segments + n_knots * n_operators,)``: first the g channels (the input clipped to
+    each segment), then the plays :math:`F_{r_i}[u]` knot by knot.
     """
 
     slope_breakpoints: tuple[float, ...]
     slopes: tuple[float, ...]
-    window_centres: tuple[float, ...]
-    thresholds: tuple[tuple[float, ...], ...]
+    density_knots: tuple[float, ...]
+    thresholds: tuple[float, ...]
     weights: tuple[tuple[float, ...], ...]
     offset: float = 0.0
 
@@ -229,10 +246,12 @@ class ModifiedPIParameters:
     def __post_init__(self) -> None:
         b = _float_tuple("slope_breakpoints", self.slope_breakpoints)
         s = _float_tuple("slopes", self.slopes)
-        c = _float_tuple("window_centres", self.window_centres)
+        c = _float_tuple("density_knots", self.density_knots)
+        r = _float_tuple("thresholds", self.thresholds)
         object.__setattr__(self, "slope_breakpoints", b)
         object.__setattr__(self, "slopes", s)
-        object.__setattr__(self, "window_centres", c)
+        object.__setattr__(self, "density_knots", c)
+        object.__setattr__(self, "thresholds", r)
         object.__setattr__(self, "offset", _finite("offset", self.offset))
         if len(s) != len(b) + 1:
             raise InvalidParameterError(
@@ -241,78 +260,122 @@ class ModifiedPIParameters:
         if any(y <= x for x, y in zip(b, b[1:])):
             raise InvalidParameterError(f"slope_breakpoints: expected strictly increasing values, got {list(b)}")
         if len(c) == 0 or any(y <= x for x, y in zip(c, c[1:])):
-            raise InvalidParameterError(f"window_centres: expected >= 1 strictly increasing values, got {list(c)}")
-        rows_r, rows_w = [], []
-        for name, rows, out in (("thresholds", self.thresholds, rows_r), ("weights", self.weights, rows_w)):
-            if len(rows) != len(c):
-                raise InvalidParameterError(f"{name}: expected {len(c)} rows (one per window), got {len(rows)}")
-            for k, row in enumerate(rows):
-                out.append(_float_tuple(f"{name}[{k}]", row))
-        for k, (rr, ww) in enumerate(zip(rows_r, rows_w)):
-            if len(rr) != len(ww):
-                raise InvalidParameterError(f"weights[{k}]: expected {len(rr)} values (one per threshold), got {len(ww)}")
-            if any(v <= 0 for v in rr):
-                raise InvalidParameterError(f"thresholds[{k}]: expected values > 0, got {list(rr)}")
-        object.__setattr__(self, "thresholds", tuple(rows_r))
-        object.__setattr__(self, "weights", tuple(rows_w))
+            raise InvalidParameterError(f"density_knots: expected >= 1 strictly increasing values, got {list(c)}")
+        if len(r) == 0 or r[0] <= 0 or any(y <= x for x, y in zip(r, r[1:])):
+            raise InvalidParameterError(f"thresholds: expected >= 1 strictly increasing values > 0, got {list(r)}")
+        if len(self.weights) != len(c):
+            raise InvalidParameterError(f"weights: expected {len(c)} rows (one per density knot), got {len(self.weights)}")
+        rows = []
+        for k, row in enumerate(self.weights):
+            rr = _float_tuple(f"weights[{k}]", row)
+            if len(rr) != len(r):
+                raise InvalidParameterError(f"weights[{k}]: expected {len(r)} values (one per threshold), got {len(rr)}")
+            rows.append(rr)
+        object.__setattr__(self, "weights", tuple(rows))
 
     @property
     def n_channels(self) -> int:
         """Length of the state vector."""
-        return len(self.slopes) + sum(len(row) for row in self.thresholds)
+        return len(self.slopes) + len(self.density_knots) * len(self.thresholds)
 
-    def _windows(self) -> tuple[np.ndarray, np.ndarray]:
-        c = np.array(self.window_centres)
+    def _hats(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = np.array(self.density_knots)
         lo = np.concatenate([[-np.inf], c[:-1]])
         hi = np.concatenate([c[1:], [np.inf]])
-        return lo, hi
+        return lo, c, hi
 
     def channels(self) -> np.ndarray:
-        """Kernel channel array, shape (4, n_channels)."""
+        """Kernel channel array, shape (8, n_channels)."""
         b = np.array(self.slope_breakpoints)
-        lo = [np.concatenate([[-np.inf], b])]
-        hi = [np.concatenate([b, [np.inf]])]
-        r = [np.zeros(len(self.slopes))]
-        w = [np.array(self.slopes)]
-        wlo, whi = self._windows()
-        for k, (rr, ww) in enumerate(zip(self.thresholds, self.weights)):
-            lo.append(np.full(len(rr), wlo[k]))
-            hi.append(np.full(len(rr), whi[k]))
-            r.append(np.array(rr))
-            w.append(np.array(ww))
-        return pack_channels(np.concatenate(lo), np.concatenate(hi), np.concatenate(r), np.concatenate(w))
+        G = len(self.slopes)
+        K = len(self.density_knots)
+        n = len(self.thresholds)
+        h_lo, h_pk, h_hi = self._hats()
+        return pack_channels(
+            np.concatenate([[-np.inf], b, np.full(K * n, -np.inf)]),
+            np.concatenate([b, [np.inf], np.full(K * n, np.inf)]),
+            np.concatenate([np.zeros(G), np.tile(self.thresholds, K)]),
+            np.concatenate([self.slopes, np.ravel(self.weights)]),
+            np.concatenate([np.zeros(G), np.ones(K * n)]),
+            np.concatenate([np.full(G, -np.inf), np.repeat(h_lo, n)]),
+            np.concatenate([np.zeros(G), np.repeat(h_pk, n)]),
+            np.concatenate([np.full(G, np.inf), np.repeat(h_hi, n)]),
+        )
 
     def virgin_state(self, u0: float) -> np.ndarray:
-        """State at rest at ``u0``: every channel output equals its clipped input."""
+        """State at rest at ``u0``: every play output equals its clipped input (all stops 0)."""
         P = self.channels()
         return np.clip(float(u0), P[0], P[1])
 
+    def evaluate(self, u: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """Output for input ``u`` (shape (n_samples,)); ``state`` is advanced in place."""
+        return _k._gforward(np.ascontiguousarray(u, dtype=float), self.channels(), self.offset, state)
+
+    def slope_bound_profile(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The lower bound m(u) of the next-step slope on each piece where it is linear.
+
+        Returns ``(u_left, m_left, m_right)``: the pieces start at ``u_left`` (the first at
+        -inf) and m takes ``m_left``/``m_right`` at the two ends of each piece (one-sided
+        limits; on the unbounded end pieces m is constant).
+        """
+        pts = np.unique(np.concatenate([self.slope_breakpoints, self.density_knots]))
+        edges = np.concatenate([[-np.inf], pts, [np.inf]])
+        r = np.array(self.thresholds)
+        w = np.array(self.weights)
+        h_lo, h_pk, h_hi = self._hats()
+        b = np.array(self.slope_breakpoints)
+        slopes = np.array(self.slopes)
+        lefts, m_l, m_r = [], [], []
+        for a, e in zip(edges[:-1], edges[1:]):
+            mid = 0.5 * (a + e) if np.isfinite(a) and np.isfinite(e) else (e - 1.0 if np.isfinite(e) else a + 1.0)
+            g_slope = slopes[np.searchsorted(b, mid)]
+            dBw = np.zeros(len(r))
+            for k in range(len(self.density_knots)):
+                dBw += w[k] * _hat_slope_np(mid, h_lo[k], h_pk[k], h_hi[k])
+            ends = []
+            for u in (a, e):
+                u_eval = mid if not np.isfinite(u) else u
+                Bw = np.zeros(len(r))
+                for k in range(len(self.density_knots)):
+                    Bw += w[k] * _hat_np(u_eval, h_lo[k], h_pk[k], h_hi[k])
+                ends.append(g_slope - float(np.sum(np.abs(dBw) * r + Bw)))
+            lefts.append(a)
+            m_l.append(ends[0])
+            m_r.append(ends[1])
+        return np.array(lefts), np.array(m_l), np.array(m_r)
+
     def min_next_step_slope(self) -> float:
-        """Lower bound of the next-step map's slope over all states (min of g's slopes),
-        valid when all play weights are >= 0."""
-        return float(min(self.slopes))
+        """:math:`\\min_u m(u)`, the smallest possible slope of the next-step map over all
+        states and inputs (valid when every weight is >= 0)."""
+        _, m_l, m_r = self.slope_bound_profile()
+        return float(min(m_l.min(), m_r.min()))
 
     def check_invertible(self) -> None:
         """Raise :class:`NotInvertibleError` unless the next-step map is strictly increasing
-        by construction: every slope > 0 and every play weight >= 0."""
-        for j, s in enumerate(self.slopes):
-            if not s > 0:
-                raise NotInvertibleError(f"modified PI not invertible: slopes[{j}] = {s!r}; expected > 0")
+        by construction: every weight >= 0 and :math:`\\min_u m(u) > 0`."""
         for k, row in enumerate(self.weights):
             for i, w in enumerate(row):
                 if w < 0:
                     raise NotInvertibleError(
                         f"modified PI not invertible: weights[{k}][{i}] = {w!r}; expected >= 0 "
-                        "(a negative play weight can make the next-step map decrease)"
+                        "(a negative weight can make the next-step map decrease)"
                     )
+        lefts, m_l, m_r = self.slope_bound_profile()
+        j = int(np.argmin(np.minimum(m_l, m_r)))
+        worst = float(min(m_l[j], m_r[j]))
+        if not worst > 0:
+            raise NotInvertibleError(
+                f"modified PI not invertible: the next-step slope bound m(u) = g'(u) - sum_i (|omega_i'| r_i + omega_i) "
+                f"reaches {worst!r} on the piece starting at u = {lefts[j]!r}; expected > 0 everywhere"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (lists of floats)."""
         return {
             "slope_breakpoints": list(self.slope_breakpoints),
             "slopes": list(self.slopes),
-            "window_centres": list(self.window_centres),
-            "thresholds": [list(row) for row in self.thresholds],
+            "density_knots": list(self.density_knots),
+            "thresholds": list(self.thresholds),
             "weights": [list(row) for row in self.weights],
             "offset": self.offset,
         }
@@ -321,6 +384,23 @@ class ModifiedPIParameters:
     def from_dict(cls, data: dict[str, Any]) -> ModifiedPIParameters:
         """Inverse of :meth:`to_dict`; missing or unknown keys raise ``TypeError``."""
         return cls(**data)
+
+
+def _hat_np(u: float, a: float, p: float, b: float) -> float:
+    if u <= p:
+        if a == -np.inf:
+            return 1.0
+        return 0.0 if u <= a else (u - a) / (p - a)
+    if b == np.inf:
+        return 1.0
+    return 0.0 if u >= b else (b - u) / (b - p)
+
+
+def _hat_slope_np(u: float, a: float, p: float, b: float) -> float:
+    """dB/du at an interior point u (not on a knot)."""
+    if u < p:
+        return 0.0 if (a == -np.inf or u <= a) else 1.0 / (p - a)
+    return 0.0 if (b == np.inf or u >= b) else -1.0 / (b - p)
 
 
 _TYPES: dict[str, type] = {

@@ -17,10 +17,15 @@ piecewise-linear monotone input function of the modified model is written.
 Array convention: a signal is shape ``(n_samples,)``; a state is shape ``(n_channels,)`` and
 holds the play outputs after the last sample. Rate-independent models take no time argument.
 
+The modified PI model also uses channels of the form
+:math:`B_c(u)\\,(F_{r_c}[u] - u) = -B_c(u) E_{r_c}[u]`, a stop operator :math:`E_r` modulated by a
+piecewise-linear hat of the input (see :mod:`hysteresis.parameters`).
+
 The compiled kernels (numba, ``cache=True``) are private: the estimators and the compensator in
 this package are their public face. Channel parameters are packed in one C-contiguous array
-``P`` of shape ``(4, n_channels)`` (rows: window low, window high, threshold, weight) so a call
-unboxes few arguments.
+``P`` of shape ``(8, n_channels)`` (rows: window low, window high, threshold, weight, kappa,
+hat low, hat peak, hat high) so a call unboxes few arguments. The ``_forward`` and
+``_channel_matrix`` fast paths read only the first four rows (plain plays, no hat).
 """
 
 from __future__ import annotations
@@ -122,13 +127,64 @@ def _forward_step(u, P, offset, z):
 
 
 @njit(cache=True, inline="always")
+def _hat(u, a, p, b):
+    # piecewise-linear hat: 0 outside [a, b], 1 at p; an infinite a (b) makes it 1 below (above) p
+    if u <= p:
+        if a == -np.inf:
+            return 1.0
+        if u <= a:
+            return 0.0
+        return (u - a) / (p - a)
+    if b == np.inf:
+        return 1.0
+    if u >= b:
+        return 0.0
+    return (b - u) / (b - p)
+
+
+@njit(cache=True)
+def _gchannel_matrix(u, P, z):
+    """General channel values v_{c,k} = hat_c(u_k) (z_{c,k} - kappa_c u_k), shape (n, m)."""
+    n = u.shape[0]
+    m = P.shape[1]
+    out = np.empty((n, m))
+    for k in range(n):
+        uk = u[k]
+        for c in range(m):
+            x = _clip(uk, P[0, c], P[1, c])
+            zc = _play(x, P[2, c], z[c])
+            z[c] = zc
+            out[k, c] = (zc - P[4, c] * uk) * _hat(uk, P[5, c], P[6, c], P[7, c])
+    return out
+
+
+@njit(cache=True)
+def _gforward(u, P, offset, z):
+    """General model output y_k = offset + sum_c w_c v_{c,k}; ``z`` advanced in place."""
+    n = u.shape[0]
+    m = P.shape[1]
+    y = np.empty(n)
+    for k in range(n):
+        uk = u[k]
+        s = 0.0
+        for c in range(m):
+            x = _clip(uk, P[0, c], P[1, c])
+            zc = _play(x, P[2, c], z[c])
+            z[c] = zc
+            s += P[3, c] * ((zc - P[4, c] * uk) * _hat(uk, P[5, c], P[6, c], P[7, c]))
+        y[k] = offset + s
+    return y
+
+
+@njit(cache=True, inline="always")
 def _next_output(u, P, offset, z):
     """Next-step map: output if the next input were ``u``, state left unchanged."""
     m = P.shape[1]
     s = 0.0
     for c in range(m):
         x = _clip(u, P[0, c], P[1, c])
-        s += P[3, c] * _play(x, P[2, c], z[c])
+        zc = _play(x, P[2, c], z[c])
+        s += P[3, c] * ((zc - P[4, c] * u) * _hat(u, P[5, c], P[6, c], P[7, c]))
     return offset + s
 
 
@@ -144,8 +200,9 @@ def _commit(u, P, z):
 def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, flag):
     """Solve next_output(u) = target on [u_lo, u_hi] (Illinois regula falsi).
 
-    The next-step map is non-decreasing (strictly, for the models of this package) and
-    piecewise linear, so once both bracket ends lie on one linear piece the secant is exact.
+    The next-step map is continuous and strictly increasing for the models of this package
+    (piecewise linear for the classical PI, piecewise quadratic for the modified PI), so the
+    root is unique; Illinois converges superlinearly and never leaves the bracket.
     Stops when |f(u) - target| <= tol or the bracket has collapsed to adjacent doubles.
     ``flag[0]`` is set to 1.0 when the target lies outside [f(u_lo), f(u_hi)] by more than tol
     (the command is then clamped to the range end), else 0.0.
@@ -273,9 +330,18 @@ def _analytic_apply(targets, Q, offset, z, u_lo, u_hi, clamped):
 
 
 def pack_channels(
-    window_lo: np.ndarray, window_hi: np.ndarray, thresholds: np.ndarray, weights: np.ndarray
+    window_lo: np.ndarray,
+    window_hi: np.ndarray,
+    thresholds: np.ndarray,
+    weights: np.ndarray,
+    kappa: np.ndarray | None = None,
+    hat_lo: np.ndarray | None = None,
+    hat_peak: np.ndarray | None = None,
+    hat_hi: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Pack channel parameters into the ``(4, n_channels)`` array the kernels take.
+    """Pack channel parameters into the ``(8, n_channels)`` array the kernels take.
+
+    Channel c contributes :math:`w_c\\, B_c(u) (F_{r_c}[\\min(\\max(u, \\ell_c), h_c)] - \\kappa_c u)`.
 
     Parameters
     ----------
@@ -285,10 +351,22 @@ def pack_channels(
         Play thresholds r_c >= 0, in input units.
     weights : array_like, shape (n_channels,)
         Weights w_c, in output units per input unit.
+    kappa : array_like, optional
+        0 (play) or 1 (play minus input, i.e. minus the stop operator); default 0.
+    hat_lo, hat_peak, hat_hi : array_like, optional
+        Modulating hat B_c: 0 outside [hat_lo, hat_hi], 1 at hat_peak, linear between; an
+        infinite end makes it 1 beyond the peak on that side. Default: B_c = 1.
     """
-    P = np.ascontiguousarray(np.vstack([window_lo, window_hi, thresholds, weights]), dtype=float)
-    if P.ndim != 2 or P.shape[0] != 4:
-        raise InvalidParameterError(f"channel parameters: expected 4 rows of equal length, got shape {P.shape}")
+    n = np.asarray(thresholds).size
+    kappa = np.zeros(n) if kappa is None else kappa
+    hat_lo = np.full(n, -np.inf) if hat_lo is None else hat_lo
+    hat_peak = np.zeros(n) if hat_peak is None else hat_peak
+    hat_hi = np.full(n, np.inf) if hat_hi is None else hat_hi
+    P = np.ascontiguousarray(
+        np.vstack([window_lo, window_hi, thresholds, weights, kappa, hat_lo, hat_peak, hat_hi]), dtype=float
+    )
+    if P.ndim != 2 or P.shape[0] != 8:
+        raise InvalidParameterError(f"channel parameters: expected 8 rows of equal length, got shape {P.shape}")
     return P
 
 

@@ -1,0 +1,163 @@
+"""``dhcvt fit hysteresis``: fit a PI hysteresis model and write the compensator document.
+
+Two modes:
+
+* ``--csv FILE --input-col U --output-col Y --out COMP.json``: any table with an input and an
+  output column;
+* ``DATASET... --out COMP.json``: rig datasets (motor angle ↦ sphere angle), handed to
+  :func:`ident.hysteresis_fit.fit_hysteresis_datasets`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+
+COMMAND = ("fit", "hysteresis")
+HELP = "fit a Prandtl-Ishlinskii hysteresis model (CSV table or rig datasets) and write COMP.json"
+
+_KNOWN_UNITS = ("rad", "deg", "m", "mm", "um", "N", "Nm", "V", "A", "s", "rad_per_s")
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("datasets", nargs="*", metavar="DATASET", help="rig dataset directories")
+    parser.add_argument("--csv", metavar="FILE", help="any table with an input and an output column")
+    parser.add_argument("--input-col", metavar="U", help="input column of --csv (e.g. motor_angle_rad)")
+    parser.add_argument("--output-col", metavar="Y", help="output column of --csv (e.g. sphere_angle_rad)")
+    parser.add_argument("--out", metavar="COMP.json", required=True, help="compensator document to write")
+    parser.add_argument(
+        "--model",
+        choices=("auto", "pi", "modified-pi"),
+        default="auto",
+        help="model type; 'auto' picks type and size on held-out data (default: auto)",
+    )
+    parser.add_argument("--n-operators", type=int, default=None, help="number of operators (default: the model's own)")
+    parser.add_argument(
+        "--holdout-fraction", type=float, default=0.3, help="held-out tail fraction for --model auto (default: 0.3)"
+    )
+    parser.add_argument(
+        "--check",
+        choices=("raise", "warn", "ignore"),
+        default="raise",
+        help="what to do with data a rate-independent monotone model cannot represent (default: raise)",
+    )
+    parser.add_argument("--input-unit", default=None, help="unit of the input (default: from the column name suffix)")
+    parser.add_argument("--output-unit", default=None, help="unit of the output (default: from the column name suffix)")
+
+
+def _unit_of(column: str) -> str:
+    for unit in sorted(_KNOWN_UNITS, key=len, reverse=True):
+        if column.endswith("_" + unit):
+            return unit
+    return "1"
+
+
+def _sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_columns(path: str, columns: list[str]) -> dict:
+    """Read named float columns of a CSV file, with errors that name the file and column."""
+    import numpy as np
+    import pandas as pd
+
+    try:
+        table = pd.read_csv(path)
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read as CSV ({exc})") from exc
+    out = {}
+    for col in columns:
+        if col not in table.columns:
+            raise ValueError(f"{path}: column {col!r} missing; expected one of {list(table.columns)}")
+        try:
+            values = table[col].to_numpy(dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: column {col!r} is not numeric ({exc})") from exc
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise ValueError(f"{path}: column {col!r} has {bad.size} non-finite values (first at row {int(bad[0])})")
+        out[col] = values
+    return out
+
+
+def _estimator_options(args: argparse.Namespace) -> dict:
+    opts: dict = {"check": args.check}
+    if args.n_operators is not None:
+        opts["n_operators"] = args.n_operators
+    return opts
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.csv and args.datasets:
+        raise ValueError("give either DATASET paths or --csv FILE, not both")
+    if not args.csv and not args.datasets:
+        raise ValueError("nothing to fit: give DATASET paths or --csv FILE --input-col U --output-col Y")
+    if args.datasets:
+        try:
+            from ident.hysteresis_fit import fit_hysteresis_datasets
+        except ImportError as exc:
+            raise RuntimeError(
+                f"fitting rig datasets needs ident.hysteresis_fit.fit_hysteresis_datasets, which is not available ({exc}); "
+                "use --csv FILE --input-col U --output-col Y for a plain table"
+            ) from exc
+        result = fit_hysteresis_datasets(
+            list(args.datasets),
+            args.out,
+            model=args.model,
+            n_operators=args.n_operators,
+            holdout_fraction=args.holdout_fraction,
+            check=args.check,
+        )
+        print(f"wrote {args.out}")
+        return 0 if result is None or result is not False else 1
+    if not args.input_col or not args.output_col:
+        raise ValueError("--csv needs --input-col U and --output-col Y")
+
+    import hysteresis
+
+    cols = read_columns(args.csv, [args.input_col, args.output_col])
+    u, y = cols[args.input_col], cols[args.output_col]
+    opts = _estimator_options(args)
+    reason = None
+    if args.model == "auto":
+        cands = None
+        if args.n_operators is not None:
+            cands = [
+                hysteresis.Candidate("pi", (("n_operators", args.n_operators),)),
+                hysteresis.Candidate("modified-pi", (("n_operators", args.n_operators),)),
+            ]
+        selection = hysteresis.select_model(u, y, candidates=cands, holdout_fraction=args.holdout_fraction, check=args.check)
+        model = selection.model
+        reason = selection.reason
+    else:
+        cls = hysteresis.PrandtlIshlinskii if args.model == "pi" else hysteresis.ModifiedPrandtlIshlinskii
+        model = cls(**opts).fit(u, y)
+    provenance = {
+        "sources": [{"path": os.path.abspath(args.csv), "sha256": _sha256(args.csv)}],
+        "columns": {"input": args.input_col, "output": args.output_col},
+        "n_samples": int(u.size),
+        "model_choice": reason or f"--model {args.model}",
+    }
+    doc = hysteresis.save_compensator(
+        args.out,
+        model,
+        input_name=args.input_col,
+        input_unit=args.input_unit or _unit_of(args.input_col),
+        output_name=args.output_col,
+        output_unit=args.output_unit or _unit_of(args.output_col),
+        provenance=provenance,
+    )
+    m = doc.fit_metrics
+    print(f"model: {doc.model.model_type}" + (f" ({reason})" if reason else ""))
+    if m is not None:
+        print(
+            f"fit: RMSE {m.rmse:.6g} {doc.output_unit} ({m.rmse_percent_of_span:.3g}% of span), "
+            f"max error {m.max_abs_error:.6g} ({m.max_abs_error_percent_of_span:.3g}%), fit {m.fit_percent:.4g}%"
+        )
+    print(f"wrote {args.out}")
+    return 0

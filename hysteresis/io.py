@@ -1,0 +1,356 @@
+"""The compensator document: a versioned JSON file holding a fitted model and its inverse.
+
+Schema ``dhcvt.hysteresis-compensator``, version 1 (every key required unless marked)::
+
+    {
+      "schema": "dhcvt.hysteresis-compensator",
+      "schema_version": 1,
+      "model":   {"type": "prandtl-ishlinskii" | "modified-prandtl-ishlinskii",
+                  "parameters": {...}},             # PIParameters / ModifiedPIParameters.to_dict()
+      "inverse": {"type": "analytic", "parameters": {...}}      # inverse PI (classical model only)
+               | {"type": "bracketing", "tolerance": float},   # output units
+      "input":  {"name": "motor_angle_rad", "unit": "rad"},
+      "output": {"name": "sphere_angle_rad", "unit": "rad"},
+      "valid_input_range": [low, high],                        # input units
+      "fit_metrics": {...} | null,                             # FitMetrics.to_dict()
+      "provenance": {"sources": [{"path": str, "sha256": str}, ...],
+                     "software": "dhcvt", "software_version": str,
+                     "created_utc": "YYYY-MM-DDTHH:MM:SSZ", ...}   # extra keys kept
+    }
+
+Floats are written with Python's shortest round-trip repr, so a saved and reloaded model gives
+bit-identical outputs. :func:`load_compensator` rejects unknown schemas and versions, missing
+or mistyped fields, non-finite numbers, non-invertible models and an analytic inverse that does
+not match its forward model, with a :class:`CompensatorFormatError` naming the key.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hysteresis import play as _k
+from hysteresis.errors import CompensatorFormatError, InvalidParameterError, NotInvertibleError
+from hysteresis.inverse import BracketingInverse, Compensator, InverseModel, InversePrandtlIshlinskii
+from hysteresis.metrics import FitMetrics
+from hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state, parameters_from_dict
+from hysteresis.play import _as_signal
+
+__all__ = ["SCHEMA", "SCHEMA_VERSION", "CompensatorDocument", "save_compensator", "load_compensator", "document_from_dict"]
+
+SCHEMA = "dhcvt.hysteresis-compensator"
+SCHEMA_VERSION = 1
+SUPPORTED_VERSIONS = (1,)
+_TOP_KEYS = ("schema", "schema_version", "model", "inverse", "input", "output", "valid_input_range", "fit_metrics", "provenance")
+
+
+def _software_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("dhcvt")
+    except Exception:  # noqa: BLE001 - metadata missing in a source checkout
+        return "unknown"
+
+
+@dataclass(frozen=True)
+class CompensatorDocument:
+    """A loaded (or just saved) compensator document.
+
+    Attributes
+    ----------
+    model : PIParameters or ModifiedPIParameters
+        Forward model input → output.
+    inverse : InversePrandtlIshlinskii or BracketingInverse
+        Its inverse, clamped to ``valid_input_range``.
+    input_name, input_unit, output_name, output_unit : str
+    valid_input_range : tuple of float
+    fit_metrics : FitMetrics or None
+    provenance : dict
+        Sources with checksums, software version, creation time, extra keys.
+    """
+
+    model: PIParameters | ModifiedPIParameters
+    inverse: InverseModel
+    input_name: str
+    input_unit: str
+    output_name: str
+    output_unit: str
+    valid_input_range: tuple[float, float]
+    fit_metrics: FitMetrics | None
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def compensator(self, initial_input: float | None = None) -> Compensator:
+        """Streaming compensator (output target → input command)."""
+        return self.inverse.compensator(initial_input=initial_input)
+
+    def predict(self, u: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
+        """Forward model output for input ``u`` (virgin at ``u[0]`` unless ``initial_state``)."""
+        u_arr = _as_signal(u, "u")
+        z = self.model.virgin_state(float(u_arr[0]) if u_arr.size else 0.0) if initial_state is None else as_state(self.model, initial_state)
+        return self.model.evaluate(u_arr, z)
+
+    def predict_inverse(self, targets: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
+        """Inverse (compensator) commands for ``targets``; see the inverse's ``predict``."""
+        return self.inverse.predict(targets, initial_state=initial_state)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document as a dict."""
+        if isinstance(self.inverse, InversePrandtlIshlinskii):
+            inv = {"type": "analytic", "parameters": self.inverse.parameters.to_dict()}
+        else:
+            inv = {"type": "bracketing", "tolerance": self.inverse.tolerance}
+        return {
+            "schema": SCHEMA,
+            "schema_version": SCHEMA_VERSION,
+            "model": {"type": self.model.model_type, "parameters": self.model.to_dict()},
+            "inverse": inv,
+            "input": {"name": self.input_name, "unit": self.input_unit},
+            "output": {"name": self.output_name, "unit": self.output_unit},
+            "valid_input_range": list(self.valid_input_range),
+            "fit_metrics": None if self.fit_metrics is None else self.fit_metrics.to_dict(),
+            "provenance": json.loads(json.dumps(self.provenance)),
+        }
+
+
+def _forward_of(model: object) -> tuple[PIParameters | ModifiedPIParameters, Any]:
+    """(forward parameters, estimator or None) from an estimator, parameters or inverse."""
+    if isinstance(model, (PIParameters, ModifiedPIParameters)):
+        return model, None
+    if isinstance(model, (InversePrandtlIshlinskii, BracketingInverse)):
+        return model.forward, None
+    params = getattr(model, "parameters_", None)
+    if isinstance(params, (PIParameters, ModifiedPIParameters)):
+        return params, model
+    raise InvalidParameterError(
+        f"model: expected a fitted PrandtlIshlinskii/ModifiedPrandtlIshlinskii, PIParameters, "
+        f"ModifiedPIParameters or an inverse, got {type(model).__name__}"
+    )
+
+
+def save_compensator(
+    path: str | os.PathLike[str],
+    model: object,
+    *,
+    input_name: str,
+    input_unit: str,
+    output_name: str,
+    output_unit: str,
+    valid_input_range: tuple[float, float] | None = None,
+    fit_metrics: FitMetrics | Mapping[str, Any] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+    tolerance: float | None = None,
+) -> CompensatorDocument:
+    """Write a fitted model and its inverse as a versioned JSON document.
+
+    Parameters
+    ----------
+    path : path-like
+        File to write (overwritten; written to a temporary file first, then renamed).
+    model : estimator, parameters or inverse
+        A fitted :class:`~hysteresis.PrandtlIshlinskii` or
+        :class:`~hysteresis.ModifiedPrandtlIshlinskii`, bare parameters, or an inverse.
+    input_name, input_unit, output_name, output_unit : str
+        E.g. ``"motor_angle_rad", "rad", "sphere_angle_rad", "rad"``.
+    valid_input_range : (float, float), optional
+        Commands are clamped to it (input units). Default: the estimator's fit input range
+        (required for bare parameters).
+    fit_metrics : FitMetrics or dict, optional
+        Default: the estimator's ``fit_metrics_``.
+    provenance : mapping, optional
+        ``{"sources": [{"path": ..., "sha256": ...}], ...}``: where the data came from and
+        their checksums, plus any extra JSON-able keys. ``software``, ``software_version`` and
+        ``created_utc`` are filled in unless given.
+    tolerance : float, optional
+        Output tolerance of a bracketing inverse (output units); default
+        1e-12 × output span.
+
+    Returns
+    -------
+    CompensatorDocument
+        What was written (as :func:`load_compensator` would return it).
+    """
+    forward, estimator = _forward_of(model)
+    if valid_input_range is None:
+        if estimator is None:
+            if isinstance(model, (InversePrandtlIshlinskii, BracketingInverse)):
+                valid_input_range = model.valid_input_range
+            else:
+                raise InvalidParameterError("valid_input_range: required when saving bare parameters")
+        else:
+            valid_input_range = estimator.input_range_
+    if fit_metrics is None and estimator is not None:
+        fit_metrics = getattr(estimator, "fit_metrics_", None)
+    if isinstance(fit_metrics, Mapping):
+        fit_metrics = FitMetrics.from_dict(dict(fit_metrics))
+    for name, value in (("input_name", input_name), ("input_unit", input_unit), ("output_name", output_name), ("output_unit", output_unit)):
+        if not isinstance(value, str) or not value:
+            raise InvalidParameterError(f"{name}: expected a non-empty string, got {value!r}")
+    prov: dict[str, Any] = dict(provenance or {})
+    prov.setdefault("sources", [])
+    prov.setdefault("software", "dhcvt")
+    prov.setdefault("software_version", _software_version())
+    prov.setdefault("created_utc", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    if isinstance(forward, PIParameters):
+        inverse: InverseModel = InversePrandtlIshlinskii.from_forward(forward, valid_input_range)
+    else:
+        inverse = BracketingInverse.from_forward(forward, valid_input_range, tolerance)
+    doc = CompensatorDocument(
+        model=forward,
+        inverse=inverse,
+        input_name=input_name,
+        input_unit=input_unit,
+        output_name=output_name,
+        output_unit=output_unit,
+        valid_input_range=inverse.valid_input_range,
+        fit_metrics=fit_metrics,  # type: ignore[arg-type]
+        provenance=prov,
+    )
+    try:
+        text = json.dumps(doc.to_dict(), indent=2, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"compensator document for {os.fspath(path)}: not JSON-serialisable ({exc})") from exc
+    target = os.fspath(path)
+    tmp = target + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text + "\n")
+    os.replace(tmp, target)
+    return doc
+
+
+def load_compensator(path: str | os.PathLike[str]) -> CompensatorDocument:
+    """Read and validate a compensator document written by :func:`save_compensator`.
+
+    Raises
+    ------
+    CompensatorFormatError
+        Not JSON, unknown schema or version, a missing or mistyped key, non-finite numbers,
+        a non-invertible model, or an analytic inverse inconsistent with the model. The
+        message names the file and the key.
+    """
+    where = os.fspath(path)
+    try:
+        with open(where, encoding="utf-8") as fh:
+            data = json.load(fh, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise CompensatorFormatError(f"{where}: not valid JSON ({exc})") from exc
+    except _NonFinite as exc:
+        raise CompensatorFormatError(f"{where}: non-finite number {exc.args[0]} in the document; expected finite values") from None
+    return document_from_dict(data, where=where)
+
+
+class _NonFinite(Exception):
+    pass
+
+
+def _reject_constant(name: str) -> float:
+    raise _NonFinite(name)
+
+
+def _need(d: Mapping[str, Any], key: str, kind: type | tuple[type, ...], where: str, ctx: str) -> Any:
+    if not isinstance(d, Mapping):
+        raise CompensatorFormatError(f"{where}: '{ctx}' must be an object, got {type(d).__name__}")
+    if key not in d:
+        raise CompensatorFormatError(f"{where}: key '{ctx + '.' if ctx else ''}{key}' missing")
+    value = d[key]
+    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+        names = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+        raise CompensatorFormatError(
+            f"{where}: key '{ctx + '.' if ctx else ''}{key}' has type {type(value).__name__}; expected {names}"
+        )
+    return value
+
+
+def document_from_dict(data: Any, *, where: str = "<compensator>") -> CompensatorDocument:
+    """Validate a document dict (see the module docstring) and build the document."""
+    if not isinstance(data, Mapping):
+        raise CompensatorFormatError(f"{where}: expected a JSON object at top level, got {type(data).__name__}")
+    schema = _need(data, "schema", str, where, "")
+    if schema != SCHEMA:
+        raise CompensatorFormatError(f"{where}: schema {schema!r} unknown; expected {SCHEMA!r}")
+    version = _need(data, "schema_version", int, where, "")
+    if version not in SUPPORTED_VERSIONS:
+        raise CompensatorFormatError(
+            f"{where}: schema_version {version!r} not supported; this software reads versions {list(SUPPORTED_VERSIONS)}"
+        )
+    for key in _TOP_KEYS:
+        if key not in data:
+            raise CompensatorFormatError(f"{where}: key '{key}' missing")
+    model_d = _need(data, "model", Mapping, where, "")
+    model_type = _need(model_d, "type", str, where, "model")
+    params_d = _need(model_d, "parameters", Mapping, where, "model")
+    try:
+        model = parameters_from_dict(model_type, dict(params_d))
+    except (TypeError, InvalidParameterError) as exc:
+        raise CompensatorFormatError(f"{where}: 'model.parameters' invalid for type {model_type!r}: {exc}") from exc
+    vr = _need(data, "valid_input_range", list, where, "")
+    if len(vr) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in vr) or not vr[0] < vr[1]:
+        raise CompensatorFormatError(f"{where}: 'valid_input_range' must be [low, high] finite with low < high, got {vr!r}")
+    valid = (float(vr[0]), float(vr[1]))
+    inv_d = _need(data, "inverse", Mapping, where, "")
+    inv_type = _need(inv_d, "type", str, where, "inverse")
+    try:
+        if inv_type == "analytic":
+            if not isinstance(model, PIParameters):
+                raise CompensatorFormatError(f"{where}: 'inverse.type' 'analytic' needs a classical PI model, got {model_type!r}")
+            inv_params = PIParameters.from_dict(dict(_need(inv_d, "parameters", Mapping, where, "inverse")))
+            expected = model.inverse_parameters()
+            if len(inv_params.weights) != len(expected.weights) or not (
+                np.allclose(inv_params.thresholds, expected.thresholds, rtol=1e-9, atol=1e-12)
+                and np.allclose(inv_params.weights, expected.weights, rtol=1e-9, atol=1e-12)
+                and math.isclose(inv_params.offset, expected.offset, rel_tol=1e-9, abs_tol=1e-12)
+            ):
+                raise CompensatorFormatError(
+                    f"{where}: 'inverse.parameters' do not match the analytic inverse of 'model.parameters' "
+                    "(edited by hand?); expected the inverse computed from the model"
+                )
+            inverse: InverseModel = InversePrandtlIshlinskii(forward=model, parameters=inv_params, valid_input_range=valid)
+        elif inv_type == "bracketing":
+            tol = _need(inv_d, "tolerance", (int, float), where, "inverse")
+            if not (math.isfinite(tol) and tol > 0):
+                raise CompensatorFormatError(f"{where}: 'inverse.tolerance' must be finite and > 0, got {tol!r}")
+            inverse = BracketingInverse(forward=model, valid_input_range=valid, tolerance=float(tol))
+        else:
+            raise CompensatorFormatError(f"{where}: 'inverse.type' {inv_type!r} unknown; expected 'analytic' or 'bracketing'")
+    except NotInvertibleError as exc:
+        raise CompensatorFormatError(f"{where}: 'model.parameters' not invertible: {exc}") from exc
+    except (TypeError, InvalidParameterError) as exc:
+        raise CompensatorFormatError(f"{where}: 'inverse' invalid: {exc}") from exc
+    io_names = {}
+    for side in ("input", "output"):
+        d = _need(data, side, Mapping, where, "")
+        io_names[side] = (_need(d, "name", str, where, side), _need(d, "unit", str, where, side))
+    fm_d = data["fit_metrics"]
+    fm = None
+    if fm_d is not None:
+        if not isinstance(fm_d, Mapping):
+            raise CompensatorFormatError(f"{where}: 'fit_metrics' must be an object or null")
+        try:
+            fm = FitMetrics.from_dict(dict(fm_d))
+        except (TypeError, InvalidParameterError) as exc:
+            raise CompensatorFormatError(f"{where}: 'fit_metrics' invalid: {exc}") from exc
+    prov = _need(data, "provenance", Mapping, where, "")
+    sources = _need(prov, "sources", list, where, "provenance")
+    for i, src in enumerate(sources):
+        _need(src, "path", str, where, f"provenance.sources[{i}]")
+        _need(src, "sha256", str, where, f"provenance.sources[{i}]")
+    _need(prov, "software_version", str, where, "provenance")
+    _need(prov, "created_utc", str, where, "provenance")
+    return CompensatorDocument(
+        model=model,
+        inverse=inverse,
+        input_name=io_names["input"][0],
+        input_unit=io_names["input"][1],
+        output_name=io_names["output"][0],
+        output_unit=io_names["output"][1],
+        valid_input_range=valid,
+        fit_metrics=fm,
+        provenance=json.loads(json.dumps(dict(prov))),
+    )
