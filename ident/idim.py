@@ -428,6 +428,7 @@ class _Prepared:
     noise_hz: float
     decimation: int
     velocity_noise: float = 0.0
+    t_s: np.ndarray | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -595,6 +596,7 @@ class InverseDynamicsIdentifier:
         block = np.minimum((np.arange(n_rows) * int(self.n_blocks)) // max(n_rows, 1), int(self.n_blocks) - 1)
         return _Prepared(
             tau=tau_f[sl],
+            t_s=t[sl],
             qd=qd[sl],
             qdd=qdd[sl],
             sign_filtered=sign_f[sl],
@@ -807,7 +809,7 @@ class InverseDynamicsIdentifier:
     def _prepared_rows(self, t_s, position, torque):
         result = self._check_fitted()
         prep = self._prepare(t_s, position, torque, cutoff=self._cutoff)
-        rows = np.abs(prep.qd) > result.velocity_threshold
+        rows = (np.abs(prep.qd) > result.velocity_threshold) & ~prep.near_crossing
         if rows.sum() < 1:
             raise IdentificationError(
                 f"no sample of the log has |velocity| > {result.velocity_threshold:.3g} (velocity_threshold)"
@@ -864,6 +866,36 @@ class InverseDynamicsIdentifier:
         err = self.relative_error(t_s, position, torque)
         self.result_ = dataclasses.replace(self._check_fitted(), validation_relative_error=err)
         return self.result_
+
+    def filtered_signals(self, t_s: ArrayLike, position: ArrayLike, torque: ArrayLike):
+        """The regression data of a log, prepared as in ``fit`` (for figures and diagnostics).
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per decimated sample: ``t_s``, ``velocity``, ``acceleration`` (filtered
+            derivatives, position unit/s and /s²), ``torque_filtered``, ``torque_predicted``
+            (Φθ), ``friction_measured`` (τ_f − J·q̈ − τ_off: what the friction model must explain),
+            ``used`` (row entered the fit: above the velocity threshold, away from reversals).
+        """
+        import pandas as pd
+
+        result = self._check_fitted()
+        prep, rows, phi = self._prepared_rows(t_s, position, torque)
+        names = result.parameter_names
+        theta = dict(zip(names, self.theta_))
+        friction = prep.tau - theta["inertia"] * prep.qdd - theta.get("offset", 0.0)
+        return pd.DataFrame(
+            {
+                "t_s": prep.t_s,
+                "velocity": prep.qd,
+                "acceleration": prep.qdd,
+                "torque_filtered": prep.tau,
+                "torque_predicted": phi @ self.theta_,
+                "friction_measured": friction,
+                "used": rows,
+            }
+        )
 
     def score(self, t_s: ArrayLike, position: ArrayLike, torque: ArrayLike) -> float:
         """1 − relative error on the given log (higher is better, 1 is a perfect fit)."""

@@ -1,0 +1,178 @@
+"""``dhcvt fit friction``: friction from rig datasets, or IDIM-LS on any position/torque CSV.
+
+Two modes (library: :mod:`ident.friction` and :mod:`ident.idim`)::
+
+    dhcvt fit friction DATASET... --out FRICTION.json
+    dhcvt fit friction --csv FILE --position-col Q --torque-col T [--time-col t_s]
+                       [--asymmetric] [--stribeck] [--validate-csv FILE2] --out F.json
+
+Figures are saved next to the JSON (``--no-figures`` to skip them). Warnings of the fit (poor
+excitation, output friction not identified) are printed as ``dhcvt: warning: ...`` lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+COMMAND = ("fit", "friction")
+HELP = "fit friction from spin-down/friction-sweep datasets, or inertia + friction (IDIM-LS) from a CSV log"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("datasets", nargs="*", metavar="DATASET",
+                        help="spin-down and friction-sweep dataset directories")
+    parser.add_argument("--out", required=True, metavar="F.json", help="output JSON document")
+    parser.add_argument("--no-figures", action="store_true", help="do not save figures next to --out")
+    csv = parser.add_argument_group("position/torque log (IDIM-LS, issue 8)")
+    csv.add_argument("--csv", metavar="FILE", help="CSV log with a time, a position and a torque/force column")
+    csv.add_argument("--position-col", metavar="Q", help="position column (rad or m; counts with --counts-per-rev)")
+    csv.add_argument("--torque-col", metavar="T", help="applied torque/force column (N·m or N)")
+    csv.add_argument("--time-col", default="t_s", metavar="COL", help="time column in s (default: t_s)")
+    csv.add_argument("--validate-csv", metavar="FILE2", help="second log for cross-validation (same columns)")
+    csv.add_argument("--asymmetric", action="store_true", help="separate ± viscous and Coulomb values")
+    csv.add_argument("--stribeck", action="store_true", help="add a Stribeck term")
+    csv.add_argument("--axis", choices=("rotary", "linear"), default=None,
+                     help="units of the output (library default: rotary)")
+    csv.add_argument("--cutoff-hz", type=float, default=None, help="Butterworth cut-off (default: from the data)")
+    csv.add_argument("--velocity-threshold", type=float, default=None,
+                     help="|velocity| below which samples are left out (default: from the data)")
+    csv.add_argument("--torque-delay-s", type=float, default=None,
+                     help="the logged torque acts this long after its time stamp (dt/2 for a held command)")
+    csv.add_argument("--counts-per-rev", type=float, default=None,
+                     help="the position column holds encoder counts with this many per revolution")
+    csv.add_argument("--counter-bits", type=int, default=None, help="counter width for unwrapping counts")
+    ds = parser.add_argument_group("datasets (issue 5)")
+    ds.add_argument("--min-speed-rad-per-s", type=float, default=None,
+                    help="lowest flywheel speed used in coast-down fits (library default 2 rad/s)")
+    ds.add_argument("--reconfiguration-stribeck", action="store_true",
+                    help="fit a Stribeck term to the reconfiguration sweeps (needs >= 5 velocities)")
+
+
+def _read_log(path: str, time_col: str, position_col: str, torque_col: str, args: argparse.Namespace):
+    import numpy as np
+    import pandas as pd
+
+    from ident.encoder import counts_to_angle_rad
+    from ident.errors import DatasetError
+
+    try:
+        frame = pd.read_csv(path)
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: file not found; expected a CSV log") from None
+    except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
+        raise DatasetError(f"{path}: not a readable CSV ({exc})") from None
+    out = []
+    for flag, col in (("--time-col", time_col), ("--position-col", position_col), ("--torque-col", torque_col)):
+        if col not in frame.columns:
+            raise DatasetError(f"{path}: column {col!r} ({flag}) missing; expected one of {list(frame.columns)}")
+        values = pd.to_numeric(frame[col], errors="coerce").to_numpy(dtype=float)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            raise DatasetError(
+                f"{path}: column {col!r} has a missing or non-numeric value at data row {int(np.argmax(bad)) + 1}"
+            )
+        out.append(values)
+    t, q, tau = out
+    if args.counts_per_rev is not None:
+        q = counts_to_angle_rad(np.round(q).astype(np.int64), args.counts_per_rev, args.counter_bits)
+    return t, q, tau
+
+
+def _print_warnings(caught: list[warnings.WarningMessage]) -> None:
+    for w in caught:
+        print(f"dhcvt: warning: {w.message}", file=sys.stderr)
+
+
+def _write_json(path: Path, doc: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+def _run_csv(args: argparse.Namespace) -> int:
+    from ident.errors import InvalidParameterError
+    from ident.idim import InverseDynamicsIdentifier
+
+    if not args.position_col or not args.torque_col:
+        raise InvalidParameterError("--csv needs --position-col and --torque-col")
+    t, q, tau = _read_log(args.csv, args.time_col, args.position_col, args.torque_col, args)
+    options: dict[str, Any] = {"asymmetric": args.asymmetric, "stribeck": args.stribeck}
+    for key in ("axis", "cutoff_hz", "velocity_threshold", "torque_delay_s"):
+        if getattr(args, key) is not None:
+            options[key] = getattr(args, key)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est = InverseDynamicsIdentifier(**options).fit(t, q, tau)
+        if args.validate_csv:
+            t2, q2, tau2 = _read_log(args.validate_csv, args.time_col, args.position_col, args.torque_col, args)
+            est.validate(t2, q2, tau2)
+    _print_warnings(caught)
+    doc = est.result_.to_json_dict()
+    doc["source"] = {
+        "csv": str(args.csv),
+        "time_col": args.time_col,
+        "position_col": args.position_col,
+        "torque_col": args.torque_col,
+        "validate_csv": args.validate_csv,
+    }
+    doc["warnings"] = [str(w.message) for w in caught]
+    out = Path(args.out)
+    if not args.no_figures:
+        from ident.friction_figures import save_idim_figures
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        doc["figures"] = save_idim_figures(est, t, q, tau, out)
+    _write_json(out, doc)
+    r = est.result_
+    summary = ", ".join(f"{n} = {v:.6g}" for n, v in zip(r.parameter_names, r.values))
+    print(f"{summary}; relative error {r.relative_error:.4g}"
+          + (f", validation {r.validation_relative_error:.4g}" if r.validation_relative_error is not None else ""))
+    return 0
+
+
+def _run_datasets(args: argparse.Namespace) -> int:
+    from ident.dataset import read_dataset
+    from ident.friction import fit_friction
+
+    datasets = [read_dataset(p).without_truth() for p in args.datasets]
+    options: dict[str, Any] = {"stribeck": args.reconfiguration_stribeck}
+    if args.min_speed_rad_per_s is not None:
+        options["min_speed_rad_per_s"] = args.min_speed_rad_per_s
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = fit_friction(datasets, **options)
+    _print_warnings(caught)
+    doc = result.to_json_dict()
+    doc["warnings"] = [str(w.message) for w in caught]
+    out = Path(args.out)
+    if not args.no_figures:
+        from ident.friction_figures import save_friction_figures
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        doc["figures"] = save_friction_figures(result, out, datasets)
+    _write_json(out, doc)
+    for name in ("input", "output", "reconfiguration"):
+        est = getattr(result, name)
+        if est is not None:
+            lo, hi = est.coulomb_ci95
+            print(f"{name}: coulomb {est.coulomb_torque_Nm:.5g} N·m [{lo:.5g}, {hi:.5g}], "
+                  f"viscous {est.viscous_Nm_s_per_rad:.5g} N·m·s/rad ({est.shaft} shaft)")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    from ident.errors import InvalidParameterError
+
+    if args.csv and args.datasets:
+        raise InvalidParameterError("give either DATASET directories or --csv FILE, not both")
+    if args.csv:
+        return _run_csv(args)
+    if not args.datasets:
+        raise InvalidParameterError("nothing to fit: give DATASET directories or --csv FILE")
+    return _run_datasets(args)
