@@ -42,9 +42,9 @@ from ident.dataset import (
     STATUS_ABORTED,
     STATUS_COMPLETE,
     STATUS_RUNNING,
-    format_row,
     header_line,
     new_meta,
+    row_template,
     utc_now_iso,
     validate_columns,
     write_json_atomic,
@@ -101,6 +101,7 @@ class DatasetWriter:
         self._hash = hashlib.sha256()
         self._last_flush_t_s: float | None = None
         self._closed = False
+        self._template = row_template(self.columns)
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -157,7 +158,7 @@ class DatasetWriter:
                 f"DatasetWriter({self.out_dir}): row has {len(row)} values; expected {len(self.columns)} "
                 f"for columns {list(self.columns)}"
             )
-        self._buffer.append(format_row(row))
+        self._buffer.append(self._template % tuple(row))  # ident.dataset.row_template
         self.n_rows += 1
         t_s = float(row[0])
         if self._last_flush_t_s is None:

@@ -207,6 +207,15 @@ def _finite(value: Any) -> bool:
         return False
 
 
+def _all_finite(values: Any) -> bool:
+    """True if every value is a finite number (a sum of finite floats stays finite unless it
+    overflows, which only makes this conservative; any NaN or inf makes it non-finite)."""
+    try:
+        return math.isfinite(math.fsum(values))
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
 class Interlocks:
     """Stateful per-cycle checker (one per run).
 
@@ -299,9 +308,10 @@ class Interlocks:
                 )
             counts[name] = raw_int
         truth = getattr(sample, "truth", None) or {}
-        for key, value in truth.items():
-            if not _finite(value):
-                raise InterlockTripped(f"interlock non_finite: truth value {key!r} is {value!r} at t_s={t_s:.6f}")
+        if not _all_finite(truth.values()):  # one sum per cycle; find the culprit only on a trip
+            for key, value in truth.items():
+                if not _finite(value):
+                    raise InterlockTripped(f"interlock non_finite: truth value {key!r} is {value!r} at t_s={t_s:.6f}")
         if self._last_t_s is not None:
             dt = t_s - self._last_t_s
             if dt <= 0:
@@ -380,10 +390,11 @@ class Interlocks:
                 f"interlock torque_limit: commanded drive torque {command.drive_torque_Nm:.4f} N·m exceeds the "
                 f"limit {lim.drive_torque_limit_Nm:.4f} N·m"
             )
-        for i, value in enumerate(logged):
-            if not _finite(value):
-                label = names[i] if i < len(names) else f"#{i}"
-                raise InterlockTripped(f"interlock non_finite: logged command channel {label!r} is {value!r}")
+        if not _all_finite(logged):
+            for i, value in enumerate(logged):
+                if not _finite(value):
+                    label = names[i] if i < len(names) else f"#{i}"
+                    raise InterlockTripped(f"interlock non_finite: logged command channel {label!r} is {value!r}")
         self._motor_torque_cmd_Nm = float(command.motor_torque_Nm)
 
 

@@ -43,6 +43,7 @@ import json
 import math
 import os
 import re
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -187,23 +188,31 @@ def validate_columns(columns: Sequence[str], *, where: str = DATA_FILE) -> None:
             )
 
 
-def format_value(value: Any) -> str:
-    """Text of one CSV cell: integers as integers, floats as the shortest exact repr."""
-    kind = type(value)
-    if kind is float:  # fast paths for the per-row hot loop
-        return repr(value)
-    if kind is int:
-        return str(value)
-    if isinstance(value, (bool, np.bool_)):
-        return "1" if value else "0"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    return repr(float(value))
+#: Significant digits of float cells other than ``t_s``: relative error ≤ 5e-13, far below any
+#: sensor resolution, and about three times faster to write than the shortest exact repr.
+FLOAT_DIGITS = 12
+#: ``t_s`` is written with 17 significant digits, which reads back to the identical float.
+TIME_DIGITS = 17
 
 
-def format_row(values: Sequence[Any]) -> str:
-    """One CSV line (with its ``\\n``) from one row of values."""
-    return ",".join(map(format_value, values)) + "\n"
+def row_template(columns: Sequence[str]) -> str:
+    """The ``%``-format template of one CSV line for ``columns`` (with its ``\\n``).
+
+    ``t_s`` as ``%.17g`` (exact round trip), counters as ``%d``, every other column as
+    ``%.12g``. Use as ``row_template(columns) % tuple(values)``.
+
+    >>> row_template(["t_s", "motor_counts", "torque_Nm"]) % (0.001, 42, 1 / 3)
+    '0.001,42,0.333333333333\\n'
+    """
+    cells = []
+    for name in columns:
+        if name == TIME_COLUMN:
+            cells.append(f"%.{TIME_DIGITS}g")
+        elif name.endswith(COUNT_SUFFIX):
+            cells.append("%d")
+        else:
+            cells.append(f"%.{FLOAT_DIGITS}g")
+    return ",".join(cells) + "\n"
 
 
 def header_line(columns: Sequence[str]) -> str:
@@ -398,9 +407,10 @@ def write_dataset(
     )
     buf = io.StringIO()
     buf.write(header_line(columns))
+    template = row_template(columns)
     cols = [data[c].to_numpy() for c in columns]
     for row in zip(*cols):
-        buf.write(format_row(row))
+        buf.write(template % row)
     raw = buf.getvalue().encode("utf-8")
     with open(path / DATA_FILE, "wb") as fh:
         fh.write(raw)
@@ -713,10 +723,12 @@ def _parse_data(raw: bytes, meta: Mapping[str, Any], data_path: Path) -> pd.Data
     for c in count_cols:
         dtypes[c] = np.uint64
     try:
-        frame = pd.read_csv(
-            io.BytesIO(raw), header=0, names=columns, dtype=dtypes, engine="c",
-            na_filter=True, keep_default_na=True, skip_blank_lines=False,
-        )
+        with warnings.catch_warnings():  # bad cells are diagnosed below; pandas' cast warnings add nothing
+            warnings.simplefilter("ignore", RuntimeWarning)
+            frame = pd.read_csv(
+                io.BytesIO(raw), header=0, names=columns, dtype=dtypes, engine="c",
+                na_filter=True, keep_default_na=True, skip_blank_lines=False,
+            )
     except Exception:  # noqa: BLE001 - any parser failure is diagnosed below, column by column
         frame = None
     if frame is None or len(frame.columns) != len(columns):

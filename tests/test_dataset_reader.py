@@ -64,11 +64,15 @@ def _edit_meta(path, **changes):
     (path / "meta.json").write_text(json.dumps(meta))
 
 
-def test_round_trip_is_exact(tmp_path, rng):
+def test_round_trip(tmp_path, rng):
+    """Counts and t_s come back exactly, other floats to 12 significant digits (FORMAT.md)."""
     frame = _frame(rng)
     write_dataset(tmp_path / "ds", frame, experiment="unit", parameters={"a": 1}, encoders=ENC)
     ds = read_dataset(tmp_path / "ds")
-    pd.testing.assert_frame_equal(ds.data, frame, check_dtype=False)
+    pd.testing.assert_frame_equal(ds.data, frame, check_dtype=False, check_exact=False, rtol=5e-12, atol=0)
+    for exact in ("t_s", "flywheel_counts", "load_counts", "motor_counts"):
+        assert (ds.data[exact].to_numpy() == frame[exact].to_numpy()).all(), exact
+    assert not (ds.data["ratio_desired"].to_numpy() == frame["ratio_desired"].to_numpy()).all()
     assert ds.data["motor_counts"].dtype == np.int64
     assert ds.status == "complete" and ds.experiment == "unit" and ds.parameters == {"a": 1}
     assert ds.counts_per_rev("load") == 2000 and ds.counter_bits("motor") == 16

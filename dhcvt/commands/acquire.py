@@ -1,0 +1,98 @@
+"""``dhcvt acquire PLAN``: run an experiment plan on a rig backend and log it as a dataset."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+COMMAND = ("acquire",)
+HELP = "run an experiment plan on a rig backend (simulator or rig) and log it as a dataset"
+
+
+def _plan_names() -> tuple[str, ...]:
+    from acquisition.plans import PLAN_NAMES
+
+    return tuple(PLAN_NAMES)
+
+
+def _plans_epilog() -> str:
+    from acquisition.plans import PLAN_NAMES, plan_summary
+
+    width = max(len(n) for n in PLAN_NAMES)
+    lines = ["plans:"]
+    for name in PLAN_NAMES:
+        summary = plan_summary(name).removeprefix(f"``{name}``:").strip()
+        lines.append(f"  {name:<{width}}  {summary}")
+    lines += [
+        "",
+        "Plan options are the fields of the plan's options (see the plan's documentation);",
+        "give them as --option KEY=VALUE, e.g. --option speeds_rad_per_s=30,20.",
+        "On an interlock trip, Ctrl-C or an error the rig is put in its safe state first",
+        "(drive off, reconfiguration motor unpowered), then the dataset is closed 'aborted'.",
+    ]
+    return "\n".join(lines)
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    from acquisition.backends import BACKEND_NAMES
+
+    names = _plan_names()
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = _plans_epilog()
+    parser.add_argument("plan", metavar="PLAN", choices=names, help=f"experiment plan: {', '.join(names)}")
+    parser.add_argument("--backend", required=True, choices=BACKEND_NAMES, help="rig backend")
+    parser.add_argument(
+        "--rig", default=None, metavar="as-built|as-simulated|FILE.toml",
+        help="rig parameter set (simulator; default: the backend's, 'as-built')",
+    )
+    parser.add_argument("--seed", type=int, default=None, help="simulator noise seed (default: the backend's, 0)")
+    parser.add_argument("--address", default=None, help="network address of a remote target")
+    parser.add_argument("--out", required=True, metavar="DIR", help="new dataset directory")
+    parser.add_argument(
+        "--option", action="append", default=[], metavar="KEY=VALUE",
+        help="plan option (repeatable)",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def parse_options(items: list[str]) -> dict[str, str]:
+    """``['a=1', 'b=x,y']`` → ``{'a': '1', 'b': 'x,y'}`` (values stay strings; plans convert)."""
+    options: dict[str, str] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--option {item!r}: expected KEY=VALUE")
+        if key in options:
+            raise ValueError(f"--option {key!r} given twice")
+        options[key] = value.strip()
+    return options
+
+
+def run(args: argparse.Namespace) -> int:
+    from acquisition.backends import make_rig
+    from acquisition.plans import make_plan
+    from acquisition.run_loop import run_plan
+
+    plan = make_plan(args.plan, **parse_options(args.option))
+    rig_kwargs = {"address": args.address}
+    if args.rig is not None:
+        rig_kwargs["rig"] = args.rig
+    if args.seed is not None:
+        rig_kwargs["seed"] = args.seed
+    rig = make_rig(args.backend, **rig_kwargs)
+    try:
+        result = run_plan(
+            rig, plan, args.out, progress=not args.quiet,
+            extra_meta={"acquire": {"backend": args.backend, "rig": args.rig, "seed": args.seed,
+                                    "options": parse_options(args.option)}},
+        )
+    finally:
+        rig.close()
+    summary = f"{result.path}: {result.status}, {result.n_rows} rows, {result.run_time_s:.3f} s of run time"
+    if result.complete:
+        print(summary)
+        return 0
+    print(summary, file=sys.stdout)
+    print(f"dhcvt: run aborted: {result.reason}", file=sys.stderr)
+    return 1

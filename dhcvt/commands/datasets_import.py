@@ -1,0 +1,23 @@
+"""``dhcvt datasets import LOG.csv --map MAP.toml --out DIR``: foreign log → dataset."""
+
+from __future__ import annotations
+
+import argparse
+
+COMMAND = ("datasets", "import")
+HELP = "import a foreign CSV log (e.g. a 20-sim 4C export) through a column map"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", metavar="LOG.csv", help="the CSV log")
+    parser.add_argument("--map", required=True, metavar="MAP.toml",
+                        help="column map (see datasets/FORMAT.md; example in datasets/examples/)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="new dataset directory")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ident.dataset_import import import_log
+
+    meta = import_log(args.log, args.map, args.out)
+    print(f"{args.out}: imported {meta['n_rows']} rows ({meta['experiment']['name']}, {len(meta['columns'])} columns)")
+    return 0

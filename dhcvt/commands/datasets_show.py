@@ -1,0 +1,47 @@
+"""``dhcvt datasets show DATASET``: metadata and columns of one dataset."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+COMMAND = ("datasets", "show")
+HELP = "show a dataset's metadata, columns and validation result"
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", metavar="DATASET", help="dataset directory")
+    parser.add_argument("--json", action="store_true", help="print meta.json as it is")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ident.dataset import STATUS_RUNNING, column_unit, read_dataset, read_meta
+
+    meta = read_meta(args.dataset)
+    if args.json:
+        print(json.dumps(meta, indent=2))
+        return 0
+    incomplete = meta["status"] == STATUS_RUNNING
+    ds = read_dataset(args.dataset, allow_incomplete=incomplete)
+    t = ds.data["t_s"]
+    software = meta.get("software", {})
+    lines = [
+        f"dataset      {ds.path}",
+        f"experiment   {ds.experiment}  {json.dumps(ds.parameters, sort_keys=True)}",
+        f"status       {meta['status']}" + (f"  reason: {meta.get('reason')}" if meta.get("reason") else ""),
+        f"rows         {len(ds.data)}" + (f"  t_s {t.iloc[0]:.3f} … {t.iloc[-1]:.3f} s" if len(t) else ""),
+        f"period       {ds.control_period_s} s",
+        f"backend      {meta['rig']['backend']}  seed {meta.get('seed')}  rig hash {meta['rig'].get('parameter_hash')}",
+        f"software     {software.get('name')} {software.get('version')}  commit {software.get('git_commit')}"
+        + ("  (dirty)" if software.get("git_dirty") else ""),
+        f"started      {meta['start_time_utc']}  ended {meta.get('end_time_utc')}",
+        "encoders     " + ", ".join(f"{n}: {e['counts_per_rev']} counts/rev, {e['counter_bits']} bit"
+                                    for n, e in meta["encoders"].items()),
+        "checksum     " + ("not yet written (run did not finish; 'dhcvt datasets recover' closes it)"
+                           if incomplete else f"sha256 {meta['data_sha256']} OK"),
+        "columns",
+    ]
+    for name in ds.data.columns:
+        lines.append(f"  {name:<40} {column_unit(name)}")
+    print("\n".join(lines))
+    return 0
