@@ -42,8 +42,8 @@ friction wheels together when it raises φ and relieves them when it lowers φ, 
     g(v) = (1 + a·sin φ)·max(0.2, 1 + β·T)·(F_c + (F_s − F_c)·exp(−(v/v_s)²))
     ż = v − σ0·|v|·z/g(v),    F = σ0·z + σ1·ż + σ2·v
 
-z is advanced with the exact exponential solution for frozen v (stable for any step), the
-rest with semi-implicit Euler. The hysteresis between motor angle and sphere angle emerges
+z is advanced with implicit Euler for frozen v (stable for any step), the rest with
+semi-implicit Euler. The hysteresis between motor angle and sphere angle emerges
 from backlash, compliance and friction; there is no hysteresis operator here.
 """
 
@@ -152,12 +152,22 @@ def ratio_of_sphere_angle(p, phi):
 
 
 @njit(cache=True)
+def _tanh(x):
+    """tanh, short-cut where it is ±1 to double precision (|x| > 19.1)."""
+    if x > 20.0:
+        return 1.0
+    if x < -20.0:
+        return -1.0
+    return math.tanh(x)
+
+
+@njit(cache=True)
 def smooth_friction(v, fc, b, fs, vs, eps):
     """Friction torque opposing v and its derivative dτ/dv (see FrictionParams)."""
     q = (v / vs) ** 2
     e = math.exp(-q) if (fs != 0.0 and q < 60.0) else 0.0
     level = fc + fs * e
-    th = math.tanh(v / eps)
+    th = _tanh(v / eps)
     tau = level * th + b * v
     dlevel = fs * e * (-2.0 * v / (vs * vs))
     dtau = dlevel * th + level * (1.0 - th * th) / eps + b
@@ -210,16 +220,18 @@ def drive_train_step(s, p, r, drive_torque_Nm, h):
     b0 = If * wf0 + hh * (F0 - r * k1 * d10)
     b1 = Jh * wh0 + hh * (k1 * d10 - k2 * d20)
     b2 = Jl * wl0 + hh * (F2 + k2 * d20)
-    # Thomas algorithm
-    m1 = o01 / d0
+    # Thomas algorithm (three divisions)
+    i0 = 1.0 / d0
+    m1 = o01 * i0
     d1p = d1 - m1 * o01
     b1p = b1 - m1 * b0
-    m2 = o12 / d1p
+    i1 = 1.0 / d1p
+    m2 = o12 * i1
     d2p = d2 - m2 * o12
     b2p = b2 - m2 * b1p
     wl = b2p / d2p
-    wh = (b1p - o12 * wl) / d1p
-    wf = (b0 - o01 * wh) / d0
+    wh = (b1p - o12 * wl) * i1
+    wf = (b0 - o01 * wh) * i0
     v1 = r * wf - wh
     v2 = wh - wl
     tau_fi = fi0 + dfi * (wf - wf0)
@@ -272,7 +284,7 @@ def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
         slope = ad / (2.0 * b) if b > 0.0 else 1.0
     T = p[P_KT] * dz + p[P_CT] * slope * (wm / N - wphi)
     # motor with smooth Coulomb + viscous friction
-    tmf = p[P_MC] * math.tanh(wm / p[P_MEPS]) + p[P_MB] * wm
+    tmf = p[P_MC] * _tanh(wm / p[P_MEPS]) + p[P_MB] * wm
     wm_new = wm + h * (motor_torque_Nm - T / N - tmf) / p[P_JM]
     # LuGre friction at the contact/rail, level scaled by the contact normal force
     scale = (1.0 + p[P_AGAIN] * sin_phi) * max(0.2, 1.0 + p[P_LGAIN] * T)
@@ -281,9 +293,8 @@ def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
     av = abs(wphi)
     zdot = wphi - p[P_S0] * av * z / g
     F = p[P_S0] * z + p[P_S1] * zdot + p[P_S2] * wphi
-    if av > 0.0:
-        zss = g / p[P_S0] * (1.0 if wphi > 0.0 else -1.0)
-        z = zss + (z - zss) * math.exp(-p[P_S0] * av / g * h)
+    # implicit Euler in z for frozen v: stable for any step, tends to z_ss = g·sign(v)/σ0
+    z = (z + h * wphi) / (1.0 + h * p[P_S0] * av / g)
     # gravity minus compensator, end stops
     tres = -p[P_MGL] * cos_phi + p[P_KGC] * (p[P_PHIGC] - phi)
     tstop = 0.0

@@ -104,6 +104,8 @@ class SimRig:
         self._initial_ratio = float(initial_ratio)
         self._initial_wf = float(initial_flywheel_velocity_rad_per_s)
         self._p = ph.pack_params(params)
+        self._p_list = self._p.tolist()
+        self._ratio_consts = (params.ratio_map.planetary_constant, params.ratio_map.fixed_ratio ** 2)
         self._n_sub = params.physics_steps_per_control
         self._h = params.control_period_s / params.physics_steps_per_control
         self._closed = False
@@ -130,6 +132,12 @@ class SimRig:
         self._k = 0
         self._command = SAFE_COMMAND
         self._rng = np.random.default_rng(self._seed)
+        self._noise_block = np.zeros((0, 3))
+        self._noise_pos = 0
+        self._count_scale = {
+            name: (spec.counts_per_rev / (2.0 * math.pi), 1 << spec.counter_bits)
+            for name, spec in params.encoders.items()
+        }
         self._energy0 = self._total_energy()
         self._sample = self._make_sample()
 
@@ -210,47 +218,62 @@ class SimRig:
         }
 
     # --- internals ----------------------------------------------------------------------------
-    def _counts(self, name: str, angle_rad: float) -> int:
-        spec = self._params.encoders[name]
-        x = angle_rad * spec.counts_per_rev / (2.0 * math.pi)
-        if self._noise and self._params.encoder_noise_std_counts > 0:
-            x += self._params.encoder_noise_std_counts * self._rng.standard_normal()
-        return int(math.floor(x)) % (1 << spec.counter_bits)
+    def _noise_counts(self) -> tuple[float, float, float]:
+        """Read noise for (flywheel, load, motor), drawn in blocks from the seeded generator."""
+        if self._noise_pos >= self._noise_block.shape[0]:
+            self._noise_block = self._params.encoder_noise_std_counts * self._rng.standard_normal((1024, 3))
+            self._noise_pos = 0
+        row = self._noise_block[self._noise_pos]
+        self._noise_pos += 1
+        return float(row[0]), float(row[1]), float(row[2])
+
+    def _counts(self, name: str, angle_rad: float, noise: float) -> int:
+        counts_per_rad, modulus = self._count_scale[name]
+        return int(math.floor(angle_rad * counts_per_rad + noise)) % modulus
 
     def _total_energy(self) -> float:
         kin, spring = ph.drive_train_energy_J(self._s, self._p)
         return kin + spring
 
     def _make_sample(self) -> RigSample:
-        s = self._s
-        kin, spring = ph.drive_train_energy_J(s, self._p)
+        v = self._s.tolist()
+        p = self._p_list
+        kin = 0.5 * (p[ph.P_IF] * v[ph.S_FLYWHEEL_VEL] ** 2 + p[ph.P_JH] * v[ph.S_HEMI_VEL] ** 2
+                     + p[ph.P_JL] * v[ph.S_LOAD_VEL] ** 2)
+        spring = 0.5 * (p[ph.P_K1] * v[ph.S_DEFL1] ** 2 + p[ph.P_K2] * v[ph.S_DEFL2] ** 2)
+        phi = v[ph.S_SPHERE_ANGLE]
+        X, rfr2 = self._ratio_consts
         truth = {
-            "sphere_angle_rad": float(s[ph.S_SPHERE_ANGLE]),
-            "sphere_velocity_rad_per_s": float(s[ph.S_SPHERE_VEL]),
-            "ratio": float(ph.ratio_of_sphere_angle(self._p, s[ph.S_SPHERE_ANGLE])),
-            "flywheel_angle_rad": float(s[ph.S_FLYWHEEL_ANGLE]),
-            "flywheel_velocity_rad_per_s": float(s[ph.S_FLYWHEEL_VEL]),
-            "load_angle_rad": float(s[ph.S_LOAD_ANGLE]),
-            "load_velocity_rad_per_s": float(s[ph.S_LOAD_VEL]),
-            "fixed_hemisphere_velocity_rad_per_s": float(s[ph.S_HEMI_VEL]),
-            "motor_angle_rad": float(s[ph.S_MOTOR_ANGLE]),
-            "motor_velocity_rad_per_s": float(s[ph.S_MOTOR_VEL]),
-            "motor_torque_applied_Nm": float(s[ph.S_TAU_MOTOR]),
-            "drive_torque_applied_Nm": float(s[ph.S_TAU_DRIVE]),
-            "input_friction_torque_Nm": float(s[ph.S_TAU_FRICTION_IN]),
-            "output_friction_torque_Nm": float(s[ph.S_TAU_FRICTION_OUT]),
-            "contact_friction_torque_Nm": float(s[ph.S_TAU_LUGRE]),
-            "transmission_torque_Nm": float(s[ph.S_TAU_TRANSMISSION]),
+            "sphere_angle_rad": phi,
+            "sphere_velocity_rad_per_s": v[ph.S_SPHERE_VEL],
+            "ratio": (-rfr2 * (1.0 + X) + X * math.tan(phi)) / rfr2,
+            "flywheel_angle_rad": v[ph.S_FLYWHEEL_ANGLE],
+            "flywheel_velocity_rad_per_s": v[ph.S_FLYWHEEL_VEL],
+            "load_angle_rad": v[ph.S_LOAD_ANGLE],
+            "load_velocity_rad_per_s": v[ph.S_LOAD_VEL],
+            "fixed_hemisphere_velocity_rad_per_s": v[ph.S_HEMI_VEL],
+            "motor_angle_rad": v[ph.S_MOTOR_ANGLE],
+            "motor_velocity_rad_per_s": v[ph.S_MOTOR_VEL],
+            "motor_torque_applied_Nm": v[ph.S_TAU_MOTOR],
+            "drive_torque_applied_Nm": v[ph.S_TAU_DRIVE],
+            "input_friction_torque_Nm": v[ph.S_TAU_FRICTION_IN],
+            "output_friction_torque_Nm": v[ph.S_TAU_FRICTION_OUT],
+            "contact_friction_torque_Nm": v[ph.S_TAU_LUGRE],
+            "transmission_torque_Nm": v[ph.S_TAU_TRANSMISSION],
             "kinetic_energy_J": kin,
             "spring_energy_J": spring,
-            "dissipated_energy_J": float(s[ph.S_E_DAMPER] + s[ph.S_E_FRICTION_IN] + s[ph.S_E_FRICTION_OUT]),
-            "drive_work_J": float(s[ph.S_W_DRIVE]),
+            "dissipated_energy_J": v[ph.S_E_DAMPER] + v[ph.S_E_FRICTION_IN] + v[ph.S_E_FRICTION_OUT],
+            "drive_work_J": v[ph.S_W_DRIVE],
         }
+        if self._noise and self._params.encoder_noise_std_counts > 0:
+            nf, nl, nm = self._noise_counts()
+        else:
+            nf = nl = nm = 0.0
         return RigSample(
             t_s=self.t_s,
-            flywheel_counts=self._counts("flywheel", s[ph.S_FLYWHEEL_ANGLE]),
-            load_counts=self._counts("load", s[ph.S_LOAD_ANGLE]),
-            motor_counts=self._counts("motor", s[ph.S_MOTOR_ANGLE]),
+            flywheel_counts=self._counts("flywheel", truth["flywheel_angle_rad"], nf),
+            load_counts=self._counts("load", truth["load_angle_rad"], nl),
+            motor_counts=self._counts("motor", truth["motor_angle_rad"], nm),
             truth=truth,
         )
 

@@ -1,0 +1,147 @@
+"""Real-time factor of the simulated DH-CVT rig (simulated seconds per wall-clock second).
+
+Run: ``python benchmarks/bench_sim.py [--seconds 60] [--repeat 3]``
+
+Measured in the same run, best of ``--repeat``:
+
+1. physics alone: the compiled kernel for all control periods in one call (open-loop torques);
+2. SimRig under a simple controller (PD on the motor encoder, hand drill for the first 6 s),
+   one Python ``read/write/advance`` per 1 kHz period, as the run loop drives it;
+3. the same Python loop against a stub rig that does no physics (the loop's own overhead);
+4. the CPA plan (``acquisition.plans``) through the in-memory driver, if it is importable.
+
+It prints each real-time factor and the ratios between them, so the numbers can be compared
+across machines (absolute times drift on a shared machine).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from acquisition.rig import RigCommand, RigSample
+from acquisition.rig_params import load_rig_params
+from acquisition.sim import SimRig
+from acquisition.sim import physics as ph
+from acquisition.sim.testing import MotorAnglePD
+
+
+def best_of(repeat: int, fn) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def command_profile(n: int) -> tuple[np.ndarray, np.ndarray]:
+    k = np.arange(n)
+    motor_cmd_rad = 20.0 * np.sin(2 * math.pi * k / 8000.0)  # ±20 rad motor, 8 s period
+    drive_Nm = np.where(k < 6000, 1.0, 0.0)  # hand drill for 6 s, then coast
+    return motor_cmd_rad, drive_Nm
+
+
+class StubRig:
+    """Same interface, no physics: measures the Python loop's own cost."""
+
+    def __init__(self, params) -> None:
+        self.control_period_s = params.control_period_s
+        self.encoders = params.encoders
+        self._sample = RigSample(0.0, 0, 0, 0, {})
+        self._command = RigCommand()
+
+    def read(self) -> RigSample:
+        return self._sample
+
+    def write(self, command: RigCommand) -> None:
+        self._command = command
+
+    def advance(self) -> None:
+        pass
+
+
+def python_loop(rig, motor_cmd_rad: np.ndarray, drive_Nm: np.ndarray) -> None:
+    pd = MotorAnglePD(rig.encoders["motor"], rig.control_period_s)
+    for k in range(motor_cmd_rad.shape[0]):
+        s = rig.read()
+        u = pd.torque_Nm(motor_cmd_rad[k], s.motor_counts)
+        rig.write(RigCommand(motor_torque_Nm=u, drive_torque_Nm=drive_Nm[k]))
+        rig.advance()
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated time per run, s")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per measurement (best is kept)")
+    ap.add_argument("--rig", default="as-built")
+    args = ap.parse_args(argv)
+
+    params = load_rig_params(args.rig)
+    n = int(round(args.seconds / params.control_period_s))
+    motor_cmd_rad, drive_Nm = command_profile(n)
+    physics_rate = params.physics_steps_per_control / params.control_period_s
+    print(f"rig {params.name}: {args.seconds:g} s simulated, physics {physics_rate:.0f} Hz, control "
+          f"{1 / params.control_period_s:.0f} Hz, best of {args.repeat}")
+
+    # compile / load the kernel cache outside the timings
+    warm = SimRig(params, encoder_noise=False)
+    rec = np.zeros((10, ph.N_STATE))
+    ph.run_open_loop(warm.state_array(), warm._p, np.zeros(10), np.zeros(10), warm._n_sub, warm._h, rec)
+
+    # 1. physics alone: torques recorded from a closed-loop run, replayed open loop in one call
+    rig = SimRig(params, encoder_noise=False)
+    torques = np.empty(n)
+    pd = MotorAnglePD(rig.encoders["motor"], rig.control_period_s)
+    for k in range(min(n, 20000)):
+        s = rig.read()
+        torques[k] = pd.torque_Nm(motor_cmd_rad[k], s.motor_counts)
+        rig.write(RigCommand(motor_torque_Nm=torques[k], drive_torque_Nm=drive_Nm[k]))
+        rig.advance()
+    if n > 20000:
+        torques[20000:] = np.resize(torques[:20000], n - 20000)
+    record = np.zeros((n, ph.N_STATE))
+
+    def physics_only():
+        r = SimRig(params, encoder_noise=False)
+        ph.run_open_loop(r.state_array(), r._p, torques, drive_Nm, r._n_sub, r._h, record)
+
+    t_phys = best_of(args.repeat, physics_only)
+
+    # 2. SimRig through the Rig protocol under the PD
+    t_rig = best_of(args.repeat, lambda: python_loop(SimRig(params, encoder_noise=True, seed=1), motor_cmd_rad, drive_Nm))
+
+    # 3. Python loop overhead alone
+    t_stub = best_of(args.repeat, lambda: python_loop(StubRig(params), motor_cmd_rad, drive_Nm))
+
+    rows = [("physics alone (one kernel call)", t_phys), ("SimRig + PD (Python loop at 1 kHz)", t_rig),
+            ("Python loop on a stub rig", t_stub)]
+
+    # 4. CPA plan, when the plans package is there
+    try:
+        from acquisition.plans import make_plan
+        from acquisition.plans.driver import drive_plan
+    except ImportError as exc:  # pragma: no cover - depends on the tree
+        print(f"(CPA skipped: {exc})")
+    else:
+        cpa_seconds = args.seconds
+
+        def cpa():
+            plan = make_plan("cpa", motion_time_s=max(1.0, cpa_seconds - 10.0))
+            drive_plan(SimRig(params, encoder_noise=True, seed=1), plan, max_duration_s=cpa_seconds)
+
+        rows.append(("CPA plan via drive_plan (controllers + logging)", best_of(1, cpa)))
+
+    for label, t in rows:
+        print(f"  {label:<50s} {t:8.3f} s wall   real-time factor {args.seconds / t:9.1f}x")
+    print(f"  physics per sub-step: {t_phys / (n * params.physics_steps_per_control) * 1e9:.0f} ns")
+    print(f"  ratio physics-alone RTF / SimRig-loop RTF:        {t_rig / t_phys:6.1f}")
+    print(f"  share of the SimRig loop spent outside the kernel: {1 - t_phys / t_rig:6.1%}")
+    print(f"  stub-loop overhead / physics time:                {t_stub / t_phys:6.2f}")
+
+
+if __name__ == "__main__":
+    main()
