@@ -13,6 +13,7 @@ from acquisition.plans.cpa import load_input_friction
 from acquisition.rig_params import load_rig_params
 from acquisition.sim import SimRig
 from hysteresis.errors import InvalidParameterError
+from ident.encoder import counts_to_angle_rad
 
 CPA_SPEED_RAD_PER_S = 350 * 2 * np.pi / 60  # report §5.3
 
@@ -180,3 +181,32 @@ def test_input_friction_from_json(tmp_path):
         load_input_friction(str(bad))
     with pytest.raises(InvalidParameterError, match="input_friction"):
         make_plan("cpa", input_friction=object())
+
+
+def test_cpa_loads_a_hysteresis_compensator_json(tmp_path):
+    # The hook with the hysteresis package's own document and streaming compensator: a small
+    # classical PI from motor angle (rad) to sphere angle (rad) around the nominal reduction.
+    import hysteresis
+
+    params = load_rig_params("as-built")
+    red = params.motor_to_sphere.reduction
+    phi0 = params.motor_to_sphere.sphere_angle_at_motor_zero_rad
+    forward = hysteresis.PIParameters(thresholds=(0.0, 2.0, 6.0), weights=(0.6 / red, 0.25 / red, 0.15 / red), offset=phi0)
+    path = tmp_path / "comp.json"
+    hysteresis.save_compensator(
+        path, forward, input_name="motor_angle", input_unit="rad", output_name="sphere_angle",
+        output_unit="rad", valid_input_range=(-130.0, 60.0),
+    )
+    plan = make_plan("cpa", compensator=str(path), motion_time_s=1.0)
+    assert plan.parameters()["compensator"] == str(path)
+    df = drive_plan(SimRig(params, seed=1), plan)
+    assert (df.compensator_enabled_flag == 1.0).all()
+    # Same commands as the document's compensator run offline from a virgin state at the
+    # first measured motor angle.
+    spec = params.encoders["motor"]
+    m0 = float(counts_to_angle_rad(df.motor_counts.to_numpy()[:1], spec.counts_per_rev, spec.counter_bits)[0])
+    offline = hysteresis.load_compensator(path).compensator(initial_input=m0)
+    phi = params.ratio_map.sphere_angle_rad(df.ratio_desired.to_numpy())
+    np.testing.assert_allclose(df.motor_angle_cmd_rad, offline.apply(phi), rtol=0, atol=1e-9)
+    # and not simply the nominal map.
+    assert np.abs(df.motor_angle_cmd_rad - params.motor_to_sphere.motor_angle_rad(phi)).max() > 0.5

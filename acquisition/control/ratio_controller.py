@@ -28,8 +28,10 @@ Pass any object with::
     reset() -> None
 
 (the hysteresis package's streaming compensator, H⁻¹ of the fitted motor-angle ↦ sphere-angle
-model, has exactly this shape). It is called once per period, in time order, and reset by
-:meth:`RatioController.reset`; it holds its own state (the play operators' memory). Without a
+model, has exactly this shape: ``hysteresis.load_compensator(path).compensator()``). It is called
+once per period, in time order, and reset by :meth:`RatioController.reset`; it holds its own
+state (the play operators' memory). The plans reset it, at their first sample, to a virgin state
+at the measured motor angle when its ``reset`` takes an argument (``reset(input_value)``). Without a
 compensator the nominal relation φ = φ₀ + θ/201.57 is inverted, which is what the report's
 controller did and why the rig ran at r ≈ 0.3 when 0 was commanded.
 
@@ -45,6 +47,7 @@ True
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -53,6 +56,15 @@ from typing import Any, Protocol, runtime_checkable
 from acquisition.control.servo import ServoPDParams, rule_of_thumb_pd, tustin_lead_lag
 from hysteresis.errors import InvalidParameterError
 from ident.kinematics import MotorToSphere, RatioMap
+
+
+def _accepts_argument(method: Callable[..., Any]) -> bool:
+    """Whether ``method`` takes at least one positional argument."""
+    try:
+        params = inspect.signature(method).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL) for p in params)
 
 
 @runtime_checkable
@@ -310,8 +322,13 @@ class RatioController:
             compensator=compensator,
         )
 
-    def reset(self) -> None:
-        """Clear the PID memory, the command-velocity filter and the compensator's state."""
+    def reset(self, motor_angle_rad: float | None = None) -> None:
+        """Clear the PID memory, the command-velocity filter and the compensator's state.
+
+        With ``motor_angle_rad`` (the motor angle the rig rests at), a compensator whose
+        ``reset`` accepts an input value (the hysteresis package's ``Compensator.reset(input_value)``)
+        restarts from a virgin state at that angle; otherwise ``reset()`` is called bare.
+        """
         self._e_prev = 0.0
         self._v_prev = 0.0
         self._integral = 0.0
@@ -319,7 +336,10 @@ class RatioController:
         self._cmd_velocity = 0.0
         self._started = False
         if self.compensator is not None:
-            self.compensator.reset()
+            if motor_angle_rad is not None and _accepts_argument(self.compensator.reset):
+                self.compensator.reset(float(motor_angle_rad))
+            else:
+                self.compensator.reset()
 
     def motor_angle_command_rad(self, sphere_angle_desired_rad: float) -> float:
         """The hook: desired sphere angle → motor angle command (compensator or nominal)."""

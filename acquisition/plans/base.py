@@ -260,6 +260,8 @@ class ControlledPlan:
             self.initial_ratio = float(
                 self.rig_params.ratio_map.ratio(self.rig_params.motor_to_sphere.sphere_angle_rad(self.motor_angle_rad))
             )
+            # The compensator starts virgin where the motor rests (see the ratio-controller hook).
+            self.controller.reset(self.motor_angle_rad)
             self._first_step = False
         decision = self.control(t)
         if decision.motor_angle_cmd_rad is not None:
