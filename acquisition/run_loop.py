@@ -26,7 +26,7 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -159,6 +159,7 @@ def run_plan(
     max_duration_s: float | None = None,
     progress_stream: TextIO | None = None,
     extra_meta: Mapping[str, Any] | None = None,
+    truth_channels: Sequence[str] | None = None,
 ) -> RunResult:
     """Run ``plan`` on ``rig`` at the control rate and log it as a dataset in ``out_dir``.
 
@@ -184,6 +185,10 @@ def run_plan(
         Where the progress bar goes (default ``sys.stderr``).
     extra_meta : mapping, optional
         Additional top-level ``meta.json`` entries (e.g. the CLI's rig choice).
+    truth_channels : sequence of str, optional
+        Which of the rig's truth channels to log (names without the ``truth_`` prefix);
+        ``None`` logs all of them, ``()`` none (smaller files). A name the rig does not
+        report is a ``ValueError``.
 
     Returns
     -------
@@ -219,7 +224,17 @@ def run_plan(
             command_columns = tuple(plan.command_columns())
             description = dict(rig.describe())
             sample = rig.read()
-            truth_keys = tuple(getattr(sample, "truth", None) or {}) if sample is not None else ()
+            available = tuple(getattr(sample, "truth", None) or {}) if sample is not None else ()
+            if truth_channels is None:
+                truth_keys = available
+            else:
+                truth_keys = tuple(truth_channels)
+                unknown = [k for k in truth_keys if k not in available]
+                if unknown:
+                    raise ValueError(
+                        f"run_plan: truth channel {unknown[0]!r} not reported by the rig; expected names from "
+                        f"{list(available)}"
+                    )
             columns = (TIME_COLUMN, *COUNT_COLUMNS, *command_columns, *(TRUTH_PREFIX + k for k in truth_keys))
             if len(set(columns)) != len(columns):
                 raise ValueError(

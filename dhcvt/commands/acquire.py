@@ -52,7 +52,24 @@ def register(parser: argparse.ArgumentParser) -> None:
         "--option", action="append", default=[], metavar="KEY=VALUE",
         help="plan option (repeatable)",
     )
+    parser.add_argument(
+        "--truth", default="all", metavar="all|none|NAME,NAME",
+        help="simulator truth channels to log as truth_* columns (default: all)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def parse_truth(text: str) -> tuple[str, ...] | None:
+    """``'all'`` → ``None`` (every channel), ``'none'`` → ``()``, ``'a,b'`` → ``('a', 'b')``."""
+    text = text.strip()
+    if text == "all":
+        return None
+    if text == "none":
+        return ()
+    names = tuple(n.strip().removeprefix("truth_") for n in text.split(",") if n.strip())
+    if not names:
+        raise ValueError(f"--truth {text!r}: expected 'all', 'none' or channel names separated by commas")
+    return names
 
 
 def parse_options(items: list[str]) -> dict[str, str]:
@@ -75,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
     from acquisition.run_loop import run_plan
 
     plan = make_plan(args.plan, **parse_options(args.option))
+    parse_truth(args.truth)  # reject a bad --truth before building the rig
     rig_kwargs = {"address": args.address}
     if args.rig is not None:
         rig_kwargs["rig"] = args.rig
@@ -83,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     rig = make_rig(args.backend, **rig_kwargs)
     try:
         result = run_plan(
-            rig, plan, args.out, progress=not args.quiet,
+            rig, plan, args.out, progress=not args.quiet, truth_channels=parse_truth(args.truth),
             extra_meta={"acquire": {"backend": args.backend, "rig": args.rig, "seed": args.seed,
                                     "options": parse_options(args.option)}},
         )
