@@ -186,3 +186,15 @@ def test_load_disc_eq_3_2():
     rho, h, ro, ri = 2700.0, 0.02, 0.05, 0.01
     assert disc_inertia_kg_m2(rho, h, ro, ri) == pytest.approx(0.5 * disc_mass_kg(rho, h, ro, ri) * (ro**2 + ri**2))
     assert load_rig_params("as-built").drive_train.load_inertia_kg_m2 == I_l
+
+
+def test_transmission_stiffness_belt_and_flex_arm_in_series():
+    rc = load_rig_params("as-built").reconfiguration
+    kb = 7.5e6 * 0.02822**2  # table A.2 belt stiffness at the 28.22 mm pulley, N·m/rad
+    kf = rc.flex_arm_stiffness_Nm_per_rad
+    assert rc.transmission_stiffness_Nm_per_rad() == pytest.approx(kb * kf / (kb + kf), rel=1e-12)
+    rigid = dataclasses.replace(rc, belt_rigid=True)
+    assert rigid.transmission_stiffness_Nm_per_rad() == kf
+    assert rigid.frame_mode_rad_per_s() > rc.frame_mode_rad_per_s()
+    # gearbox backlash at the gearbox output, seen at the lever through the belt (÷ 28.22/4.9)
+    assert rc.backlash_at_lever_rad() == pytest.approx(rc.gearbox_backlash_rad * 4.9 / 28.22)

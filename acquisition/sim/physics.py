@@ -43,7 +43,13 @@ friction wheels together when it raises φ and relieves them when it lowers φ, 
     ż = v − σ0·|v|·z/g(v),    F = σ0·z + σ1·ż + σ2·v
 
 z is advanced with implicit Euler for frozen v (stable for any step), the rest with
-semi-implicit Euler. The hysteresis between motor angle and sphere angle emerges
+semi-implicit Euler.
+
+Not modelled (documented simplifications): the reaction of the traction forces on the mobile
+frame (the mechanism and the drive train couple only through r(φ)); CVT slip; the planet
+inertia (report §3.1.6: negligible); gearbox and belt losses (100 % efficiency as in §3.2).
+The hand drill is a torque source whose torque falls linearly to zero at its no-load speed;
+the same command serves as the small input motor of recommendation 3. The hysteresis between motor angle and sphere angle emerges
 from backlash, compliance and friction; there is no hysteresis operator here.
 """
 
@@ -91,8 +97,9 @@ N_STATE = 24
  P_S0, P_S1, P_S2, P_FC, P_FS, P_VS, P_AGAIN,
  P_MC, P_MB, P_MEPS, P_MLIM,
  P_KES, P_CES, P_PHIMIN, P_PHIMAX,
- P_DLIM, P_DNL, P_LGAIN) = range(47)
-N_PARAM = 47
+ P_DLIM, P_DNL, P_LGAIN,
+ P_INV_N, P_INV_JM, P_INV_JFR) = range(50)
+N_PARAM = 50
 
 
 def pack_params(params) -> np.ndarray:
@@ -142,6 +149,9 @@ def pack_params(params) -> np.ndarray:
     p[P_DLIM] = params.drive_torque_limit_Nm
     p[P_DNL] = params.drive_no_load_speed_rad_per_s
     p[P_LGAIN] = rc.contact_force_load_gain_per_Nm
+    p[P_INV_N] = 1.0 / p[P_N]
+    p[P_INV_JM] = 1.0 / p[P_JM]
+    p[P_INV_JFR] = 1.0 / p[P_JFR]
     return p
 
 
@@ -265,14 +275,14 @@ def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
     ``sin_phi``/``cos_phi`` are taken once per control period by the caller: φ moves by less
     than 1e-3 rad in a period, so gravity and the contact-force factor change by < 0.1 %.
     """
-    N = p[P_N]
     thm = s[S_MOTOR_ANGLE]
     wm = s[S_MOTOR_VEL]
     phi = s[S_SPHERE_ANGLE]
     wphi = s[S_SPHERE_VEL]
     z = s[S_LUGRE_Z]
     # transmission: backlash dead zone in series with belt + flex-arm spring, lever side
-    d = p[P_PHI0] + thm / N - phi
+    invN = p[P_INV_N]
+    d = p[P_PHI0] + thm * invN - phi
     b = p[P_BL]
     ad = abs(d)
     if ad >= 2.0 * b:
@@ -282,10 +292,10 @@ def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
         # soft flank contact: C¹ quadratic dead zone, dz = sign(d)·d²/(4b) for |d| < 2b
         dz = d * ad / (4.0 * b) if b > 0.0 else d
         slope = ad / (2.0 * b) if b > 0.0 else 1.0
-    T = p[P_KT] * dz + p[P_CT] * slope * (wm / N - wphi)
+    T = p[P_KT] * dz + p[P_CT] * slope * (wm * invN - wphi)
     # motor with smooth Coulomb + viscous friction
     tmf = p[P_MC] * _tanh(wm / p[P_MEPS]) + p[P_MB] * wm
-    wm_new = wm + h * (motor_torque_Nm - T / N - tmf) / p[P_JM]
+    wm_new = wm + h * (motor_torque_Nm - T * invN - tmf) * p[P_INV_JM]
     # LuGre friction at the contact/rail, level scaled by the contact normal force
     scale = (1.0 + p[P_AGAIN] * sin_phi) * max(0.2, 1.0 + p[P_LGAIN] * T)
     q = (wphi / p[P_VS]) ** 2
@@ -302,7 +312,7 @@ def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
         tstop = p[P_KES] * (p[P_PHIMIN] - phi) - p[P_CES] * wphi
     elif phi > p[P_PHIMAX]:
         tstop = p[P_KES] * (p[P_PHIMAX] - phi) - p[P_CES] * wphi
-    wphi_new = wphi + h * (T - F + tres + tstop) / p[P_JFR]
+    wphi_new = wphi + h * (T - F + tres + tstop) * p[P_INV_JFR]
     wm_new = _flush(wm_new)
     wphi_new = _flush(wphi_new)
     s[S_MOTOR_VEL] = wm_new
