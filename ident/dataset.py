@@ -90,6 +90,7 @@ UNIT_SUFFIXES: Mapping[str, str] = {
     "_N_per_m": "N/m",
     "_Nm_per_rad": "N·m/rad",
     "_Nms_per_rad": "N·m·s/rad",
+    "_Nm_s_per_rad": "N·m·s/rad",
     "_kg": "kg",
     "_kg_m2": "kg·m^2",
     "_A": "A",
