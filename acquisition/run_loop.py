@@ -127,6 +127,7 @@ class _SigtermAsInterrupt:
 
     def __init__(self) -> None:
         self.received: int | None = None
+        self.closing = False  # once set, a SIGTERM is only recorded: the dataset is being closed
         self._previous: Any = None
         self._installed = False
 
@@ -141,7 +142,8 @@ class _SigtermAsInterrupt:
 
     def _handler(self, signum: int, frame: Any) -> None:
         self.received = signum
-        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+        if not self.closing:
+            raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
     def __exit__(self, *exc: Any) -> None:
         if self._installed:
@@ -300,10 +302,12 @@ def run_plan(
                 rig.write(step.command)
                 rig.advance()
                 sample = rig.read()
+            sigterm.closing = True
             safe_error = _enter_safe_state(rig)
             meta = writer.close(STATUS_COMPLETE, reason if safe_error is None else f"{reason or 'complete'}; {safe_error}")
             status, interlock = STATUS_COMPLETE, None
         except InterlockTripped as exc:
+            sigterm.closing = True
             safe_error = _enter_safe_state(rig)
             reason = exc.reason + (f"; {safe_error}" if safe_error else "")
             interlock = exc.reason.split(":", 1)[0].removeprefix("interlock ").strip() if exc.reason.startswith("interlock ") else None
@@ -312,6 +316,7 @@ def run_plan(
             meta = writer.close(STATUS_ABORTED, reason)
             status = STATUS_ABORTED
         except KeyboardInterrupt as exc:
+            sigterm.closing = True
             safe_error = _enter_safe_state(rig)
             what = f"signal {signal.Signals(sigterm.received).name}" if sigterm.received else "Ctrl-C (KeyboardInterrupt)"
             if writer is not None:
@@ -320,6 +325,7 @@ def run_plan(
                 bar.close(f"{plan.name}: aborted: interrupted")
             raise exc
         except BaseException as exc:
+            sigterm.closing = True
             safe_error = _enter_safe_state(rig)
             if writer is not None:
                 writer.close(

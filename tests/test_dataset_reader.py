@@ -274,3 +274,17 @@ def test_writer_refuses_bad_flush_interval_and_row_length(tmp_path):
     w = DatasetWriter(tmp_path / "b", COLS, experiment="u", parameters={}, encoders=ENC).open()
     with pytest.raises(ValueError, match="row has 2 values; expected 7"):
         w.append((0.0, 1))
+
+
+def test_reader_and_import_do_not_import_acquisition():
+    """ident reads datasets without the acquisition package (DESIGN §2: one-way dependencies)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, ident.dataset, ident.dataset_import; "
+        "bad = sorted(m for m in sys.modules if m == 'acquisition' or m.startswith('acquisition.')); "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stdout + res.stderr
