@@ -2,10 +2,12 @@
 
 Steady states every ``step`` in ratio from ``ratio_min`` to ``ratio_max`` and back down, with the
 flywheel driven. Each level is reached by a ramp at ``transition_rate_per_s`` and then held for at
-least ``min_hold_s`` and until the *measured* ratio ω_l/ω_f has settled — its spread (max − min)
-over the last ``settle_window_s`` is below ``settle_tolerance`` — or ``max_hold_s`` has passed.
+least ``min_hold_s`` and until the *measured* ratio ω_l/ω_f has settled — its mean over the
+second half of the last ``settle_window_s`` is within ``settle_tolerance`` of the first half's —
+or ``max_hold_s`` has passed.
 The logged ``level_settled_flag`` is 1 on hold samples where the measured ratio has been steady
-over the preceding ``settle_window_s``: those samples are the static points of the hysteresis
+over the preceding ``settle_window_s`` (its mean over the second half of the window within
+``settle_tolerance`` of the first half's): those samples are the static points of the hysteresis
 curve.
 
 Phases: 0 soft initialisation to ``ratio_min``, 1 transition, 2 hold.
@@ -53,7 +55,8 @@ class StaircaseOptions(PlanOptions):
     settle_window_s : float
         Window over which the measured ratio must be steady, s.
     settle_tolerance : float
-        Allowed spread of the measured ratio over the window (dimensionless).
+        Allowed change of the measured ratio's mean between the window's two halves
+        (dimensionless).
     flywheel_speed_rad_per_s : float
         Drill target speed, rad/s.
     """
@@ -66,7 +69,7 @@ class StaircaseOptions(PlanOptions):
     min_hold_s: float = 1.5
     max_hold_s: float = 6.0
     settle_window_s: float = 0.5
-    settle_tolerance: float = 0.02
+    settle_tolerance: float = 0.005
     flywheel_speed_rad_per_s: float = 20.0
 
     def __post_init__(self) -> None:
@@ -113,11 +116,19 @@ class StaircasePlan(ControlledPlan):
         self._finished = False
 
     def _settled(self, t_s: float) -> bool:
+        """Mean of the measured ratio over the window's second half vs its first half.
+
+        Comparing means, not the raw spread, keeps the encoder-velocity noise of ω_l/ω_f (a few
+        hundredths at large ratios) from hiding a ratio that has stopped moving.
+        """
         o = self.options
         if not self._window or t_s - self._window[0][0] < o.settle_window_s - 1.5 * self.dt_s:
             return False
         values = [v for _, v in self._window]
-        return max(values) - min(values) < o.settle_tolerance
+        half = len(values) // 2
+        first = sum(values[:half]) / half
+        second = sum(values[half:]) / (len(values) - half)
+        return abs(second - first) < o.settle_tolerance
 
     def control(self, t_s: float) -> ControlDecision:
         o = self.options
@@ -144,14 +155,15 @@ class StaircasePlan(ControlledPlan):
         held = t_s - self._hold_start
         settled = held >= o.min_hold_s and self._settled(t_s)
         if settled or held >= o.max_hold_s:
-            done = self._level + 1 >= len(self.levels)
+            finished = self._level
+            done = finished + 1 >= len(self.levels)
             if not done:
                 self._from = target
                 self._level += 1
                 self._t_level = t_s
                 self._hold_start = None
             return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
-                                   extra=(float(self._level), 1.0 if settled else 0.0), done=done)
+                                   extra=(float(finished), 1.0 if settled else 0.0), done=done)
         steady_now = held >= o.settle_window_s and self._settled(t_s)
         return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
                                extra=(float(self._level), 1.0 if steady_now else 0.0))
