@@ -120,8 +120,14 @@ class ProgressBar:
             pass  # a closed or broken stream never stops a run
         self._last_text = text
 
-    def close(self, message: str | None = None) -> None:
-        """Draw the final state (and an optional message) and end the line."""
+    def close(self, message: str | None = None, *, finished: bool = False) -> None:
+        """Draw the final state (and an optional message) and end the line.
+
+        ``finished=True`` says the run ended normally, possibly before its planned time: the
+        bar then shows 100 % at the run time reached.
+        """
+        if finished and self._t_s > 0:
+            self.total_s = self._t_s
         self._draw(self.render(self._t_s, self._values))
         try:
             if self._tty:

@@ -192,6 +192,11 @@ def run_plan(
         ``None`` logs all of them, ``()`` none (smaller files). A name the rig does not
         report is a ``ValueError``.
 
+    Notes
+    -----
+    The row of the period in which the plan returns ``done`` is logged, but its command is
+    not sent: the rig goes straight to its safe state.
+
     Returns
     -------
     RunResult
@@ -336,7 +341,8 @@ def run_plan(
                 bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
             raise
     if bar is not None:
-        bar.close(f"{plan.name}: {status}" + (f": {meta['reason']}" if status != STATUS_COMPLETE else ""))
+        bar.close(f"{plan.name}: {status}" + (f": {meta['reason']}" if status != STATUS_COMPLETE else ""),
+                  finished=status == STATUS_COMPLETE)
     run_time_s = (last_t_s - first_t_s) if math.isfinite(last_t_s) and math.isfinite(first_t_s) else 0.0
     return RunResult(
         path=Path(out_dir),

@@ -137,3 +137,19 @@ def test_no_progress_output_when_off(tmp_path, capsys):
 def test_run_result_round_trip(tmp_path):
     result = run_plan(FakeRig(), ConstantPlan(duration_s=0.01), tmp_path / "r", progress=False)
     assert RunResult.from_dict(result.to_dict()) == result
+
+
+def test_progress_bar_shows_100_percent_when_the_plan_finishes_early(tmp_path):
+    stream = io.StringIO()
+    run_plan(FakeRig(), ConstantPlan(duration_s=10.0, misbehave=(0.2, "done")), tmp_path / "r",
+             progress=True, progress_stream=stream)
+    lines = stream.getvalue().strip().splitlines()
+    assert "  0%" in lines[0]
+    assert "100%" in lines[-2] and "t 0.2/0.2 s" in lines[-2]
+
+
+def test_progress_bar_on_abort_names_the_reason(tmp_path):
+    stream = io.StringIO()
+    run_plan(FakeRig(), ConstantPlan(duration_s=1.0, misbehave=(0.1, "motor_torque"), value=0.9),
+             tmp_path / "r", progress=True, progress_stream=stream)
+    assert stream.getvalue().strip().splitlines()[-1].startswith("constant: aborted: interlock torque_limit")
