@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acquisition.plans import drive_plan, make_plan
+from acquisition.plans import drive_plan, make_plan, summarize_cpa
 from acquisition.rig_params import load_rig_params
 from acquisition.sim import SimRig
 from ident.encoder import counts_to_angle_rad
@@ -69,6 +69,12 @@ def test_cpa_as_built_reproduces_the_report_failure():
     stopped = after.t_s[after.truth_flywheel_velocity_rad_per_s < 0.05 * CPA_SPEED_RAD_PER_S]
     assert not stopped.empty
     assert 1.0 <= stopped.iloc[0] - 10.0 <= 2.0
+    # The same figures from the log alone (what a real rig records), by summarize_cpa.
+    summary = summarize_cpa(df)
+    assert 0.2 <= summary.zero_ratio_measured_ratio <= 0.4
+    assert summary.storage_load_travel_rad > 10.0
+    assert 1.0 <= summary.drain_time_s <= 2.0
+    assert summary.motion_duration_s < 2.0  # the motion fails at once
 
 
 @pytest.mark.slow
@@ -91,3 +97,6 @@ def test_cpa_as_simulated_motion_lasts_and_tracks():
     assert travelled > 0.8 * 4.0 * (20.0 / 3.0)
     # The flywheel still has energy at 30 s.
     assert _at(df, 30.0).truth_flywheel_velocity_rad_per_s > 10.0
+    summary = summarize_cpa(df)
+    assert abs(summary.zero_ratio_measured_ratio) < 0.05
+    assert summary.motion_duration_s >= 20.0  # report §4.7: ≈25 s (measured here: 25.6 s)

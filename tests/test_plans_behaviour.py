@@ -210,3 +210,16 @@ def test_cpa_loads_a_hysteresis_compensator_json(tmp_path):
     np.testing.assert_allclose(df.motor_angle_cmd_rad, offline.apply(phi), rtol=0, atol=1e-9)
     # and not simply the nominal map.
     assert np.abs(df.motor_angle_cmd_rad - params.motor_to_sphere.motor_angle_rad(phi)).max() > 0.5
+
+
+def test_run_cpa_writes_dataset_and_summary_matches_in_memory(tmp_path):
+    from acquisition.plans import run_cpa
+
+    short = dict(motion_time_s=2.0)
+    result, summary = run_cpa(SimRig(load_rig_params("as-built"), seed=4), tmp_path / "cpa", **short)
+    assert result.status == "complete"
+    frame, summary_mem = run_cpa(SimRig(load_rig_params("as-built"), seed=4), **short)
+    # The dataset round trip (CSV text) keeps the figures to the written precision.
+    for key, value in summary_mem.to_dict().items():
+        assert getattr(summary, key) == pytest.approx(value, rel=1e-6, abs=1e-9), key
+    assert summary.flywheel_speed_at_motion_start_rad_per_s == pytest.approx(CPA_SPEED_RAD_PER_S, rel=0.02)

@@ -39,7 +39,7 @@ from acquisition.plans.base import (
     UnknownPlanError,
     UnknownPlanOptionError,
 )
-from acquisition.plans.cpa import CPAOptions, CPAPlan
+from acquisition.plans.cpa import CPAOptions, CPAPlan, CPASummary, run_cpa, summarize_cpa
 from acquisition.plans.driver import drive_plan
 from acquisition.plans.friction_sweep import FrictionSweepOptions, FrictionSweepPlan
 from acquisition.plans.minor_loops import MinorLoopsOptions, MinorLoopsPlan
@@ -106,6 +106,7 @@ __all__ = [
     "BASE_COLUMNS",
     "CPAOptions",
     "CPAPlan",
+    "CPASummary",
     "ControlledPlan",
     "FrictionSweepOptions",
     "FrictionSweepPlan",
@@ -128,4 +129,6 @@ __all__ = [
     "make_plan",
     "plan_options",
     "plan_summary",
+    "run_cpa",
+    "summarize_cpa",
 ]

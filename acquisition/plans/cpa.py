@@ -324,3 +324,116 @@ class CPAPlan(ControlledPlan):
         if self.input_friction is not None:
             drive = float(self.input_friction.torque_Nm(self.flywheel_velocity_rad_per_s))
         return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=3, extra=(ref, tau, 0.0, flag))
+
+
+@dataclass(frozen=True)
+class CPASummary:
+    """The report's CPA figures of merit, from a CPA log (encoders and commands only).
+
+    Attributes
+    ----------
+    zero_ratio_measured_ratio : float
+        Mean measured ratio ω_l/ω_f over the last 4 s of the storage phase (report eq. 5.2:
+        12/40 = 0.3 as built; 0 on an ideal rig).
+    storage_load_travel_rad : float
+        How far the load turned while the flywheel was spun up at zero ratio, rad (fig. 5.7).
+    flywheel_speed_at_motion_start_rad_per_s : float
+        Estimated flywheel speed when the drill was removed, rad/s (350 rpm = 36.65).
+    drain_time_s : float
+        Time from the drill's removal until the flywheel fell below 5 % of that speed, s
+        (report: ≈1.5 s as built); the motion time if it never did.
+    motion_duration_s : float
+        Time from the motion start until the load tracking error first exceeded
+        ``error_limit_rad`` (the whole motion phase if it never did), s (report §4.7: ≈25 s).
+    max_tracking_error_rad : float
+        Largest |reference − load angle| over ``motion_duration_s``, rad.
+    error_limit_rad : float
+        The tracking-error bound used, rad.
+    """
+
+    zero_ratio_measured_ratio: float
+    storage_load_travel_rad: float
+    flywheel_speed_at_motion_start_rad_per_s: float
+    drain_time_s: float
+    motion_duration_s: float
+    max_tracking_error_rad: float
+    error_limit_rad: float
+
+    def to_dict(self) -> dict[str, float]:
+        return dict(self.__dict__)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "CPASummary":
+        return cls(**d)
+
+
+def summarize_cpa(
+    frame: Any,
+    options: CPAOptions | None = None,
+    *,
+    load_counts_per_rev: int = 2000,
+    load_counter_bits: int | None = 32,
+    error_limit_rad: float = 0.1,
+) -> CPASummary:
+    """Figures of merit of a CPA run from its log (a DataFrame with the CPA plan's columns).
+
+    Uses only what a real rig records (counters and logged commands/estimates), not ``truth_``.
+    """
+    import numpy as np
+
+    from ident.encoder import counts_to_angle_rad
+
+    o = CPAOptions() if options is None else options
+    t = frame["t_s"].to_numpy(dtype=float)
+    t = t - t[0]
+    load = counts_to_angle_rad(frame["load_counts"].to_numpy(), load_counts_per_rev, load_counter_bits)
+    ratio = frame["ratio_measured"].to_numpy(dtype=float)
+    wf = frame["flywheel_velocity_est_rad_per_s"].to_numpy(dtype=float)
+    ref = frame["load_angle_ref_rad"].to_numpy(dtype=float)
+    storage = (t >= o.motion_start_s - 4.0) & (t < o.motion_start_s)
+    i_spin = int(np.searchsorted(t, o.spin_up_start_s))
+    i_motion = int(np.searchsorted(t, o.motion_start_s))
+    if i_motion >= len(t):
+        raise InvalidParameterError(f"summarize_cpa: the log ends at {t[-1]:.3f} s, before the motion start")
+    w0 = float(wf[i_motion])
+    after = np.nonzero(np.abs(wf[i_motion:]) < 0.05 * abs(w0))[0]
+    drain = float(t[i_motion + after[0]] - t[i_motion]) if after.size else float(t[-1] - t[i_motion])
+    error = np.abs(ref[i_motion:] - load[i_motion:])
+    bad = np.nonzero(error > error_limit_rad)[0]
+    n_ok = int(bad[0]) if bad.size else error.size
+    duration = float(t[i_motion + n_ok - 1] - t[i_motion]) if n_ok else 0.0
+    return CPASummary(
+        zero_ratio_measured_ratio=float(ratio[storage].mean()) if storage.any() else 0.0,
+        storage_load_travel_rad=float(load[i_motion] - load[i_spin]),
+        flywheel_speed_at_motion_start_rad_per_s=w0,
+        drain_time_s=drain,
+        motion_duration_s=duration,
+        max_tracking_error_rad=float(error[:n_ok].max()) if n_ok else float(error[0]),
+        error_limit_rad=float(error_limit_rad),
+    )
+
+
+def run_cpa(rig: Any, out_dir: str | Path | None = None, *, progress: bool = False, **options: Any) -> tuple[Any, CPASummary]:
+    """Run the CPA plan of table 5.1 on ``rig`` and summarise it.
+
+    With ``out_dir`` the run goes through :func:`acquisition.run_loop.run_plan` (interlocks,
+    crash-safe dataset) and the first item returned is its ``RunResult``; without, through the
+    in-memory :func:`acquisition.plans.driver.drive_plan` and the first item is the log
+    (DataFrame). Options are those of :class:`CPAOptions`.
+    """
+    from acquisition.plans.driver import drive_plan
+
+    plan = CPAPlan(CPAOptions.from_options(**options))
+    spec = rig.encoders["load"]
+    if out_dir is None:
+        frame = drive_plan(rig, plan)
+        result: Any = frame
+    else:
+        from acquisition.run_loop import run_plan
+        from ident.dataset import read_dataset
+
+        result = run_plan(rig, plan, out_dir, progress=progress)
+        frame = read_dataset(out_dir, allow_incomplete=True).data
+    summary = summarize_cpa(frame, plan.options, load_counts_per_rev=spec.counts_per_rev,
+                            load_counter_bits=spec.counter_bits)
+    return result, summary
