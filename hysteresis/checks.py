@@ -9,9 +9,9 @@ properties that data must share for a fit to mean anything:
    against field) breaks it;
 2. the falling branch lies above the rising one (the play operator's loops are traversed
    counter-clockwise in the (u, y) plane); an inverted loop means the output leads the input;
-3. the output depends on the input path, not its speed: if what a rate-independent fit leaves
-   unexplained correlates with the input rate, the data are rate dependent (a lag, a viscous
-   term) and need a dynamic model.
+3. the output depends on the input path, not its speed: if a term proportional to the input
+   rate, fitted jointly with a PI model, explains much of what the PI model alone cannot, the
+   data are rate dependent (a lag, a viscous term) and need a dynamic model.
 
 :func:`check_representable` tests all three and returns a report; the estimators call it in
 ``fit`` and, depending on their ``check`` setting, raise :class:`UnrepresentableDataError`,
@@ -133,13 +133,53 @@ def _runs(u: np.ndarray) -> list[tuple[int, int, int]]:
     return runs
 
 
+def _rate_gain(u: np.ndarray, y: np.ndarray, rate: np.ndarray, n_operators: int = 12) -> tuple[float, float]:
+    """Fraction of a classical PI fit's squared error that a joint fit with an extra
+    ``beta * rate`` regressor removes, and the RMS of that rate term (least squares on the
+    normal equations, chunked; weights unconstrained: this is a diagnostic, not a model)."""
+    from hysteresis import play as _k
+    from hysteresis.parameters import PIParameters
+
+    centre = 0.5 * (float(u.max()) + float(u.min()))
+    half = 0.5 * float(np.ptp(u))
+    x = (u - centre) / half
+    r_s = rate / (float(np.std(rate)) or 1.0)
+    yn = (y - y.mean()) / (float(y.std()) or 1.0)
+    thresholds = np.concatenate([[0.0], (np.arange(1, n_operators) - 0.5) / (n_operators - 1)])
+    P = PIParameters(tuple(thresholds), tuple(np.ones(n_operators))).channels()
+    z = np.full(n_operators, x[0])
+    m = n_operators + 2
+    G = np.zeros((m, m))
+    b = np.zeros(m)
+    yy = 0.0
+    for start in range(0, x.size, 32768):
+        sl = slice(start, start + 32768)
+        F = _k._channel_matrix(x[sl], P, z)
+        A = np.column_stack([F, np.ones(F.shape[0]), r_s[sl]])
+        G += A.T @ A
+        b += A.T @ yn[sl]
+        yy += float(yn[sl] @ yn[sl])
+    G[np.diag_indices_from(G)] += 1e-10 * float(np.mean(np.diag(G)))
+
+    def sse(idx: np.ndarray) -> tuple[float, np.ndarray]:
+        Gi = G[np.ix_(idx, idx)]
+        theta = np.linalg.solve(Gi, b[idx])
+        return max(yy - float(theta @ b[idx]), 0.0), theta
+
+    sse_pi, _ = sse(np.arange(m - 1))
+    sse_joint, theta = sse(np.arange(m))
+    gain = 1.0 - sse_joint / sse_pi if sse_pi > 0 else 0.0
+    rms = abs(float(theta[-1])) * float(np.std(y))  # r_s has unit std; back to output units
+    return gain, rms
+
+
 def check_representable(
     u: np.ndarray,
     y: np.ndarray,
     *,
     t_s: np.ndarray | None = None,
     branch_tolerance: float = 0.02,
-    rate_r2_threshold: float = 0.5,
+    rate_r2_threshold: float = 0.3,
     rate_rms_threshold: float = 0.02,
 ) -> RepresentabilityReport:
     """Look for what no rate-independent monotone (increasing) hysteresis model can fit.
@@ -155,9 +195,9 @@ def check_representable(
         A branch counts as non-monotone when the output moves against the input by more than
         ``max(branch_tolerance * span, 6 * noise)``; loop orientation uses the same margin.
     rate_r2_threshold, rate_rms_threshold : float
-        Rate dependence is reported when a linear regression of a classical PI fit's residual
-        on the input rate has R² above ``rate_r2_threshold`` *and* the rate-explained part has
-        an RMS above ``rate_rms_threshold * span``.
+        Rate dependence is reported when adding a term proportional to the input rate to a
+        classical PI fit (jointly fitted) removes more than ``rate_r2_threshold`` of its
+        squared error *and* that term has an RMS above ``rate_rms_threshold * span``.
 
     Returns
     -------
@@ -259,24 +299,15 @@ def check_representable(
                 raise InvalidParameterError("t_s: expected strictly increasing sample times")
         rate = np.concatenate([[0.0], du / dt])
         if np.ptp(np.abs(rate)) > 0:
-            from hysteresis.models import PrandtlIshlinskii
-
-            model = PrandtlIshlinskii(n_operators=12, check="ignore").fit(u_arr, y_arr)
-            resid = y_arr - model.predict(u_arr)
-            A = np.column_stack([np.ones_like(rate), rate])
-            coef, *_ = np.linalg.lstsq(A, resid, rcond=None)
-            explained = A @ coef - coef[0]
-            ss_res = float(np.sum((resid - A @ coef) ** 2))
-            ss_tot = float(np.sum((resid - resid.mean()) ** 2))
-            r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else 0.0
-            rms = float(np.sqrt(np.mean(explained**2)))
-            if r2 > rate_r2_threshold and rms > rate_rms_threshold * span:
+            gain, rms = _rate_gain(u_arr, y_arr, rate)
+            if gain > rate_r2_threshold and rms > rate_rms_threshold * span:
                 findings.append(
                     Finding(
                         "rate-dependent",
                         "warning",
-                        f"a rate-independent fit leaves a residual that follows the input rate (R² = {r2:.3g}, "
-                        f"rate-explained RMS {rms:.6g} = {100 * rms / span:.3g}% of span): the data look rate dependent",
+                        f"adding a term proportional to the input rate to a rate-independent PI fit removes "
+                        f"{100 * gain:.3g}% of its squared error (rate term RMS {rms:.6g} = {100 * rms / span:.3g}% of span): "
+                        "the data look rate dependent",
                     )
                 )
     return RepresentabilityReport(tuple(findings), noise, span)
