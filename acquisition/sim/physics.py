@@ -191,12 +191,15 @@ def _flush(x):
 
 
 @njit(cache=True)
-def drive_train_step(s, p, r, drive_torque_Nm, h):
-    """One implicit-midpoint step of the drive train at ratio r (updates s in place).
+def _drive_train_step(p, r, drive_torque_Nm, h, wf0, wh0, wl0, d10, d20):
+    """One implicit-midpoint step of the drive train at ratio r (pure: scalars in, scalars out).
 
     With mid-step velocities w̄ (w1 = 2w̄ − w0) and deflections δ̄ = δ0 + (h/2)·v̄ the midpoint
     rule M(w1 − w0) = h·f(w̄, δ̄) is a symmetric tridiagonal 3×3 system in w̄, solved directly.
     Friction is linearised about w0: τ ≈ τ(w0) + τ'(w0)·(w̄ − w0) (τ' clipped at 0).
+
+    Returns the mid-step velocities (wf, wh, wl), the mid-step relative velocities of the two
+    spring-dampers (v1, v2) and the friction torques (tau_fi, tau_fo) held over the step.
     """
     If = p[P_IF]
     Jh = p[P_JH]
@@ -205,11 +208,6 @@ def drive_train_step(s, p, r, drive_torque_Nm, h):
     c1 = p[P_C1]
     k2 = p[P_K2]
     c2 = p[P_C2]
-    wf0 = s[S_FLYWHEEL_VEL]
-    wh0 = s[S_HEMI_VEL]
-    wl0 = s[S_LOAD_VEL]
-    d10 = s[S_DEFL1]
-    d20 = s[S_DEFL2]
     fi0, dfi = smooth_friction(wf0, p[P_FI_C], p[P_FI_B], p[P_FI_S], p[P_FI_VS], p[P_FI_EPS])
     fo0, dfo = smooth_friction(wl0, p[P_FO_C], p[P_FO_B], p[P_FO_S], p[P_FO_VS], p[P_FO_EPS])
     if dfi < 0.0:
@@ -246,20 +244,7 @@ def drive_train_step(s, p, r, drive_torque_Nm, h):
     v2 = wh - wl
     tau_fi = fi0 + dfi * (wf - wf0)
     tau_fo = fo0 + dfo * (wl - wl0)
-    s[S_FLYWHEEL_ANGLE] += h * wf
-    s[S_HEMI_ANGLE] += h * wh
-    s[S_LOAD_ANGLE] += h * wl
-    s[S_FLYWHEEL_VEL] = _flush(2.0 * wf - wf0)
-    s[S_HEMI_VEL] = _flush(2.0 * wh - wh0)
-    s[S_LOAD_VEL] = _flush(2.0 * wl - wl0)
-    s[S_DEFL1] = _flush(d10 + h * v1)
-    s[S_DEFL2] = _flush(d20 + h * v2)
-    s[S_E_DAMPER] += h * (c1 * v1 * v1 + c2 * v2 * v2)
-    s[S_E_FRICTION_IN] += h * tau_fi * wf
-    s[S_E_FRICTION_OUT] += h * tau_fo * wl
-    s[S_W_DRIVE] += h * drive_torque_Nm * wf
-    s[S_TAU_FRICTION_IN] = tau_fi
-    s[S_TAU_FRICTION_OUT] = tau_fo
+    return wf, wh, wl, v1, v2, tau_fi, tau_fo
 
 
 @njit(cache=True)
@@ -269,17 +254,13 @@ def gravity_residual_at_lever(p, phi):
 
 
 @njit(cache=True)
-def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
-    """One semi-implicit Euler step of the reconfiguration mechanism (updates s in place).
+def _mechanism_step(p, motor_torque_Nm, h, sin_phi, cos_phi, thm, wm, phi, wphi, z):
+    """One semi-implicit Euler step of the reconfiguration mechanism (pure: scalars in and out).
 
     ``sin_phi``/``cos_phi`` are taken once per control period by the caller: φ moves by less
     than 1e-3 rad in a period, so gravity and the contact-force factor change by < 0.1 %.
+    Returns the new (thm, wm, phi, wphi, z), the LuGre torque F and the transmission torque T.
     """
-    thm = s[S_MOTOR_ANGLE]
-    wm = s[S_MOTOR_VEL]
-    phi = s[S_SPHERE_ANGLE]
-    wphi = s[S_SPHERE_VEL]
-    z = s[S_LUGRE_Z]
     # transmission: backlash dead zone in series with belt + flex-arm spring, lever side
     invN = p[P_INV_N]
     d = p[P_PHI0] + thm * invN - phi
@@ -304,7 +285,7 @@ def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
     zdot = wphi - p[P_S0] * av * z / g
     F = p[P_S0] * z + p[P_S1] * zdot + p[P_S2] * wphi
     # implicit Euler in z for frozen v: stable for any step, tends to z_ss = g·sign(v)/σ0
-    z = (z + h * wphi) / (1.0 + h * p[P_S0] * av / g)
+    z_new = (z + h * wphi) / (1.0 + h * p[P_S0] * av / g)
     # gravity minus compensator, end stops
     tres = -p[P_MGL] * cos_phi + p[P_KGC] * (p[P_PHIGC] - phi)
     tstop = 0.0
@@ -315,43 +296,96 @@ def mechanism_step(s, p, motor_torque_Nm, h, sin_phi, cos_phi):
     wphi_new = wphi + h * (T - F + tres + tstop) * p[P_INV_JFR]
     wm_new = _flush(wm_new)
     wphi_new = _flush(wphi_new)
-    s[S_MOTOR_VEL] = wm_new
-    s[S_MOTOR_ANGLE] = thm + h * wm_new
-    s[S_SPHERE_VEL] = wphi_new
-    s[S_SPHERE_ANGLE] = phi + h * wphi_new
-    s[S_LUGRE_Z] = _flush(z)
-    s[S_TAU_LUGRE] = F
-    s[S_TAU_TRANSMISSION] = T
+    return thm + h * wm_new, wm_new, phi + h * wphi_new, wphi_new, _flush(z_new), F, T
 
 
 @njit(cache=True)
 def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub, h):
-    """Integrate ``n_sub`` physics steps of length ``h`` s under held commands.
+    """Integrate ``n_sub`` physics steps of length ``h`` s under held commands (updates ``s``).
 
-    Returns True when the state is finite afterwards.
+    The state lives in local variables over the sub-steps and is written back once, so the
+    compiler keeps it in registers. Returns True when the state is finite afterwards.
     """
     lim = p[P_MLIM]
     tm = min(max(motor_torque_cmd_Nm, -lim), lim)
     dlim = p[P_DLIM]
     td_cmd = min(max(drive_torque_cmd_Nm, -dlim), dlim)
-    s[S_TAU_MOTOR] = tm
-    sin_phi = math.sin(s[S_SPHERE_ANGLE])
-    cos_phi = math.cos(s[S_SPHERE_ANGLE])
+    inv_dnl = 1.0 / p[P_DNL]
+    c1 = p[P_C1]
+    c2 = p[P_C2]
+    thf = s[S_FLYWHEEL_ANGLE]
+    wf = s[S_FLYWHEEL_VEL]
+    thh = s[S_HEMI_ANGLE]
+    wh = s[S_HEMI_VEL]
+    thl = s[S_LOAD_ANGLE]
+    wl = s[S_LOAD_VEL]
+    d1 = s[S_DEFL1]
+    d2 = s[S_DEFL2]
+    thm = s[S_MOTOR_ANGLE]
+    wm = s[S_MOTOR_VEL]
+    phi = s[S_SPHERE_ANGLE]
+    wphi = s[S_SPHERE_VEL]
+    z = s[S_LUGRE_Z]
+    e_damp = s[S_E_DAMPER]
+    e_fi = s[S_E_FRICTION_IN]
+    e_fo = s[S_E_FRICTION_OUT]
+    w_drive = s[S_W_DRIVE]
+    sin_phi = math.sin(phi)
+    cos_phi = math.cos(phi)
+    F = s[S_TAU_LUGRE]
+    T = s[S_TAU_TRANSMISSION]
+    tau_fi = s[S_TAU_FRICTION_IN]
+    tau_fo = s[S_TAU_FRICTION_OUT]
+    td = s[S_TAU_DRIVE]
+    r_mid = s[S_RATIO]
     for _ in range(n_sub):
-        phi_old = s[S_SPHERE_ANGLE]
-        mechanism_step(s, p, tm, h, sin_phi, cos_phi)
-        r_mid = ratio_of_sphere_angle(p, 0.5 * (phi_old + s[S_SPHERE_ANGLE]))
+        phi_old = phi
+        thm, wm, phi, wphi, z, F, T = _mechanism_step(p, tm, h, sin_phi, cos_phi, thm, wm, phi, wphi, z)
+        r_mid = ratio_of_sphere_angle(p, 0.5 * (phi_old + phi))
         # hand drill: torque falls linearly to zero at its no-load speed
-        wf = s[S_FLYWHEEL_VEL]
         if td_cmd >= 0.0:
-            fac = 1.0 - wf / p[P_DNL]
+            fac = 1.0 - wf * inv_dnl
         else:
-            fac = 1.0 + wf / p[P_DNL]
+            fac = 1.0 + wf * inv_dnl
         fac = min(max(fac, 0.0), 1.0)
         td = td_cmd * fac
-        drive_train_step(s, p, r_mid, td, h)
-        s[S_TAU_DRIVE] = td
-        s[S_RATIO] = r_mid
+        wfm, whm, wlm, v1, v2, tau_fi, tau_fo = _drive_train_step(p, r_mid, td, h, wf, wh, wl, d1, d2)
+        thf += h * wfm
+        thh += h * whm
+        thl += h * wlm
+        wf = _flush(2.0 * wfm - wf)
+        wh = _flush(2.0 * whm - wh)
+        wl = _flush(2.0 * wlm - wl)
+        d1 = _flush(d1 + h * v1)
+        d2 = _flush(d2 + h * v2)
+        e_damp += h * (c1 * v1 * v1 + c2 * v2 * v2)
+        e_fi += h * tau_fi * wfm
+        e_fo += h * tau_fo * wlm
+        w_drive += h * td * wfm
+    s[S_FLYWHEEL_ANGLE] = thf
+    s[S_FLYWHEEL_VEL] = wf
+    s[S_HEMI_ANGLE] = thh
+    s[S_HEMI_VEL] = wh
+    s[S_LOAD_ANGLE] = thl
+    s[S_LOAD_VEL] = wl
+    s[S_DEFL1] = d1
+    s[S_DEFL2] = d2
+    s[S_MOTOR_ANGLE] = thm
+    s[S_MOTOR_VEL] = wm
+    s[S_SPHERE_ANGLE] = phi
+    s[S_SPHERE_VEL] = wphi
+    s[S_LUGRE_Z] = z
+    s[S_E_DAMPER] = e_damp
+    s[S_E_FRICTION_IN] = e_fi
+    s[S_E_FRICTION_OUT] = e_fo
+    s[S_W_DRIVE] = w_drive
+    s[S_TAU_FRICTION_IN] = tau_fi
+    s[S_TAU_FRICTION_OUT] = tau_fo
+    s[S_TAU_LUGRE] = F
+    s[S_TAU_MOTOR] = tm
+    s[S_TAU_DRIVE] = td
+    s[S_TAU_TRANSMISSION] = T
+    s[S_RATIO] = r_mid
     ok = True
     for i in range(N_STATE):
         if not math.isfinite(s[i]):
