@@ -206,7 +206,7 @@ def check_representable(
     Examples
     --------
     >>> u = np.concatenate([np.linspace(0, 1, 50), np.linspace(1, 0, 50)])
-    >>> check_representable(u, np.sin(6 * u)).errors[0].code
+    >>> check_representable(u, u + 0.3 * np.sin(4 * np.pi * u)).errors[0].code
     'non-monotone-branch'
     """
     u_arr = _as_signal(u, "u")

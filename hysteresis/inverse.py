@@ -326,7 +326,7 @@ class Compensator:
             u = _k._analytic_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._flag)
         else:
             u = _k._bracket_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._tol, self._flag)
-        self.clamped = self._flag[0] != 0.0
+        self.clamped = self._flag.item(0) != 0.0
         return u
 
     def apply(self, targets: np.ndarray, *, return_clamped: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:

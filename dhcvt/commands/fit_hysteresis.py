@@ -34,6 +34,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--n-operators", type=int, default=None, help="number of operators (default: the model's own)")
     parser.add_argument(
+        "--max-threshold", type=float, default=None, help="largest play/stop threshold, input units (default: the model's own)"
+    )
+    parser.add_argument(
         "--holdout-fraction", type=float, default=0.3, help="held-out tail fraction for --model auto (default: 0.3)"
     )
     parser.add_argument(
@@ -89,6 +92,8 @@ def _estimator_options(args: argparse.Namespace) -> dict:
     opts: dict = {"check": args.check}
     if args.n_operators is not None:
         opts["n_operators"] = args.n_operators
+    if args.max_threshold is not None:
+        opts["max_threshold"] = args.max_threshold
     return opts
 
 
@@ -110,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
             args.out,
             model=args.model,
             n_operators=args.n_operators,
+            max_threshold=args.max_threshold,
             holdout_fraction=args.holdout_fraction,
             check=args.check,
         )
@@ -126,11 +132,9 @@ def run(args: argparse.Namespace) -> int:
     reason = None
     if args.model == "auto":
         cands = None
-        if args.n_operators is not None:
-            cands = [
-                hysteresis.Candidate("pi", (("n_operators", args.n_operators),)),
-                hysteresis.Candidate("modified-pi", (("n_operators", args.n_operators),)),
-            ]
+        fixed = {k: v for k, v in opts.items() if k != "check"}
+        if fixed:
+            cands = [hysteresis.Candidate("pi", tuple(fixed.items())), hysteresis.Candidate("modified-pi", tuple(fixed.items()))]
         selection = hysteresis.select_model(u, y, candidates=cands, holdout_fraction=args.holdout_fraction, check=args.check)
         model = selection.model
         reason = selection.reason
