@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from acquisition.control import RatioController
+from hysteresis.errors import InvalidParameterError
 from acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -68,7 +69,7 @@ class FrictionSweepOptions(PlanOptions):
 
     def __post_init__(self) -> None:
         if not self.velocities_rad_per_s:
-            raise ValueError("FrictionSweepOptions: velocities_rad_per_s must not be empty")
+            raise InvalidParameterError("FrictionSweepOptions: velocities_rad_per_s must not be empty")
         for v in self.velocities_rad_per_s:
             check_positive("FrictionSweepOptions", velocities_rad_per_s=v)
         check_ratio("FrictionSweepOptions", ratio_low=self.ratio_low, ratio_high=self.ratio_high)

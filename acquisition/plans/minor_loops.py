@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from hysteresis.errors import InvalidParameterError
 from acquisition.plans.base import (
     PlanOptions,
     RatioSchedule,
@@ -77,7 +78,7 @@ class MinorLoopsOptions(PlanOptions):
         check_positive("MinorLoopsOptions", rate_per_s=self.rate_per_s)
         check_ratio("MinorLoopsOptions", centres=self.centres, ratio_min=self.ratio_min, ratio_max=self.ratio_max)
         if not self.centres or not self.amplitudes:
-            raise ValueError("MinorLoopsOptions: centres and amplitudes must not be empty")
+            raise InvalidParameterError("MinorLoopsOptions: centres and amplitudes must not be empty")
         for a in self.amplitudes:
             check_positive("MinorLoopsOptions", amplitudes=a)
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from acquisition.control import CPA_FLYWHEEL_SPEED_RAD_PER_S
+from hysteresis.errors import InvalidParameterError
 from acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -77,7 +78,7 @@ class SpinDownOptions(PlanOptions):
 
     def __post_init__(self) -> None:
         if not self.speeds_rad_per_s or not self.ratios:
-            raise ValueError("SpinDownOptions: speeds_rad_per_s and ratios must not be empty")
+            raise InvalidParameterError("SpinDownOptions: speeds_rad_per_s and ratios must not be empty")
         for v in self.speeds_rad_per_s:
             check_positive("SpinDownOptions", speeds_rad_per_s=v)
         check_ratio("SpinDownOptions", ratios=self.ratios)

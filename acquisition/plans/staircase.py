@@ -26,6 +26,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import ClassVar
 
+from hysteresis.errors import InvalidParameterError
 from acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -80,7 +81,7 @@ class StaircaseOptions(PlanOptions):
         check_nonnegative("StaircaseOptions", init_time_s=self.init_time_s, min_hold_s=self.min_hold_s,
                           flywheel_speed_rad_per_s=self.flywheel_speed_rad_per_s)
         if self.min_hold_s > self.max_hold_s:
-            raise ValueError(
+            raise InvalidParameterError(
                 f"StaircaseOptions: min_hold_s ({self.min_hold_s}) must not exceed max_hold_s ({self.max_hold_s})"
             )
 
