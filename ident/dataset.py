@@ -43,6 +43,7 @@ import json
 import math
 import os
 import re
+import socket
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -322,6 +323,7 @@ def new_meta(
         "software": dict(software),
         "start_time_utc": utc_now_iso(),
         "end_time_utc": None,
+        "writer": {"pid": os.getpid(), "host": socket.gethostname()},
         "status": STATUS_RUNNING,
         "reason": None,
         "n_rows": None,
@@ -666,7 +668,8 @@ def read_dataset(path: str | os.PathLike[str], *, allow_incomplete: bool = False
     except OSError as exc:
         raise DatasetError(f"{data_path}: cannot be read ({exc})") from None
 
-    if meta["status"] == STATUS_RUNNING:
+    incomplete = meta["status"] == STATUS_RUNNING
+    if incomplete:
         if not allow_incomplete:
             raise DatasetError(
                 f"{path / META_FILE}: key 'status' is 'running': the run did not finish (or is still "
@@ -687,7 +690,9 @@ def read_dataset(path: str | os.PathLike[str], *, allow_incomplete: bool = False
                 f"{META_FILE} key 'data_sha256' (file changed or truncated after the run)"
             )
     data = _parse_data(raw, meta, data_path)
-    if meta["status"] != STATUS_RUNNING and meta.get("n_rows") is not None and len(data) != meta["n_rows"]:
+    if incomplete:
+        meta["n_rows"] = int(len(data))
+    elif len(data) != meta["n_rows"]:
         raise DatasetError(
             f"{data_path}: holds {len(data)} rows; expected {meta['n_rows']} from {META_FILE} key 'n_rows'"
         )
@@ -802,7 +807,30 @@ def _diagnose_parse(raw: bytes, columns: list[str], count_cols: list[str], data_
                 ) from None
 
 
-def recover_dataset(path: str | os.PathLike[str], *, reason: str | None = None) -> dict[str, Any]:
+def writer_alive(meta: Mapping[str, Any]) -> bool:
+    """True if the process that wrote ``meta`` (key ``writer``) still runs on this host.
+
+    ``False`` when the key is absent, names another host, or the process is gone. (A reused
+    process id can make this a false ``True``; ``recover_dataset(force=True)`` overrides.)
+    """
+    writer = meta.get("writer")
+    if not isinstance(writer, dict):
+        return False
+    pid, host = writer.get("pid"), writer.get("host")
+    if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0 or host != socket.gethostname():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True  # exists but belongs to someone else
+    return True
+
+
+def recover_dataset(
+    path: str | os.PathLike[str], *, reason: str | None = None, force: bool = False
+) -> dict[str, Any]:
     """Close a dataset whose writer died: mark it ``aborted`` and drop a partial last line.
 
     Rows up to the writer's last flush are kept. ``data.csv`` is truncated in place after its
@@ -816,6 +844,10 @@ def recover_dataset(path: str | os.PathLike[str], *, reason: str | None = None) 
         Dataset directory.
     reason : str, optional
         Reason to record; by default one saying the run did not finish.
+    force : bool
+        Recover even though the writing process (``meta.json`` key ``writer``) still seems to
+        run on this host. Without it that is a ``DatasetError``: cutting a file that a live
+        run is appending to would corrupt it.
 
     Returns
     -------
@@ -831,6 +863,11 @@ def recover_dataset(path: str | os.PathLike[str], *, reason: str | None = None) 
     meta = read_meta(path)
     if meta["status"] != STATUS_RUNNING:
         return meta
+    if not force and writer_alive(meta):
+        raise DatasetError(
+            f"{path / META_FILE}: key 'writer' names process {meta['writer']['pid']} on this host, which is "
+            "still running: the run may still be writing; expected a dead writer (stop the run, or force)"
+        )
     data_path = path / DATA_FILE
     try:
         raw = data_path.read_bytes()
@@ -899,4 +936,5 @@ __all__ = [
     "validate_columns",
     "write_dataset",
     "write_json_atomic",
+    "writer_alive",
 ]

@@ -73,7 +73,10 @@ def test_show_incomplete_dataset_says_so(tmp_path, capsys):
 
 def test_recover_marks_aborted(tmp_path, capsys):
     _killed_run(tmp_path / "c")
-    assert main(["datasets", "recover", str(tmp_path / "c")]) == 0
+    # the "killed" writer is this very process, so plain recover refuses; --force overrides
+    assert main(["datasets", "recover", str(tmp_path / "c")]) == 1
+    assert "still running" in capsys.readouterr().err
+    assert main(["datasets", "recover", "--force", str(tmp_path / "c")]) == 0
     assert "marked 'aborted', 20 rows kept" in capsys.readouterr().out
     assert read_dataset(tmp_path / "c").status == "aborted"
     assert main(["datasets", "recover", str(tmp_path / "c")]) == 0

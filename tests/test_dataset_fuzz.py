@@ -146,7 +146,7 @@ def test_fuzzed_files_raise_only_dataset_error(seed, mutations, fix, allow_incom
         except DatasetError:
             pass
         try:
-            recover_dataset(path)
+            recover_dataset(path, force=True)
             _check_valid(read_dataset(path))
         except DatasetError:
             pass

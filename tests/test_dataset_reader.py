@@ -247,9 +247,12 @@ def test_running_dataset_needs_allow_incomplete(tmp_path):
         read_dataset(out)
     ds = read_dataset(out, allow_incomplete=True)
     assert ds.status == "aborted" and "incomplete" in ds.reason
-    assert len(ds.data) == 10
+    assert len(ds.data) == 10 and ds.meta["n_rows"] == 10
     assert read_meta(out)["status"] == "running"  # the reader did not touch the files
-    meta = recover_dataset(out)
+    # the writer (this process) is alive: recovering under a live run is refused
+    with pytest.raises(DatasetError, match="key 'writer' names process .* still running"):
+        recover_dataset(out)
+    meta = recover_dataset(out, force=True)
     assert meta["status"] == "aborted" and "dropped a partial line of 10 bytes" in meta["reason"]
     assert not (out / "data.csv").read_bytes().endswith(b"0.01,10,10")
     ds2 = read_dataset(out)
@@ -262,7 +265,7 @@ def test_recover_without_data_file(tmp_path):
     w = DatasetWriter(out, COLS, experiment="unit", parameters={}, encoders=ENC).open()
     w._fh.close()
     (out / "data.csv").unlink()
-    meta = recover_dataset(out)
+    meta = recover_dataset(out, force=True)
     assert meta["n_rows"] == 0
     assert list(read_dataset(out).data.columns) == list(COLS)
 
