@@ -24,8 +24,9 @@ above the Stribeck region of the simulator, v_s = 0.5 rad/s, and of typical bear
 
 Each coast k gives C_k = J_k·α_k and V_k = J_k·β_k, with J_k = J_in + r_k²·J_load from the
 rig parameters recorded in the dataset (``meta['rig']['parameters']['drive_train']``) and r_k
-the ratio *measured* from the two encoders over the coast, r_k = Δθ_load/Δθ_flywheel (never the
-commanded ratio: the hysteresis of the mechanism leaves the rig elsewhere, report §5.3). Then
+the ratio *measured* from the two encoders over the coast, r_k ≈ Δθ_load/Δθ_flywheel (never the
+commanded ratio: the hysteresis of the mechanism leaves the rig elsewhere, report §5.3; taken
+as the least-squares slope of θ_load against θ_flywheel over the fitted window). Then
 weighted least squares over the coasts: C_k = F_c,in + |r_k|·F_c,out, V_k = F_v,in +
 r_k²·F_v,out. Output friction needs coasts at two or more different |r|.
 
@@ -71,6 +72,7 @@ __all__ = [
     "fit_friction",
     "fit_friction_sweep",
     "fit_spin_downs",
+    "windup_travel_rad",
 ]
 
 #: Lowest flywheel speed used in a coast-down fit, rad/s (see module docstring).
@@ -649,8 +651,11 @@ def coast_downs_of_dataset(
         if end - start < 20:
             continue
         sl = slice(start, end)
-        d_f = th_f[end - 1] - th_f[start]
-        ratio = float((th_l[end - 1] - th_l[start]) / d_f) if d_f != 0 else float("nan")
+        # Ratio as the least-squares slope of θ_load against θ_flywheel over the window: every
+        # sample counts, so single-count quantisation at the ends averages out.
+        x = th_f[sl] - th_f[sl].mean()
+        sxx = float(x @ x)
+        ratio = float(x @ (th_l[sl] - th_l[sl].mean()) / sxx) if sxx > 0 else float("nan")
         j_eff = j_in + ratio * ratio * j_load
         fits.append(
             fit_coast_down(
@@ -757,10 +762,56 @@ def fit_spin_downs(
 # --------------------------------------------------------------------------------------------
 
 
+def windup_travel_rad(travel_rad: ArrayLike, torque_Nm: ArrayLike, *, bin_rad: float = 1.0,
+                      fraction: float = 0.1) -> float:
+    """Motor travel after a reversal until the torque has stopped winding up, rad.
+
+    After a reversal the motor first takes up the backlash and winds up the compliance (belt,
+    flex arm) until the contact friction has reversed: the torque climbs steeply with travel
+    (≈ 20 rad of motor travel in the as-built simulator: 2·F_c/k_flex-arm·N plus the backlash).
+    The torque is averaged in ``bin_rad`` bins of travel; the wind-up ends at the first bin
+    after the steepest one whose slope |dτ/dθ| is below ``fraction`` of the steepest slope.
+
+    Parameters
+    ----------
+    travel_rad : array_like
+        |θ − θ_start| since the reversal, rad (non-decreasing).
+    torque_Nm : array_like
+        Motor torque, N·m.
+
+    Returns
+    -------
+    float
+        Travel to skip, rad (0 if no knee is visible: the slope never drops below the fraction).
+    """
+    s = np.asarray(travel_rad, dtype=float)
+    tq = np.asarray(torque_Nm, dtype=float)
+    if s.size < 4 or s[-1] < 4 * bin_rad:
+        return 0.0
+    edges = np.arange(0.0, s[-1] + bin_rad, bin_rad)
+    idx = np.digitize(s, edges) - 1
+    counts = np.bincount(idx, minlength=edges.size)
+    sums = np.bincount(idx, weights=tq, minlength=edges.size)
+    keep = counts > 0
+    centres = (edges + 0.5 * bin_rad)[keep]
+    means = sums[keep] / counts[keep]
+    if means.size < 4:
+        return 0.0
+    slope = np.abs(np.gradient(means, centres))
+    half = max(2, slope.size // 2)
+    k_max = int(np.argmax(slope[:half]))
+    after = np.nonzero(slope[k_max:] < fraction * slope[k_max])[0]
+    if after.size == 0:
+        return 0.0  # the slope never drops: no wind-up knee, nothing to skip
+    return float(centres[k_max + after[0]] + 0.5 * bin_rad)
+
+
 def _sweep_segments(
     ds: Any, *, skip_angle_rad: float, settle_s: float, velocity_tolerance: float
 ) -> list[tuple[float, np.ndarray, np.ndarray]]:
-    """(commanded velocity, motor angle, motor torque) of each constant-velocity stretch."""
+    """(commanded velocity, motor angle, motor torque) of each constant-velocity stretch,
+    without its start: the larger of ``settle_s``, ``skip_angle_rad`` of travel and the
+    detected wind-up (:func:`windup_travel_rad`) plus one bin."""
     t = _column(ds, "t_s").astype(float)
     v_cmd = _column(ds, "motor_velocity_cmd_rad_per_s").astype(float)
     tau = _column(ds, "motor_torque_Nm").astype(float)
@@ -773,8 +824,10 @@ def _sweep_segments(
     segs = []
     for start, stop in _contiguous(nonzero & same):
         v = float(np.median(v_cmd[start:stop]))
-        skip = int(math.ceil(max(settle_s, skip_angle_rad / abs(v)) / dt))
-        a = start + skip
+        travel = np.abs(th[start:stop] - th[start])
+        windup = windup_travel_rad(travel, tau[start:stop])
+        skip_travel = max(skip_angle_rad, windup + 1.0 if windup > 0 else 0.0)
+        a = start + max(int(math.ceil(settle_s / dt)), int(np.searchsorted(travel, skip_travel)))
         if stop - a < 20:
             continue
         # measured velocity must follow the command (no saturation, no stick-slip)
@@ -903,7 +956,7 @@ def fit_friction(
     *,
     min_speed_rad_per_s: float = MIN_SPEED_DEFAULT_RAD_PER_S,
     coast_settle_s: float = 0.02,
-    sweep_skip_angle_rad: float = 5.0,
+    sweep_skip_angle_rad: float = 2.0,
     sweep_settle_s: float = 0.2,
     sweep_velocity_tolerance: float = 0.1,
     sweep_bin_width_rad: float = 2.0,
@@ -920,8 +973,9 @@ def fit_friction(
     coast_settle_s : float
         Skipped at the start of each coast, s.
     sweep_skip_angle_rad, sweep_settle_s : float
-        Skipped at the start of each constant-velocity stretch: the larger of the motor travel
-        (rad, backlash take-up and compliance) and the time (s).
+        Skipped at the start of each constant-velocity stretch at least: motor travel (rad) and
+        time (s); the detected wind-up of backlash and compliance (:func:`windup_travel_rad`)
+        is skipped as well.
     sweep_velocity_tolerance : float
         Samples whose measured motor velocity is off the command by more than this fraction are
         left out.

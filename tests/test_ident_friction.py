@@ -310,3 +310,12 @@ def test_truth_scan_would_catch_a_reader(tmp_path):
     hits = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)
             and id(n) not in docs and "truth_" in n.value]
     assert hits == ["truth_ratio"]
+
+
+def test_windup_travel_detects_the_knee():
+    from ident.friction import windup_travel_rad
+
+    s = np.linspace(0, 60, 6001)
+    torque = np.where(s < 12.0, -0.2 + 0.4 * s / 12.0, 0.2 + 0.0005 * (s - 12.0))  # knee at 12 rad
+    assert 12.0 <= windup_travel_rad(s, torque) <= 14.0
+    assert windup_travel_rad(s, np.full_like(s, 0.2) + 1e-4 * s) < 5.0  # no wind-up: little skipped
