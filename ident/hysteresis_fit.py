@@ -1,0 +1,296 @@
+"""Hysteresis identification from rig datasets: motor angle ↦ measured sphere angle.
+
+The static hysteresis of report §5.4 (exp. 3, figs. 5.12–5.13) sits between the reconfiguration
+motor angle (what the ratio controller servoes on) and the sphere angle (what sets the ratio).
+Neither side needs a truth channel:
+
+* motor angle θ_m from the motor encoder counts (unwrapped, ``2π·counts/counts_per_rev``);
+* sphere angle φ from the experimental ratio r = Δθ_load/Δθ_flywheel (report eq. 5.2, over a
+  short centred window, :func:`ident.ratio.experimental_ratio`) through the inverse of eq. 5.1,
+  where the flywheel turns fast enough (:data:`ident.ratio.MIN_FLYWHEEL_SPEED_RAD_PER_S`).
+
+Continuous records (``sweep``, ``minor-loops``, ``ratio-test``) give one pair per kept sample,
+decimated to ``decimate_s``; ``staircase`` records give one static pair per settled level
+(:func:`ident.ratio.staircase_steady_states`). Records are chained in the order given (a
+rate-independent model only sees the sequence of inputs, so the move from the end of one record
+to the start of the next is an ordinary input move), and the type and order of the model are
+chosen by :func:`hysteresis.select_model` on a held-out record: the last dataset given, unless
+``holdout`` names one.
+
+Examples
+--------
+Typical use (datasets recorded with ``dhcvt acquire minor-loops`` and ``dhcvt acquire sweep``)::
+
+    result = fit_hysteresis_datasets(["runs/minor-loops", "runs/sweep"], "comp.json")
+    result.selection.reason, result.holdout_metrics["rmse_rad"]
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import hysteresis
+from ident.dataset import Dataset, read_dataset
+from ident.encoder import counts_to_angle_rad
+from ident.errors import IdentificationError, InvalidParameterError
+from ident.ratio import experimental_ratio, measured_sphere_angle_rad, ratio_map_of_dataset, staircase_steady_states
+
+__all__ = [
+    "CONTINUOUS_EXPERIMENTS",
+    "HysteresisFitResult",
+    "HysteresisRecord",
+    "fit_hysteresis_datasets",
+    "hysteresis_record",
+]
+
+#: Experiments whose samples are used as a continuous input/output record.
+CONTINUOUS_EXPERIMENTS = ("sweep", "minor-loops", "ratio-test")
+#: Experiments reduced to one static point per settled level.
+STEADY_EXPERIMENTS = ("staircase",)
+
+
+@dataclass(frozen=True)
+class HysteresisRecord:
+    """Motor angle ↦ measured sphere angle pairs from one dataset.
+
+    Attributes
+    ----------
+    source : str
+        Dataset directory.
+    data_sha256 : str | None
+        Checksum of its ``data.csv`` (from ``meta.json``).
+    experiment : str
+        Plan name.
+    motor_angle_rad, sphere_angle_rad : numpy.ndarray, shape (n_pairs,)
+        Read-only arrays.
+    """
+
+    source: str
+    data_sha256: str | None
+    experiment: str
+    motor_angle_rad: np.ndarray = field(repr=False)
+    sphere_angle_rad: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("motor_angle_rad", "sphere_angle_rad"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        if self.motor_angle_rad.shape != self.sphere_angle_rad.shape:
+            raise InvalidParameterError("HysteresisRecord: motor and sphere angle arrays differ in length")
+
+    @property
+    def n_pairs(self) -> int:
+        return int(self.motor_angle_rad.size)
+
+
+def _first_phase_after_init(ds: Dataset) -> int:
+    """Index of the first sample after the plan's initialisation phase (phase 0)."""
+    if "phase_index" not in ds.data.columns:
+        return 0
+    phase = ds.data["phase_index"].to_numpy()
+    after = np.nonzero(phase > 0)[0]
+    return int(after[0]) if after.size else 0
+
+
+def hysteresis_record(
+    ds: Dataset,
+    *,
+    ratio_window_s: float = 0.1,
+    decimate_s: float = 0.01,
+) -> HysteresisRecord:
+    """Pairs (motor angle, measured sphere angle) of one dataset, from encoder counts only.
+
+    Parameters
+    ----------
+    ds : ident.dataset.Dataset
+        A ``sweep``, ``minor-loops``, ``ratio-test`` or ``staircase`` dataset.
+    ratio_window_s : float
+        Window of the experimental ratio, s (continuous records).
+    decimate_s : float
+        Spacing of the kept samples, s (continuous records); the model is rate independent,
+        so only the sequence of inputs matters, and the motor moves far less than the
+        hysteresis width in 10 ms at the plans' rates.
+
+    Returns
+    -------
+    HysteresisRecord
+
+    Raises
+    ------
+    IdentificationError
+        Unsupported experiment, or no sample where the flywheel turns fast enough.
+    """
+    ds = ds.without_truth()
+    sha = ds.meta.get("data_sha256")
+    if ds.experiment in STEADY_EXPERIMENTS:
+        steady = staircase_steady_states(ds)
+        if len(steady) < 3:
+            raise IdentificationError(
+                f"{ds.path}: only {len(steady)} settled staircase levels; need at least 3 for a hysteresis fit"
+            )
+        return HysteresisRecord(str(ds.path), sha, ds.experiment,
+                                steady["motor_angle_rad"].to_numpy(), steady["sphere_angle_rad"].to_numpy())
+    if ds.experiment not in CONTINUOUS_EXPERIMENTS:
+        raise IdentificationError(
+            f"{ds.path}: experiment {ds.experiment!r} carries no hysteresis record; expected one of "
+            f"{list(CONTINUOUS_EXPERIMENTS + STEADY_EXPERIMENTS)}"
+        )
+    if not (decimate_s > 0 and ratio_window_s > 0):
+        raise InvalidParameterError(
+            f"decimate_s and ratio_window_s must be > 0 s, got {decimate_s!r} and {ratio_window_s!r}"
+        )
+    data = ds.data
+    t = data["t_s"].to_numpy(dtype=float)
+    angle = {
+        name: counts_to_angle_rad(data[f"{name}_counts"].to_numpy(), ds.counts_per_rev(name), ds.counter_bits(name))
+        for name in ("flywheel", "load", "motor")
+    }
+    r = experimental_ratio(t, angle["flywheel"], angle["load"], window_s=ratio_window_s)
+    phi = measured_sphere_angle_rad(r, ratio_map_of_dataset(ds))
+    start = _first_phase_after_init(ds)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else decimate_s
+    step = max(1, int(round(decimate_s / dt)))
+    idx = np.arange(start, t.size, step)
+    idx = idx[np.isfinite(phi[idx])]
+    if idx.size < 20:
+        raise IdentificationError(
+            f"{ds.path}: only {idx.size} samples with the flywheel above the ratio threshold; "
+            "keep the flywheel driven during hysteresis experiments"
+        )
+    return HysteresisRecord(str(ds.path), sha, ds.experiment, angle["motor"][idx], phi[idx])
+
+
+@dataclass(frozen=True)
+class HysteresisFitResult:
+    """What :func:`fit_hysteresis_datasets` found and wrote."""
+
+    document: Any
+    selection: Any
+    records: tuple[HysteresisRecord, ...]
+    holdout_source: str
+    holdout_metrics: dict[str, float]
+    out_path: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "out": self.out_path,
+            "holdout": self.holdout_source,
+            "holdout_metrics": dict(self.holdout_metrics),
+            "selection": {"chosen": self.selection.results[self.selection.chosen].candidate.label,
+                          "reason": self.selection.reason,
+                          "candidates": [r.to_dict() for r in self.selection.results]},
+            "records": [{"source": r.source, "experiment": r.experiment, "n_pairs": r.n_pairs} for r in self.records],
+        }
+
+
+def _candidates(model: str, n_operators: Sequence[int] | None) -> tuple[hysteresis.Candidate, ...]:
+    ops = tuple(int(n) for n in n_operators) if n_operators else (8, 16, 32)
+    every = hysteresis.default_candidates(ops)
+    if model == "auto":
+        return every
+    if model in ("pi", "modified-pi"):
+        chosen = tuple(c for c in every if c.kind == model)
+        if model == "modified-pi" and n_operators:
+            chosen = tuple(
+                hysteresis.Candidate(c.kind, tuple((k, (int(n) if k == "n_operators" else v)) for k, v in c.options))
+                for c in chosen for n in ops
+            )
+        return chosen
+    raise InvalidParameterError(f"model: expected 'auto', 'pi' or 'modified-pi', got {model!r}")
+
+
+def fit_hysteresis_datasets(
+    paths: Sequence[str | os.PathLike[str]],
+    out: str | os.PathLike[str],
+    *,
+    model: str = "auto",
+    n_operators: Sequence[int] | None = None,
+    holdout: str | os.PathLike[str] | None = None,
+    check: str = "warn",
+    figures: bool = True,
+) -> HysteresisFitResult:
+    """Fit motor angle ↦ sphere angle on rig datasets, choose the model on held-out data, save it.
+
+    Parameters
+    ----------
+    paths : sequence of path-like
+        Dataset directories (at least two: one is held out).
+    out : path-like
+        Compensator document to write (:func:`hysteresis.save_compensator`); figures go next
+        to it (``<stem>-loop.png``, ``<stem>-residuals.png``) unless ``figures`` is False.
+    model : {'auto', 'pi', 'modified-pi'}
+        Model families to choose from.
+    n_operators : sequence of int, optional
+        Candidate numbers of play operators (default 8, 16, 32).
+    holdout : path-like, optional
+        The held-out dataset (one of ``paths``); default the last one.
+    check : {'raise', 'warn', 'ignore'}
+        What to do when the data look unrepresentable by a rate-independent monotone model.
+
+    Returns
+    -------
+    HysteresisFitResult
+    """
+    if len(paths) < 2:
+        raise InvalidParameterError(
+            f"paths: need at least two datasets (one is held out to choose the model), got {len(paths)}"
+        )
+    datasets = [read_dataset(p) for p in paths]
+    records = [hysteresis_record(ds) for ds in datasets]
+    if holdout is None:
+        k = len(records) - 1
+    else:
+        wanted = Path(holdout).resolve()
+        matches = [i for i, ds in enumerate(datasets) if Path(ds.path).resolve() == wanted]
+        if not matches:
+            raise InvalidParameterError(f"holdout: {os.fspath(holdout)} is not one of the datasets given")
+        k = matches[0]
+    order = [i for i in range(len(records)) if i != k] + [k]
+    u = np.concatenate([records[i].motor_angle_rad for i in order])
+    y = np.concatenate([records[i].sphere_angle_rad for i in order])
+    frac = records[k].n_pairs / u.size
+    selection = hysteresis.select_model(
+        u, y, candidates=_candidates(model, n_operators), holdout_fraction=frac, check=check
+    )
+    est = selection.model
+    n_fit = u.size - records[k].n_pairs
+    # Held-out score of the chosen candidate as fitted *without* the held-out record (the final
+    # model is refitted on everything, so its own error there would flatter it).
+    chosen = selection.results[selection.chosen]
+    holdout_metrics = {
+        "rmse_rad": chosen.holdout_rmse,
+        "max_abs_error_rad": chosen.holdout_max_abs_error,
+        "fit_percent": chosen.holdout_fit_percent,
+        "n_pairs": records[k].n_pairs,
+    }
+    y_hat = est.predict(u)
+    selection_dict = {
+        "chosen": chosen.candidate.label,
+        "reason": selection.reason,
+        "candidates": [r.to_dict() for r in selection.results],
+    }
+    provenance = {
+        "sources": [{"path": r.source, "sha256": r.data_sha256, "experiment": r.experiment} for r in records],
+        "holdout": records[k].source,
+        "selection": selection_dict,
+        "method": "motor encoder angle -> sphere angle from Δθ_load/Δθ_flywheel and inverse eq. 5.1",
+    }
+    doc = hysteresis.save_compensator(
+        out, est,
+        input_name="motor_angle_rad", input_unit="rad",
+        output_name="sphere_angle_rad", output_unit="rad",
+        provenance=provenance,
+    )
+    if figures:
+        from ident.hysteresis_figures import plot_hysteresis_fit
+
+        stem = Path(out).with_suffix("")
+        plot_hysteresis_fit(u, y, y_hat, n_fit, f"{stem}-loop.png", f"{stem}-residuals.png")
+    return HysteresisFitResult(doc, selection, tuple(records), records[k].source, holdout_metrics, os.fspath(out))
