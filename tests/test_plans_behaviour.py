@@ -181,6 +181,16 @@ def test_input_friction_from_json(tmp_path):
         load_input_friction(str(bad))
     with pytest.raises(InvalidParameterError, match="input_friction"):
         make_plan("cpa", input_friction=object())
+    null = tmp_path / "null.json"
+    null.write_text(json.dumps({"input": None, "reconfiguration": {"coulomb_torque_Nm": 0.05, "viscous_Nm_s_per_rad": 1e-4}}))
+    with pytest.raises(InvalidParameterError, match="'input' missing or null"):
+        load_input_friction(str(null))
+    # The reconfiguration section feeds the ratio controller's friction feed-forward.
+    plan = make_plan("cpa", reconfiguration_friction=str(null))
+    plan.dt_s = 0.001
+    controller = plan.make_ratio_controller(load_rig_params("as-built"))
+    assert controller.params.coulomb_torque_Nm == 0.05 and controller.params.viscous_Nm_s_per_rad == 1e-4
+    assert make_plan("cpa", reconfiguration_friction="0.1,0.001").reconfiguration_friction == (0.1, 0.001)
 
 
 def test_cpa_loads_a_hysteresis_compensator_json(tmp_path):

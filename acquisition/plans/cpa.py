@@ -93,6 +93,32 @@ def load_compensator_object(spec: Any) -> Any:
     return spec
 
 
+def read_friction_section(path: str | Path, section: str) -> tuple[float, float]:
+    """(coulomb_torque_Nm, viscous_Nm_s_per_rad) of one section of a friction JSON.
+
+    The document is the one ``dhcvt fit friction`` writes (sections ``input`` at the flywheel
+    shaft, ``output`` at the load shaft, ``reconfiguration`` at the motor shaft).
+    """
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InvalidParameterError(f"{path}: cannot read friction JSON ({exc})") from exc
+    part = doc.get(section) if isinstance(doc, dict) else None
+    if not isinstance(part, dict):
+        raise InvalidParameterError(
+            f"{path}: key {section!r} missing or null; expected an object with coulomb_torque_Nm and "
+            "viscous_Nm_s_per_rad (was that friction identified?)"
+        )
+    values = []
+    for key in ("coulomb_torque_Nm", "viscous_Nm_s_per_rad"):
+        value = part.get(key)
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            raise InvalidParameterError(f"{path}: key {section}.{key} missing or not a finite number, got {value!r}")
+        values.append(max(float(value), 0.0))
+    return values[0], values[1]
+
+
 def load_input_friction(spec: Any, fraction: float = 1.0) -> Any:
     """An input-friction feed-forward from an object (as is) or a friction JSON path.
 
@@ -103,21 +129,8 @@ def load_input_friction(spec: Any, fraction: float = 1.0) -> Any:
     if spec is None:
         return None
     if isinstance(spec, (str, Path)):
-        path = Path(spec)
-        try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
-            section = doc["input"]
-            return CoulombViscousFeedForward(
-                coulomb_torque_Nm=float(section["coulomb_torque_Nm"]),
-                viscous_Nm_s_per_rad=float(section["viscous_Nm_s_per_rad"]),
-                fraction=fraction,
-            )
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InvalidParameterError(f"{path}: cannot read friction JSON ({exc})") from exc
-        except (KeyError, TypeError) as exc:
-            raise InvalidParameterError(
-                f"{path}: key {exc} missing; expected input.coulomb_torque_Nm and input.viscous_Nm_s_per_rad"
-            ) from exc
+        coulomb, viscous = read_friction_section(spec, "input")
+        return CoulombViscousFeedForward(coulomb_torque_Nm=coulomb, viscous_Nm_s_per_rad=viscous, fraction=fraction)
     if not callable(getattr(spec, "torque_Nm", None)):
         raise InvalidParameterError(
             f"cpa option 'input_friction': expected an object with torque_Nm(flywheel_velocity_rad_per_s) "
@@ -127,6 +140,25 @@ def load_input_friction(spec: Any, fraction: float = 1.0) -> Any:
 
 
 SERVO_TUNINGS = ("rig", "modified", "manual")
+
+
+def _reconfiguration_friction(spec: Any) -> tuple[float, float] | None:
+    if spec is None:
+        return None
+    if isinstance(spec, (str, Path)):
+        text = str(spec)
+        if "," in text and not Path(text).exists():
+            parts = text.split(",")
+            spec = tuple(float(x) for x in parts)
+        else:
+            return read_friction_section(text, "reconfiguration")
+    values = tuple(float(x) for x in spec)
+    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise InvalidParameterError(
+            "cpa option 'reconfiguration_friction': expected a friction JSON path or "
+            f"(coulomb_torque_Nm, viscous_Nm_s_per_rad) >= 0, got {spec!r}"
+        )
+    return values  # type: ignore[return-value]
 
 
 def load_side_inertia_kg_m2(rig_params: Any) -> float:
@@ -181,6 +213,10 @@ class CPAOptions(PlanOptions):
         Input-friction feed-forward (object with torque_Nm, or a friction JSON path).
     input_friction_fraction : float
         Share of a loaded friction JSON to offset (0…1).
+    reconfiguration_friction : str or tuple or None
+        Friction feed-forward of the ratio controller at the motor shaft (Bonilla 2016): a
+        friction JSON path (its ``reconfiguration`` section) or ``(coulomb_torque_Nm,
+        viscous_Nm_s_per_rad)``; None: gravity feed-forward only.
     """
 
     init_time_s: float = 2.0
@@ -204,6 +240,7 @@ class CPAOptions(PlanOptions):
     compensator: Any = None
     input_friction: Any = None
     input_friction_fraction: float = 1.0
+    reconfiguration_friction: Any = None
 
     def __post_init__(self) -> None:
         check_positive("CPAOptions", init_time_s=self.init_time_s, motion_time_s=self.motion_time_s,
@@ -252,6 +289,7 @@ class CPAPlan(ControlledPlan):
         o = self.options
         self.compensator = load_compensator_object(o.compensator)
         self.input_friction = load_input_friction(o.input_friction, o.input_friction_fraction)
+        self.reconfiguration_friction = _reconfiguration_friction(o.reconfiguration_friction)
         self.profile = StrokeProfile(o.stroke_rad, o.stroke_time_s, o.dwell_s)
         if o.servo_tuning == "modified":
             self._servo_manual = modified_servo_pd()
@@ -266,7 +304,10 @@ class CPAPlan(ControlledPlan):
         return self.options.motion_start_s + self.options.motion_time_s
 
     def make_ratio_controller(self, params: Any) -> RatioController:
-        return RatioController.from_rig(params, self.dt_s, compensator=self.compensator)
+        options: dict[str, float] = {}
+        if self.reconfiguration_friction is not None:
+            options = dict(zip(("coulomb_torque_Nm", "viscous_Nm_s_per_rad"), self.reconfiguration_friction))
+        return RatioController.from_rig(params, self.dt_s, compensator=self.compensator, **options)
 
     def on_start(self) -> None:
         o = self.options
