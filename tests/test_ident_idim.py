@@ -236,3 +236,18 @@ def test_bad_hyperparameters_named():
 def test_predict_before_fit_raises():
     with pytest.raises(NotFittedError, match="fit"):
         InverseDynamicsIdentifier().predict(np.arange(100) * DT_S, np.zeros(100))
+
+
+def test_predict_reproduces_the_filtered_torque(logs):
+    from scipy.signal import butter, filtfilt
+
+    t, q, tau = logs[0]
+    est = InverseDynamicsIdentifier(torque_delay_s=DT_S / 2).fit(t, q, tau)
+    pred = est.predict(t, q)
+    b, a = butter(4, est.result_.cutoff_hz / 500.0)
+    tau_f = np.interp(t - DT_S / 2, t, filtfilt(b, a, tau))
+    inner = slice(1000, -1000)
+    err = np.linalg.norm((pred - tau_f)[inner]) / np.linalg.norm(tau_f[inner])
+    # unfiltered sign(q̇) at reversals differs from the filtered torque there: a few % overall
+    assert err < 0.1
+    assert err < 0.5 * np.linalg.norm(tau_f[inner] - tau_f[inner].mean()) / np.linalg.norm(tau_f[inner])
