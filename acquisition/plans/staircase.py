@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from hysteresis.errors import InvalidParameterError
 from acquisition.plans.base import (
@@ -93,7 +93,7 @@ class StaircasePlan(ControlledPlan):
     options_class = StaircaseOptions
     extra_columns: ClassVar[tuple[str, ...]] = ("level_index", "level_settled_flag")
 
-    def __init__(self, options: StaircaseOptions | None = None, **kwargs) -> None:
+    def __init__(self, options: StaircaseOptions | None = None, **kwargs: Any) -> None:
         super().__init__(options, **kwargs)
         o = self.options
         n = int(math.floor((o.ratio_max - o.ratio_min) / o.step + 1e-9))
