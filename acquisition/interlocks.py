@@ -17,9 +17,10 @@ the interlock's name (``"interlock <name>: ..."``), one of :data:`INTERLOCK_NAME
     (or a drive torque above ``drive_torque_limit_Nm`` when one is set).
 ``watchdog``
     Stale or missing sensor data: a missing sample or counter, time not advancing, a gap of
-    more than ``max_time_gap_periods`` control periods (samples missed), or the motor counter
-    frozen for ``frozen_counter_timeout_s`` while a torque of at least
-    ``frozen_torque_fraction`` of the limit is commanded.
+    more than ``max_time_gap_periods`` control periods (samples missed), or a counter frozen
+    for ``frozen_counter_timeout_s`` while its actuator is commanded to move, i.e. a torque
+    of at least ``frozen_torque_fraction`` of its limit (motor counter: motor torque limit;
+    flywheel counter: drive torque limit, when one is set).
 ``non_finite``
     A NaN or infinite time, truth value, command or logged value.
 
@@ -76,7 +77,7 @@ class InterlockLimits:
     frozen_counter_timeout_s : float
         How long the motor counter may stay frozen while a large torque is commanded, s.
     frozen_torque_fraction : float
-        "Commanded to move" means ``|motor torque| >= fraction·limit``; in (0, 1].
+        "Commanded to move" means ``|torque| >= fraction·limit`` of that actuator; in (0, 1].
     speed_window_periods : int
         Window of the flywheel speed finite difference, control periods (≥ 1).
     """
@@ -255,8 +256,8 @@ class Interlocks:
         self._unwrapped: dict[str, int] = {}
         self._fly_hist: deque[tuple[float, int]] = deque(maxlen=self.limits.speed_window_periods + 1)
         self._motor_torque_cmd_Nm = 0.0
-        self._frozen_since_t_s: float | None = None
-        self._frozen_counts: int | None = None
+        self._drive_torque_cmd_Nm = 0.0
+        self._frozen: dict[str, tuple[int | None, float | None]] = {}
         self.flywheel_speed_rad_per_s = 0.0
         self.motor_angle_rad = 0.0
         self.sphere_angle_rad = self._m2s.sphere_angle_at_motor_zero_rad
@@ -358,20 +359,28 @@ class Interlocks:
                 f"{lim.max_flywheel_speed_rad_per_s:.2f} rad/s (t_s={t_s:.6f})"
             )
 
-        # motor counter frozen while commanded to move
-        pushing = abs(self._motor_torque_cmd_Nm) >= lim.frozen_torque_fraction * lim.motor_torque_limit_Nm
-        if pushing and self._frozen_counts == motor:
-            if self._frozen_since_t_s is not None and t_s - self._frozen_since_t_s >= lim.frozen_counter_timeout_s:
+        # a counter frozen while its actuator is commanded to move: the motor counter against
+        # the motor torque limit, the flywheel counter against the drive torque limit (if set)
+        self._check_frozen("motor", motor, self._motor_torque_cmd_Nm, lim.motor_torque_limit_Nm, counts, t_s)
+        if lim.drive_torque_limit_Nm is not None:
+            self._check_frozen("flywheel", fly, self._drive_torque_cmd_Nm, lim.drive_torque_limit_Nm, counts, t_s)
+
+    def _check_frozen(
+        self, name: str, unwrapped: int, torque_Nm: float, limit_Nm: float, counts: Mapping[str, int], t_s: float
+    ) -> None:
+        lim = self.limits
+        pushing = abs(torque_Nm) >= lim.frozen_torque_fraction * limit_Nm
+        last, since = self._frozen.get(name, (None, None))
+        if pushing and last == unwrapped:
+            if since is None:
+                self._frozen[name] = (unwrapped, float(t_s))
+            elif t_s - since >= lim.frozen_counter_timeout_s:
                 raise InterlockTripped(
-                    f"interlock watchdog: motor counter frozen at {counts['motor']} for "
-                    f"{t_s - self._frozen_since_t_s:.3f} s while {self._motor_torque_cmd_Nm:.4f} N·m is commanded "
-                    f"(t_s={t_s:.6f})"
+                    f"interlock watchdog: {name} counter frozen at {counts[name]} for {t_s - since:.3f} s while "
+                    f"{torque_Nm:.4f} N·m is commanded (t_s={t_s:.6f})"
                 )
         else:
-            self._frozen_counts = motor
-            self._frozen_since_t_s = float(t_s) if pushing else None
-        if pushing and self._frozen_since_t_s is None:
-            self._frozen_since_t_s = float(t_s)
+            self._frozen[name] = (unwrapped, float(t_s) if pushing else None)
 
     def check_step(self, command: RigCommand, logged: Sequence[float] = (), names: Sequence[str] = ()) -> None:
         """Check a command (and the plan's logged values) before it reaches the rig."""
@@ -396,6 +405,7 @@ class Interlocks:
                     label = names[i] if i < len(names) else f"#{i}"
                     raise InterlockTripped(f"interlock non_finite: logged command channel {label!r} is {value!r}")
         self._motor_torque_cmd_Nm = float(command.motor_torque_Nm)
+        self._drive_torque_cmd_Nm = float(command.drive_torque_Nm)
 
 
 __all__ = ["INTERLOCK_NAMES", "InterlockLimits", "Interlocks"]

@@ -30,6 +30,7 @@ class FakeReconfiguration:
 @dataclass(frozen=True)
 class FakeParams:
     max_flywheel_speed_rad_per_s: float = 100.0
+    drive_torque_limit_Nm: float = 1.0
     reconfiguration: FakeReconfiguration = field(default_factory=FakeReconfiguration)
 
     def to_dict(self) -> dict[str, Any]:
@@ -41,6 +42,7 @@ class FakeRig:
 
     Fault keys (value: run time in s from which the fault is active):
     ``freeze_time``, ``skip_time`` (t jumps by 10 periods once), ``freeze_motor_counts``,
+    ``freeze_flywheel_counts``,
     ``nan_truth``, ``none_sample``, ``drop_truth_key``, ``raise_in_read``.
     """
 
@@ -78,6 +80,7 @@ class FakeRig:
         self.closed = False
         self.seed = seed
         self._frozen_motor_counts: int | None = None
+        self._frozen_flywheel_counts: int | None = None
         self._skipped = False
 
     # protocol -------------------------------------------------------------------------------
@@ -110,6 +113,11 @@ class FakeRig:
             if self._frozen_motor_counts is None:
                 self._frozen_motor_counts = motor_counts
             motor_counts = self._frozen_motor_counts
+        flywheel_counts = self._counts("flywheel", self.flywheel_angle_rad)
+        if self._active("freeze_flywheel_counts"):
+            if self._frozen_flywheel_counts is None:
+                self._frozen_flywheel_counts = flywheel_counts
+            flywheel_counts = self._frozen_flywheel_counts
         truth = {
             "motor_angle_rad": self.motor_angle_rad,
             "flywheel_velocity_rad_per_s": self.flywheel_speed_rad_per_s,
@@ -120,7 +128,7 @@ class FakeRig:
             del truth["motor_angle_rad"]
         return RigSample(
             t_s=self.t_s,
-            flywheel_counts=self._counts("flywheel", self.flywheel_angle_rad),
+            flywheel_counts=flywheel_counts,
             load_counts=self._counts("load", 0.3 * self.flywheel_angle_rad),
             motor_counts=motor_counts,
             truth=truth,

@@ -118,6 +118,20 @@ def test_watchdog_motor_counter_frozen_while_commanded(tmp_path):
     assert 0.55 < ds.data["t_s"].iloc[-1] < 0.65
 
 
+def test_watchdog_flywheel_counter_frozen_while_driven(tmp_path):
+    # 0.9 N·m ≥ 0.8 · 1.0 N·m (the fake's drive torque limit); counter frozen from 0.2 s
+    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_flywheel_counts": 0.2}},
+                           duration_s=2.0, drive_torque_Nm=0.9)
+    _assert_tripped(rig, result, ds, "watchdog", ["flywheel counter frozen", "0.9000 N·m"])
+    assert 0.65 < ds.data["t_s"].iloc[-1] < 0.75
+
+
+def test_drive_torque_limit_trips(tmp_path):
+    rig, result, ds = _run(tmp_path, duration_s=0.5, drive_torque_Nm=1.2)
+    _assert_tripped(rig, result, ds, "torque_limit", ["drive torque 1.2000 N·m", "limit 1.0000 N·m"])
+    assert len(ds.data) == 0 and rig.commands == [RigCommand(0.0, 0.0)]
+
+
 def test_small_torque_with_frozen_counter_does_not_trip(tmp_path):
     rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_motor_counts": 0.0}},
                            duration_s=1.0, motor_torque_Nm=0.1)
@@ -144,6 +158,7 @@ def test_limits_from_rig_params_and_overrides():
     limits = InterlockLimits.from_rig_params(FakeParams(), sphere_angle_max_rad=math.radians(60))
     assert limits.max_flywheel_speed_rad_per_s == 100.0
     assert limits.motor_torque_limit_Nm == 0.5
+    assert limits.drive_torque_limit_Nm == 1.0
     assert limits.sphere_angle_max_rad == pytest.approx(math.radians(60))
     assert InterlockLimits.from_dict(limits.to_dict()) == limits
 
