@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from acquisition.errors import InterlockTripped, InvalidParameterError
@@ -191,14 +191,13 @@ class InterlockLimits:
         return cls(**values)
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain dict of the limits (recorded in ``meta.json`` key ``interlock_limits``)."""
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "InterlockLimits":
+        """Inverse of :meth:`to_dict`; unknown keys are a ``TypeError``."""
         return cls(**dict(d))
-
-    def replace(self, **changes: Any) -> "InterlockLimits":
-        return replace(self, **changes)
 
 
 def _finite(value: Any) -> bool:
