@@ -29,13 +29,18 @@ from acquisition.sim import physics as ph
 from acquisition.sim.testing import MotorAnglePD
 
 
-def best_of(repeat: int, fn) -> float:
-    best = math.inf
+def best_of(repeat: int, fn) -> tuple[float, float]:
+    """Best wall time and best process CPU time of ``repeat`` calls, s.
+
+    On a shared machine the wall time includes waiting for a core; the CPU time does not.
+    """
+    best_wall = best_cpu = math.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        best_wall = min(best_wall, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return best_wall, best_cpu
 
 
 def command_profile(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -135,13 +140,14 @@ def main(argv: list[str] | None = None) -> None:
 
         rows.append(("CPA plan via drive_plan (controllers + logging)", best_of(1, cpa)))
 
-    for label, t in rows:
-        print(f"  {label:<50s} {t:8.3f} s wall   real-time factor {args.seconds / t:9.1f}x")
-    print(f"  physics per sub-step: {t_phys / (n * params.physics_steps_per_control) * 1e9:.0f} ns")
-    print(f"  ratio physics-alone RTF / SimRig-loop RTF:        {t_rig / t_phys:6.1f}")
-    print(f"  share of the SimRig loop spent outside the kernel: {1 - t_phys / t_rig:6.1%}")
-    print(f"  stub-loop overhead / physics time:                {t_stub / t_phys:6.2f}")
-
+    for label, (wall, cpu) in rows:
+        print(f"  {label:<50s} wall {wall:7.3f} s ({args.seconds / wall:7.1f}x)   "
+              f"cpu {cpu:7.3f} s ({args.seconds / cpu:7.1f}x real time)")
+    (w_phys, c_phys), (w_rig, c_rig), (w_stub, c_stub) = t_phys, t_rig, t_stub
+    print(f"  physics per sub-step (cpu): {c_phys / (n * params.physics_steps_per_control) * 1e9:.0f} ns")
+    print(f"  ratio physics-alone RTF / SimRig-loop RTF (cpu):   {c_rig / c_phys:6.1f}")
+    print(f"  share of the SimRig loop spent outside the kernel: {1 - c_phys / c_rig:6.1%}")
+    print(f"  stub-loop overhead / physics time (cpu):           {c_stub / c_phys:6.2f}")
 
 if __name__ == "__main__":
     main()

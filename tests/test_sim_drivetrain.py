@@ -141,7 +141,7 @@ def test_as_built_drains_350_rpm_in_1_to_2_s():
     assert stopped.size > 0
     t_stop = stopped[0] * 0.001
     assert 1.0 <= t_stop <= 2.0
-    assert w[-1] >= 0.0  # friction stops it, it does not reverse it
+    assert w.min() > -1e-9 * W350  # friction stops it, it does not reverse it
 
 
 def test_as_simulated_keeps_its_energy_at_ratio_zero():

@@ -163,19 +163,30 @@ def ratio_of_sphere_angle(p, phi):
 
 @njit(cache=True)
 def _tanh(x):
-    """tanh, short-cut where it is ±1 to double precision (|x| > 19.1)."""
+    """tanh, short-cut where it is ±1 to double precision (|x| > 19.1) or x − x³/3 (|x| < 1e-4)."""
     if x > 20.0:
         return 1.0
     if x < -20.0:
         return -1.0
+    if abs(x) < 1e-4:
+        return x - x * x * x / 3.0
     return math.tanh(x)
+
+
+@njit(cache=True)
+def _exp_neg(q):
+    """exp(−q) for q ≥ 0: 0 beyond q = 60 (< 1e-26), 1 − q + q²/2 below q = 1e-5 (error < 2e-16)."""
+    if q > 60.0:
+        return 0.0
+    if q < 1e-5:
+        return 1.0 - q + 0.5 * q * q
+    return math.exp(-q)
 
 
 @njit(cache=True)
 def smooth_friction(v, fc, b, fs, vs, eps):
     """Friction torque opposing v and its derivative dτ/dv (see FrictionParams)."""
-    q = (v / vs) ** 2
-    e = math.exp(-q) if (fs != 0.0 and q < 60.0) else 0.0
+    e = _exp_neg((v / vs) ** 2) if fs != 0.0 else 0.0
     level = fc + fs * e
     th = _tanh(v / eps)
     tau = level * th + b * v
@@ -279,8 +290,7 @@ def _mechanism_step(p, motor_torque_Nm, h, sin_phi, cos_phi, thm, wm, phi, wphi,
     wm_new = wm + h * (motor_torque_Nm - T * invN - tmf) * p[P_INV_JM]
     # LuGre friction at the contact/rail, level scaled by the contact normal force
     scale = (1.0 + p[P_AGAIN] * sin_phi) * max(0.2, 1.0 + p[P_LGAIN] * T)
-    q = (wphi / p[P_VS]) ** 2
-    g = scale * (p[P_FC] + ((p[P_FS] - p[P_FC]) * math.exp(-q) if q < 60.0 else 0.0))
+    g = scale * (p[P_FC] + (p[P_FS] - p[P_FC]) * _exp_neg((wphi / p[P_VS]) ** 2))
     av = abs(wphi)
     zdot = wphi - p[P_S0] * av * z / g
     F = p[P_S0] * z + p[P_S1] * zdot + p[P_S2] * wphi
@@ -332,6 +342,15 @@ def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub
     w_drive = s[S_W_DRIVE]
     sin_phi = math.sin(phi)
     cos_phi = math.cos(phi)
+    # tan φ over the period by its Taylor series about φ0 (|φ − φ0| < 1e-3 rad in a period, so
+    # the cubic remainder is < 1e-9 in tan φ): saves a tan per sub-step
+    phi0 = phi
+    t0 = sin_phi / cos_phi
+    sec2 = 1.0 + t0 * t0
+    X = p[P_X]
+    rfr2 = p[P_RFR2]
+    r_base = -(1.0 + X)
+    x_over = X / rfr2
     F = s[S_TAU_LUGRE]
     T = s[S_TAU_TRANSMISSION]
     tau_fi = s[S_TAU_FRICTION_IN]
@@ -341,7 +360,8 @@ def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub
     for _ in range(n_sub):
         phi_old = phi
         thm, wm, phi, wphi, z, F, T = _mechanism_step(p, tm, h, sin_phi, cos_phi, thm, wm, phi, wphi, z)
-        r_mid = ratio_of_sphere_angle(p, 0.5 * (phi_old + phi))
+        dphi = 0.5 * (phi_old + phi) - phi0
+        r_mid = r_base + x_over * (t0 + sec2 * dphi * (1.0 + t0 * dphi))
         # hand drill: torque falls linearly to zero at its no-load speed
         if td_cmd >= 0.0:
             fac = 1.0 - wf * inv_dnl
