@@ -114,23 +114,18 @@ def _noise_level(y: np.ndarray) -> float:
 
 
 def _runs(u: np.ndarray) -> list[tuple[int, int, int]]:
-    """Maximal monotone input runs as (start, stop_inclusive, direction ±1)."""
+    """Maximal monotone input runs as (start, stop_inclusive, direction ±1); samples where
+    the input does not move continue the current run."""
     du = np.sign(np.diff(u))
-    runs = []
-    start = 0
-    direction = 0
-    for k, s in enumerate(du):
-        if s == 0:
-            continue
-        if direction == 0:
-            direction = int(s)
-        elif s != direction:
-            runs.append((start, k, direction))
-            start = k
-            direction = int(s)
-    if direction != 0:
-        runs.append((start, u.size - 1, direction))
-    return runs
+    moving = np.flatnonzero(du != 0)
+    if moving.size == 0:
+        return []
+    d = du[moving]
+    change = np.flatnonzero(d[1:] != d[:-1]) + 1  # indices into moving where direction flips
+    starts = np.concatenate([[0], moving[change]])
+    stops = np.concatenate([moving[change], [u.size - 1]])
+    dirs = np.concatenate([[d[0]], d[change]]).astype(int)
+    return list(zip(starts.tolist(), stops.tolist(), dirs.tolist()))
 
 
 def _rate_gain(u: np.ndarray, y: np.ndarray, rate: np.ndarray, n_operators: int = 12) -> tuple[float, float]:
@@ -234,12 +229,21 @@ def check_representable(
 
     # 1. monotone branches
     worst = (0.0, -1, 0)
-    for start, stop, direction in _runs(u_arr):
-        seg = y_arr[start : stop + 1] * direction
-        against = np.maximum.accumulate(seg) - seg
+    runs = _runs(u_arr)
+    if runs:
+        # running extreme along each run, vectorised: cumulative max of direction * y, reset per
+        # run (a reversal sample starts the next run)
+        starts = np.array([r[0] for r in runs])
+        dirs = np.array([r[2] for r in runs], dtype=float)
+        seg_id = np.searchsorted(starts, np.arange(u_arr.size), side="right") - 1
+        seg_id = np.maximum(seg_id, 0)
+        direction_of = dirs[seg_id]
+        signed = y_arr * direction_of
+        big = (np.abs(signed).max() + 1.0) * 4.0
+        shifted = signed + seg_id * big
+        against = np.maximum.accumulate(shifted) - shifted
         k = int(np.argmax(against))
-        if against[k] > worst[0]:
-            worst = (float(against[k]), start + k, direction)
+        worst = (float(against[k]), k, int(direction_of[k]))
     if worst[0] > margin:
         k = worst[1]
         findings.append(

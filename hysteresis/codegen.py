@@ -129,11 +129,17 @@ double {p}_step({p}_state *s, double target)
 _BRACKET = """
 static double {p}_next_output(const {p}_state *s, double u)
 {{
+    /* consecutive channels with the same hat share one evaluation of it */
     int c;
-    double sum = 0.0;
+    double sum = 0.0, ha = NAN, hp = NAN, hb = NAN, h = 1.0;
     for (c = 0; c < {P}_N_STATE; ++c) {{
         double x = {p}_clip(u, {p}_lo[c], {p}_hi[c]);
-        sum += {p}_w[c] * {p}_value(c, u, {p}_play(x, {p}_r[c], s->z[c]));
+        double zc = {p}_play(x, {p}_r[c], s->z[c]);
+        if ({p}_hat_lo[c] != ha || {p}_hat_pk[c] != hp || {p}_hat_hi[c] != hb) {{
+            ha = {p}_hat_lo[c]; hp = {p}_hat_pk[c]; hb = {p}_hat_hi[c];
+            h = {p}_hat(u, ha, hp, hb);
+        }}
+        sum += {p}_w[c] * ((zc - {p}_kappa[c] * u) * h);
     }}
     return {p}_offset + sum;
 }}

@@ -499,37 +499,41 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
             return start  # then the bound is exact: s_j >= eps + sum_i w_i
         # 2) exact constraint m(u) >= eps as a QP (SLSQP), from the feasible start
         A, c, n_aux = _slope_constraints(template, eps)
+        # whiten: with G + lam I = L Lᵀ and θ = L⁻ᵀ x the objective is ||x - L⁻¹b||² + const,
+        # which SLSQP handles far better than the ill-conditioned θᵀGθ
         lam = float(self.ridge) * float(np.mean(np.diag(G)))
-        Gq = G + lam * np.eye(m + 1)
-        w_part = start[Gs:m].reshape(K, n)
-        aux0 = np.abs(np.diff(w_part, axis=0)).ravel()
-        x0 = np.concatenate([start, aux0])
+        L = scipy.linalg.cholesky(G + lam * np.eye(m + 1), lower=True)
+        target = scipy.linalg.solve_triangular(L, b, lower=True)
+        LinvT = scipy.linalg.solve_triangular(L, np.eye(m + 1), lower=True).T  # θ = LinvT @ x
+        A_x = np.hstack([A[:, : m + 1] @ LinvT, A[:, m + 1 :]])
+        W_rows = np.hstack([LinvT[Gs:m], np.zeros((K * n, n_aux))])  # w = rows of θ >= 0
+        A_all = np.vstack([A_x, W_rows])
+        c_all = np.concatenate([c, np.zeros(K * n)])
+        x0 = np.concatenate([L.T @ start, np.abs(np.diff(start[Gs:m].reshape(K, n), axis=0)).ravel()])
 
-        def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
-            th = x[: m + 1]
-            g = Gq @ th
-            grad = np.concatenate([2.0 * (g - b), np.zeros(n_aux)])
-            return float(th @ g - 2.0 * b @ th), grad
+        def fun(v: np.ndarray) -> tuple[float, np.ndarray]:
+            d = v[: m + 1] - target
+            return float(d @ d), np.concatenate([2.0 * d, np.zeros(n_aux)])
 
-        bounds = [(None, None)] * Gs + [(0.0, None)] * (K * n) + [(None, None)] + [(0.0, None)] * n_aux
+        bounds = [(None, None)] * (m + 1) + [(0.0, None)] * n_aux
         res = minimize(
             fun, x0, jac=True, method="SLSQP", bounds=bounds,
-            constraints=[{"type": "ineq", "fun": lambda x: A @ x - c, "jac": lambda x: A}],
-            options={"maxiter": 500, "ftol": 1e-14},
+            constraints=[{"type": "ineq", "fun": lambda v: A_all @ v - c_all, "jac": lambda v: A_all}],
+            options={"maxiter": 300, "ftol": 1e-12},
         )
-        x = res.x
-        feasible = bool(np.all(A @ x - c >= -1e-12 * max(1.0, eps)) and np.all(x[Gs:m] >= -1e-15))
-        if not (feasible and fun(x)[0] <= fun(x0)[0]):
+        v = res.x
+        theta = LinvT @ v[: m + 1]
+        if not (np.all(np.isfinite(theta)) and fun(v)[0] <= fun(x0)[0]):
             if not res.success:
                 warnings.warn(f"SLSQP did not converge ({res.message}); using the conservative fit", ConvergenceWarning, stacklevel=4)
             return start
-        out = x[: m + 1].copy()
-        out[Gs:m] = np.maximum(out[Gs:m], 0.0)
-        # restore strict feasibility lost to rounding: raise slopes by the worst violation
-        viol = np.minimum(A @ np.concatenate([out, x[m + 1 :]]) - c, 0.0)
+        theta[Gs:m] = np.maximum(theta[Gs:m], 0.0)
+        # restore strict feasibility lost to rounding: raise the slopes by the worst violation
+        aux = np.maximum(v[m + 1 :], np.abs(np.diff(theta[Gs:m].reshape(K, n), axis=0)).ravel())
+        viol = np.minimum(A @ np.concatenate([theta, aux]) - c, 0.0)
         if np.any(viol < 0):
-            out[:Gs] += float(-viol.min()) * (1 + 1e-9)
-        return out
+            theta[:Gs] += float(-viol.min()) * (1 + 1e-9)
+        return theta
 
     def _build(self, template: ModifiedPIParameters, w: np.ndarray, offset: float) -> ModifiedPIParameters:
         G = len(template.slopes)

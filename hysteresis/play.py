@@ -178,13 +178,26 @@ def _gforward(u, P, offset, z):
 
 @njit(cache=True, inline="always")
 def _next_output(u, P, offset, z):
-    """Next-step map: output if the next input were ``u``, state left unchanged."""
+    """Next-step map: output if the next input were ``u``, state left unchanged.
+
+    Consecutive channels with the same hat share one evaluation of it (same value, fewer
+    divisions: the bracketing inverse calls this ~10 times per step).
+    """
     m = P.shape[1]
     s = 0.0
+    ha = np.nan
+    hp = np.nan
+    hb = np.nan
+    h = 1.0
     for c in range(m):
         x = _clip(u, P[0, c], P[1, c])
         zc = _play(x, P[2, c], z[c])
-        s += P[3, c] * ((zc - P[4, c] * u) * _hat(u, P[5, c], P[6, c], P[7, c]))
+        if P[5, c] != ha or P[6, c] != hp or P[7, c] != hb:
+            ha = P[5, c]
+            hp = P[6, c]
+            hb = P[7, c]
+            h = _hat(u, ha, hp, hb)
+        s += P[3, c] * ((zc - P[4, c] * u) * h)
     return offset + s
 
 
