@@ -149,3 +149,21 @@ def test_counters_wrap_modulo_counter_bits():
     # a negative angle appears as the top of the counter range (two's complement view)
     rig = SimRig(p, encoder_noise=False, initial_ratio=-1.0)
     assert rig.read().motor_counts > 2**31
+
+
+def test_numerical_blow_up_raises_rig_error():
+    """An unstable parameter choice (end stop far too stiff for the 10 kHz step) is an error,
+    not a silent NaN in the dataset."""
+    p = load_rig_params("as-built")
+    p = dataclasses.replace(p, reconfiguration=dataclasses.replace(p.reconfiguration, end_stop_stiffness_Nm_per_rad=1e9))
+    rig = SimRig(p, initial_ratio=3.5)
+    with pytest.raises(RigError, match="non-finite"):
+        run(rig, 3000, motor_torque_Nm=0.6)
+
+
+def test_end_stop_holds_the_frame():
+    p = load_rig_params("as-built")
+    rig = SimRig(p, initial_ratio=3.5)
+    run(rig, 3000, motor_torque_Nm=p.reconfiguration.motor_torque_limit_Nm)
+    phi = rig.read().truth["sphere_angle_rad"]
+    assert p.sphere_angle_max_rad < phi < p.sphere_angle_max_rad + math.radians(1.0)
