@@ -74,6 +74,14 @@ class SimRig:
 
     Notes
     -----
+    ``RigSample.truth`` (what no real rig measures; logged as ``truth_…`` columns) holds, at the
+    start of the period: sphere angle φ (rad) and its velocity, the ratio r(φ) of eq. 5.1,
+    flywheel/load/fixed-hemisphere angles and velocities, motor angle and velocity, the torques
+    actually applied (motor at its shaft, drive at the flywheel, after the limits), the input,
+    output and contact (LuGre) friction torques, the transmission torque on the lever, the
+    drive train's kinetic and spring energy, the energy dissipated so far (dampers + friction)
+    and the drive work so far (J). Keys are :data:`TRUTH_KEYS`.
+
     Physics runs at ``params.physics_steps_per_control / params.control_period_s`` Hz; one
     :meth:`advance` is one call into the compiled kernel. Encoder counts are
     ``floor(angle·counts_per_rev/2π + noise)`` modulo ``2**counter_bits``.
