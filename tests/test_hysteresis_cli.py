@@ -77,10 +77,12 @@ def test_fit_datasets_calls_ident_function(tmp_path, monkeypatch):
     mod.fit_hysteresis_datasets = fake
     monkeypatch.setitem(sys.modules, "ident.hysteresis_fit", mod)
     out = str(tmp_path / "c.json")
-    assert main(["fit", "hysteresis", "runA", "runB", "--out", out, "--model", "modified-pi", "--n-operators", "6"]) == 0
+    assert main(["fit", "hysteresis", "runA", "runB", "--out", out, "--model", "modified-pi", "--n-operators", "6", "--holdout", "runA"]) == 0
     paths, out_arg, kwargs = calls["args"]
     assert paths == ["runA", "runB"] and out_arg == out
-    assert kwargs == {"model": "modified-pi", "n_operators": 6, "max_threshold": None, "holdout_fraction": 0.3, "check": "raise"}
+    assert kwargs == {"model": "modified-pi", "n_operators": [6], "holdout": "runA"}
+    main(["fit", "hysteresis", "runA", "runB", "--out", out, "--check", "ignore"])
+    assert calls["args"][2] == {"model": "auto", "check": "ignore"}
 
 
 def test_fit_datasets_without_ident_function_is_a_clear_error(tmp_path, monkeypatch, capsys):

@@ -5,7 +5,8 @@ Two modes:
 * ``--csv FILE --input-col U --output-col Y --out COMP.json``: any table with an input and an
   output column;
 * ``DATASET... --out COMP.json``: rig datasets (motor angle ↦ sphere angle), handed to
-  :func:`ident.hysteresis_fit.fit_hysteresis_datasets`.
+  :func:`ident.hysteresis_fit.fit_hysteresis_datasets` with ``model``, and when given
+  ``n_operators`` (as a one-element list), ``check`` and ``holdout``.
 """
 
 from __future__ import annotations
@@ -37,13 +38,17 @@ def register(parser: argparse.ArgumentParser) -> None:
         "--max-threshold", type=float, default=None, help="largest play/stop threshold, input units (default: the model's own)"
     )
     parser.add_argument(
-        "--holdout-fraction", type=float, default=0.3, help="held-out tail fraction for --model auto (default: 0.3)"
+        "--holdout-fraction", type=float, default=0.3, help="--csv with --model auto: held-out tail fraction (default: 0.3)"
     )
     parser.add_argument(
         "--check",
         choices=("raise", "warn", "ignore"),
-        default="raise",
-        help="what to do with data a rate-independent monotone model cannot represent (default: raise)",
+        default=None,
+        help="what to do with data a rate-independent monotone model cannot represent "
+        "(default: the library's: raise for --csv, warn for datasets)",
+    )
+    parser.add_argument(
+        "--holdout", metavar="DATASET", default=None, help="datasets mode: the dataset held out for model choice (default: the last)"
     )
     parser.add_argument("--input-unit", default=None, help="unit of the input (default: from the column name suffix)")
     parser.add_argument("--output-unit", default=None, help="unit of the output (default: from the column name suffix)")
@@ -89,7 +94,7 @@ def read_columns(path: str, columns: list[str]) -> dict:
 
 
 def _estimator_options(args: argparse.Namespace) -> dict:
-    opts: dict = {"check": args.check}
+    opts: dict = {} if args.check is None else {"check": args.check}
     if args.n_operators is not None:
         opts["n_operators"] = args.n_operators
     if args.max_threshold is not None:
@@ -110,17 +115,19 @@ def run(args: argparse.Namespace) -> int:
                 f"fitting rig datasets needs ident.hysteresis_fit.fit_hysteresis_datasets, which is not available ({exc}); "
                 "use --csv FILE --input-col U --output-col Y for a plain table"
             ) from exc
-        result = fit_hysteresis_datasets(
-            list(args.datasets),
-            args.out,
-            model=args.model,
-            n_operators=args.n_operators,
-            max_threshold=args.max_threshold,
-            holdout_fraction=args.holdout_fraction,
-            check=args.check,
-        )
+        kwargs: dict = {"model": args.model}
+        if args.n_operators is not None:
+            kwargs["n_operators"] = [args.n_operators]
+        if args.check is not None:
+            kwargs["check"] = args.check
+        if args.holdout is not None:
+            kwargs["holdout"] = args.holdout
+        result = fit_hysteresis_datasets(list(args.datasets), args.out, **kwargs)
+        reason = getattr(getattr(result, "selection", None), "reason", None)
+        if reason:
+            print(f"model: {reason}")
         print(f"wrote {args.out}")
-        return 0 if result is None or result is not False else 1
+        return 0
     if not args.input_col or not args.output_col:
         raise ValueError("--csv needs --input-col U and --output-col Y")
 
@@ -135,7 +142,8 @@ def run(args: argparse.Namespace) -> int:
         fixed = {k: v for k, v in opts.items() if k != "check"}
         if fixed:
             cands = [hysteresis.Candidate("pi", tuple(fixed.items())), hysteresis.Candidate("modified-pi", tuple(fixed.items()))]
-        selection = hysteresis.select_model(u, y, candidates=cands, holdout_fraction=args.holdout_fraction, check=args.check)
+        check = {} if args.check is None else {"check": args.check}
+        selection = hysteresis.select_model(u, y, candidates=cands, holdout_fraction=args.holdout_fraction, **check)
         model = selection.model
         reason = selection.reason
     else:
