@@ -79,6 +79,9 @@ __all__ = [
 MIN_SPEED_DEFAULT_RAD_PER_S = 2.0
 #: Coasts whose measured |r| is below this count as "ratio zero" (dimensionless).
 ZERO_RATIO_TOLERANCE = 0.05
+#: Coasts whose slowest speed is above this fraction of the fastest cannot separate Coulomb from
+#: viscous friction reliably (the curvature of ω(t) carries the split): a warning says so.
+NARROW_SPEED_SPAN_FRACTION = 0.5
 #: ``phase_index`` of the coast in the ``spin-down`` plan.
 SPIN_DOWN_COAST_PHASE = 3
 FRICTION_FORMAT = "dhcvt-friction"
@@ -712,6 +715,17 @@ def fit_spin_downs(
     # Floors so a perfectly quantised coast does not dominate: 1e-6 of the value.
     sC = np.maximum(sC, 1e-6 * np.abs(C) + 1e-15)
     sV = np.maximum(sV, 1e-6 * np.abs(V) + 1e-15)
+    w_hi = max(abs(c.speed_start_rad_per_s) for c in usable)
+    w_lo = min(abs(c.speed_end_rad_per_s) for c in usable)
+    if w_lo > NARROW_SPEED_SPAN_FRACTION * w_hi:
+        warnings.warn(
+            f"the coast-downs only span {w_lo:.3g}…{w_hi:.3g} rad/s: Coulomb and viscous friction are "
+            "nearly collinear there, so their split (and its interval) is unreliable; the total drag "
+            "at those speeds is well determined. Let the flywheel coast further (spin-down option "
+            "'coast_timeout_s') or start coasts at lower speeds",
+            FrictionFitWarning,
+            stacklevel=2,
+        )
     levels = np.unique(np.round(r, 2))
     separate = levels.size >= 2 and float(r.max() - r.min()) >= 0.2
     if not separate and float(r.min()) >= ZERO_RATIO_TOLERANCE:

@@ -319,3 +319,18 @@ def test_windup_travel_detects_the_knee():
     torque = np.where(s < 12.0, -0.2 + 0.4 * s / 12.0, 0.2 + 0.0005 * (s - 12.0))  # knee at 12 rad
     assert 12.0 <= windup_travel_rad(s, torque) <= 14.0
     assert windup_travel_rad(s, np.full_like(s, 0.2) + 1e-4 * s) < 5.0  # no wind-up: little skipped
+
+
+def test_narrow_speed_span_warns(tmp_path, rng):
+    """A flywheel with almost no friction barely slows in its coast: C and V are collinear."""
+    inp = dict(fc=0.0, fv=1e-5, fs=0.0, vs=0.5)
+    frame = spin_down_frame(rng, speeds=(30.0,), inp=inp, out=OUT)
+    frame = frame[frame["t_s"] < 8.0].reset_index(drop=True)  # a coast cut after ~7 s
+    ds = write(tmp_path, "slow", frame)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="spin-downs at one", category=FrictionFitWarning)
+        with pytest.warns(FrictionFitWarning, match="nearly collinear"):
+            res = fit_friction([ds])
+    # the total drag at the mean speed is still right (within 1%)
+    w = 29.9
+    assert res.input.coulomb_torque_Nm + res.input.viscous_Nm_s_per_rad * w == pytest.approx(1e-5 * w, rel=0.01)
