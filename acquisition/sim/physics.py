@@ -60,6 +60,10 @@ import math
 import numpy as np
 from numba import njit
 
+# Floating-point contraction (FMA) and reciprocal divisions, but NaN/Inf semantics kept so that
+# the finiteness check after each control period stays valid.
+_FAST = {"contract", "arcp", "nsz"}
+
 # --- state layout ---------------------------------------------------------------------------
 S_FLYWHEEL_ANGLE = 0
 S_FLYWHEEL_VEL = 1
@@ -161,7 +165,7 @@ def ratio_of_sphere_angle(p, phi):
     return (-p[P_RFR2] * (1.0 + p[P_X]) + p[P_X] * math.tan(phi)) / p[P_RFR2]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _tanh(x):
     """tanh, short-cut where it is ±1 to double precision (|x| > 19.1) or x − x³/3 (|x| < 1e-4)."""
     if x > 20.0:
@@ -173,7 +177,7 @@ def _tanh(x):
     return math.tanh(x)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _exp_neg(q):
     """exp(−q) for q ≥ 0: 0 beyond q = 60 (< 1e-26), 1 − q + q²/2 below q = 1e-5 (error < 2e-16)."""
     if q > 60.0:
@@ -183,7 +187,7 @@ def _exp_neg(q):
     return math.exp(-q)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def smooth_friction(v, fc, b, fs, vs, eps):
     """Friction torque opposing v and its derivative dτ/dv (see FrictionParams)."""
     e = _exp_neg((v / vs) ** 2) if fs != 0.0 else 0.0
@@ -195,13 +199,13 @@ def smooth_friction(v, fc, b, fs, vs, eps):
     return tau, dtau
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _flush(x):
     """Zero values below 1e-200 so that decays never reach subnormal floats (slow on x86)."""
     return 0.0 if abs(x) < 1e-200 else x
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _drive_train_step(p, r, drive_torque_Nm, h, wf0, wh0, wl0, d10, d20):
     """One implicit-midpoint step of the drive train at ratio r (pure: scalars in, scalars out).
 
@@ -264,7 +268,7 @@ def gravity_residual_at_lever(p, phi):
     return -p[P_MGL] * math.cos(phi) + p[P_KGC] * (p[P_PHIGC] - phi)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def _mechanism_step(p, motor_torque_Nm, h, sin_phi, cos_phi, thm, wm, phi, wphi, z):
     """One semi-implicit Euler step of the reconfiguration mechanism (pure: scalars in and out).
 
@@ -309,7 +313,7 @@ def _mechanism_step(p, motor_torque_Nm, h, sin_phi, cos_phi, thm, wm, phi, wphi,
     return thm + h * wm_new, wm_new, phi + h * wphi_new, wphi_new, _flush(z_new), F, T
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub, h):
     """Integrate ``n_sub`` physics steps of length ``h`` s under held commands (updates ``s``).
 
