@@ -145,6 +145,35 @@ def load_input_friction(spec: Any, fraction: float = 1.0) -> Any:
     return spec
 
 
+def load_output_friction(spec: Any, input_spec: Any = None, fraction: float = 1.0) -> Any:
+    """The load-shaft friction model the input motor offsets (see ``CPAOptions.output_friction``).
+
+    ``"auto"`` takes the ``output`` section of ``input_spec`` when that is a friction JSON path
+    holding one, else None.
+    """
+    if spec is None:
+        return None
+    if isinstance(spec, str) and spec == "auto":
+        if not isinstance(input_spec, (str, Path)):
+            return None
+        try:
+            doc = json.loads(Path(input_spec).read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            return None  # load_input_friction reports the unreadable file
+        if not (isinstance(doc, dict) and isinstance(doc.get("output"), dict)):
+            return None
+        spec = input_spec
+    if isinstance(spec, (str, Path)):
+        coulomb, viscous = read_friction_section(spec, "output")
+        return CoulombViscousFeedForward(coulomb_torque_Nm=coulomb, viscous_Nm_s_per_rad=viscous, fraction=fraction)
+    if not callable(getattr(spec, "torque_Nm", None)):
+        raise InvalidParameterError(
+            f"cpa option 'output_friction': expected an object with torque_Nm(load_velocity_rad_per_s), "
+            f"a friction JSON path, 'auto' or None, got {type(spec).__name__}"
+        )
+    return spec
+
+
 SERVO_TUNINGS = ("rig", "modified", "manual")
 
 
@@ -219,6 +248,12 @@ class CPAOptions(PlanOptions):
         Input-friction feed-forward (object with torque_Nm, or a friction JSON path).
     input_friction_fraction : float
         Share of a loaded friction JSON to offset (0…1).
+    output_friction : object or str or None
+        Output (load-shaft) friction the input motor also supplies, report §6.2 rec. 2–3: the
+        power the load loses, T_out(ω_l)·ω_l, is fed in at the flywheel as the torque
+        T_out(ω_l)·ω_l/ω_f. An object with ``torque_Nm(load_velocity_rad_per_s)``, a friction
+        JSON path (its ``output`` section), ``"auto"`` (the ``output`` section of the
+        ``input_friction`` JSON when it has one) or None (input friction only).
     reconfiguration_friction : str or tuple or None
         Friction feed-forward of the ratio controller at the motor shaft (Bonilla 2016): a
         friction JSON path (its ``reconfiguration`` section) or ``(coulomb_torque_Nm,
@@ -246,6 +281,7 @@ class CPAOptions(PlanOptions):
     compensator: Any = None
     input_friction: Any = None
     input_friction_fraction: float = 1.0
+    output_friction: Any = "auto"
     reconfiguration_friction: Any = None
 
     def __post_init__(self) -> None:
@@ -295,6 +331,7 @@ class CPAPlan(ControlledPlan):
         o = self.options
         self.compensator = load_compensator_object(o.compensator)
         self.input_friction = load_input_friction(o.input_friction, o.input_friction_fraction)
+        self.output_friction = load_output_friction(o.output_friction, o.input_friction, o.input_friction_fraction)
         self.reconfiguration_friction = _reconfiguration_friction(o.reconfiguration_friction)
         self.profile = StrokeProfile(o.stroke_rad, o.stroke_time_s, o.dwell_s)
         if o.servo_tuning == "modified":
@@ -370,6 +407,10 @@ class CPAPlan(ControlledPlan):
         drive = 0.0
         if self.input_friction is not None:
             drive = float(self.input_friction.torque_Nm(self.flywheel_velocity_rad_per_s))
+        w_f = self.flywheel_velocity_rad_per_s
+        if self.output_friction is not None and abs(w_f) >= o.min_flywheel_speed_rad_per_s:
+            w_l = self.load_velocity_rad_per_s
+            drive += float(self.output_friction.torque_Nm(w_l)) * w_l / w_f
         return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=3, extra=(ref, tau, 0.0, flag))
 
 

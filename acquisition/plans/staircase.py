@@ -26,6 +26,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from acquisition.control import RatioController
 from hysteresis.errors import InvalidParameterError
 from acquisition.plans.base import (
     ControlDecision,
@@ -60,6 +61,9 @@ class StaircaseOptions(PlanOptions):
         (dimensionless).
     flywheel_speed_rad_per_s : float
         Drill target speed, rad/s.
+    compensator : object or str or None
+        Hysteresis compensator in the ratio controller (object with step/reset, or a compensator
+        JSON path), as in ``cpa``; None: the nominal motor → sphere relation.
     """
 
     ratio_min: float = -3.5
@@ -72,6 +76,7 @@ class StaircaseOptions(PlanOptions):
     settle_window_s: float = 0.5
     settle_tolerance: float = 0.005
     flywheel_speed_rad_per_s: float = 20.0
+    compensator: Any = None
 
     def __post_init__(self) -> None:
         check_ratio("StaircaseOptions", ratio_min=self.ratio_min, ratio_max=self.ratio_max)
@@ -100,6 +105,12 @@ class StaircasePlan(ControlledPlan):
         up = [o.ratio_min + k * o.step for k in range(n + 1)]
         down = up[-2::-1]
         self.levels: tuple[float, ...] = tuple(round(x, 12) for x in up + down)
+        from acquisition.plans.cpa import load_compensator_object
+
+        self.compensator = load_compensator_object(o.compensator)
+
+    def make_ratio_controller(self, params: Any) -> RatioController:
+        return RatioController.from_rig(params, self.dt_s, compensator=self.compensator)
 
     def duration_s(self) -> float:
         """Upper bound: every level held ``max_hold_s`` (the plan ends earlier when levels settle)."""

@@ -1,0 +1,159 @@
+"""Figures of merit of validation runs, from what a real rig records (never ``truth_`` columns).
+
+CPA run (report table 5.1; plan ``cpa``; ``phase_index`` 0 init, 1 zero ratio, 2 zero ratio with
+the flywheel spun up, 3 motion):
+
+* zero-ratio phase: load displacement and *effective ratio* Δθ_load/Δθ_flywheel over the spin-up
+  phase (report eq. 5.2 as increments: 12/40 = 0.3 on the as-built rig);
+* motion phase: load tracking error e = θ_ref − θ_load (encoder), its RMS and max over the
+  *controllable* part: from the motion start until |e| first exceeds ``error_limit_rad`` or the
+  flywheel falls below :data:`ident.ratio.MIN_FLYWHEEL_SPEED_RAD_PER_S` (then the torque
+  abstraction, eq. 4.2, can no longer act);
+* energy: flywheel kinetic energy ½·I_f·ω_f² at the motion start (I_f from the rig parameters in
+  the dataset), work of the drive (input motor) over the motion, ∫ τ_drive·ω_f dt.
+
+Staircase run (report exp. 3, fig. 5.12; plan ``staircase``): one static point per settled level
+(:func:`ident.ratio.staircase_steady_states`); ratio error = measured − desired, its RMS and max,
+and the loop width: at each desired level reached from both sides, |r_up − r_down|.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ident.encoder import counts_to_angle_rad
+from ident.errors import DatasetError
+from ident.ratio import MIN_FLYWHEEL_SPEED_RAD_PER_S, staircase_steady_states
+
+__all__ = ["CPA_PHASES", "cpa_metrics", "staircase_metrics"]
+
+#: phase_index values of the CPA plan.
+CPA_PHASES = {"init": 0, "zero": 1, "spin_up": 2, "motion": 3}
+
+
+def _angle(ds: Any, name: str) -> np.ndarray:
+    col = f"{name}_counts"
+    if col not in ds.data.columns:
+        raise DatasetError(f"{ds.path}: column {col!r} missing; expected the {name} encoder counter")
+    angle = counts_to_angle_rad(ds.data[col].to_numpy(), ds.counts_per_rev(name), ds.counter_bits(name))
+    # Counters start anywhere (as a real rig's do); the plans measure from their first sample.
+    return angle - angle[0]
+
+
+def _column(ds: Any, name: str) -> np.ndarray:
+    if name not in ds.data.columns:
+        raise DatasetError(f"{ds.path}: column {name!r} missing; expected it in a {ds.experiment} dataset")
+    return ds.data[name].to_numpy(dtype=float)
+
+
+def _flywheel_inertia_kg_m2(ds: Any) -> float | None:
+    params = ds.rig_parameters or {}
+    value = params.get("drive_train", {}).get("flywheel_inertia_kg_m2")
+    return float(value) if isinstance(value, (int, float)) else None
+
+
+def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
+    """Figures of merit of one CPA dataset (see the module docstring).
+
+    Parameters
+    ----------
+    ds : ident.dataset.Dataset
+        A ``cpa`` dataset (columns ``t_s``, the counters, ``phase_index``,
+        ``load_angle_ref_rad``, ``drive_torque_Nm``, ``flywheel_velocity_est_rad_per_s``).
+    error_limit_rad : float
+        Tracking error beyond which the motion no longer counts as controlled, rad.
+
+    Returns
+    -------
+    dict
+        ``zero_phase_effective_ratio``, ``zero_phase_load_travel_rad``,
+        ``flywheel_speed_at_motion_start_rad_per_s``, ``controllable_motion_s``,
+        ``motion_phase_s``, ``tracking_rms_rad``, ``tracking_max_rad``,
+        ``flywheel_energy_at_motion_start_J``, ``drive_work_motion_J``, and
+        ``motion_end_cause`` (``'tracking-error'``, ``'flywheel-stopped'`` or ``'run-end'``).
+    """
+    ds = ds.without_truth()
+    t = _column(ds, "t_s")
+    phase = _column(ds, "phase_index").astype(int)
+    th_f = _angle(ds, "flywheel")
+    th_l = _angle(ds, "load")
+    ref = _column(ds, "load_angle_ref_rad")
+    drive = _column(ds, "drive_torque_Nm")
+    w_f = _column(ds, "flywheel_velocity_est_rad_per_s")
+    spin = np.nonzero(phase == CPA_PHASES["spin_up"])[0]
+    zero = np.nonzero((phase == CPA_PHASES["zero"]) | (phase == CPA_PHASES["spin_up"]))[0]
+    motion = np.nonzero(phase == CPA_PHASES["motion"])[0]
+    if spin.size < 2 or motion.size < 2:
+        raise DatasetError(
+            f"{ds.path}: CPA phases incomplete (spin-up {spin.size} samples, motion {motion.size}); "
+            "expected a CPA run that reached its motion phase"
+        )
+    d_f = th_f[spin[-1]] - th_f[spin[0]]
+    eff = float((th_l[spin[-1]] - th_l[spin[0]]) / d_f) if abs(d_f) > 1e-9 else float("nan")
+    i0 = int(motion[0])
+    err = ref[motion] - th_l[motion]
+    too_far = np.nonzero(np.abs(err) > error_limit_rad)[0]
+    too_slow = np.nonzero(np.abs(w_f[motion]) < MIN_FLYWHEEL_SPEED_RAD_PER_S)[0]
+    n_err = int(too_far[0]) if too_far.size else motion.size
+    n_slow = int(too_slow[0]) if too_slow.size else motion.size
+    n_ok = min(n_err, n_slow)
+    cause = "run-end" if n_ok == motion.size else ("tracking-error" if n_err <= n_slow else "flywheel-stopped")
+    ok = err[:n_ok]
+    dt = np.diff(t[motion], append=t[motion][-1])
+    inertia = _flywheel_inertia_kg_m2(ds)
+    return {
+        "zero_phase_effective_ratio": eff,
+        "zero_phase_load_travel_rad": float(th_l[zero[-1]] - th_l[zero[0]]),
+        "flywheel_speed_at_motion_start_rad_per_s": float(w_f[i0]),
+        "controllable_motion_s": float(t[motion[n_ok - 1]] - t[i0]) if n_ok else 0.0,
+        "motion_phase_s": float(t[motion[-1]] - t[i0]),
+        "motion_end_cause": cause,
+        "tracking_rms_rad": float(np.sqrt(np.mean(ok**2))) if n_ok else float("nan"),
+        "tracking_max_rad": float(np.max(np.abs(ok))) if n_ok else float("nan"),
+        "error_limit_rad": float(error_limit_rad),
+        "flywheel_energy_at_motion_start_J": (0.5 * inertia * float(w_f[i0]) ** 2) if inertia else float("nan"),
+        "drive_work_motion_J": float(np.sum(drive[motion] * w_f[motion] * dt)),
+    }
+
+
+def staircase_metrics(ds: Any, **steady_options: Any) -> dict[str, Any]:
+    """Ratio error and loop width of one staircase dataset (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``ratio_error_rms``, ``ratio_error_max``, ``loop_width_max``, ``loop_width_at_zero``
+        (at the desired level nearest 0 reached from both sides), ``n_levels`` and ``levels``
+        (list of per-level dicts: desired, measured, direction).
+    """
+    steady = staircase_steady_states(ds.without_truth(), **steady_options)
+    if len(steady) == 0:
+        raise DatasetError(f"{ds.path}: no settled staircase level found")
+    desired = steady["ratio_desired"].to_numpy(dtype=float)
+    measured = steady["ratio_measured"].to_numpy(dtype=float)
+    direction = steady["direction"].to_numpy(dtype=int)
+    err = measured - desired
+    widths: dict[float, float] = {}
+    for level in np.unique(np.round(desired, 6)):
+        at = np.isclose(desired, level, atol=1e-6)
+        up = measured[at & (direction > 0)]
+        down = measured[at & (direction < 0)]
+        if up.size and down.size:
+            widths[float(level)] = float(abs(up.mean() - down.mean()))
+    at_zero = float("nan")
+    if widths:
+        nearest = min(widths, key=abs)
+        at_zero = widths[nearest]
+    return {
+        "ratio_error_rms": float(np.sqrt(np.mean(err**2))),
+        "ratio_error_max": float(np.max(np.abs(err))),
+        "loop_width_max": max(widths.values()) if widths else float("nan"),
+        "loop_width_at_zero": at_zero,
+        "n_levels": int(len(steady)),
+        "levels": [
+            {"ratio_desired": float(d), "ratio_measured": float(m), "direction": int(s)}
+            for d, m, s in zip(desired, measured, direction)
+        ],
+    }
