@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -45,13 +46,14 @@ class ConvergenceWarning(UserWarning):
 
 
 def _normal_equations(
-    u: np.ndarray, y: np.ndarray, P: np.ndarray, z0: np.ndarray
+    u: np.ndarray, y: np.ndarray, P: np.ndarray, z0: np.ndarray, starts: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
     """Normal equations (AᵀA, Aᵀy) of ``y ≈ o + sum_c w_c v_c`` in normalised units.
 
     The input is centred and scaled to unit half-span, the output standardised (for
     conditioning); the last unknown is the offset. Accumulated by chunks of samples, so a
-    600 000-sample record needs no large design matrix.
+    600 000-sample record needs no large design matrix. ``starts`` (sorted sample indices
+    > 0): the state restarts virgin at rest there (independent records).
     """
     centre = 0.5 * (float(u.max()) + float(u.min()))
     scale = 0.5 * float(np.ptp(u)) or 1.0
@@ -68,10 +70,16 @@ def _normal_equations(
     m = P.shape[1]
     G = np.zeros((m + 1, m + 1))
     b = np.zeros(m + 1)
-    for start in range(0, x.size, _CHUNK):
-        xs = x[start : start + _CHUNK]
+    bounds = [0] + ([] if starts is None else [int(i) for i in starts]) + [x.size]
+    pieces = []
+    for a, e in zip(bounds[:-1], bounds[1:]):
+        pieces.extend((i, min(i + _CHUNK, e), i == a) for i in range(a, e, _CHUNK))
+    for start, stop, restart in pieces:
+        if restart and start > 0:
+            z = (np.clip(u[start], P[0], P[1]) - centre) / scale  # virgin at rest at u[start]
+        xs = x[start:stop]
         F = _k._channel_matrix(xs, Pn, z) if plain else _k._gchannel_matrix(xs, Pn, z)
-        ys = yn[start : start + _CHUNK]
+        ys = yn[start:stop]
         G[:m, :m] += F.T @ F
         colsum = F.sum(axis=0)
         G[:m, m] += colsum
@@ -125,6 +133,20 @@ def _bounded_solve(
     return T @ theta + e
 
 
+def _record_starts(record_starts: Sequence[int] | None, n: int) -> np.ndarray:
+    """Validated record start indices (sorted, unique, in 1..n-1; 0 is implied)."""
+    if record_starts is None:
+        return np.zeros(0, dtype=np.int64)
+    arr = np.asarray(record_starts)
+    if arr.ndim != 1 or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+        raise InvalidParameterError(f"record_starts: expected a sequence of sample indices, got {record_starts!r}")
+    arr = np.unique(arr.astype(np.int64))
+    arr = arr[arr != 0]
+    if arr.size and (arr[0] < 1 or arr[-1] >= n):
+        raise InvalidParameterError(f"record_starts: expected indices in 0..{n - 1}, got {arr.tolist()}")
+    return arr
+
+
 def _threshold_grid(spec: object, n: int, u: np.ndarray, r_max: float, name: str) -> np.ndarray:
     """n thresholds in (0, r_max] (excluding 0) by the rule ``spec``."""
     if isinstance(spec, str):
@@ -164,10 +186,15 @@ class _PIEstimator:
         raise NotImplementedError
 
     # --- estimator API --------------------------------------------------------------------
-    def fit(self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None) -> _PIEstimator:
+    def fit(
+        self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None, record_starts: Sequence[int] | None = None
+    ) -> _PIEstimator:
         """Fit to input ``u`` and output ``y`` (both shape (n_samples,)).
 
         ``t_s`` (s), if given, is used only by the representability check's rate test.
+        ``record_starts``: sample indices where an independent record begins (several
+        experiments concatenated); the model state restarts virgin at rest there instead of
+        treating the jump between records as an input move.
         Raises :class:`UnrepresentableDataError` (``check='raise'``) when the data show a
         non-monotone branch, a butterfly or inverted loop; warns on rate dependence.
         """
@@ -190,14 +217,15 @@ class _PIEstimator:
         min_slope = self.min_slope
         if min_slope is None:
             min_slope = 1e-3 * max(float(np.ptp(y_arr)), 1e-300) / float(np.ptp(u_arr))
-        G, b, norm = _normal_equations(u_arr, y_arr, P, z0)
+        starts = _record_starts(record_starts, u_arr.size)
+        G, b, norm = _normal_equations(u_arr, y_arr, P, z0, starts)
         full = self._solve(template, G, b, norm, float(min_slope))
         w, offset = _to_physical(full, P, norm)
         self.parameters_ = self._build(template, w, offset)
         self.input_range_ = (float(u_arr.min()), float(u_arr.max()))
-        y_hat = self.predict(u_arr)
+        y_hat = self.predict(u_arr, record_starts=starts)
         self.fit_metrics_ = fit_metrics(y_arr, y_hat)
-        self.final_state_ = self.state_after(u_arr)
+        self.final_state_ = self.state_after(u_arr, record_starts=starts)
         return self
 
     def _check_hyperparameters(self) -> None:
@@ -219,29 +247,42 @@ class _PIEstimator:
             return params.virgin_state(float(u[0]) if u.size else 0.0)
         return as_state(params, initial_state)
 
-    def predict(self, u: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
+    def _run(self, u: np.ndarray, initial_state: object, record_starts: Sequence[int] | None) -> tuple[np.ndarray, np.ndarray]:
+        params = self._fitted()
+        u_arr = _as_signal(u, "u")
+        z = self._state(params, u_arr, initial_state)
+        starts = _record_starts(record_starts, u_arr.size)
+        bounds = [0] + [int(i) for i in starts] + [u_arr.size]
+        parts = []
+        for a, e in zip(bounds[:-1], bounds[1:]):
+            if a > 0:
+                z = params.virgin_state(float(u_arr[a]))
+            parts.append(params.evaluate(u_arr[a:e], z))
+        return (np.concatenate(parts) if parts else np.zeros(0)), z
+
+    def predict(
+        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+    ) -> np.ndarray:
         """Model output for input ``u`` (shape (n_samples,)).
 
         ``initial_state`` (shape (n_states,), input units): play outputs before the first
-        sample; default the virgin state at rest at ``u[0]``.
+        sample; default the virgin state at rest at ``u[0]``. ``record_starts``: see
+        :meth:`fit` (later records start virgin).
         """
-        params = self._fitted()
-        u_arr = _as_signal(u, "u")
-        z = self._state(params, u_arr, initial_state)
-        return params.evaluate(u_arr, z)
+        return self._run(u, initial_state, record_starts)[0]
 
-    def state_after(self, u: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
+    def state_after(
+        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+    ) -> np.ndarray:
         """State after running the model over ``u`` (for warming up from a recorded history)."""
-        params = self._fitted()
-        u_arr = _as_signal(u, "u")
-        z = self._state(params, u_arr, initial_state)
-        params.evaluate(u_arr, z)
-        return z
+        return self._run(u, initial_state, record_starts)[1]
 
-    def score(self, u: np.ndarray, y: np.ndarray, initial_state: np.ndarray | None = None) -> float:
+    def score(
+        self, u: np.ndarray, y: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+    ) -> float:
         """Coefficient of determination R² of ``predict(u)`` against ``y`` (1 is perfect)."""
         y_arr = _as_signal(y, "y")
-        y_hat = self.predict(u, initial_state=initial_state)
+        y_hat = self.predict(u, initial_state=initial_state, record_starts=record_starts)
         if y_hat.shape != y_arr.shape:
             raise InvalidParameterError(f"u and y: expected equal lengths, got {y_hat.size} and {y_arr.size}")
         ss_tot = float(np.sum((y_arr - y_arr.mean()) ** 2))

@@ -120,6 +120,8 @@ def select_model(
     holdout_fraction: float = 0.3,
     parsimony: float = 0.05,
     check: str = "raise",
+    record_starts: Sequence[int] | None = None,
+    n_holdout: int | None = None,
 ) -> ModelSelection:
     """Pick model type, number of operators and threshold range on held-out data.
 
@@ -141,6 +143,12 @@ def select_model(
         Relative RMSE margin within which a smaller model is preferred.
     check : {'raise', 'warn', 'ignore'}
         Representability check on the whole record (done once).
+    record_starts : sequence of int, optional
+        Sample indices where independent records begin (see
+        :meth:`PrandtlIshlinskii.fit`); a held-out part that begins at a record start is
+        predicted from a virgin state, not from the state the fit part leaves.
+    n_holdout : int, optional
+        Number of held-out samples (the tail); overrides ``holdout_fraction``.
     """
     u_arr = _as_signal(u, "u")
     y_arr = _as_signal(y, "y")
@@ -150,13 +158,14 @@ def select_model(
         raise InvalidParameterError(f"holdout_fraction: expected a value in (0, 1), got {holdout_fraction!r}")
     if not (math.isfinite(parsimony) and parsimony >= 0):
         raise InvalidParameterError(f"parsimony: expected a finite value >= 0, got {parsimony!r}")
-    n_fit = int(round(u_arr.size * (1.0 - holdout_fraction)))
+    n_fit = int(round(u_arr.size * (1.0 - holdout_fraction))) if n_holdout is None else u_arr.size - int(n_holdout)
     if n_fit < 10 or u_arr.size - n_fit < 10:
         raise InvalidParameterError(f"holdout_fraction {holdout_fraction}: leaves {n_fit} fit and {u_arr.size - n_fit} held-out samples; need >= 10 each")
     from hysteresis.checks import check_representable
 
     if check != "ignore":
         check_representable(u_arr, y_arr).enforce(check)
+    starts = [] if record_starts is None else sorted({int(i) for i in record_starts if 0 < int(i) < u_arr.size})
     span = float(np.ptp(u_arr[:n_fit]))
     cands = [_materialise(c, span) for c in (candidates if candidates is not None else default_candidates())]
     if not cands:
@@ -165,8 +174,8 @@ def select_model(
     for c in cands:
         est = c.build()
         est.set_check("ignore")
-        est.fit(u_arr[:n_fit], y_arr[:n_fit])
-        y_hat = est.predict(u_arr)
+        est.fit(u_arr[:n_fit], y_arr[:n_fit], record_starts=[i for i in starts if i < n_fit])
+        y_hat = est.predict(u_arr, record_starts=starts)
         m_fit = est.fit_metrics_
         m_hold = fit_metrics(y_arr[n_fit:], y_hat[n_fit:])
         results.append(
@@ -192,5 +201,5 @@ def select_model(
         )
     final = r.candidate.build()
     final.set_check("ignore")
-    final.fit(u_arr, y_arr)
+    final.fit(u_arr, y_arr, record_starts=starts)
     return ModelSelection(tuple(results), chosen, reason, final)

@@ -219,3 +219,31 @@ def test_initial_state_from_recorded_history():
     model = H.PrandtlIshlinskii(n_operators=3, thresholds=[0.5, 1.0]).fit(u, y)
     warm = model.state_after(u[:200])
     np.testing.assert_allclose(model.predict(u[200:], initial_state=warm), y[200:], atol=1e-9)
+
+
+def test_record_starts_restart_virgin_state():
+    """Two records concatenated: with record_starts the second is fitted and predicted from a
+    virgin state, as it was generated; without, the jump between records is a fake input move."""
+    truth = PIParameters(thresholds=(0.0, 0.5, 1.0), weights=(1.0, 0.5, 0.25))
+    u1, u2 = excitation(400), excitation(300)[::-1] + 0.5
+    y = np.concatenate([run(truth, u1)[0], run(truth, u2)[0]])
+    u = np.concatenate([u1, u2])
+    model = H.PrandtlIshlinskii(n_operators=3, thresholds=[0.5, 1.0]).fit(u, y, record_starts=[400])
+    np.testing.assert_allclose(model.weights_, truth.weights, atol=1e-9)
+    np.testing.assert_allclose(model.predict(u, record_starts=[400]), y, atol=1e-9)
+    assert np.max(np.abs(model.predict(u) - y)) > 1e-3  # continuing the state is wrong here
+    with pytest.raises(H.InvalidParameterError, match="record_starts"):
+        model.predict(u, record_starts=[10_000])
+
+
+def test_inverse_state_runs_the_inverse_pi_as_a_plain_pi_model():
+    """The inverse parameters are a PI model of the output; started from inverse_state(z) it
+    continues the analytic compensator exactly (Brokate & Sprekels 1996, sec. 2.5)."""
+    p = PIParameters(thresholds=(0.0, 0.4, 0.9), weights=(0.8, 0.3, 0.2), offset=0.1)
+    u = excitation(500)
+    y, _ = run(p, u)
+    z_mid = p.virgin_state(u[0])
+    p.evaluate(u[:250], z_mid)
+    inv = p.inverse_parameters()
+    u_back = inv.evaluate(y[250:], p.inverse_state(z_mid))
+    np.testing.assert_allclose(u_back, u[250:], atol=1e-9)
