@@ -358,7 +358,9 @@ class RigParams:
     drive_torque_limit_Nm : float
         Largest drive (hand-drill) torque at the flywheel shaft, N·m.
     drive_no_load_speed_rad_per_s : float
-        Hand drill no-load speed: its torque falls linearly to zero there, rad/s.
+        No-load speed of the drive torque source, rad/s: the torque it can deliver falls
+        linearly from ``drive_torque_limit_Nm`` at rest to zero there; commands inside that
+        envelope are applied as given.
     encoder_noise_std_counts : float
         Standard deviation of the encoder read noise in counts (used when noise is enabled).
     drive_train, input_friction, output_friction, reconfiguration

@@ -163,3 +163,21 @@ def test_hand_drill_spins_up_the_flywheel():
     rig.write(RigCommand(drive_torque_Nm=100.0))
     rig.advance()
     assert rig.read().truth["drive_torque_applied_Nm"] <= p.drive_torque_limit_Nm
+
+
+def test_drive_torque_inside_the_envelope_arrives_as_commanded():
+    # Rig protocol: drive_torque_Nm is the torque at the flywheel shaft. A friction feed-forward
+    # (report §6.2 rec. 3) of 0.45 N·m at 350 rpm is well inside the source's envelope
+    # (limit·(1 − ω/ω_nl) ≈ 2.1 N·m there), so it must arrive unchanged; only commands beyond
+    # the envelope are cut to it.
+    p = load_rig_params("as-built")
+    rig = SimRig(p, encoder_noise=False, initial_flywheel_velocity_rad_per_s=W350)
+    rig.write(RigCommand(drive_torque_Nm=0.45))
+    rig.advance()
+    assert rig.read().truth["drive_torque_applied_Nm"] == pytest.approx(0.45, rel=1e-12)
+    w = rig.read().truth["flywheel_velocity_rad_per_s"]
+    rig.write(RigCommand(drive_torque_Nm=p.drive_torque_limit_Nm))
+    rig.advance()
+    envelope = p.drive_torque_limit_Nm * (1.0 - w / p.drive_no_load_speed_rad_per_s)
+    assert rig.read().truth["drive_torque_applied_Nm"] == pytest.approx(envelope, rel=0.02)
+    assert rig.read().truth["drive_torque_applied_Nm"] < p.drive_torque_limit_Nm

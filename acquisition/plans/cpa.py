@@ -26,11 +26,9 @@ The load reference is the load angle at 10 s plus a repeated second-order stroke
 in t_m = 2 s, fig. 4.5, with ``dwell_s`` rests). During the motion phase an optional input
 friction feed-forward (report §6.2 rec. 3) sets the drive torque from the flywheel velocity.
 
-The friction feed-forward goes out as ``drive_torque_Nm``. Note that the simulator (as of this
-writing) applies that command through its hand-drill model, whose torque falls linearly to zero at
-``drive_no_load_speed_rad_per_s`` (120 rad/s): at 36.65 rad/s only 69 % of the commanded torque
-arrives. Measured on ``as-built``: compensator + 100 % input-friction FF → 5.6 s of motion;
-compensator + an FF divided by that derating → 28.9 s (the report's ≈25 s goal).
+The friction feed-forward goes out as ``drive_torque_Nm`` (the input motor of report §6.2
+rec. 3): the identified input friction T_in(ω_f) plus the power the load loses to its own
+friction, T_out(ω_l)·ω_l/ω_f (``output_friction``).
 
 Plug-ins (options ``compensator`` and ``input_friction``): objects, or paths to a compensator
 JSON (``hysteresis.load_compensator``) and a friction JSON (``dhcvt fit friction``, keys

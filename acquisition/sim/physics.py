@@ -366,13 +366,17 @@ def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub
         thm, wm, phi, wphi, z, F, T = _mechanism_step(p, tm, h, sin_phi, cos_phi, thm, wm, phi, wphi, z)
         dphi = 0.5 * (phi_old + phi) - phi0
         r_mid = r_base + x_over * (t0 + sec2 * dphi * (1.0 + t0 * dphi))
-        # hand drill: torque falls linearly to zero at its no-load speed
+        # Drive torque source (drill or input motor): a torque command within its torque-speed
+        # envelope arrives as commanded (the Rig protocol's "torque at the flywheel shaft");
+        # the envelope's available torque falls linearly from the limit to zero at the
+        # no-load speed, and a larger command is cut to it.
         if td_cmd >= 0.0:
             fac = 1.0 - wf * inv_dnl
         else:
             fac = 1.0 + wf * inv_dnl
         fac = min(max(fac, 0.0), 1.0)
-        td = td_cmd * fac
+        avail = dlim * fac
+        td = min(max(td_cmd, -avail), avail)
         wfm, whm, wlm, v1, v2, tau_fi, tau_fo = _drive_train_step(p, r_mid, td, h, wf, wh, wl, d1, d2)
         thf += h * wfm
         thh += h * whm
