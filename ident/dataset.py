@@ -193,15 +193,14 @@ def validate_columns(columns: Sequence[str], *, where: str = DATA_FILE) -> None:
 #: Significant digits of float cells other than ``t_s``: relative error ≤ 5e-13, far below any
 #: sensor resolution, and about three times faster to write than the shortest exact repr.
 FLOAT_DIGITS = 12
-#: ``t_s`` is written with 17 significant digits, which reads back to the identical float.
-TIME_DIGITS = 17
 
 
 def row_template(columns: Sequence[str]) -> str:
     """The ``%``-format template of one CSV line for ``columns`` (with its ``\\n``).
 
-    ``t_s`` as ``%.17g`` (exact round trip), counters as ``%d``, every other column as
-    ``%.12g``. Use as ``row_template(columns) % tuple(values)``.
+    ``t_s`` as ``%s`` (Python's and numpy's shortest text that reads back to the identical
+    float), counters as ``%d``, every other column as ``%.12g``. Use as
+    ``row_template(columns) % tuple(values)``.
 
     >>> row_template(["t_s", "motor_counts", "torque_Nm"]) % (0.001, 42, 1 / 3)
     '0.001,42,0.333333333333\\n'
@@ -209,7 +208,7 @@ def row_template(columns: Sequence[str]) -> str:
     cells = []
     for name in columns:
         if name == TIME_COLUMN:
-            cells.append(f"%.{TIME_DIGITS}g")
+            cells.append("%s")
         elif name.endswith(COUNT_SUFFIX):
             cells.append("%d")
         else:
@@ -923,7 +922,6 @@ __all__ = [
     "UNIT_SUFFIXES",
     "FLOAT_DIGITS",
     "REQUIRED_META_KEYS",
-    "TIME_DIGITS",
     "column_unit",
     "header_line",
     "new_meta",
