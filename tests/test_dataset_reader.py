@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from acquisition.dataset_writer import DatasetWriter
 from ident.dataset import (
@@ -291,3 +295,44 @@ def test_reader_and_import_do_not_import_acquisition():
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_recover_partial_header(tmp_path):
+    """Killed while writing the header: recovery restores it from meta.json, zero rows."""
+    out = tmp_path / "run"
+    w = DatasetWriter(out, COLS, experiment="unit", parameters={}, encoders=ENC).open()
+    w._fh.close()
+    (out / "data.csv").write_bytes(b"t_s,flywh")
+    meta = recover_dataset(out, force=True)
+    assert meta["n_rows"] == 0
+    assert (out / "data.csv").read_text() == ",".join(COLS) + "\n"
+
+
+_finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    rows=st.lists(
+        st.tuples(st.floats(1e-6, 10.0), st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1),
+                  st.integers(0, 2**16 - 1), _finite, _finite, _finite),
+        min_size=0, max_size=30,
+    )
+)
+def test_writer_round_trip_property(rows):
+    """Any finite rows: counts and t_s come back exactly, floats within 12 significant digits."""
+    t = np.cumsum([r[0] for r in rows]) if rows else np.array([])
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "ds"
+        with DatasetWriter(out, COLS, experiment="prop", parameters={}, encoders=ENC) as w:
+            for ti, r in zip(t, rows):
+                w.append((float(ti), *r[1:]))
+        ds = read_dataset(out)
+    assert len(ds.data) == len(rows)
+    if rows:
+        assert (ds.data["t_s"].to_numpy() == t).all()
+        for j, name in enumerate(COLS[1:4], start=1):
+            assert ds.data[name].tolist() == [r[j] for r in rows]
+        for j, name in enumerate(COLS[4:], start=4):
+            expected = np.array([r[j] for r in rows])
+            np.testing.assert_allclose(ds.data[name].to_numpy(), expected, rtol=5e-12, atol=0)
