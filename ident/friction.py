@@ -30,6 +30,13 @@ as the least-squares slope of θ_load against θ_flywheel over the fitted window
 weighted least squares over the coasts: C_k = F_c,in + |r_k|·F_c,out, V_k = F_v,in +
 r_k²·F_v,out. Output friction needs coasts at two or more different |r|.
 
+Inertia where a known torque acts (issue 8)
+-------------------------------------------
+The drill's spin-ups in the same datasets give the inertias without CAD:
+τ_drive = J_k·(ω̇ + α_k + β_k·ω) with the coast rates of the same ratio, and J_k = J_in +
+r_k²·J_load (:func:`fit_spin_up_inertia`, :class:`InertiaEstimate`). The friction torques are
+still scaled with the rig parameters' inertias; the identified ones are reported beside them.
+
 Reconfiguration friction (report §2.2.3)
 ----------------------------------------
 In the ``friction-sweep`` plan the motor runs at constant velocities ±v across the stroke. At
@@ -65,6 +72,7 @@ __all__ = [
     "FrictionEstimate",
     "FrictionFitWarning",
     "FrictionResult",
+    "InertiaEstimate",
     "MIN_SPEED_DEFAULT_RAD_PER_S",
     "SweepLevel",
     "coast_down_angle_rad",
@@ -72,6 +80,7 @@ __all__ = [
     "fit_friction",
     "fit_friction_sweep",
     "fit_spin_downs",
+    "fit_spin_up_inertia",
     "windup_travel_rad",
 ]
 
@@ -308,6 +317,52 @@ class SweepLevel:
 
 
 @dataclass(frozen=True)
+class InertiaEstimate:
+    """Inertia identified where a known torque acts: the drill spinning the flywheel up.
+
+    During a spin-up J_k·ω̇ = τ_drive − C_k − V_k·ω, so with the coast-down rates α_k = C_k/J_k
+    and β_k = V_k/J_k of the same ratio, τ_drive = J_k·(ω̇ + α_k + β_k·ω): one parameter per
+    spin-up by least squares, then J_k = J_in + r_k²·J_load over the spin-ups (issue 8: J no
+    longer from CAD). The drive torque is the logged command limited by the drive source's
+    torque-speed envelope, τ = min(τ_cmd, τ_lim·clip(1 − ω/ω_no-load, 0, 1)), with the rig
+    parameters ``drive_torque_limit_Nm`` and ``drive_no_load_speed_rad_per_s`` (the
+    simulator's drill model); ω, ω̇ from the Kalman/RTS smoother.
+
+    Parameters
+    ----------
+    input_inertia_kg_m2 : float
+        J_in (flywheel side), kg·m².
+    input_ci95 : (float, float)
+    load_inertia_kg_m2 : float or None
+        J_load (turning at the load speed), kg·m²; None without spin-ups at two |r| levels.
+    load_ci95 : (float, float) or None
+    n_spin_ups : int
+    relative_error : float
+        ‖τ − J·g‖/‖τ‖ over all spin-up samples used.
+    """
+
+    input_inertia_kg_m2: float
+    input_ci95: tuple[float, float]
+    load_inertia_kg_m2: float | None
+    load_ci95: tuple[float, float] | None
+    n_spin_ups: int
+    relative_error: float
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["input_ci95"] = list(self.input_ci95)
+        d["load_ci95"] = None if self.load_ci95 is None else list(self.load_ci95)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "InertiaEstimate":
+        d = dict(d)
+        d["input_ci95"] = _pair(d["input_ci95"])
+        d["load_ci95"] = None if d.get("load_ci95") is None else _pair(d["load_ci95"])
+        return cls(**d)
+
+
+@dataclass(frozen=True)
 class FrictionResult:
     """Everything ``dhcvt fit friction DATASET...`` produces.
 
@@ -322,6 +377,9 @@ class FrictionResult:
         any direction asymmetry of the friction.
     sources : tuple of str
         Datasets used.
+    inertia : InertiaEstimate or None
+        Identified from the spin-ups (``None`` without them or without the drill's no-load speed
+        in the rig parameters). The friction torques above use the rig parameters' inertias.
     """
 
     input: FrictionEstimate | None
@@ -331,6 +389,7 @@ class FrictionResult:
     sweep_levels: tuple[SweepLevel, ...] = ()
     gravity_residual: tuple[tuple[float, float], ...] = ()
     sources: tuple[str, ...] = ()
+    inertia: InertiaEstimate | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         """The friction document (``format`` ``dhcvt-friction``, version 1)."""
@@ -356,6 +415,7 @@ class FrictionResult:
                 "torque_Nm": [g[1] for g in self.gravity_residual],
             },
             "sources": list(self.sources),
+            "inertia": None if self.inertia is None else self.inertia.to_dict(),
         }
 
     @classmethod
@@ -394,6 +454,7 @@ class FrictionResult:
             sweep_levels=tuple(SweepLevel(**s) for s in doc.get("sweep_levels", [])),
             gravity_residual=tuple(zip(map(float, g["motor_angle_rad"]), map(float, g["torque_Nm"]))),
             sources=tuple(doc.get("sources", [])),
+            inertia=None if doc.get("inertia") is None else InertiaEstimate.from_dict(doc["inertia"]),
         )
 
     def plot(self, path: str, **kwargs: Any) -> list[str]:
@@ -667,6 +728,117 @@ def coast_downs_of_dataset(
             )
         )
     return fits
+
+
+#: ``phase_index`` of the spin-up in the ``spin-down`` plan.
+SPIN_DOWN_SPIN_UP_PHASE = 2
+
+
+def _ls_ratio(th_f: np.ndarray, th_l: np.ndarray) -> float:
+    x = th_f - th_f.mean()
+    sxx = float(x @ x)
+    return float(x @ (th_l - th_l.mean()) / sxx) if sxx > 0 else float("nan")
+
+
+def fit_spin_up_inertia(
+    datasets: Sequence[Any],
+    coasts: Sequence[CoastDownFit],
+    *,
+    trim_s: float = 0.03,
+    ratio_match: float = 0.02,
+) -> InertiaEstimate | None:
+    """Inertias from the drill spin-ups of spin-down datasets (see :class:`InertiaEstimate`).
+
+    Parameters
+    ----------
+    datasets : sequence of ident.dataset.Dataset
+        Spin-down datasets (``phase_index`` 2 rows with ``drive_torque_Nm`` > 0).
+    coasts : sequence of CoastDownFit
+        Their coast-down fits (rates α, β per ratio).
+    trim_s : float
+        Left out at both ends of a spin-up (drill engagement, smoother edges), s.
+    ratio_match : float
+        A spin-up uses the coasts whose measured ratio is within this of its own.
+
+    Returns
+    -------
+    InertiaEstimate or None
+        None when no dataset has spin-ups, coasts at a matching ratio and the drive envelope
+        (``drive_torque_limit_Nm``, ``drive_no_load_speed_rad_per_s``) in its rig parameters.
+    """
+    from ident.velocity import smooth_velocity
+
+    J_k, s_k, r_k = [], [], []
+    num = den = 0.0
+    resid2 = tau2 = 0.0
+    for ds in datasets:
+        params = ds.meta.get("rig", {}).get("parameters") or {}
+        w_nl = params.get("drive_no_load_speed_rad_per_s")
+        t_lim = params.get("drive_torque_limit_Nm")
+        if not all(isinstance(x, (int, float)) and x > 0 for x in (w_nl, t_lim)):
+            continue
+        if "drive_torque_Nm" not in ds.data.columns:
+            continue
+        t = _column(ds, "t_s").astype(float)
+        phase = _column(ds, "phase_index")
+        cmd = ds.data["drive_torque_Nm"].to_numpy(dtype=float)
+        th_f = _angle(ds, "flywheel")
+        th_l = _angle(ds, "load")
+        dt = float(np.median(np.diff(t)))
+        trim = int(math.ceil(trim_s / dt))
+        mine = [c for c in coasts if c.source == str(ds.path)]
+        for start, stop in _contiguous((phase == SPIN_DOWN_SPIN_UP_PHASE) & (cmd > 0)):
+            a, b = start + trim, stop - trim
+            if b - a < 30:
+                continue
+            r = _ls_ratio(th_f[a:b], th_l[a:b])
+            match = [c for c in mine if abs(c.ratio - r) <= ratio_match]
+            if not match:
+                continue
+            alpha = float(np.mean([c.coulomb_decel_rad_per_s2 for c in match]))
+            beta = float(np.mean([c.viscous_rate_per_s for c in match]))
+            # smoother over the whole spin-up, evaluated inside the trimmed window
+            _, w, acc = smooth_velocity(t[start:stop], th_f[start:stop], ds.counts_per_rev("flywheel"),
+                                        jerk_psd_rad2_per_s5=1.0e4)
+            w, acc = w[a - start:b - start], acc[a - start:b - start]
+            # the command of sample k acts over [t_k, t_k+1): compare with the mid-interval state
+            w_mid = 0.5 * (w[:-1] + w[1:])
+            acc_mid = 0.5 * (acc[:-1] + acc[1:])
+            # the drive source's envelope: the command arrives as commanded up to the available
+            # torque, which falls linearly from the limit to zero at the no-load speed
+            avail = float(t_lim) * np.clip(1.0 - np.abs(w_mid) / float(w_nl), 0.0, 1.0)
+            tau = np.minimum(cmd[a:b - 1], avail)
+            g = acc_mid + alpha + beta * w_mid
+            gg = float(g @ g)
+            if gg <= 0:
+                continue
+            j = float(g @ tau) / gg
+            res = tau - j * g
+            dof = max(res.size - 1, 1)
+            J_k.append(j)
+            s_k.append(math.sqrt(float(res @ res) / dof / gg))
+            r_k.append(r)
+            resid2 += float(res @ res)
+            tau2 += float(tau @ tau)
+    if not J_k:
+        return None
+    J = np.array(J_k)
+    sJ = np.maximum(np.array(s_k), 1e-9 * np.abs(J))
+    r2 = np.array(r_k) ** 2
+    separate = float(r2.max() - r2.min()) >= 0.2
+    X = np.column_stack([np.ones_like(J), r2]) if separate else np.ones((J.size, 1))
+    theta, cov, dof, _ = _wls(X, J, sJ)
+    tq = _t95(dof)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    j_in = float(theta[0])
+    return InertiaEstimate(
+        input_inertia_kg_m2=j_in,
+        input_ci95=(j_in - tq * float(sd[0]), j_in + tq * float(sd[0])),
+        load_inertia_kg_m2=float(theta[1]) if separate else None,
+        load_ci95=(float(theta[1] - tq * sd[1]), float(theta[1] + tq * sd[1])) if separate else None,
+        n_spin_ups=int(J.size),
+        relative_error=math.sqrt(resid2 / tau2) if tau2 > 0 else float("nan"),
+    )
 
 
 def _wls(X: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, float]:
@@ -1022,6 +1194,7 @@ def fit_friction(
                 f"{ds.path}/meta.json: experiment {ds.experiment!r}; expected 'spin-down' or 'friction-sweep'"
             )
     inp = out = rec = None
+    inertia: InertiaEstimate | None = None
     levels: list[SweepLevel] = []
     gravity: list[tuple[float, float]] = []
     if any(ds.experiment == "spin-down" for ds in datasets):
@@ -1031,6 +1204,7 @@ def fit_friction(
                 "(phase_index 3 rows)"
             )
         inp, out = fit_spin_downs(coasts)
+        inertia = fit_spin_up_inertia([ds for ds in datasets if ds.experiment == "spin-down"], coasts)
     if any(ds.experiment == "friction-sweep" for ds in datasets):
         levels, gravity = _reconfiguration_levels(segs, sweep_bin_width_rad)
         rec = fit_friction_sweep(levels, stribeck=stribeck)
@@ -1042,4 +1216,5 @@ def fit_friction(
         sweep_levels=tuple(levels),
         gravity_residual=tuple(gravity),
         sources=tuple(sources),
+        inertia=inertia,
     )

@@ -49,28 +49,54 @@ def _counts(angle: np.ndarray, sub: float) -> np.ndarray:
     return (np.floor(angle * CPR / (2 * np.pi) + sub).astype(np.int64)) % (1 << BITS)
 
 
-def spin_down_frame(rng, ratios=(0.0,), speeds=(36.65, 25.0, 15.0), inp=IN, out=OUT) -> pd.DataFrame:
-    """Rest → spin-up (kinematic ramp) → coast (integrated) → rest, for each ratio and speed."""
-    t_all, th_f, th_l, phase, run = [], [], [], [], []
+def spin_down_frame(rng, ratios=(0.0,), speeds=(36.65, 25.0, 15.0), inp=IN, out=OUT,
+                    drill_torque_Nm=None) -> pd.DataFrame:
+    """Rest → spin-up → coast (integrated) → rest, for each ratio and speed.
+
+    The spin-up is a kinematic ramp, or, with ``drill_torque_Nm``, integrated under the drive's
+    envelope τ = min(τ_cmd, DRIVE_LIMIT_NM·(1 − ω/NO_LOAD_RAD_PER_S)) (logged: ``drive_torque_Nm``
+    = τ_cmd; the simulator's drill model, acquisition/sim/physics.py)."""
+    t_all, th_f, th_l, phase, run, drive = [], [], [], [], [], []
     t0, angle_f, angle_l = 0.0, 0.0, 0.0
     k = 0
     for r in ratios:
         j = J_IN + r * r * J_LOAD
         for w0 in speeds:
-            # rest 0.2 s, spin-up 0.5 s at constant acceleration
-            n_rest, n_up = 200, 500
-            tt = np.arange(n_rest + n_up) * DT_S
-            a = w0 / (n_up * DT_S)
-            up_t = np.clip(tt - n_rest * DT_S, 0, None)
-            ang = 0.5 * a * up_t**2
+            n_rest = 200
+            if drill_torque_Nm is None:
+                # rest 0.2 s, spin-up 0.5 s at constant acceleration
+                n_up = 500
+                tt = np.arange(n_rest + n_up) * DT_S
+                a = w0 / (n_up * DT_S)
+                up_t = np.clip(tt - n_rest * DT_S, 0, None)
+                ang = 0.5 * a * up_t**2
+                w_end = w0
+            else:
+                def up(_t, y, r=r, j=j):
+                    tau = min(drill_torque_Nm, DRIVE_LIMIT_NM * max(0.0, 1.0 - y[1] / NO_LOAD_RAD_PER_S))
+                    return [y[1], (tau - _friction(y[1], inp) - r * _friction(r * y[1], out)) / j]
+
+                def reached(_t, y, w0=w0):
+                    return y[1] - w0
+
+                reached.terminal = True
+                sol_up = solve_ivp(up, (0, 30), [0.0, 0.0], method="LSODA", rtol=1e-10, atol=1e-10,
+                                   events=reached, dense_output=True, max_step=0.01)
+                n_up = int(sol_up.t[-1] / DT_S)
+                tt = np.arange(n_rest + n_up) * DT_S
+                up_t = np.clip(tt - n_rest * DT_S, 0, None)
+                ang = sol_up.sol(up_t)[0]
+                w_end = float(sol_up.sol(up_t[-1] + DT_S)[1])
             t_all.append(t0 + tt)
             th_f.append(angle_f + ang)
             th_l.append(angle_l + r * ang)
             phase.append(np.where(tt < n_rest * DT_S, 4, 2))
             run.append(np.full(tt.size, k))
+            drive.append(np.where(tt < n_rest * DT_S, 0.0, drill_torque_Nm or 0.0))
             t0 += (n_rest + n_up) * DT_S
-            angle_f += float(ang[-1]) + w0 * DT_S
-            angle_l += r * (float(ang[-1]) + w0 * DT_S)
+            angle_f += float(ang[-1]) + w_end * DT_S
+            angle_l += r * (float(ang[-1]) + w_end * DT_S)
+            w0 = w_end
 
             def rhs(_t, y, r=r, j=j):
                 return [y[1], -(_friction(y[1], inp) + r * _friction(r * y[1], out)) / j]
@@ -88,6 +114,7 @@ def spin_down_frame(rng, ratios=(0.0,), speeds=(36.65, 25.0, 15.0), inp=IN, out=
             th_l.append(angle_l + r * ang)
             phase.append(np.full(tc.size, 3))
             run.append(np.full(tc.size, k))
+            drive.append(np.zeros(tc.size))
             t0 += tc.size * DT_S
             angle_f += float(ang[-1])
             angle_l += r * float(ang[-1])
@@ -103,11 +130,18 @@ def spin_down_frame(rng, ratios=(0.0,), speeds=(36.65, 25.0, 15.0), inp=IN, out=
             "motor_counts": np.zeros(t.size, dtype=np.int64),
             "phase_index": np.concatenate(phase),
             "run_index": np.concatenate(run),
+            "drive_torque_Nm": np.concatenate(drive),
         }
     )
 
 
-RIG = {"drive_train": {"flywheel_inertia_kg_m2": J_IN, "load_inertia_kg_m2": J_LOAD, "fixed_hemisphere_inertia_kg_m2": 0.0}}
+NO_LOAD_RAD_PER_S = 120.0
+DRIVE_LIMIT_NM = 4.0
+RIG = {
+    "drive_train": {"flywheel_inertia_kg_m2": J_IN, "load_inertia_kg_m2": J_LOAD, "fixed_hemisphere_inertia_kg_m2": 0.0},
+    "drive_no_load_speed_rad_per_s": NO_LOAD_RAD_PER_S,
+    "drive_torque_limit_Nm": DRIVE_LIMIT_NM,
+}
 ENCODERS = {"flywheel": (CPR, BITS), "load": (CPR, BITS), "motor": (CPR, BITS)}
 
 
@@ -334,3 +368,22 @@ def test_narrow_speed_span_warns(tmp_path, rng):
     # the total drag at the mean speed is still right (within 1%)
     w = 29.9
     assert res.input.coulomb_torque_Nm + res.input.viscous_Nm_s_per_rad * w == pytest.approx(1e-5 * w, rel=0.01)
+
+
+def test_inertia_identified_from_drill_spin_ups(tmp_path, rng):
+    """Issue 8 on the rig: J_in and J_load from the spin-ups, not from the rig file."""
+    ds = write(tmp_path, "sdj", spin_down_frame(rng, ratios=(0.0, 1.0, -1.5), speeds=(30.0, 15.0), drill_torque_Nm=3.0))
+    res = fit_friction([ds])
+    assert res.inertia is not None and res.inertia.n_spin_ups >= 4  # of 6; the shortest are too short
+    assert res.inertia.input_inertia_kg_m2 == pytest.approx(J_IN, rel=0.01)
+    assert res.inertia.load_inertia_kg_m2 == pytest.approx(J_LOAD, rel=0.05)
+    lo, hi = res.inertia.input_ci95
+    assert lo < res.inertia.input_inertia_kg_m2 < hi
+    assert FrictionResult.from_json_dict(res.to_json_dict()).inertia == res.inertia
+
+
+def test_no_inertia_without_drive_torque(tmp_path, rng):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FrictionFitWarning)
+        res = fit_friction([write(tmp_path, "sdk", spin_down_frame(rng, speeds=(20.0,)))])
+    assert res.inertia is None  # kinematic spin-up: the logged drive torque is 0

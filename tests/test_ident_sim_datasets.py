@@ -50,6 +50,11 @@ def test_input_and_output_friction_from_simulated_spin_downs(spin_down):
     assert res.input.viscous_Nm_s_per_rad == pytest.approx(fi["viscous_Nm_s_per_rad"], rel=0.02)
     assert res.output.coulomb_torque_Nm == pytest.approx(fo["coulomb_torque_Nm"], rel=0.15)
     assert res.output.viscous_Nm_s_per_rad == pytest.approx(fo["viscous_Nm_s_per_rad"], rel=0.3)
+    # issue 8 on the rig: inertias from the drill spin-ups (measured: −0.1% and +1%)
+    dt = params["drive_train"]
+    assert res.inertia.input_inertia_kg_m2 == pytest.approx(dt["flywheel_inertia_kg_m2"], rel=0.01)
+    j_load = dt["load_inertia_kg_m2"] + dt["fixed_hemisphere_inertia_kg_m2"]
+    assert res.inertia.load_inertia_kg_m2 == pytest.approx(j_load, rel=0.1)
     # the measured ratio of each coast agrees with the simulator's true ratio
     t = ds.data["t_s"].to_numpy()
     th_f = ds.data["truth_flywheel_angle_rad"].to_numpy()

@@ -157,6 +157,10 @@ def _run_datasets(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         doc["figures"] = save_friction_figures(result, out, datasets)
     _write_json(out, doc)
+    if result.inertia is not None:
+        j = result.inertia
+        load = "" if j.load_inertia_kg_m2 is None else f", load side {j.load_inertia_kg_m2:.5g} kg·m²"
+        print(f"inertia from spin-ups: input {j.input_inertia_kg_m2:.5g} kg·m²{load}")
     for name in ("input", "output", "reconfiguration"):
         est = getattr(result, name)
         if est is not None:
