@@ -172,6 +172,7 @@ class BracketingInverse:
     valid_input_range: tuple[float, float]
     tolerance: float
     _P: np.ndarray = field(init=False, repr=False, compare=False)
+    _slope_ref: float = field(init=False, repr=False, compare=False)
 
     kind = "bracketing"
 
@@ -185,6 +186,10 @@ class BracketingInverse:
         P = self.forward.channels()
         P.setflags(write=False)
         object.__setattr__(self, "_P", P)
+        lo, hi = self.valid_input_range
+        ends = self.forward.evaluate(np.array([lo, hi]), self.forward.virgin_state(lo))
+        # mean slope of the loading curve over the range: first step of the bracket search
+        object.__setattr__(self, "_slope_ref", float(max(ends[1] - ends[0], 1e-300) / (hi - lo)))
 
     @classmethod
     def from_forward(
@@ -214,14 +219,15 @@ class BracketingInverse:
         z = self._initial(initial_state, y)
         clamped = np.zeros(y.size, dtype=np.bool_)
         lo, hi = self.valid_input_range
-        return _k._bracket_apply(y, self._P, self.forward.offset, z, lo, hi, self.tolerance, clamped)
+        flag = np.array([0.0, np.nan])
+        return _k._bracket_apply(y, self._P, self.forward.offset, z, lo, hi, self.tolerance, self._slope_ref, flag, clamped)
 
     def step(self, target: float, state: np.ndarray) -> tuple[float, np.ndarray, bool]:
         """Pure step: ``(command, new_state, clamped)``; ``state`` is not modified."""
         z = as_state(self.forward, state, "state")
-        flag = np.zeros(1)
+        flag = np.array([0.0, np.nan])
         lo, hi = self.valid_input_range
-        u = _k._bracket_step(float(target), self._P, self.forward.offset, z, lo, hi, self.tolerance, flag)
+        u = _k._bracket_step(float(target), self._P, self.forward.offset, z, lo, hi, self.tolerance, self._slope_ref, flag)
         return float(u), z, bool(flag[0])
 
     def compensator(self, initial_input: float | None = None) -> Compensator:
@@ -262,7 +268,7 @@ class Compensator:
     (10.0, True)
     """
 
-    __slots__ = ("inverse", "clamped", "_z", "_flag", "_step", "_P", "_offset", "_lo", "_hi", "_tol", "_initial_input", "_analytic")
+    __slots__ = ("inverse", "clamped", "_z", "_flag", "_P", "_offset", "_lo", "_hi", "_tol", "_slope_ref", "_initial_input", "_analytic")
 
     def __init__(self, inverse: InverseModel, initial_input: float | None = None) -> None:
         self.inverse = inverse
@@ -277,17 +283,16 @@ class Compensator:
             self._tol = 0.0
         else:
             self._P = inverse._P
-            self._flag = np.zeros(1)
+            self._flag = np.array([0.0, np.nan])  # [clamped, previous command]
             self._tol = inverse.tolerance
+            self._slope_ref = inverse._slope_ref
         self._initial_input = 0.5 * (lo + hi) if initial_input is None else float(initial_input)
         self.clamped = False
         self._z = np.empty(0)
         self.reset()
         # warm the compiled kernels so the first control period is not a compile
-        z_save = self._z.copy()
         self.step(self._z_output())
-        self._z[:] = z_save
-        self.clamped = False
+        self.reset()
 
     def _z_output(self) -> float:
         # output at the current (resting) state: the forward model evaluated at its last input
@@ -304,12 +309,16 @@ class Compensator:
         fwd = self.inverse.forward
         if state is not None:
             z = as_state(fwd, state, "state")
+            u_prev = np.nan
         else:
             u0 = self._initial_input if input_value is None else float(input_value)
             if not math.isfinite(u0):
                 raise InvalidParameterError(f"input_value: expected a finite input, got {input_value!r}")
-            z = fwd.virgin_state(min(max(u0, self._lo), self._hi))
+            u_prev = min(max(u0, self._lo), self._hi)
+            z = fwd.virgin_state(u_prev)
         self._z = np.ascontiguousarray(z, dtype=float)
+        if not self._analytic:
+            self._flag[1] = u_prev  # where the bracket search starts
         self.clamped = False
 
     @property
@@ -325,7 +334,7 @@ class Compensator:
         if self._analytic:
             u = _k._analytic_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._flag)
         else:
-            u = _k._bracket_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._tol, self._flag)
+            u = _k._bracket_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._tol, self._slope_ref, self._flag)
         self.clamped = self._flag.item(0) != 0.0
         return u
 
@@ -338,6 +347,6 @@ class Compensator:
         if self._analytic:
             out = _k._analytic_apply(y, self._P, self._offset, self._z, self._lo, self._hi, clamped)
         else:
-            out = _k._bracket_apply(y, self._P, self._offset, self._z, self._lo, self._hi, self._tol, clamped)
+            out = _k._bracket_apply(y, self._P, self._offset, self._z, self._lo, self._hi, self._tol, self._slope_ref, self._flag, clamped)
         self.clamped = bool(clamped[-1]) if y.size else False
         return (out, clamped) if return_clamped else out

@@ -113,19 +113,6 @@ def _forward(u, P, offset, z):
     return y
 
 
-@njit(cache=True)
-def _forward_step(u, P, offset, z):
-    """One sample of :func:`_forward` (state advanced in place)."""
-    m = P.shape[1]
-    s = 0.0
-    for c in range(m):
-        x = _clip(u, P[0, c], P[1, c])
-        zc = _play(x, P[2, c], z[c])
-        z[c] = zc
-        s += P[3, c] * zc
-    return offset + s
-
-
 @njit(cache=True, inline="always")
 def _hat(u, a, p, b):
     # piecewise-linear hat: 0 outside [a, b], 1 at p; an infinite a (b) makes it 1 below (above) p
@@ -210,31 +197,9 @@ def _commit(u, P, z):
 
 
 @njit(cache=True, inline="always")
-def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, flag):
-    """Solve next_output(u) = target on [u_lo, u_hi] (Illinois regula falsi).
-
-    The next-step map is continuous and strictly increasing for the models of this package
-    (piecewise linear for the classical PI, piecewise quadratic for the modified PI), so the
-    root is unique; Illinois converges superlinearly and never leaves the bracket.
-    Stops when |f(u) - target| <= tol or the bracket has collapsed to adjacent doubles.
-    ``flag[0]`` is set to 1.0 when the target lies outside [f(u_lo), f(u_hi)] by more than tol
-    (the command is then clamped to the range end), else 0.0.
-    """
-    f_lo = _next_output(u_lo, P, offset, z) - target
-    if f_lo >= 0.0:
-        flag[0] = 1.0 if f_lo > tol else 0.0
-        return u_lo
-    f_hi = _next_output(u_hi, P, offset, z) - target
-    if f_hi <= 0.0:
-        flag[0] = 1.0 if -f_hi > tol else 0.0
-        return u_hi
-    flag[0] = 0.0
-    a = u_lo
-    fa = f_lo
-    b = u_hi
-    fb = f_hi
+def _illinois(target, P, offset, z, a, fa, b, fb, tol):
+    """Illinois regula falsi on a bracket [a, b] with fa < 0 < fb (residuals f - target)."""
     side = 0
-    c = a
     for _ in range(200):
         c = (a * fb - b * fa) / (fb - fa)
         if not (c > a and c < b):
@@ -256,27 +221,99 @@ def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, flag):
             if side == 1:
                 fa *= 0.5
             side = 1
-    # bracket collapsed: return the end with the smaller residual
+    # bracket collapsed to adjacent doubles: return the end with the smaller residual
     if -fa <= fb:
         return a
     return b
 
 
+@njit(cache=True, inline="always")
+def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
+    """Solve next_output(u) = target on [u_lo, u_hi] by bracketing.
+
+    The next-step map f is continuous and strictly increasing for the models of this package
+    (piecewise linear for the classical PI, piecewise quadratic for the modified PI), so the
+    root is unique. ``flag[1]`` holds the previous command (NaN if unknown): the bracket is
+    then grown from it, in steps |f(u_prev) - target| / slope_ref times 1, 4, 16, ... towards
+    the target, else it is the whole range; the root is then found by Illinois regula falsi
+    to |f(u) - target| <= tol. ``flag[0]`` is set to 1.0 when the target lies outside
+    [f(u_lo), f(u_hi)] by more than tol (the command is then clamped to the range end).
+    """
+    u_prev = flag[1]
+    if u_prev == u_prev and u_prev >= u_lo and u_prev <= u_hi:
+        f0 = _next_output(u_prev, P, offset, z) - target
+        if f0 == 0.0:
+            flag[0] = 0.0
+            return u_prev
+        h = abs(f0) / slope_ref
+        a = u_prev
+        fa = f0
+        if f0 < 0.0:
+            while True:
+                b = a + h
+                if b >= u_hi:
+                    b = u_hi
+                fb = _next_output(b, P, offset, z) - target
+                if fb >= 0.0:
+                    break
+                if b == u_hi:
+                    flag[0] = 1.0 if -fb > tol else 0.0
+                    return u_hi
+                a = b
+                fa = fb
+                h *= 4.0
+            if fb == 0.0:
+                flag[0] = 0.0
+                return b
+            flag[0] = 0.0
+            return _illinois(target, P, offset, z, a, fa, b, fb, tol)
+        b = a
+        fb = fa
+        while True:
+            a = b - h
+            if a <= u_lo:
+                a = u_lo
+            fa = _next_output(a, P, offset, z) - target
+            if fa <= 0.0:
+                break
+            if a == u_lo:
+                flag[0] = 1.0 if fa > tol else 0.0
+                return u_lo
+            b = a
+            fb = fa
+            h *= 4.0
+        flag[0] = 0.0
+        if fa == 0.0:
+            return a
+        return _illinois(target, P, offset, z, a, fa, b, fb, tol)
+    f_lo = _next_output(u_lo, P, offset, z) - target
+    if f_lo >= 0.0:
+        flag[0] = 1.0 if f_lo > tol else 0.0
+        return u_lo
+    f_hi = _next_output(u_hi, P, offset, z) - target
+    if f_hi <= 0.0:
+        flag[0] = 1.0 if -f_hi > tol else 0.0
+        return u_hi
+    flag[0] = 0.0
+    return _illinois(target, P, offset, z, u_lo, f_lo, u_hi, f_hi, tol)
+
+
 @njit(cache=True)
-def _bracket_step(target, P, offset, z, u_lo, u_hi, tol, flag):
-    u = _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, flag)
+def _bracket_step(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
+    u = _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag)
     _commit(u, P, z)
+    flag[1] = u
     return u
 
 
 @njit(cache=True)
-def _bracket_apply(targets, P, offset, z, u_lo, u_hi, tol, clamped):
+def _bracket_apply(targets, P, offset, z, u_lo, u_hi, tol, slope_ref, flag, clamped):
     n = targets.shape[0]
     out = np.empty(n)
-    flag = np.zeros(1)
     for k in range(n):
-        u = _bracket_solve(targets[k], P, offset, z, u_lo, u_hi, tol, flag)
+        u = _bracket_solve(targets[k], P, offset, z, u_lo, u_hi, tol, slope_ref, flag)
         _commit(u, P, z)
+        flag[1] = u
         out[k] = u
         clamped[k] = flag[0] != 0.0
     return out

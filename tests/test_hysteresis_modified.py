@@ -210,3 +210,20 @@ def test_parameters_round_trip_and_validation():
         ModifiedPIParameters(slope_breakpoints=(0.0,), slopes=(1.0, 2.0), density_knots=(-1.0, 1.0), thresholds=(0.25, 0.5), weights=((0.1, 0.2), (0.3,)))
     with pytest.raises(H.InvalidParameterError, match="slopes"):
         ModifiedPIParameters(slope_breakpoints=(0.0,), slopes=(1.0,), density_knots=(0.0,), thresholds=(0.25,), weights=((0.1,),))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.integers(1, 4).flatmap(lambda K: st.lists(st.lists(st.floats(0.0, 2.0), min_size=3, max_size=3), min_size=K, max_size=K)),
+    st.lists(st.floats(-2.5, 2.5), min_size=2, max_size=40),
+    st.floats(1e-2, 0.5),
+)
+def test_bracketing_inverse_of_forward_is_identity(weights, u, margin):
+    """inverse ∘ forward = identity for the modified PI: the solver's output tolerance over
+    the smallest next-step slope bounds the input error."""
+    p = random_mpi(np.array(weights), margin)
+    u = np.asarray(u)
+    y = p.evaluate(u, p.virgin_state(u[0]))
+    inv = H.BracketingInverse.from_forward(p, (-3.0, 3.0))
+    u_back = inv.predict(y, initial_state=p.virgin_state(u[0]))
+    np.testing.assert_allclose(u_back, u, rtol=0, atol=2 * inv.tolerance / p.min_next_step_slope() + 1e-12)
