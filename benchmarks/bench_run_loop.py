@@ -8,8 +8,10 @@ Measured in the same run, best of ``--repeat``, on SimRig (as-built, seed 0):
 2. ``run_plan`` with every truth channel logged (the default);
 3. ``run_plan`` with ``truth_channels=()`` (no truth columns);
 
-and, separately, the writer alone (rows per second for a 36-column row). It prints real-time
-factors and the ratios to the baseline, which stay comparable on a shared machine.
+and, separately, the writer alone (a 36-column row). Each is timed at S and 2·S of run time
+and the per-period cost taken from the difference, so fixed set-up (plan start, git
+provenance, metadata writes) cancels. It prints per-period costs and ratios to the baseline,
+which stay comparable on a shared machine.
 """
 
 from __future__ import annotations
@@ -40,32 +42,38 @@ def best_of(repeat: int, fn) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plan", default="cpa")
-    ap.add_argument("--seconds", type=float, default=20.0, help="run time per measurement, s")
+    ap.add_argument("--seconds", type=float, default=10.0, help="run time of the short measurement, s")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-run-loop-"))
-    n_periods = int(round(args.seconds / 0.001))
+    counter = iter(range(10**6))
 
-    def bare() -> None:
+    def bare(seconds: float) -> None:
         rig, plan = make_rig("sim"), make_plan(args.plan)
         plan.start(RigInfo(rig.control_period_s, rig.encoders, rig.parameters))
-        for _ in range(n_periods):
+        for _ in range(int(round(seconds / 0.001))):
             step = plan.step(rig.read())
             rig.write(step.command)
             rig.advance()
         rig.close()
 
-    counter = iter(range(10**6))
-
-    def looped(truth) -> None:
+    def looped(seconds: float, truth) -> None:
         rig, plan = make_rig("sim"), make_plan(args.plan)
-        run_plan(rig, plan, tmp / f"r{next(counter)}", progress=False, max_duration_s=args.seconds,
+        run_plan(rig, plan, tmp / f"r{next(counter)}", progress=False, max_duration_s=seconds,
                  truth_channels=truth)
         rig.close()
 
-    t_bare = best_of(args.repeat, bare)
-    t_all = best_of(args.repeat, lambda: looped(None))
-    t_none = best_of(args.repeat, lambda: looped(()))
+    # each variant at S and 2·S of run time: the difference is the cost of S s of periods alone
+    # (set-up, git provenance and metadata writes cancel out)
+    s1, s2 = args.seconds, 2 * args.seconds
+    n = int(round((s2 - s1) / 0.001))
+    results = {}
+    for label, fn in [("bare loop", bare),
+                      ("run_plan, all truth", lambda s: looped(s, None)),
+                      ("run_plan, no truth", lambda s: looped(s, ()))]:
+        t1 = best_of(args.repeat, lambda: fn(s1))
+        t2 = best_of(args.repeat, lambda: fn(s2))
+        results[label] = (t2 - t1) / n, t1
 
     cols = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + tuple(f"c{i}_rad" for i in range(32))
     row = (0.0, 1, 2, 3) + tuple(0.1 * i + 1 / 3 for i in range(32))
@@ -73,18 +81,18 @@ def main() -> None:
 
     def writer() -> None:
         with DatasetWriter(tmp / f"w{next(counter)}", cols, experiment="bench", parameters={}, encoders=enc) as w:
-            for k in range(n_periods):
+            for k in range(n):
                 w.append((k * 0.001,) + row[1:])
 
-    t_writer = best_of(args.repeat, writer)
+    t_writer = best_of(args.repeat, writer) / n
     shutil.rmtree(tmp, ignore_errors=True)
 
-    print(f"plan {args.plan!r}, {args.seconds} s of run time, best of {args.repeat}")
-    print(f"  bare loop                 real-time factor {args.seconds / t_bare:7.1f}")
-    print(f"  run_plan, all truth       real-time factor {args.seconds / t_all:7.1f}   time x{t_all / t_bare:.2f} of bare")
-    print(f"  run_plan, no truth        real-time factor {args.seconds / t_none:7.1f}   time x{t_none / t_bare:.2f} of bare")
-    print(f"  writer alone, 36 columns  {n_periods / t_writer:9.0f} rows/s "
-          f"({t_writer / t_bare:.2f} of the bare loop's time)")
+    base = results["bare loop"][0]
+    print(f"plan {args.plan!r}, per-period cost from runs of {s1} and {s2} s, best of {args.repeat}")
+    for label, (per, t1) in results.items():
+        print(f"  {label:<22} {per * 1e6:7.1f} us/period  real-time factor {0.001 / per:6.1f}  "
+              f"x{per / base:.2f} of bare   (whole {s1} s run: {t1:.2f} s wall)")
+    print(f"  writer alone, 36 cols  {t_writer * 1e6:7.1f} us/row        x{t_writer / base:.2f} of bare")
 
 
 if __name__ == "__main__":
