@@ -243,10 +243,11 @@ def test_wrong_experiment_is_named(tmp_path, rng):
 REC = dict(fc=0.18, fv=2e-4)
 
 
-def sweep_frame(rng, velocities=(4.0, 8.0, 16.0, 32.0), fc=REC["fc"], fv=REC["fv"]) -> pd.DataFrame:
+def sweep_frame(rng, velocities=(4.0, 8.0, 16.0, 32.0), fc=REC["fc"], fv=REC["fv"], fs=0.0, vs=1.0,
+                hi=120.0) -> pd.DataFrame:
     """Motor ramps low→high at +v and back at −v; τ = ±(F_c + F_v·v) + g(θ) + noise, with a
     0.3 s reversal transient (torque still of the old sign) that the fit must skip."""
-    lo, hi = 10.0, 120.0  # rad; positive and below 2**16 counts, so the counter starts unwrapped
+    lo = 10.0  # rad; positive and below 2**16 counts (with hi), so the counter starts unwrapped
     t_list, th_list, v_list, tq_list = [], [], [], []
     t0 = 0.0
     th = lo
@@ -260,7 +261,8 @@ def sweep_frame(rng, velocities=(4.0, 8.0, 16.0, 32.0), fc=REC["fc"], fv=REC["fv
             k = np.arange(n)
             ang = th + sign * v * k * DT_S
             lag = np.clip(k * DT_S / 0.3, 0, 1)  # torque reverses over 0.3 s after a reversal
-            tq = (2 * lag - 1) * sign * (fc + fv * v) + g(ang) + 0.01 * rng.standard_normal(n)
+            level = fc + fs * math.exp(-((v / vs) ** 2)) + fv * v
+            tq = (2 * lag - 1) * sign * level + g(ang) + 0.01 * rng.standard_normal(n)
             t_list.append(t0 + k * DT_S)
             th_list.append(ang)
             v_list.append(np.full(n, sign * v))
@@ -293,6 +295,16 @@ def test_reconfiguration_friction_from_sweeps(tmp_path, rng):
     tq = np.array([g[1] for g in res.gravity_residual])
     np.testing.assert_allclose(tq, 0.12 * np.sin((th - 60.0) / 25.0) + 0.02, atol=0.01)
     assert res.input is None and res.output is None
+
+
+def test_reconfiguration_stribeck(tmp_path, rng):
+    ds = write(tmp_path, "sws", sweep_frame(rng, velocities=(1.5, 2.0, 3.0, 5.0, 8.0, 16.0), fs=0.06, vs=3.0, hi=50.0),
+               experiment="friction-sweep")
+    rec = fit_friction([ds], stribeck=True).reconfiguration
+    assert rec.coulomb_torque_Nm == pytest.approx(REC["fc"], rel=0.03)
+    assert rec.stribeck_torque_Nm == pytest.approx(0.06, rel=0.15)
+    assert rec.stribeck_velocity_rad_per_s == pytest.approx(3.0, rel=0.15)
+    assert rec.torque_Nm(-2.0) == pytest.approx(-rec.torque_Nm(2.0))
 
 
 def test_stribeck_needs_five_velocities(tmp_path, rng):
