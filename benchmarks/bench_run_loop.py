@@ -8,9 +8,9 @@ Measured in the same run, best of ``--repeat``, on SimRig (as-built, seed 0):
 2. ``run_plan`` with every truth channel logged (the default);
 3. ``run_plan`` with ``truth_channels=()`` (no truth columns);
 
-and, separately, the writer alone (a 36-column row). Each is timed at S and 2·S of run time
-and the per-period cost taken from the difference, so fixed set-up (plan start, git
-provenance, metadata writes) cancels. It prints per-period costs and ratios to the baseline,
+and, separately, the writer alone (a 36-column row). Each is timed over S s of run time and
+over a single period; the per-period cost is the difference over S/dt periods, so the fixed
+set-up (plan start, git provenance, metadata writes) cancels. It prints per-period costs and ratios to the baseline,
 which stay comparable on a shared machine.
 """
 
@@ -63,17 +63,18 @@ def main() -> None:
                  truth_channels=truth)
         rig.close()
 
-    # each variant at S and 2·S of run time: the difference is the cost of S s of periods alone
-    # (set-up, git provenance and metadata writes cancel out)
-    s1, s2 = args.seconds, 2 * args.seconds
-    n = int(round((s2 - s1) / 0.001))
+    # each variant over S s of run time and over one period (its fixed set-up: plan start, git
+    # provenance, metadata writes); the per-period cost is the difference over S/dt periods.
+    # (The same S for all: the plans have phases of different cost, so lengths must match.)
+    s1 = args.seconds
+    n = int(round(s1 / 0.001))
     results = {}
     for label, fn in [("bare loop", bare),
                       ("run_plan, all truth", lambda s: looped(s, None)),
                       ("run_plan, no truth", lambda s: looped(s, ()))]:
+        t_fixed = best_of(args.repeat, lambda: fn(0.001))
         t1 = best_of(args.repeat, lambda: fn(s1))
-        t2 = best_of(args.repeat, lambda: fn(s2))
-        results[label] = (t2 - t1) / n, t1
+        results[label] = (t1 - t_fixed) / n, t1
 
     cols = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + tuple(f"c{i}_rad" for i in range(32))
     row = (0.0, 1, 2, 3) + tuple(0.1 * i + 1 / 3 for i in range(32))
@@ -88,7 +89,7 @@ def main() -> None:
     shutil.rmtree(tmp, ignore_errors=True)
 
     base = results["bare loop"][0]
-    print(f"plan {args.plan!r}, per-period cost from runs of {s1} and {s2} s, best of {args.repeat}")
+    print(f"plan {args.plan!r}, per-period cost over {s1} s of run time, best of {args.repeat}")
     for label, (per, t1) in results.items():
         print(f"  {label:<22} {per * 1e6:7.1f} us/period  real-time factor {0.001 / per:6.1f}  "
               f"x{per / base:.2f} of bare   (whole {s1} s run: {t1:.2f} s wall)")
