@@ -6,7 +6,7 @@ compensator document format (JSON) and the C source generated from it.
 Main names::
 
     model = PrandtlIshlinskii(n_operators=24).fit(motor_angle_rad, sphere_angle_rad)
-    model = ModifiedPrandtlIshlinskii(n_operators=8, n_windows=3).fit(u, y)   # asymmetric
+    model = ModifiedPrandtlIshlinskii(n_operators=8, n_knots=5).fit(u, y)     # asymmetric
     inverse = model.inverse()                 # immutable; analytic (PI) or bracketing (modified)
     comp = inverse.compensator()              # comp.step(target) -> command, comp.clamped
     save_compensator(path, model, input_name=..., input_unit=..., output_name=..., output_unit=...)

@@ -434,7 +434,7 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
     .. math:: y = o + g(u) - \\sum_k B_k(u) \\sum_i w_{k,i} E_{r_i}[u]
 
     (see :class:`hysteresis.parameters.ModifiedPIParameters`). g is piecewise linear on
-    ``n_segments`` equal segments of the fit input range (Gu et al. 2012, eq. 5, with a
+    ``n_segments`` equal segments of the fit input range (Gu et al., report ref. "Guo-Ying Gu, 2012", with a
     monotone basis instead of a polynomial); the hats :math:`B_k` sit on ``n_knots`` equally
     spaced knots over the input range, so the loop width can change along the input; the
     curvature of g and the different densities give an asymmetric up/down shape.

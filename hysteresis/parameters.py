@@ -2,14 +2,14 @@
 
 Two forward models share one evaluation scheme (see :mod:`hysteresis.play`):
 
-* :class:`PIParameters`, the classical PI model (Gu et al. 2012, eq. 1; Kuhnen 2003, eq. 2):
+* :class:`PIParameters`, the classical PI model (Kuhnen 2003; Gu et al., report ref. "Guo-Ying Gu, 2012"):
 
   .. math:: y = o + \\sum_{i=0}^{n-1} w_i F_{r_i}[u], \\qquad 0 = r_0 < r_1 < \\dots < r_{n-1},
 
   where :math:`w_0 F_{r_0}[u] = p_0 u` is the linear part.
 
 * :class:`ModifiedPIParameters`, the asymmetric model of this package: a modified PI in the
-  sense of Gu et al. 2012 (eq. 5: PI plus a monotone input function g(u)) whose operator
+  sense of Gu et al. (report ref. "Guo-Ying Gu, 2012": PI plus a monotone input function g(u)) whose operator
   density also depends on the input, so that it captures a loop whose width changes along the
   input (the rig's friction depends on the contact force) and an asymmetric up/down shape:
 
@@ -20,7 +20,7 @@ Two forward models share one evaluation scheme (see :mod:`hysteresis.play`):
 
   - g is continuous piecewise linear with slopes :math:`s_j` between breakpoints (Gu's
     polynomial g replaced by a monotone basis, so its slope is a linear constraint);
-  - :math:`E_r` is the stop operator (Brokate & Sprekels 1996, eq. 2.2.9) and
+  - :math:`E_r` is the stop operator (Brokate & Sprekels 1996, ch. 2) and
     :math:`B_k` are piecewise-linear hats on the knots :math:`c_k` (a partition of unity:
     :math:`B_0 = 1` below :math:`c_0`, :math:`B_{K-1} = 1` above :math:`c_{K-1}`), so the
     weight of threshold r at input u is :math:`\\sum_k B_k(u) w_{k,i}`: the loop is as wide
@@ -155,7 +155,7 @@ class PIParameters:
         """Raise :class:`NotInvertibleError` unless every :math:`W_i > 0`.
 
         :math:`W_i > 0` for all i is necessary and sufficient for a strictly increasing
-        initial loading curve, hence for the inverse PI to exist (Kuhnen 2003, sec. III).
+        initial loading curve, hence for the inverse PI to exist (Kuhnen 2003).
         """
         W = self.weight_sums()
         bad = np.flatnonzero(~(W > 0))
@@ -174,7 +174,7 @@ class PIParameters:
             r'_i = \\sum_{j \\le i} w_j (r_i - r_j), \\quad
             w'_0 = 1/w_0, \\quad w'_i = 1/W_i - 1/W_{i-1}, \\quad o' = -o / W_{n-1}
 
-        (Kuhnen 2003, eqs. 9-10; Al Janaideh & Krejci 2013, eq. 13), so that
+        (Kuhnen 2003; formulas as stated in issue 3; Al Janaideh & Krejci 2013), so that
         :math:`u = o' + \\sum_i w'_i F_{r'_i}[y]`.
         """
         self.check_invertible()

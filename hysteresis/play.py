@@ -9,8 +9,8 @@ applied to the input clipped to a window,
     z_{c,k} = \\max\\bigl(x_k - r_c,\\ \\min(x_k + r_c,\\ z_{c,k-1})\\bigr),
 
 and the model output is :math:`y_k = o + \\sum_c w_c z_{c,k}`. The play update is the discrete
-form of Krasnosel'skii-Pokrovskii's play (Brokate & Sprekels 1996, eq. 2.2.8; Gu et al. 2012,
-eq. 2). A classical PI model has one unbounded window (:math:`\\ell=-\\infty, h=+\\infty`) per
+form of Krasnosel'skii-Pokrovskii's play (Brokate & Sprekels 1996, ch. 2; Gu et al., report ref.
+"Guo-Ying Gu, 2012"). A classical PI model has one unbounded window (:math:`\\ell=-\\infty, h=+\\infty`) per
 threshold; a channel with threshold 0 is the (clipped) input itself, which is how the
 piecewise-linear monotone input function of the modified model is written.
 
@@ -325,7 +325,7 @@ def _analytic_solve(target, Q, offset, z, u_lo, u_hi, flag):
 
     ``Q`` rows: forward thresholds r_i (r_0 = 0), forward weights w_i, inverse thresholds r'_i,
     inverse weights w'_i. The inverse play states follow from the forward ones
-    (Brokate & Sprekels 1996, sec. 2.5; Al Janaideh & Krejci 2013, eq. 14):
+    (Brokate & Sprekels 1996, sec. 2.5; Al Janaideh & Krejci 2013):
     z'_i = W_i z_i + sum_{j>i} w_j z_j with W_i = sum_{j<=i} w_j. The command is
     u = sum_i w'_i F_{r'_i}[y - offset], clamped to [u_lo, u_hi].
     """
@@ -427,7 +427,7 @@ def play_operator(
 
     .. math:: z_{i,k} = \\max(u_k - r_i, \\min(u_k + r_i, z_{i,k-1}))
 
-    (Gu et al. 2012, eq. 2; Brokate & Sprekels 1996, eq. 2.2.8).
+    (Brokate & Sprekels 1996, ch. 2; Gu et al. 2012).
 
     Parameters
     ----------

@@ -20,7 +20,7 @@ U_LO, U_HI = -120.0, 55.0
 
 @njit(cache=True)
 def bouc_wen_rig(u, n_sub):
-    """Rate-independent Bouc-Wen loop (Ismail, Ikhouane & Rodellar 2009, eq. 2, normalised,
+    """Rate-independent Bouc-Wen loop (normalised form as reviewed by Ismail, Ikhouane & Rodellar 2009,
     n = 2, beta/gamma split 0.6/0.4 for the up/down asymmetry), with a width that grows with
     the input (tanh profile: 0.015..0.045 rad) and a quadratic backbone. Parameters chosen so
     the output never moves against the input (min slope ≈ 5e-4 rad/rad): a physical rig."""
