@@ -11,11 +11,11 @@ Neither side needs a truth channel:
 
 Continuous records (``sweep``, ``minor-loops``, ``ratio-test``) give one pair per kept sample,
 decimated to ``decimate_s``; ``staircase`` records give one static pair per settled level
-(:func:`ident.ratio.staircase_steady_states`). Records are chained in the order given (a
-rate-independent model only sees the sequence of inputs, so the move from the end of one record
-to the start of the next is an ordinary input move), and the type and order of the model are
-chosen by :func:`hysteresis.select_model` on a held-out record: the last dataset given, unless
-``holdout`` names one.
+(:func:`ident.ratio.staircase_steady_states`). Records are independent: each starts from the model's virgin
+state (``record_starts``), as each run starts with the mechanism at rest where the plan's soft
+initialisation begins, and the ratio controller resets its compensator there too. The type and
+order of the model are chosen by :func:`hysteresis.select_model` on a held-out record: the last
+dataset given, unless ``holdout`` names one.
 
 Examples
 --------
@@ -67,23 +67,25 @@ class HysteresisRecord:
         Checksum of its ``data.csv`` (from ``meta.json``).
     experiment : str
         Plan name.
-    motor_angle_rad, sphere_angle_rad : numpy.ndarray, shape (n_pairs,)
-        Read-only arrays.
+    t_s, motor_angle_rad, sphere_angle_rad : numpy.ndarray, shape (n_pairs,)
+        Read-only arrays: the time of each pair in the dataset (s; the middle of the steady
+        stretch for staircase levels) and the two angles.
     """
 
     source: str
     data_sha256: str | None
     experiment: str
+    t_s: np.ndarray = field(repr=False)
     motor_angle_rad: np.ndarray = field(repr=False)
     sphere_angle_rad: np.ndarray = field(repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("motor_angle_rad", "sphere_angle_rad"):
+        for name in ("t_s", "motor_angle_rad", "sphere_angle_rad"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        if self.motor_angle_rad.shape != self.sphere_angle_rad.shape:
-            raise InvalidParameterError("HysteresisRecord: motor and sphere angle arrays differ in length")
+        if not (self.t_s.shape == self.motor_angle_rad.shape == self.sphere_angle_rad.shape):
+            raise InvalidParameterError("HysteresisRecord: t_s, motor and sphere angle arrays differ in length")
 
     @property
     def n_pairs(self) -> int:
@@ -135,7 +137,8 @@ def hysteresis_record(
             raise IdentificationError(
                 f"{ds.path}: only {len(steady)} settled staircase levels; need at least 3 for a hysteresis fit"
             )
-        return HysteresisRecord(str(ds.path), sha, ds.experiment,
+        t_mid = 0.5 * (steady["t_start_s"].to_numpy() + steady["t_end_s"].to_numpy())
+        return HysteresisRecord(str(ds.path), sha, ds.experiment, t_mid,
                                 steady["motor_angle_rad"].to_numpy(), steady["sphere_angle_rad"].to_numpy())
     if ds.experiment not in CONTINUOUS_EXPERIMENTS:
         raise IdentificationError(
@@ -164,7 +167,7 @@ def hysteresis_record(
             f"{ds.path}: only {idx.size} samples with the flywheel above the ratio threshold; "
             "keep the flywheel driven during hysteresis experiments"
         )
-    return HysteresisRecord(str(ds.path), sha, ds.experiment, angle["motor"][idx], phi[idx])
+    return HysteresisRecord(str(ds.path), sha, ds.experiment, t[idx], angle["motor"][idx], phi[idx])
 
 
 @dataclass(frozen=True)
@@ -255,9 +258,11 @@ def fit_hysteresis_datasets(
     order = [i for i in range(len(records)) if i != k] + [k]
     u = np.concatenate([records[i].motor_angle_rad for i in order])
     y = np.concatenate([records[i].sphere_angle_rad for i in order])
-    frac = records[k].n_pairs / u.size
+    lengths = [records[i].n_pairs for i in order]
+    starts = list(np.cumsum(lengths)[:-1])
     selection = hysteresis.select_model(
-        u, y, candidates=_candidates(model, n_operators), holdout_fraction=frac, check=check
+        u, y, candidates=_candidates(model, n_operators), n_holdout=records[k].n_pairs,
+        record_starts=starts, check=check,
     )
     est = selection.model
     n_fit = u.size - records[k].n_pairs
@@ -270,7 +275,7 @@ def fit_hysteresis_datasets(
         "fit_percent": chosen.holdout_fit_percent,
         "n_pairs": records[k].n_pairs,
     }
-    y_hat = est.predict(u)
+    y_hat = est.predict(u, record_starts=starts)
     selection_dict = {
         "chosen": chosen.candidate.label,
         "reason": selection.reason,

@@ -21,3 +21,40 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "hardware" in item.keywords:
             item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def sim_dataset(tmp_path_factory):
+    """Record a plan on the simulator through the real run loop, once per session and options.
+
+    ``sim_dataset(plan, rig="as-built", seed=0, truth=("sphere_angle_rad",), **options)``
+    returns the dataset directory. The truth channels are for the tests' own checks only;
+    identification code drops them (``Dataset.without_truth``).
+    """
+    cache: dict[tuple, object] = {}
+
+    def make(plan: str, *, rig: str = "as-built", seed: int = 0, truth: tuple[str, ...] = ("sphere_angle_rad",),
+             **options):
+        key = (plan, rig, seed, tuple(truth), tuple(sorted(options.items())))
+        if key not in cache:
+            from acquisition.backends import make_rig
+            from acquisition.plans import make_plan
+            from acquisition.run_loop import run_plan
+
+            path = tmp_path_factory.mktemp(plan.replace("-", "_")) / "dataset"
+            backend = make_rig("sim", rig=rig, seed=seed)
+            try:
+                result = run_plan(backend, make_plan(plan, **options), path, progress=False,
+                                  truth_channels=tuple(truth))
+            finally:
+                backend.close()
+            assert result.status == "complete", result.reason
+            cache[key] = path
+        return cache[key]
+
+    return make
+
+
+#: Shortened identification runs shared by the tests (rate-independent models only see the
+#: sequence of inputs, so faster triangles and fewer levels keep the physics and cut the time).
+MINOR_LOOPS_SHORT = {"rate_per_s": 0.5, "amplitudes": (1.5, 0.6), "centres": (0.0, 1.5, -1.5), "forc_count": 1}
