@@ -216,7 +216,8 @@ def check_representable(
     margin = max(branch_tolerance * span, 6.0 * noise)
 
     # 0. overall direction
-    slope = float(np.polyfit(u_arr, y_arr, 1)[0])
+    du_c = u_arr - u_arr.mean()
+    slope = float(du_c @ (y_arr - y_arr.mean()) / (du_c @ du_c))
     if slope <= 0:
         findings.append(
             Finding(
@@ -259,14 +260,30 @@ def check_representable(
     # 2. loop orientation: falling branch above rising branch
     du = np.diff(u_arr)
     direction = np.concatenate([[0.0], np.sign(du)])
-    edges = np.linspace(u_arr.min(), u_arr.max(), 21)
-    idx = np.clip(np.searchsorted(edges, u_arr, side="right") - 1, 0, 19)
+    # per input bin, the gap between branches at equal input: y = a + b (u - c_bin) + gap * [falling]
+    n_bins = 20
+    edges = np.linspace(u_arr.min(), u_arr.max(), n_bins + 1)
+    idx = np.clip(np.searchsorted(edges, u_arr, side="right") - 1, 0, n_bins - 1)
+    moving = direction != 0
+    ib = idx[moving]
+    x = u_arr[moving] - 0.5 * (edges[ib] + edges[ib + 1])
+    d = (direction[moving] < 0).astype(float)
+    yy = y_arr[moving]
+
+    def bsum(v: np.ndarray) -> np.ndarray:
+        return np.bincount(ib, weights=v, minlength=n_bins)
+
+    n_b, sx, sxx, sd, sxd = bsum(np.ones_like(x)), bsum(x), bsum(x * x), bsum(d), bsum(x * d)
+    sy, sxy, sdy = bsum(yy), bsum(x * yy), bsum(d * yy)
     gaps = []
-    for b in range(20):
-        up = (idx == b) & (direction > 0)
-        down = (idx == b) & (direction < 0)
-        if up.sum() >= 3 and down.sum() >= 3:
-            gaps.append(float(np.mean(y_arr[down]) - np.mean(y_arr[up])))
+    for k in range(n_bins):
+        if sd[k] >= 3 and n_b[k] - sd[k] >= 3:
+            A = np.array([[n_b[k], sx[k], sd[k]], [sx[k], sxx[k], sxd[k]], [sd[k], sxd[k], sd[k]]])
+            rhs = np.array([sy[k], sxy[k], sdy[k]])
+            try:
+                gaps.append(float(np.linalg.solve(A, rhs)[2]))
+            except np.linalg.LinAlgError:
+                continue
     gaps_arr = np.array(gaps)
     if gaps_arr.size >= 3:
         n_neg = int(np.sum(gaps_arr < -margin))
