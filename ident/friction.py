@@ -555,6 +555,11 @@ def fit_coast_down(
         Fewer than 20 samples or no net motion.
     InvalidParameterError
         Bad shapes, NaN, time not increasing.
+
+    Warns
+    -----
+    FrictionFitWarning
+        β at its search bound, or a clearly negative α (the record is no free coast-down).
     """
     from scipy.optimize import minimize_scalar
 
@@ -589,6 +594,20 @@ def fit_coast_down(
             beta = float(res.x)
     coef, rss_opt = _linear_part(tau, y, beta)
     theta0, omega0, alpha = (float(c) for c in coef)
+    if beta >= 0.99 * beta_max:
+        warnings.warn(
+            f"coast-down fit {source or ''} ran into its bound on the viscous rate (β = {beta:.3g} 1/s, "
+            f"bound 50/duration): the record does not look like a coast-down",
+            FrictionFitWarning,
+            stacklevel=2,
+        )
+    if alpha < 0 and alpha * duration < -0.01 * abs(omega0):
+        warnings.warn(
+            f"coast-down fit {source or ''} found a negative Coulomb deceleration (α = {alpha:.3g} rad/s²): "
+            "is a drive torque still acting in the window?",
+            FrictionFitWarning,
+            stacklevel=2,
+        )
     # Covariance of (θ0, ω0, α, β) from the Jacobian; ∂θ/∂β by central difference.
     e1, e2 = _e1_e2(tau, beta)
     h = max(1e-6, 1e-4 * beta)

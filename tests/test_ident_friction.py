@@ -399,3 +399,12 @@ def test_no_inertia_without_drive_torque(tmp_path, rng):
         warnings.simplefilter("ignore", FrictionFitWarning)
         res = fit_friction([write(tmp_path, "sdk", spin_down_frame(rng, speeds=(20.0,)))])
     assert res.inertia is None  # kinematic spin-up: the logged drive torque is 0
+
+
+def test_coast_fit_warns_when_a_torque_still_acts(rng):
+    t = np.arange(0, 1.0, DT_S)
+    step = 2 * np.pi / CPR
+    # speeding up at 5 rad/s²: α = −5 (a drive still pushing), no viscous
+    theta = np.floor(coast_down_angle_rad(t, 0.0, 10.0, -5.0, 0.0) / step + rng.uniform()) * step
+    with pytest.warns(FrictionFitWarning, match="negative Coulomb deceleration"):
+        fit_coast_down(t, theta)
