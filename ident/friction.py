@@ -56,9 +56,11 @@ This module never reads a ``truth_`` column.
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -78,6 +80,7 @@ __all__ = [
     "coast_down_angle_rad",
     "fit_coast_down",
     "fit_friction",
+    "fit_friction_datasets",
     "fit_friction_sweep",
     "fit_spin_downs",
     "fit_spin_up_inertia",
@@ -1237,3 +1240,56 @@ def fit_friction(
         sources=tuple(sources),
         inertia=inertia,
     )
+
+
+def fit_friction_datasets(
+    paths: Iterable[str | os.PathLike[str]],
+    out: str | os.PathLike[str],
+    *,
+    figures: bool = True,
+    **options: Any,
+) -> tuple[FrictionResult, dict[str, Any]]:
+    """Read datasets (without their ``truth_`` columns), fit them, write the friction JSON.
+
+    The document is :meth:`FrictionResult.to_json_dict` plus ``warnings`` (the fit's warnings,
+    which are also re-issued) and, with ``figures``, ``figures`` (paths saved next to ``out``
+    by :func:`ident.friction_figures.save_friction_figures`).
+
+    Parameters
+    ----------
+    paths : iterable of path-like
+        ``spin-down`` and ``friction-sweep`` dataset directories.
+    out : path-like
+        JSON document to write (atomically: temporary file, then rename).
+    figures : bool
+        Save the figures.
+    **options
+        Passed to :func:`fit_friction`.
+
+    Returns
+    -------
+    (FrictionResult, dict)
+        The result and the document written.
+    """
+    import json
+
+    from ident.dataset import read_dataset
+
+    datasets = [read_dataset(p).without_truth() for p in paths]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = fit_friction(datasets, **options)
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    doc = result.to_json_dict()
+    doc["warnings"] = [str(w.message) for w in caught]
+    target = Path(out)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if figures:
+        from ident.friction_figures import save_friction_figures
+
+        doc["figures"] = save_friction_figures(result, target, datasets)
+    tmp = target.with_name(target.name + ".tmp")
+    tmp.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n", encoding="utf-8")
+    os.replace(tmp, target)
+    return result, doc

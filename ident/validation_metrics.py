@@ -70,6 +70,8 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
     dict
         ``zero_phase_effective_ratio``, ``zero_phase_load_travel_rad``,
         ``flywheel_speed_at_motion_start_rad_per_s``, ``controllable_motion_s``,
+        ``flywheel_run_down_s`` (motion start until the flywheel is below the ratio threshold,
+        or the whole motion phase),
         ``motion_phase_s``, ``tracking_rms_rad``, ``tracking_max_rad``,
         ``flywheel_energy_at_motion_start_J``, ``drive_work_motion_J``, and
         ``motion_end_cause`` (``'tracking-error'``, ``'flywheel-stopped'`` or ``'run-end'``).
@@ -99,6 +101,7 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
     n_err = int(too_far[0]) if too_far.size else motion.size
     n_slow = int(too_slow[0]) if too_slow.size else motion.size
     n_ok = min(n_err, n_slow)
+    run_down_s = float(t[motion[n_slow]] - t[i0]) if n_slow < motion.size else float(t[motion[-1]] - t[i0])
     cause = "run-end" if n_ok == motion.size else ("tracking-error" if n_err <= n_slow else "flywheel-stopped")
     ok = err[:n_ok]
     dt = np.diff(t[motion], append=t[motion][-1])
@@ -110,6 +113,7 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
         "controllable_motion_s": float(t[motion[n_ok - 1]] - t[i0]) if n_ok else 0.0,
         "motion_phase_s": float(t[motion[-1]] - t[i0]),
         "motion_end_cause": cause,
+        "flywheel_run_down_s": run_down_s,
         "tracking_rms_rad": float(np.sqrt(np.mean(ok**2))) if n_ok else float("nan"),
         "tracking_max_rad": float(np.max(np.abs(ok))) if n_ok else float("nan"),
         "error_limit_rad": float(error_limit_rad),

@@ -137,26 +137,15 @@ def _run_csv(args: argparse.Namespace) -> int:
 
 
 def _run_datasets(args: argparse.Namespace) -> int:
-    from ident.dataset import read_dataset
-    from ident.friction import fit_friction
+    from ident.friction import fit_friction_datasets
 
-    datasets = [read_dataset(p).without_truth() for p in args.datasets]
     options: dict[str, Any] = {"stribeck": args.reconfiguration_stribeck}
     if args.min_speed_rad_per_s is not None:
         options["min_speed_rad_per_s"] = args.min_speed_rad_per_s
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = fit_friction(datasets, **options)
+        result, _ = fit_friction_datasets(args.datasets, args.out, figures=not args.no_figures, **options)
     _print_warnings(caught)
-    doc = result.to_json_dict()
-    doc["warnings"] = [str(w.message) for w in caught]
-    out = Path(args.out)
-    if not args.no_figures:
-        from ident.friction_figures import save_friction_figures
-
-        out.parent.mkdir(parents=True, exist_ok=True)
-        doc["figures"] = save_friction_figures(result, out, datasets)
-    _write_json(out, doc)
     if result.inertia is not None:
         j = result.inertia
         load = "" if j.load_inertia_kg_m2 is None else f", load side {j.load_inertia_kg_m2:.5g} kg·m²"

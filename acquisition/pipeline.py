@@ -1,0 +1,198 @@
+"""The main job: acquire → fit → export → validate, on the simulator (``dhcvt demo``).
+
+Steps (each writes under ``OUT``):
+
+1. ``datasets/``: identification runs on the rig backend — ``minor-loops`` (hysteresis fit),
+   ``sweep`` (held out to choose the hysteresis model), ``spin-down`` at ratios 0, ±1.5
+   (input and output friction), ``friction-sweep`` (reconfiguration friction);
+2. ``fit/friction.json`` (:func:`ident.friction.fit_friction_datasets`) and
+   ``fit/compensator.json`` (:func:`ident.hysteresis_fit.fit_hysteresis_datasets`), with figures;
+3. ``export/c/``: C source of the compensator (:func:`hysteresis.write_c`);
+4. ``validation/``: staircase and CPA runs with and without compensation
+   (:func:`acquisition.validation.run_validation`), ``metrics.json``;
+5. ``report.html``: self-contained report (figures before/after, metrics, acceptance checks).
+
+Identification sees only what the encoders recorded (the fits drop ``truth_`` columns); the
+runs log no truth channels at all, except where noted for the report's truth check.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from acquisition.errors import InvalidParameterError
+
+__all__ = ["DEMO_PROFILES", "DemoResult", "format_summary", "run_demo"]
+
+#: Plan options of the identification and validation runs. ``full`` is the default demo;
+#: ``quick`` is a shortened variant (tests): fewer minor loops and staircase levels, a
+#: shorter CPA motion phase that still exceeds issue 6's 20 s.
+#:
+#: The validation staircase stays inside ±2.5: the identification sweep is bounded by the
+#: interlocks' nominal end stops (15°/65° of *nominal* sphere angle), and with the as-built lag
+#: of ≈1.8° the true ratio then reaches only ≈2.7 going up (−3.4 going down). Beyond the
+#: compensator's identified motor range its command is clamped (and flagged), so levels at
+#: |r| ≥ 3 would measure the end of the identified range, not the compensation.
+DEMO_PROFILES: dict[str, dict[str, Any]] = {
+    "full": {
+        "identification": (
+            ("minor-loops", {"rate_per_s": 0.5, "amplitudes": (1.5, 0.8, 0.3), "forc_count": 2}),
+            ("sweep", {}),
+            ("spin-down", {"ratios": (0.0, 1.5, -1.5)}),
+            ("friction-sweep", {"velocities_rad_per_s": (8.0, 32.0)}),
+        ),
+        "staircase": {"ratio_min": -2.5, "ratio_max": 2.5, "min_hold_s": 1.0, "max_hold_s": 3.0},
+        "cpa": {},
+    },
+    "quick": {
+        "identification": (
+            ("minor-loops", {"rate_per_s": 0.5, "amplitudes": (1.5, 0.6), "forc_count": 1}),
+            ("sweep", {"rate_per_s": 0.35}),
+            ("spin-down", {"ratios": (0.0, 1.5, -1.5), "speeds_rad_per_s": (36.651914291880914, 20.0)}),
+        ),
+        "staircase": {"ratio_min": -2.0, "ratio_max": 2.0, "min_hold_s": 1.0, "max_hold_s": 2.5},
+        "cpa": {"motion_time_s": 22.0},
+    },
+}
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """Where the demo wrote things, and the validation outcome."""
+
+    out_dir: str
+    friction_path: str
+    compensator_path: str
+    c_files: tuple[str, ...]
+    validation: Any
+    report_path: str
+    wall_time_s: float
+
+
+def _run_identification(out: Path, plans: Any, *, backend: str, rig: str, seed: int, address: str | None,
+                        progress: bool, log: Callable[[str], None]) -> dict[str, str]:
+    from acquisition.backends import make_rig
+    from acquisition.plans import make_plan
+    from acquisition.run_loop import run_plan
+
+    paths: dict[str, str] = {}
+    for name, options in plans:
+        path = out / "datasets" / name
+        t0 = time.perf_counter()
+        rig_obj = make_rig(backend, rig=rig, seed=seed, address=address)
+        try:
+            result = run_plan(rig_obj, make_plan(name, **options), path, progress=progress, truth_channels=())
+        finally:
+            rig_obj.close()
+        if result.status != "complete":
+            raise InvalidParameterError(f"identification run {name!r} ended {result.status}: {result.reason}")
+        log(f"  {name}: {result.run_time_s:.0f} s of run time in {time.perf_counter() - t0:.1f} s -> {path}")
+        paths[name] = str(path)
+    return paths
+
+
+def run_demo(
+    out_dir: str | os.PathLike[str],
+    *,
+    backend: str = "sim",
+    rig: str = "as-built",
+    seed: int = 0,
+    address: str | None = None,
+    profile: str = "full",
+    progress: bool = False,
+    log: Callable[[str], None] = print,
+) -> DemoResult:
+    """Run the whole pipeline (module docstring) and return what it wrote and measured.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Output directory (created; must not already hold a demo's datasets).
+    backend, rig, seed, address
+        As for ``dhcvt acquire``.
+    profile : {'full', 'quick'}
+        Run lengths (:data:`DEMO_PROFILES`).
+    progress : bool
+        Progress bars of the individual runs.
+    log : callable
+        Receives one line per step.
+    """
+    import hysteresis
+    from acquisition.report_html import write_html_report
+    from acquisition.validation import run_validation
+    from ident.friction import fit_friction_datasets
+    from ident.hysteresis_fit import fit_hysteresis_datasets
+
+    if profile not in DEMO_PROFILES:
+        raise InvalidParameterError(f"profile: expected one of {sorted(DEMO_PROFILES)}, got {profile!r}")
+    conf = DEMO_PROFILES[profile]
+    out = Path(out_dir)
+    if (out / "datasets").exists():
+        raise InvalidParameterError(f"{out}: already holds a demo (datasets/); choose a new --out directory")
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+
+    log(f"[1/5] acquire identification datasets ({backend}, rig {rig}, seed {seed})")
+    ds = _run_identification(out, conf["identification"], backend=backend, rig=rig, seed=seed,
+                             address=address, progress=progress, log=log)
+
+    log("[2/5] fit friction and hysteresis (encoder data only)")
+    fit_dir = out / "fit"
+    fit_dir.mkdir(exist_ok=True)
+    friction_sources = [ds[n] for n in ("spin-down", "friction-sweep") if n in ds]
+    friction_path = fit_dir / "friction.json"
+    fr, _ = fit_friction_datasets(friction_sources, friction_path)
+    log(f"  input friction: Coulomb {fr.input.coulomb_torque_Nm:.4g} N·m, viscous "
+        f"{fr.input.viscous_Nm_s_per_rad:.4g} N·m·s/rad (flywheel shaft)")
+    if fr.output is not None:
+        log(f"  output friction: Coulomb {fr.output.coulomb_torque_Nm:.4g} N·m, viscous "
+            f"{fr.output.viscous_Nm_s_per_rad:.4g} N·m·s/rad (load shaft)")
+    comp_path = fit_dir / "compensator.json"
+    hy = fit_hysteresis_datasets([ds["minor-loops"], ds["sweep"]], comp_path)
+    log(f"  hysteresis: {hy.selection.results[hy.selection.chosen].candidate.label}, held-out RMS "
+        f"{hy.holdout_metrics['rmse_rad'] * 180 / 3.141592653589793:.3g}° of sphere angle")
+
+    log("[3/5] export the compensator (JSON + C)")
+    doc = hysteresis.load_compensator(comp_path)
+    c_files = tuple(hysteresis.write_c(out / "export" / "c", doc.inverse, input_name=doc.input_name,
+                                       output_name=doc.output_name))
+    log(f"  {comp_path}; C source: {', '.join(Path(p).name for p in c_files)}")
+
+    log("[4/5] validate: staircase and CPA, compensation off and on")
+    val = run_validation(out / "validation", compensator=comp_path, friction=friction_path, backend=backend,
+                         rig=rig, seed=seed, address=address, staircase_options=conf["staircase"],
+                         cpa_options=conf["cpa"], progress=progress, on_run=lambda label: log(f"  {label}"))
+
+    log("[5/5] report")
+    sections = [
+        ("Friction (fit/friction.json)", json.dumps({k: fr.to_json_dict().get(k) for k in ("input", "output", "reconfiguration")}, indent=2)),
+        ("Hysteresis model choice (fit/compensator.json)", json.dumps(hy.to_dict()["selection"], indent=2)),
+    ]
+    figures = list(val.figures) + [str(p) for p in sorted(fit_dir.glob("*.png"))]
+    report = write_html_report(out / "report.html", title="dhcvt: DH-CVT hysteresis and friction compensation",
+                               metrics=val.metrics, checks=[c.to_dict() for c in val.checks], figures=figures,
+                               sections=sections)
+    return DemoResult(str(out), str(friction_path), str(comp_path), c_files, val, report,
+                      time.perf_counter() - t_start)
+
+
+def format_summary(metrics: Mapping[str, Mapping[str, Any]], checks: Any) -> str:
+    """The terminal summary: metrics table and acceptance checks."""
+    from acquisition.report_html import format_value, summary_table_rows
+
+    header, rows = summary_table_rows(metrics)
+    table = [header] + rows
+    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
+    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in table]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    lines.append("")
+    for c in checks:
+        mark = "pass" if c.passed else "FAIL"
+        lines.append(f"  [{mark}] {c.name}: {format_value(c.value)} ({c.threshold})")
+    return "\n".join(lines)

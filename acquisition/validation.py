@@ -1,0 +1,258 @@
+"""Closed-loop validation: the report's experiments with and without compensation (issue 6).
+
+Runs, on one backend and with one seed, so that only the compensation differs:
+
+==========================  ===========================================================
+label                       plan and plug-ins
+==========================  ===========================================================
+``staircase-off``           ``staircase`` (exp. 3, fig. 5.12), no compensator
+``staircase-hysteresis``    ``staircase`` with the hysteresis compensator
+``cpa-off``                 ``cpa`` (table 5.1), no compensation (the report's experiment)
+``cpa-hysteresis``          ``cpa`` with the hysteresis compensator only
+``cpa-friction``            ``cpa`` with the friction feed-forward only (needs a friction file)
+``cpa-both``                ``cpa`` with both
+==========================  ===========================================================
+
+Each run is a dataset under ``OUT/datasets/<label>``; the figures of merit
+(:mod:`ident.validation_metrics`, encoder data only) go to ``OUT/metrics.json`` together with
+the acceptance checks of issue 6 (:func:`acceptance_checks`), each with its measured value and
+threshold. The friction feed-forward is the input motor of report §6.2 rec. 3, driven from the
+*identified* friction (``dhcvt fit friction``), never from the simulator's parameters.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from acquisition.errors import InvalidParameterError
+
+__all__ = [
+    "AcceptanceCheck",
+    "ValidationResult",
+    "ValidationRun",
+    "acceptance_checks",
+    "default_runs",
+    "run_validation",
+]
+
+
+@dataclass(frozen=True)
+class ValidationRun:
+    """One run of the validation: a label, a plan name and its options (plug-ins as paths)."""
+
+    label: str
+    plan: str
+    options: tuple[tuple[str, Any], ...] = ()
+    hysteresis_compensation: bool = False
+    friction_compensation: bool = False
+
+
+def default_runs(
+    compensator: str | os.PathLike[str],
+    friction: str | os.PathLike[str] | None = None,
+    *,
+    staircase_options: Mapping[str, Any] | None = None,
+    cpa_options: Mapping[str, Any] | None = None,
+) -> tuple[ValidationRun, ...]:
+    """The runs of the module table (``cpa-friction`` and ``cpa-both`` only with ``friction``)."""
+    comp = os.fspath(compensator)
+    st = tuple((staircase_options or {}).items())
+    cp = tuple((cpa_options or {}).items())
+    runs = [
+        ValidationRun("staircase-off", "staircase", st),
+        ValidationRun("staircase-hysteresis", "staircase", st + (("compensator", comp),), True, False),
+        ValidationRun("cpa-off", "cpa", cp),
+        ValidationRun("cpa-hysteresis", "cpa", cp + (("compensator", comp),), True, False),
+    ]
+    if friction is not None:
+        fr = os.fspath(friction)
+        runs.append(ValidationRun("cpa-friction", "cpa", cp + (("input_friction", fr),), False, True))
+        runs.append(
+            ValidationRun("cpa-both", "cpa", cp + (("compensator", comp), ("input_friction", fr)), True, True)
+        )
+    return tuple(runs)
+
+
+@dataclass(frozen=True)
+class AcceptanceCheck:
+    """One inequality of issue 6, evaluated on this validation's own numbers."""
+
+    name: str
+    value: float
+    threshold: str
+    passed: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "value": self.value, "threshold": self.threshold, "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """Metrics per run, acceptance checks and where everything was written."""
+
+    out_dir: str
+    metrics: Mapping[str, Mapping[str, Any]]
+    checks: tuple[AcceptanceCheck, ...]
+    datasets: Mapping[str, str]
+    statuses: Mapping[str, str]
+    figures: tuple[str, ...] = field(default=())
+
+    @property
+    def passed(self) -> bool:
+        return all(c.passed for c in self.checks)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "runs": {k: dict(v) for k, v in self.metrics.items()},
+            "checks": [c.to_dict() for c in self.checks],
+            "all_checks_passed": self.passed,
+            "datasets": dict(self.datasets),
+            "statuses": dict(self.statuses),
+            "figures": list(self.figures),
+        }
+
+
+def _check(name: str, value: float, ok: Callable[[float], bool], threshold: str) -> AcceptanceCheck:
+    v = float(value)
+    return AcceptanceCheck(name, v, threshold, bool(v == v and ok(v)))
+
+
+def acceptance_checks(metrics: Mapping[str, Mapping[str, Any]]) -> tuple[AcceptanceCheck, ...]:
+    """The acceptance inequalities of issue 6 on whichever runs are present.
+
+    * ``cpa-off``: zero-phase effective ratio in [0.2, 0.4] (report eq. 5.2: 0.3), motion dies
+      within ≈2 s without friction compensation (flywheel below the ratio threshold ≤ 3 s after
+      the drill is removed; report §5.3: 1.5 s);
+    * ``cpa-hysteresis``: |effective ratio| ≤ 0.03 in the zero phase;
+    * staircase: RMS ratio error at least 10× smaller with the compensator;
+    * ``cpa-both`` (identified friction feed-forward): controllable motion ≥ 20 s, tracking RMS
+      ≤ 2 mrad, and no worse than ``cpa-friction``'s over its own controllable motion.
+    """
+    out: list[AcceptanceCheck] = []
+    off = metrics.get("cpa-off")
+    if off:
+        out.append(_check("cpa-off: zero-phase effective ratio", off["zero_phase_effective_ratio"],
+                          lambda v: 0.2 <= v <= 0.4, "in [0.2, 0.4]"))
+        out.append(_check("cpa-off: flywheel run-down without friction compensation, s",
+                          off["flywheel_run_down_s"], lambda v: v <= 3.0, "<= 3 s (report: ≈1.5 s)"))
+    hy = metrics.get("cpa-hysteresis")
+    if hy:
+        out.append(_check("cpa-hysteresis: |zero-phase effective ratio|", abs(hy["zero_phase_effective_ratio"]),
+                          lambda v: v <= 0.03, "<= 0.03"))
+    s_off, s_on = metrics.get("staircase-off"), metrics.get("staircase-hysteresis")
+    if s_off and s_on:
+        gain = s_off["ratio_error_rms"] / max(s_on["ratio_error_rms"], 1e-12)
+        out.append(_check("staircase: RMS ratio error reduction factor", gain, lambda v: v >= 10.0, ">= 10"))
+    both = metrics.get("cpa-both")
+    if both:
+        out.append(_check("cpa-both: controllable motion, s", both["controllable_motion_s"],
+                          lambda v: v >= 20.0, ">= 20 s"))
+        out.append(_check("cpa-both: load tracking RMS error, rad", both["tracking_rms_rad"],
+                          lambda v: v <= 2e-3, "<= 0.002 rad"))
+        fr = metrics.get("cpa-friction")
+        if fr and fr["tracking_rms_rad"] == fr["tracking_rms_rad"]:
+            out.append(_check("cpa-both vs cpa-friction: tracking RMS ratio", both["tracking_rms_rad"] / max(fr["tracking_rms_rad"], 1e-12),
+                              lambda v: v <= 1.0, "<= 1 (no worse)"))
+    return tuple(out)
+
+
+def _metrics_of(ds: Any) -> dict[str, Any]:
+    from ident.validation_metrics import cpa_metrics, staircase_metrics
+
+    if ds.experiment == "cpa":
+        return cpa_metrics(ds)
+    if ds.experiment == "staircase":
+        return staircase_metrics(ds)
+    raise InvalidParameterError(f"{ds.path}: no validation metrics for experiment {ds.experiment!r}")
+
+
+def run_validation(
+    out_dir: str | os.PathLike[str],
+    *,
+    compensator: str | os.PathLike[str],
+    friction: str | os.PathLike[str] | None = None,
+    backend: str = "sim",
+    rig: str = "as-built",
+    seed: int = 0,
+    address: str | None = None,
+    runs: Sequence[ValidationRun] | None = None,
+    staircase_options: Mapping[str, Any] | None = None,
+    cpa_options: Mapping[str, Any] | None = None,
+    progress: bool = True,
+    figures: bool = True,
+    truth_channels: Sequence[str] | None = (),
+    on_run: Callable[[str], None] | None = None,
+) -> ValidationResult:
+    """Run the validation experiments, write their datasets, metrics and figures.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        New directory; gets ``datasets/<label>``, ``metrics.json`` and the figures.
+    compensator : path-like
+        Compensator document (``dhcvt fit hysteresis``).
+    friction : path-like, optional
+        Friction document (``dhcvt fit friction``) for the input-motor feed-forward.
+    backend, rig, seed, address
+        As for ``dhcvt acquire``; every run uses the same seed.
+    runs : sequence of ValidationRun, optional
+        Default :func:`default_runs`.
+    staircase_options, cpa_options : mapping, optional
+        Plan options for a shortened variant (tests, quick demo).
+    truth_channels : sequence of str or None
+        Truth channels to log (simulator): ``()`` none (default: the metrics never need them),
+        ``None`` all.
+    on_run : callable, optional
+        Called with each label before its run (progress reporting).
+    """
+    from acquisition.backends import make_rig
+    from acquisition.plans import make_plan
+    from acquisition.run_loop import run_plan
+    from ident.dataset import read_dataset
+
+    for path, what in ((compensator, "compensator"), (friction, "friction")):
+        if path is not None and not Path(path).is_file():
+            raise InvalidParameterError(f"{what}: {os.fspath(path)} is not a file")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "datasets").mkdir(exist_ok=True)
+    chosen = tuple(runs) if runs is not None else default_runs(
+        compensator, friction, staircase_options=staircase_options, cpa_options=cpa_options
+    )
+    metrics: dict[str, dict[str, Any]] = {}
+    datasets: dict[str, str] = {}
+    statuses: dict[str, str] = {}
+    for run in chosen:
+        if on_run is not None:
+            on_run(run.label)
+        rig_obj = make_rig(backend, rig=rig, seed=seed, address=address)
+        try:
+            plan = make_plan(run.plan, **dict(run.options))
+            path = out / "datasets" / run.label
+            result = run_plan(rig_obj, plan, path, progress=progress, truth_channels=truth_channels)
+        finally:
+            rig_obj.close()
+        datasets[run.label] = str(path)
+        statuses[run.label] = result.status if result.reason is None else f"{result.status}: {result.reason}"
+        ds = read_dataset(path, allow_incomplete=True)
+        m = _metrics_of(ds)
+        m["hysteresis_compensation"] = run.hysteresis_compensation
+        m["friction_compensation"] = run.friction_compensation
+        metrics[run.label] = m
+    checks = acceptance_checks(metrics)
+    figure_paths: tuple[str, ...] = ()
+    if figures:
+        from ident.validation_figures import plot_validation
+
+        figure_paths = tuple(plot_validation({k: read_dataset(v, allow_incomplete=True) for k, v in datasets.items()}, out))
+    result = ValidationResult(str(out), metrics, checks, datasets, statuses, figure_paths)
+    text = json.dumps(result.to_dict(), indent=2, allow_nan=True)
+    tmp = out / "metrics.json.tmp"
+    tmp.write_text(text + "\n", encoding="utf-8")
+    os.replace(tmp, out / "metrics.json")
+    return result

@@ -1,0 +1,56 @@
+"""``dhcvt validate``: staircase and CPA runs with compensation off and on, metrics and figures."""
+
+from __future__ import annotations
+
+import argparse
+
+COMMAND = ("validate",)
+HELP = "run the staircase and CPA experiments with and without compensation; write metrics.json and figures"
+
+
+def _options(pairs: list[str] | None, flag: str) -> dict[str, str]:
+    from acquisition.errors import InvalidParameterError
+
+    out: dict[str, str] = {}
+    for item in pairs or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise InvalidParameterError(f"{flag} {item!r}: expected KEY=VALUE")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def register(parser: argparse.ArgumentParser) -> None:
+    from acquisition.backends import BACKEND_NAMES
+
+    parser.add_argument("--backend", required=True, choices=BACKEND_NAMES, help="rig backend")
+    parser.add_argument("--compensator", required=True, metavar="COMP.json",
+                        help="hysteresis compensator (dhcvt fit hysteresis)")
+    parser.add_argument("--friction", metavar="FRICTION.json",
+                        help="identified friction (dhcvt fit friction) for the input-motor feed-forward")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--rig", default="as-built", metavar="as-built|as-simulated|FILE.toml",
+                        help="simulator rig parameters (default: as-built)")
+    parser.add_argument("--seed", type=int, default=0, help="simulator noise seed, the same for every run (default: 0)")
+    parser.add_argument("--address", help="HOST:PORT of a remote real-time target")
+    parser.add_argument("--staircase-option", action="append", metavar="KEY=VALUE",
+                        help="staircase plan option (repeatable), e.g. ratio_min=-2")
+    parser.add_argument("--cpa-option", action="append", metavar="KEY=VALUE",
+                        help="cpa plan option (repeatable), e.g. motion_time_s=25")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from acquisition.pipeline import format_summary
+    from acquisition.validation import run_validation
+
+    result = run_validation(
+        args.out, compensator=args.compensator, friction=args.friction, backend=args.backend, rig=args.rig,
+        seed=args.seed, address=args.address,
+        staircase_options=_options(args.staircase_option, "--staircase-option"),
+        cpa_options=_options(args.cpa_option, "--cpa-option"),
+        progress=not args.quiet, on_run=lambda label: print(label, flush=True),
+    )
+    print(format_summary(result.metrics, result.checks))
+    print(f"metrics: {args.out}/metrics.json")
+    return 0

@@ -1,0 +1,128 @@
+"""Figures of the validation runs, before and after compensation (report figs. 5.5–5.8, 5.12–5.13).
+
+Everything drawn comes from what a real rig records: encoder counts, the plans' logged commands
+and estimates. matplotlib is imported when a figure is drawn (Agg backend).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ident.encoder import counts_to_angle_rad
+from ident.ratio import staircase_steady_states
+
+__all__ = ["plot_validation"]
+
+_COLOURS = {
+    "cpa-off": "tab:red",
+    "cpa-hysteresis": "tab:orange",
+    "cpa-friction": "tab:purple",
+    "cpa-both": "tab:green",
+    "staircase-off": "tab:red",
+    "staircase-hysteresis": "tab:green",
+}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _angle(ds: Any, name: str) -> np.ndarray:
+    a = counts_to_angle_rad(ds.data[f"{name}_counts"].to_numpy(), ds.counts_per_rev(name), ds.counter_bits(name))
+    return a - a[0]
+
+
+def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
+    plt = _pyplot()
+    fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True)
+    for label, ds in runs.items():
+        d = ds.data
+        t = d["t_s"].to_numpy()
+        c = _COLOURS.get(label)
+        load = _angle(ds, "load")
+        axes[0].plot(t, d["flywheel_velocity_est_rad_per_s"], color=c, lw=0.8, label=label)
+        axes[1].plot(t, d["ratio_measured"], color=c, lw=0.6, label=f"{label} measured")
+        axes[1].plot(t, d["ratio_desired"], color=c, lw=0.6, ls="--")
+        axes[2].plot(t, load, color=c, lw=0.8, label=label)
+        axes[2].plot(t, d["load_angle_ref_rad"], color=c, lw=0.6, ls=":")
+        axes[3].plot(t, d["load_velocity_est_rad_per_s"], color=c, lw=0.6, label=label)
+        motion = d["phase_index"].to_numpy() == 3
+        err = np.where(motion, d["load_angle_ref_rad"].to_numpy() - load, np.nan)
+        axes[4].plot(t, 1e3 * err, color=c, lw=0.6, label=label)
+    axes[0].set_ylabel("flywheel velocity\n[rad/s] (fig. 5.5)")
+    axes[1].set_ylabel("ratio: measured (solid)\ndesired (dashed) (fig. 5.6)")
+    axes[2].set_ylabel("load position (solid)\nreference (dotted) [rad]\n(fig. 5.7)")
+    axes[3].set_ylabel("load velocity\n[rad/s] (fig. 5.8)")
+    axes[4].set_ylabel("tracking error\n[mrad]")
+    axes[4].set_ylim(-25, 25)
+    axes[4].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        for x in (2.0, 4.0, 10.0):
+            ax.axvline(x, color="0.7", lw=0.5)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[2].legend(loc="upper left", fontsize=8)
+    axes[1].set_ylim(-1.0, 1.5)
+    fig.suptitle("Inertia-driven CPA (table 5.1): phases 0–2 s init, 2–10 s zero ratio (spin-up 4–10 s), motion from 10 s")
+    fig.tight_layout()
+    path = out / "cpa.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
+def _staircase_figures(runs: Mapping[str, Any], out: Path) -> list[str]:
+    plt = _pyplot()
+    fig1, ax1 = plt.subplots(figsize=(6.5, 6))
+    fig2, ax2 = plt.subplots(figsize=(6.5, 5))
+    for label, ds in runs.items():
+        c = _COLOURS.get(label)
+        steady = staircase_steady_states(ds.without_truth())
+        ax1.plot(steady["ratio_desired"], steady["ratio_measured"], "o-", ms=3, lw=0.8, color=c, label=label)
+        ax2.plot(steady["motor_angle_rad"], np.degrees(steady["sphere_angle_rad"]), "o-", ms=3, lw=0.8, color=c,
+                 label=label)
+    lim = [-3.7, 3.7]
+    ax1.plot(lim, lim, color="k", lw=0.5, ls=":", label="ideal")
+    ax1.set_xlabel("desired ratio")
+    ax1.set_ylabel("experimental ratio ω_load/ω_flywheel")
+    ax1.set_title("Static staircase (exp. 3, fig. 5.12)")
+    ax2.set_xlabel("motor angle [rad]")
+    ax2.set_ylabel("measured sphere angle [deg]")
+    ax2.set_title("Motor angle → sphere angle at steady states (fig. 5.13)")
+    paths = []
+    for fig, ax, name in ((fig1, ax1, "staircase-ratio.png"), (fig2, ax2, "staircase-hysteresis.png")):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        paths.append(str(out / name))
+    return paths
+
+
+def plot_validation(datasets: Mapping[str, Any], out_dir: str | Path) -> list[str]:
+    """Draw the CPA and staircase comparison figures into ``out_dir``; return their paths.
+
+    Parameters
+    ----------
+    datasets : mapping of label → ident.dataset.Dataset
+        The validation runs (labels as in :mod:`acquisition.validation`).
+    """
+    out = Path(out_dir)
+    cpa = {k: v for k, v in datasets.items() if v.experiment == "cpa"}
+    stair = {k: v for k, v in datasets.items() if v.experiment == "staircase"}
+    paths: list[str] = []
+    if cpa:
+        paths.append(_cpa_figure(cpa, out))
+    if stair:
+        paths.extend(_staircase_figures(stair, out))
+    return paths
