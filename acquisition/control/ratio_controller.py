@@ -322,6 +322,21 @@ class RatioController:
             compensator=compensator,
         )
 
+    def retune(self, params: RatioControllerParams) -> None:
+        """Switch to new gains between two periods, keeping the state.
+
+        The integral (a torque, N·m) and the compensator's memory carry over, so the torque does
+        not jump by more than the change of the proportional/lead-lag part. Used by the ``cpa``
+        plan to raise the bandwidth for its motion phase only.
+        """
+        if not isinstance(params, RatioControllerParams):
+            raise InvalidParameterError(
+                f"RatioController.retune: params must be RatioControllerParams, got {type(params).__name__}"
+            )
+        self.params = params
+        pd = ServoPDParams(params.proportional_gain_Nm_per_rad, params.zero_time_constant_s, params.pole_time_constant_s)
+        self._b0, self._b1, self._a1 = tustin_lead_lag(pd, self.dt_s)
+
     def reset(self, motor_angle_rad: float | None = None) -> None:
         """Clear the PID memory, the command-velocity filter and the compensator's state.
 

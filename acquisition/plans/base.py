@@ -256,6 +256,11 @@ class ControlledPlan:
         self.load_angle_rad, self.load_velocity_rad_per_s = self.channels["load"].update(sample.load_counts)
         self.motor_angle_rad, self.motor_velocity_rad_per_s = self.channels["motor"].update(sample.motor_counts)
         if self._first_step:
+            # Counters start anywhere (a real rig's do, and the simulator's read noise can put the
+            # first reading at -1 count): plans that log angles measure them from here, as the
+            # dataset metrics do (ident.validation_metrics).
+            self.initial_load_angle_rad = self.load_angle_rad
+            self.initial_flywheel_angle_rad = self.flywheel_angle_rad
             self.initial_motor_angle_rad = self.motor_angle_rad
             self.initial_ratio = float(
                 self.rig_params.ratio_map.ratio(self.rig_params.motor_to_sphere.sphere_angle_rad(self.motor_angle_rad))
@@ -284,6 +289,11 @@ class ControlledPlan:
 
     # -- for subclasses ------------------------------------------------------------------------
     _first_step = True
+
+    @property
+    def load_angle_from_start_rad(self) -> float:
+        """Load encoder angle relative to the plan's first sample, rad."""
+        return self.load_angle_rad - self.initial_load_angle_rad
 
     def on_start(self) -> None:
         """Reset the subclass's state (called at the end of :meth:`start`)."""

@@ -53,6 +53,7 @@ from acquisition.control import (
     CPA_FLYWHEEL_SPEED_RAD_PER_S,
     CoulombViscousFeedForward,
     RatioController,
+    RatioControllerParams,
     ServoPD,
     StrokeProfile,
     TorqueAbstraction,
@@ -228,8 +229,13 @@ class CPAOptions(PlanOptions):
         ``"manual"``: ``servo_proportional_gain_Nm_per_rad``, ``servo_zero_time_constant_s``,
         ``servo_beta`` as given.
     servo_crossover_rad_per_s : float
-        Servo crossover for ``"rig"`` tuning, rad/s (default 40: a factor 2.5 below the ratio
-        loop's 100 rad/s, see the notes).
+        Servo crossover for ``"rig"`` tuning, rad/s (default 80; 40 before issue 6, see the
+        module notes for the measurements).
+    servo_integral_time_s : float or None
+        Integral action on the load error, τ_I in s: τ_ad gains K_p/τ_I·∫e dt (K_p of the
+        servo), integrated only while τ_ad is not clamped in the direction of the error (no
+        wind-up). None: PD only, as in the report. Default 0.1 s (zero at 10 rad/s, an eighth of
+        the crossover).
     servo_proportional_gain_Nm_per_rad, servo_zero_time_constant_s, servo_beta : float
         Manual tuning (K_p in N·m/rad, τ_z in s, β); ``servo_beta`` is also used by ``"rig"``.
     servo_acceleration_feedforward : bool
@@ -256,6 +262,17 @@ class CPAOptions(PlanOptions):
         Friction feed-forward of the ratio controller at the motor shaft (Bonilla 2016): a
         friction JSON path (its ``reconfiguration`` section) or ``(coulomb_torque_Nm,
         viscous_Nm_s_per_rad)``; None: gravity feed-forward only.
+    ratio_bandwidth_rad_per_s : float
+        Design crossover of the ratio controller (motor PID, eq. 2.6–2.8 on the reflected
+        inertia) during the initialisation and storage phases, rad/s (report §2.2.4: 100).
+    motion_ratio_bandwidth_rad_per_s : float
+        The same during the motion phase, rad/s (default 150); the controller is retuned at the
+        motion start, keeping its integral and the compensator's state.
+    ratio_beta, ratio_integral_factor : float
+        β of the ratio controller's lead-lag and τ_i = ``ratio_integral_factor``·τ_z.
+    motion_ratio_limit : float or None
+        Bound on |r| that the torque abstraction may ask for in the motion phase (None: the
+        rig's ratio range). The load profile needs |r| ≤ 2·h_m/(t_m·ω_f) ≈ 0.11 at 350 rpm.
     """
 
     init_time_s: float = 2.0
@@ -268,7 +285,7 @@ class CPAOptions(PlanOptions):
     stroke_time_s: float = 2.0
     dwell_s: float = 1.0
     servo_tuning: str = "rig"
-    servo_crossover_rad_per_s: float = 40.0
+    servo_crossover_rad_per_s: float = 80.0
     servo_proportional_gain_Nm_per_rad: float = 9.0
     servo_zero_time_constant_s: float = 0.0141
     servo_beta: float = 10.0
@@ -281,6 +298,12 @@ class CPAOptions(PlanOptions):
     input_friction_fraction: float = 1.0
     output_friction: Any = "auto"
     reconfiguration_friction: Any = None
+    servo_integral_time_s: float | None = 0.1
+    motion_ratio_limit: float | None = None
+    ratio_bandwidth_rad_per_s: float = 100.0
+    motion_ratio_bandwidth_rad_per_s: float = 150.0
+    ratio_beta: float = 10.0
+    ratio_integral_factor: float = 2.0
 
     def __post_init__(self) -> None:
         check_positive("CPAOptions", init_time_s=self.init_time_s, motion_time_s=self.motion_time_s,
@@ -344,11 +367,35 @@ class CPAPlan(ControlledPlan):
     def duration_s(self) -> float:
         return self.options.motion_start_s + self.options.motion_time_s
 
-    def make_ratio_controller(self, params: Any) -> RatioController:
+    def _motion_ratio_range(self) -> dict[str, float]:
+        limit = self.options.motion_ratio_limit
+        if limit is None:
+            return {}
+        lo = max(-float(limit), float(self.rig_params.ratio_min))
+        hi = min(float(limit), float(self.rig_params.ratio_max))
+        return {"ratio_min": lo, "ratio_max": hi}
+
+    def _ratio_params(self, bandwidth_rad_per_s: float) -> RatioControllerParams:
+        """Ratio-controller tuning (eq. 2.6–2.8 at the motor) at ``bandwidth_rad_per_s``."""
+        o = self.options
         options: dict[str, float] = {}
         if self.reconfiguration_friction is not None:
             options = dict(zip(("coulomb_torque_Nm", "viscous_Nm_s_per_rad"), self.reconfiguration_friction))
-        return RatioController.from_rig(params, self.dt_s, compensator=self.compensator, **options)
+        return RatioControllerParams.from_rig(
+            self.rig_params, bandwidth_rad_per_s=bandwidth_rad_per_s, beta=o.ratio_beta,
+            integral_factor=o.ratio_integral_factor, **options,
+        )
+
+    def make_ratio_controller(self, params: Any) -> RatioController:
+        self.rig_params = params
+        return RatioController(
+            self._ratio_params(self.options.ratio_bandwidth_rad_per_s),
+            params.ratio_map,
+            params.motor_to_sphere,
+            self.dt_s,
+            gravity_residual_torque_at_motor_Nm=params.reconfiguration.gravity_residual_torque_at_motor_Nm,
+            compensator=self.compensator,
+        )
 
     def on_start(self) -> None:
         o = self.options
@@ -363,11 +410,13 @@ class CPAPlan(ControlledPlan):
                 self.rig_params,
                 max_ratio_rate_per_s=o.max_ratio_rate_per_s,
                 min_flywheel_speed_rad_per_s=o.min_flywheel_speed_rad_per_s,
+                **self._motion_ratio_range(),
             ),
             self.dt_s,
         )
         self._motion_started = False
         self._load_origin_rad = 0.0
+        self._servo_integral_Nm = 0.0
 
     def _init_ratio(self, t_s: float) -> float:
         o = self.options
@@ -383,24 +432,33 @@ class CPAPlan(ControlledPlan):
         flag = 0.0 if self.compensator is None else 1.0
         if t_s < o.init_time_s:
             return ControlDecision(ratio_desired=self._init_ratio(t_s), phase_index=0,
-                                   extra=(self.load_angle_rad, 0.0, 0.0, flag))
+                                   extra=(self.load_angle_from_start_rad, 0.0, 0.0, flag))
         if t_s < o.spin_up_start_s:
-            return ControlDecision(ratio_desired=0.0, phase_index=1, extra=(self.load_angle_rad, 0.0, 0.0, flag))
+            return ControlDecision(ratio_desired=0.0, phase_index=1, extra=(self.load_angle_from_start_rad, 0.0, 0.0, flag))
         if t_s < o.motion_start_s:
             target = o.flywheel_speed_rad_per_s
             return ControlDecision(ratio_desired=0.0, drive_torque_Nm=self.drill_torque_Nm(target), phase_index=2,
-                                   extra=(self.load_angle_rad, 0.0, target, flag))
+                                   extra=(self.load_angle_from_start_rad, 0.0, target, flag))
         if not self._motion_started:
             self._motion_started = True
-            self._load_origin_rad = self.load_angle_rad
+            self._load_origin_rad = self.load_angle_from_start_rad
             self.servo.reset()
             self.abstraction.reset(0.0)
+            self._servo_integral_Nm = 0.0
+            if o.motion_ratio_bandwidth_rad_per_s != o.ratio_bandwidth_rad_per_s:
+                self.controller.retune(self._ratio_params(o.motion_ratio_bandwidth_rad_per_s))
         t_motion = t_s - o.motion_start_s
         ref = self._load_origin_rad + self.profile.position_rad(t_motion)
-        tau = self.servo.step(ref - self.load_angle_rad)
+        error = ref - self.load_angle_from_start_rad
+        tau = self.servo.step(error) + self._servo_integral_Nm
         if o.servo_acceleration_feedforward:
             tau += self.servo_inertia_kg_m2 * self.profile.acceleration_rad_per_s2(t_motion)
-        tau = min(max(tau, -o.servo_torque_limit_Nm), o.servo_torque_limit_Nm)
+        limit = o.servo_torque_limit_Nm
+        if o.servo_integral_time_s is not None and not (abs(tau) >= limit and error * tau > 0):
+            self._servo_integral_Nm += (
+                self.servo_params.proportional_gain_Nm_per_rad * error * self.dt_s / o.servo_integral_time_s
+            )
+        tau = min(max(tau, -limit), limit)
         r = self.abstraction.step(tau, self.flywheel_velocity_rad_per_s)
         drive = 0.0
         if self.input_friction is not None:
@@ -473,6 +531,7 @@ def summarize_cpa(
     t = frame["t_s"].to_numpy(dtype=float)
     t = t - t[0]
     load = counts_to_angle_rad(frame["load_counts"].to_numpy(), load_counts_per_rev, load_counter_bits)
+    load = load - load[0]  # the plan logs its reference from the first sample (ControlledPlan)
     ratio = frame["ratio_measured"].to_numpy(dtype=float)
     wf = frame["flywheel_velocity_est_rad_per_s"].to_numpy(dtype=float)
     ref = frame["load_angle_ref_rad"].to_numpy(dtype=float)
