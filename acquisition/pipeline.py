@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -28,7 +29,10 @@ from typing import Any
 
 from acquisition.errors import InvalidParameterError
 
-__all__ = ["DEMO_PROFILES", "DemoResult", "format_summary", "run_demo"]
+__all__ = ["DEMO_OUTPUTS", "DEMO_PROFILES", "DemoResult", "format_summary", "run_demo"]
+
+#: What a demo writes into its output directory (and ``overwrite`` removes).
+DEMO_OUTPUTS = ("datasets", "fit", "export", "validation", "report.html")
 
 #: Plan options of the identification and validation runs. ``full`` is the default demo;
 #: ``quick`` is a shortened variant (tests): fewer minor loops and staircase levels, a
@@ -106,6 +110,7 @@ def run_demo(
     address: str | None = None,
     profile: str = "full",
     progress: bool = False,
+    overwrite: bool = False,
     log: Callable[[str], None] = print,
 ) -> DemoResult:
     """Run the whole pipeline (module docstring) and return what it wrote and measured.
@@ -120,6 +125,9 @@ def run_demo(
         Run lengths (:data:`DEMO_PROFILES`).
     progress : bool
         Progress bars of the individual runs.
+    overwrite : bool
+        Remove a previous demo's outputs in ``out_dir`` first (only the paths a demo writes:
+        ``datasets/``, ``fit/``, ``export/``, ``validation/``, ``report.html``).
     log : callable
         Receives one line per step.
     """
@@ -133,8 +141,17 @@ def run_demo(
         raise InvalidParameterError(f"profile: expected one of {sorted(DEMO_PROFILES)}, got {profile!r}")
     conf = DEMO_PROFILES[profile]
     out = Path(out_dir)
-    if (out / "datasets").exists():
-        raise InvalidParameterError(f"{out}: already holds a demo (datasets/); choose a new --out directory")
+    previous = [out / name for name in DEMO_OUTPUTS if (out / name).exists()]
+    if previous and not overwrite:
+        raise InvalidParameterError(
+            f"{out}: already holds a demo's outputs ({', '.join(p.name for p in previous)}); "
+            "choose a new --out directory or pass --overwrite"
+        )
+    for path in previous:
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
 

@@ -77,3 +77,12 @@ def test_validate_cli_names_a_missing_compensator(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "compensator" in err and "none.json" in err
     assert "Traceback" not in err
+
+
+def test_demo_refuses_to_mix_with_previous_outputs(tmp_path, capsys):
+    (tmp_path / "fit").mkdir()
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(["demo", "--out", str(tmp_path), "--quick"]) == 1
+    err = capsys.readouterr().err
+    assert "--overwrite" in err and "fit" in err
+    assert (tmp_path / "notes.txt").read_text() == "mine"

@@ -18,13 +18,15 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="shortened runs (fewer minor loops and staircase levels, 22 s of CPA motion)")
     parser.add_argument("--progress", action="store_true", help="progress bars of the individual runs")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace a previous demo's outputs in --out (datasets/, fit/, export/, validation/, report.html)")
 
 
 def run(args: argparse.Namespace) -> int:
     from acquisition.pipeline import format_summary, run_demo
 
     result = run_demo(args.out, rig=args.rig, seed=args.seed, profile="quick" if args.quick else "full",
-                      progress=args.progress, log=lambda line: print(line, flush=True))
+                      progress=args.progress, overwrite=args.overwrite, log=lambda line: print(line, flush=True))
     val = result.validation
     print()
     print(format_summary(val.metrics, val.checks))
