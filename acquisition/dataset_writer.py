@@ -5,7 +5,8 @@ Guarantees
 * ``meta.json`` is written atomically (temporary file, fsync, ``os.replace``) when the writer
   opens, with status ``running``, and again when it closes, with status ``complete`` or
   ``aborted``, the reason, the row count and the SHA-256 of ``data.csv``.
-* ``data.csv`` is opened in append mode; rows are buffered and handed to the operating system
+* ``data.csv`` is opened in append mode; rows are buffered (as values; they are formatted a
+  block at a time, one ``%`` operation per block) and handed to the operating system
   (``write`` + ``flush``) whenever ``flush_interval_s`` of *run time* (the ``t_s`` column) has
   passed since the last flush, and at close. A process killed at any point (SIGKILL included)
   leaves every row up to the last flush readable; at most a partial last line is lost, which
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from itertools import chain
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -97,11 +99,14 @@ class DatasetWriter:
         self.meta: dict[str, Any] | None = None
         self.n_rows = 0
         self._fh: Any = None
-        self._buffer: list[str] = []
+        self._rows: list[tuple[Any, ...]] = []  # rows since the last flush, formatted at flush
+        self._n_columns = len(self.columns)
         self._hash = hashlib.sha256()
         self._last_flush_t_s: float | None = None
         self._closed = False
         self._template = row_template(self.columns)
+        self._block_template = ""
+        self._block_template_n = 0
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -150,15 +155,20 @@ class DatasetWriter:
     # -- rows --------------------------------------------------------------------------------
 
     def append(self, row: Sequence[Any]) -> None:
-        """Add one row (values in column order; ``row[0]`` is ``t_s``)."""
+        """Add one row (values in column order; ``row[0]`` is ``t_s``).
+
+        The row is kept as given (a tuple) and formatted with the rest of its block at the
+        next flush (one ``%`` operation per block, :func:`ident.dataset.row_template`), so a
+        value that cannot be formatted is reported by that flush (see :meth:`flush`).
+        """
         if self._fh is None:
             raise RuntimeError(f"DatasetWriter({self.out_dir}): append() before open() or after close()")
-        if len(row) != len(self.columns):
+        if len(row) != self._n_columns:
             raise ValueError(
                 f"DatasetWriter({self.out_dir}): row has {len(row)} values; expected {len(self.columns)} "
                 f"for columns {list(self.columns)}"
             )
-        self._buffer.append(self._template % tuple(row))  # ident.dataset.row_template
+        self._rows.append(row if type(row) is tuple else tuple(row))
         self.n_rows += 1
         t_s = float(row[0])
         if self._last_flush_t_s is None:
@@ -167,13 +177,53 @@ class DatasetWriter:
             self.flush()
             self._last_flush_t_s = t_s
 
+    def _format_block(self, rows: Sequence[tuple[Any, ...]]) -> str:
+        """The CSV text of ``rows``: the row template repeated, applied once to all values."""
+        n = len(rows)
+        if self._block_template_n != n:
+            self._block_template = self._template * n
+            self._block_template_n = n
+        return self._block_template % tuple(chain.from_iterable(rows))
+
     def flush(self) -> None:
-        """Hand the buffered rows to the OS (one ``write`` of whole lines)."""
-        if self._fh is None or not self._buffer:
+        """Format the buffered rows and hand them to the OS (one ``write`` of whole lines).
+
+        Raises
+        ------
+        ValueError
+            A buffered row holds a value the format cannot write (not a number, or a
+            non-integer count). The rows before it are written; it and the rows after it are
+            dropped (and not counted in ``n_rows``), so the file stays a valid dataset.
+        """
+        if self._fh is None or not self._rows:
             return
-        chunk = "".join(self._buffer).encode("utf-8")
-        self._buffer.clear()
-        self._write_bytes(chunk)
+        rows = self._rows
+        self._rows = []
+        try:
+            text = self._format_block(rows)
+        except (TypeError, ValueError, OverflowError):
+            text, bad, error = self._format_until_bad(rows)
+            self.n_rows -= len(rows) - bad
+            if text:
+                self._write_bytes(text.encode("utf-8"))
+            first_row = self.n_rows + 1  # 1-based data row of the culprit
+            raise ValueError(
+                f"DatasetWriter({self.out_dir}): data row {first_row} {rows[bad]!r} cannot be written with the "
+                f"row format for columns {list(self.columns)} ({error}); expected numbers (ints for *_counts); "
+                f"it and the {len(rows) - bad - 1} rows after it were dropped"
+            ) from None
+        self._write_bytes(text.encode("utf-8"))
+
+    def _format_until_bad(self, rows: Sequence[tuple[Any, ...]]) -> tuple[str, int, str]:
+        """Text of the rows before the first unformattable one, its index and the error text."""
+        parts = []
+        template = self._template
+        for i, row in enumerate(rows):
+            try:
+                parts.append(template % row)
+            except (TypeError, ValueError, OverflowError) as exc:
+                return "".join(parts), i, f"{type(exc).__name__}: {exc}"
+        return "".join(parts), len(rows), ""  # pragma: no cover - only called after a failure
 
     def _write_bytes(self, chunk: bytes) -> None:
         view = memoryview(chunk)
@@ -195,6 +245,12 @@ class DatasetWriter:
         -------
         dict
             The final metadata.
+
+        Raises
+        ------
+        ValueError
+            A buffered row could not be formatted (see :meth:`flush`); the dataset is still
+            closed, with status ``'aborted'`` and the error in its reason.
         """
         if status not in (STATUS_COMPLETE, STATUS_ABORTED):
             raise ValueError(f"DatasetWriter.close: status {status!r}; expected 'complete' or 'aborted'")
@@ -202,8 +258,12 @@ class DatasetWriter:
             return self.meta
         if self._fh is None:
             raise RuntimeError(f"DatasetWriter({self.out_dir}): close() before open()")
+        flush_error: ValueError | None = None
         try:
-            self.flush()
+            try:
+                self.flush()
+            except ValueError as exc:  # an unformattable row: recorded, dataset closed aborted
+                flush_error = exc
             try:
                 os.fsync(self._fh.fileno())
             except OSError:
@@ -212,6 +272,9 @@ class DatasetWriter:
             self._fh.close()
             self._fh = None
             self._closed = True
+        if flush_error is not None:
+            status = STATUS_ABORTED
+            reason = f"{reason}; {flush_error}" if reason else str(flush_error)
         meta = self.meta if self.meta is not None else {}
         meta.update(
             status=status,
@@ -221,6 +284,8 @@ class DatasetWriter:
             data_sha256=self._hash.hexdigest(),
         )
         write_json_atomic(self.out_dir / META_FILE, meta)
+        if flush_error is not None:
+            raise flush_error
         return meta
 
     @property

@@ -98,6 +98,15 @@ class ProgressBar:
             + (f"  {live}" if live else "")
         )
 
+    def record(self, t_s: float, values: Mapping[str, float] | None = None) -> None:
+        """Remember the run time and live values for the final line, without drawing."""
+        self._t_s, self._values = float(t_s), dict(values or {})
+
+    def due(self) -> bool:
+        """True when an :meth:`update` now would redraw (enough wall time since the last draw)."""
+        interval = self.min_interval_s if self._tty else self.log_interval_s
+        return time.monotonic() - self._last_draw_wall_s >= interval
+
     def update(self, t_s: float, values: Mapping[str, float] | None = None) -> None:
         """Redraw if enough wall time has passed since the last draw."""
         self._t_s, self._values = float(t_s), dict(values or {})

@@ -23,6 +23,7 @@ also ends in the safe state.
 from __future__ import annotations
 
 import math
+import operator
 import signal
 import threading
 import time
@@ -85,6 +86,20 @@ class RunResult:
         d = dict(d)
         d["path"] = Path(d["path"])
         return cls(**d)
+
+
+_NO_TRUTH: Mapping[str, float] = {}
+
+
+def _live_values(interlocks: Interlocks) -> dict[str, float]:
+    """The progress bar's live values: the interlocks' ratio and flywheel speed estimates."""
+    return {"ratio_est": interlocks.ratio, "flywheel_rad_per_s": interlocks.flywheel_speed_rad_per_s}
+
+
+def _record_last(bar: ProgressBar, first_t_s: float, last_t_s: float, interlocks: Interlocks) -> None:
+    """Give the bar the last logged period (it is updated only every 64 periods in the loop)."""
+    if math.isfinite(first_t_s) and math.isfinite(last_t_s):
+        bar.record(last_t_s - first_t_s, _live_values(interlocks))
 
 
 def _enter_safe_state(rig: Rig) -> str | None:
@@ -271,42 +286,59 @@ def run_plan(
                 bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)
             n_logged = len(command_columns)
             reason: str | None = None
+            # The hot loop: bound methods and constants hoisted out of it (see the module
+            # docstring for one period). The truth values are picked with one itemgetter call.
+            check_sample, check_step = interlocks.check_sample, interlocks.check_step
+            plan_step, append = plan.step, writer.append
+            rig_read, rig_write, rig_advance = rig.read, rig.write, rig.advance
+            n_truth = len(truth_keys)
+            pick_truth = operator.itemgetter(*truth_keys) if n_truth else None
+            last_period = max_periods - 1
             for k in range(max_periods):
-                interlocks.check_sample(sample)
-                t_s = float(sample.t_s)
+                check_sample(sample)
+                t_s = sample.t_s
+                if type(t_s) is not float:
+                    t_s = float(t_s)
                 if k == 0:
                     first_t_s = t_s
-                step = plan.step(sample)
-                logged = tuple(step.logged)
+                step = plan_step(sample)
+                logged = step.logged
+                if type(logged) is not tuple:
+                    logged = tuple(logged)
                 if len(logged) != n_logged:
                     raise ValueError(
                         f"plan {plan.name!r} returned {len(logged)} logged values; expected {n_logged} for "
                         f"command_columns {list(command_columns)}"
                     )
-                interlocks.check_step(step.command, logged, command_columns)
-                truth = sample.truth or {}
-                try:
-                    truth_values = tuple(truth[key] for key in truth_keys)
-                except KeyError as exc:
-                    raise InterlockTripped(
-                        f"interlock watchdog: sample at t_s={t_s:.6f} missing truth channel {exc.args[0]!r}"
-                    ) from None
-                writer.append((t_s, int(sample.flywheel_counts), int(sample.load_counts),
-                               int(sample.motor_counts), *logged, *truth_values))
+                command = step.command
+                check_step(command, logged, command_columns)
+                if n_truth:
+                    try:
+                        truth_values = pick_truth(sample.truth or _NO_TRUTH)
+                    except KeyError as exc:
+                        raise InterlockTripped(
+                            f"interlock watchdog: sample at t_s={t_s:.6f} missing truth channel {exc.args[0]!r}"
+                        ) from None
+                    if n_truth == 1:
+                        truth_values = (truth_values,)
+                    append((t_s, int(sample.flywheel_counts), int(sample.load_counts),
+                            int(sample.motor_counts), *logged, *truth_values))
+                else:
+                    append((t_s, int(sample.flywheel_counts), int(sample.load_counts),
+                            int(sample.motor_counts), *logged))
                 last_t_s = t_s
-                if bar is not None:
-                    bar.update(t_s - first_t_s, {
-                        "ratio_est": interlocks.ratio,
-                        "flywheel_rad_per_s": interlocks.flywheel_speed_rad_per_s,
-                    })
+                if bar is not None and not k & 63 and bar.due():  # a wall clock read every 64 periods
+                    bar.update(t_s - first_t_s, _live_values(interlocks))
                 if step.done:
                     break
-                if k == max_periods - 1:
+                if k == last_period:
                     reason = f"planned duration {duration_s} s reached (plan did not signal done)"
                     break
-                rig.write(step.command)
-                rig.advance()
-                sample = rig.read()
+                rig_write(command)
+                rig_advance()
+                sample = rig_read()
+            if bar is not None:
+                bar.record(last_t_s - first_t_s, _live_values(interlocks))
             sigterm.closing = True
             safe_error = _enter_safe_state(rig)
             meta = writer.close(STATUS_COMPLETE, reason if safe_error is None else f"{reason or 'complete'}; {safe_error}")
@@ -320,6 +352,8 @@ def run_plan(
                 raise
             meta = writer.close(STATUS_ABORTED, reason)
             status = STATUS_ABORTED
+            if bar is not None:
+                _record_last(bar, first_t_s, last_t_s, interlocks)
         except KeyboardInterrupt as exc:
             sigterm.closing = True
             safe_error = _enter_safe_state(rig)
@@ -327,6 +361,7 @@ def run_plan(
             if writer is not None:
                 writer.close(STATUS_ABORTED, f"interrupted: {what}" + (f"; {safe_error}" if safe_error else ""))
             if bar is not None:
+                _record_last(bar, first_t_s, last_t_s, interlocks)
                 bar.close(f"{plan.name}: aborted: interrupted")
             raise exc
         except BaseException as exc:
@@ -338,6 +373,7 @@ def run_plan(
                     f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
                 )
             if bar is not None:
+                _record_last(bar, first_t_s, last_t_s, interlocks)
                 bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
             raise
     if bar is not None:

@@ -1,17 +1,23 @@
-"""Overhead of the run loop (interlocks + dataset writer) over a bare control loop.
+"""Per-control-period cost of ``run_plan`` on SimRig: this tree against a baseline revision.
 
-Run: ``python benchmarks/bench_run_loop.py [--plan cpa] [--seconds 20] [--repeat 3]``
+Run: ``python benchmarks/bench_run_loop.py [--plans cpa staircase] [--seconds S] [--repeat 1]
+[--baseline REV]``
 
-Measured in the same run, best of ``--repeat``, on SimRig (as-built, seed 0):
+Everything is measured in the same process, best of ``--repeat``, on SimRig (as-built, seed 0):
 
-1. bare loop: ``read → plan.step → write → advance`` with nothing else (the baseline);
-2. ``run_plan`` with every truth channel logged (the default);
-3. ``run_plan`` with ``truth_channels=()`` (no truth columns);
+1. bare loop: ``read → plan.step → write → advance`` with nothing else (this tree's SimRig);
+2. ``run_plan`` of the *baseline*: ``acquisition/{run_loop,interlocks,dataset_writer,progress}.py``
+   and ``acquisition/sim/simrig.py`` as they were at ``--baseline`` (read with ``git show``,
+   loaded as private modules; plans, controllers and physics are this tree's, so only the
+   run-loop side differs);
+3. ``run_plan`` of this tree;
 
-and, separately, the writer alone (a 36-column row). Each is timed over S s of run time and
-over a single period; the per-period cost is the difference over S/dt periods, so the fixed
-set-up (plan start, git provenance, metadata writes) cancels. It prints per-period costs and ratios to the baseline,
-which stay comparable on a shared machine.
+each with every truth channel logged (the CLI default) and with ``truth_channels=()``. Each
+is timed over S s of run time (default: the plan's whole run) and over one period; the
+per-period cost is the difference over the periods run, so the fixed set-up (plan start, git
+provenance, metadata writes) cancels. The ratio ``baseline / this tree`` is the speed-up.
+The ``data.csv`` of the two full runs are compared byte for byte (``identical``), else the
+largest difference in units of the last written digit is printed.
 """
 
 from __future__ import annotations
@@ -19,15 +25,49 @@ from __future__ import annotations
 import argparse
 import math
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
+import numpy as np
+
 from acquisition.backends import make_rig
-from acquisition.dataset_writer import DatasetWriter
 from acquisition.plan import RigInfo
 from acquisition.plans import make_plan
+from acquisition.rig_params import load_rig_params
 from acquisition.run_loop import run_plan
+
+REPO = Path(__file__).resolve().parents[1]
+#: Revision whose run-loop side is the baseline (the last one before the overhead work).
+BASELINE_REV_DEFAULT = "1a96678b028405bf649964d10660bba983634ed7"
+# module name -> path; loaded in this order, each importing the earlier ones
+BASELINE_MODULES = (
+    ("acquisition.progress", "acquisition/progress.py"),
+    ("acquisition.dataset_writer", "acquisition/dataset_writer.py"),
+    ("acquisition.interlocks", "acquisition/interlocks.py"),
+    ("acquisition.sim.simrig", "acquisition/sim/simrig.py"),
+    ("acquisition.run_loop", "acquisition/run_loop.py"),
+)
+
+
+def load_baseline(rev: str) -> dict[str, types.ModuleType]:
+    """The baseline's run-loop modules as private modules ``_baseline_<name>``."""
+    loaded: dict[str, types.ModuleType] = {}
+    for name, path in BASELINE_MODULES:
+        source = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:{path}"], check=True,
+                                capture_output=True, text=True).stdout
+        for earlier in loaded:
+            source = source.replace(f"from {earlier} import", f"from _baseline_{earlier.rsplit('.', 1)[1]} import")
+        private = f"_baseline_{name.rsplit('.', 1)[1]}"
+        module = types.ModuleType(private)
+        module.__file__ = f"{rev[:7]}:{path}"
+        sys.modules[private] = module  # dataclasses look their module up while the class is built
+        exec(compile(source, module.__file__, "exec"), module.__dict__)
+        loaded[name] = module
+    return loaded
 
 
 def best_of(repeat: int, fn) -> float:
@@ -39,61 +79,90 @@ def best_of(repeat: int, fn) -> float:
     return best
 
 
+def csv_difference(a: Path, b: Path) -> str:
+    """``identical``, or the largest difference in units of the 12th significant digit."""
+    if a.read_bytes() == b.read_bytes():
+        return "identical"
+    x = np.genfromtxt(a, delimiter=",", skip_header=1)
+    y = np.genfromtxt(b, delimiter=",", skip_header=1)
+    if x.shape != y.shape:
+        return f"DIFFERENT shapes {x.shape} vs {y.shape}"
+    scale = np.maximum(np.abs(x), np.abs(y))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(scale > 0, np.abs(x - y) / scale, 0.0)
+    return f"text differs; largest difference {np.nanmax(rel) / 1e-12:.2f} units of the 12th digit"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plan", default="cpa")
-    ap.add_argument("--seconds", type=float, default=10.0, help="run time of the short measurement, s")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--plans", nargs="+", default=["cpa", "staircase"])
+    ap.add_argument("--seconds", type=float, default=None,
+                    help="run time of the long measurement, s (default: the plan's whole run)")
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--baseline", default=BASELINE_REV_DEFAULT, help="git revision of the baseline run loop")
     args = ap.parse_args()
+    base = load_baseline(args.baseline)
+    base_run_plan = base["acquisition.run_loop"].run_plan
+    base_simrig = base["acquisition.sim.simrig"].SimRig
     tmp = Path(tempfile.mkdtemp(prefix="bench-run-loop-"))
     counter = iter(range(10**6))
+    params = load_rig_params("as-built")
 
-    def bare(seconds: float) -> None:
-        rig, plan = make_rig("sim"), make_plan(args.plan)
-        plan.start(RigInfo(rig.control_period_s, rig.encoders, rig.parameters))
-        for _ in range(int(round(seconds / 0.001))):
-            step = plan.step(rig.read())
-            rig.write(step.command)
-            rig.advance()
-        rig.close()
+    for plan_name in args.plans:
+        seconds = args.seconds if args.seconds is not None else float(make_plan(plan_name).duration_s())
 
-    def looped(seconds: float, truth) -> None:
-        rig, plan = make_rig("sim"), make_plan(args.plan)
-        run_plan(rig, plan, tmp / f"r{next(counter)}", progress=False, max_duration_s=seconds,
-                 truth_channels=truth)
-        rig.close()
+        def bare(s: float) -> None:
+            rig, plan = make_rig("sim"), make_plan(plan_name)
+            plan.start(RigInfo(rig.control_period_s, rig.encoders, rig.parameters))
+            for _ in range(int(round(s / 0.001))):
+                step = plan.step(rig.read())
+                if step.done:
+                    break
+                rig.write(step.command)
+                rig.advance()
+            rig.close()
 
-    # each variant over S s of run time and over one period (its fixed set-up: plan start, git
-    # provenance, metadata writes); the per-period cost is the difference over S/dt periods.
-    # (The same S for all: the plans have phases of different cost, so lengths must match.)
-    s1 = args.seconds
-    n = int(round(s1 / 0.001))
-    results = {}
-    for label, fn in [("bare loop", bare),
-                      ("run_plan, all truth", lambda s: looped(s, None)),
-                      ("run_plan, no truth", lambda s: looped(s, ()))]:
-        t_fixed = best_of(args.repeat, lambda: fn(0.001))
-        t1 = best_of(args.repeat, lambda: fn(s1))
-        results[label] = (t1 - t_fixed) / n, t1
+        last_out: dict[str, Path] = {}
+        n_rows: dict[str, int] = {}
 
-    cols = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + tuple(f"c{i}_rad" for i in range(32))
-    row = (0.0, 1, 2, 3) + tuple(0.1 * i + 1 / 3 for i in range(32))
-    enc = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
+        def looped(s: float, truth, which: str) -> None:
+            rig = base_simrig(params, seed=0) if which == "baseline" else make_rig("sim")
+            runner = base_run_plan if which == "baseline" else run_plan
+            out = tmp / f"r{next(counter)}"
+            result = runner(rig, make_plan(plan_name), out, progress=False, max_duration_s=s, truth_channels=truth)
+            rig.close()
+            key = f"{which} {truth is None}"
+            if s > 0.01:  # the long run: keep for the comparison
+                last_out[key] = out
+                n_rows[plan_name] = result.n_rows
 
-    def writer() -> None:
-        with DatasetWriter(tmp / f"w{next(counter)}", cols, experiment="bench", parameters={}, encoders=enc) as w:
-            for k in range(n):
-                w.append((k * 0.001,) + row[1:])
-
-    t_writer = best_of(args.repeat, writer) / n
+        variants = [("bare loop", bare)]
+        for truth, label in ((None, "all truth"), ((), "no truth")):
+            for which in ("baseline", "this tree"):
+                variants.append((f"run_plan {which}, {label}",
+                                 lambda s, truth=truth, which=which: looped(s, truth, which)))
+        results = {}
+        for _, fn in variants:  # warm-up: imports, compiled kernels, file-system caches
+            fn(0.05)
+        for label, fn in variants:
+            t_fixed = best_of(max(args.repeat, 3), lambda: fn(0.001))
+            t_long = best_of(args.repeat, lambda: fn(seconds))
+            results[label] = t_fixed, t_long
+        n = n_rows[plan_name]  # periods actually run (the plan may finish early)
+        per = {label: (t_long - t_fixed) / n for label, (t_fixed, t_long) in results.items()}
+        print(f"plan {plan_name!r}: {n} periods ({seconds} s planned), best of {args.repeat}, baseline {args.baseline[:7]}")
+        bare_us = per["bare loop"]
+        for label, cost in per.items():
+            print(f"  {label:<34} {cost * 1e6:7.1f} us/period  real-time x{0.001 / cost:6.1f}  "
+                  f"x{cost / bare_us:.2f} of bare  (whole run {results[label][1]:.2f} s wall)")
+        for truth, label in ((True, "all truth"), (False, "no truth")):
+            b, t = per[f"run_plan baseline, {label}"], per[f"run_plan this tree, {label}"]
+            same = csv_difference(last_out[f"baseline {truth}"] / "data.csv", last_out[f"this tree {truth}"] / "data.csv")
+            print(f"  {label}: baseline/this tree = {b / t:.2f}x per period; "
+                  f"overhead over bare {(b - bare_us) * 1e6:.1f} -> {(t - bare_us) * 1e6:.1f} us; data.csv {same}")
+        for out in last_out.values():
+            shutil.rmtree(out, ignore_errors=True)
     shutil.rmtree(tmp, ignore_errors=True)
-
-    base = results["bare loop"][0]
-    print(f"plan {args.plan!r}, per-period cost over {s1} s of run time, best of {args.repeat}")
-    for label, (per, t1) in results.items():
-        print(f"  {label:<22} {per * 1e6:7.1f} us/period  real-time factor {0.001 / per:6.1f}  "
-              f"x{per / base:.2f} of bare   (whole {s1} s run: {t1:.2f} s wall)")
-    print(f"  writer alone, 36 cols  {t_writer * 1e6:7.1f} us/row        x{t_writer / base:.2f} of bare")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ True
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Mapping
 from typing import Any
 
@@ -116,6 +117,8 @@ class SimRig:
         self._ratio_consts = (params.ratio_map.planetary_constant, params.ratio_map.fixed_ratio ** 2)
         self._n_sub = params.physics_steps_per_control
         self._h = params.control_period_s / params.physics_steps_per_control
+        self._period_s = params.control_period_s
+        self._advance_kernel = ph.advance_control_period
         self._closed = False
         self.reset()
 
@@ -139,6 +142,7 @@ class SimRig:
         self._s = s
         self._k = 0
         self._command = SAFE_COMMAND
+        self._torques = (0.0, 0.0)  # the held command as floats (what advance() passes on)
         self._rng = np.random.default_rng(self._seed)
         self._noise_block = np.zeros((0, 3))
         self._noise_pos = 0
@@ -146,6 +150,10 @@ class SimRig:
             name: (spec.counts_per_rev / (2.0 * math.pi), 1 << spec.counter_bits)
             for name, spec in params.encoders.items()
         }
+        self._noisy = self._noise and params.encoder_noise_std_counts > 0
+        self._count_scales = tuple(self._count_scale[name] for name in ("flywheel", "load", "motor"))
+        p_list = self._p_list
+        self._energy_params = (p_list[ph.P_IF], p_list[ph.P_JH], p_list[ph.P_JL], p_list[ph.P_K1], p_list[ph.P_K2])
         self._energy0 = self._total_energy()
         self._sample = self._make_sample()
 
@@ -178,16 +186,25 @@ class SimRig:
 
     @property
     def t_s(self) -> float:
-        return self._k * self._params.control_period_s
+        return self._k * self._period_s
 
     def read(self) -> RigSample:
         """Sensor sample at the start of the current period (the same until :meth:`advance`)."""
-        self._check_open()
+        if self._closed:
+            raise RigError("SimRig: the rig is closed")
         return self._sample
 
     def write(self, command: RigCommand) -> None:
         """Hold ``command`` over the current period (torques are clipped to the rig's limits)."""
-        self._check_open()
+        if self._closed:
+            raise RigError("SimRig: the rig is closed")
+        if type(command) is RigCommand:
+            motor_Nm, drive_Nm = command.motor_torque_Nm, command.drive_torque_Nm
+            # fast path: float torques, finite (x - x is NaN for inf and NaN)
+            if type(motor_Nm) is float and type(drive_Nm) is float and motor_Nm - motor_Nm == 0.0 and drive_Nm - drive_Nm == 0.0:
+                self._command = command
+                self._torques = (motor_Nm, drive_Nm)
+                return
         if not isinstance(command, RigCommand):
             raise TypeError(f"SimRig.write: expected a RigCommand, got {type(command).__name__}")
         for name in ("motor_torque_Nm", "drive_torque_Nm"):
@@ -195,14 +212,14 @@ class SimRig:
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"SimRig.write: command.{name} must be a finite number, got {v!r}")
         self._command = command
+        self._torques = (float(command.motor_torque_Nm), float(command.drive_torque_Nm))
 
     def advance(self) -> None:
         """Integrate one control period (all physics sub-steps in one compiled call)."""
-        self._check_open()
-        ok = ph.advance_control_period(
-            self._s, self._p, float(self._command.motor_torque_Nm), float(self._command.drive_torque_Nm),
-            self._n_sub, self._h,
-        )
+        if self._closed:
+            raise RigError("SimRig: the rig is closed")
+        motor_Nm, drive_Nm = self._torques
+        ok = self._advance_kernel(self._s, self._p, motor_Nm, drive_Nm, self._n_sub, self._h)
         self._k += 1
         if not ok:
             raise RigError(f"SimRig: state became non-finite at t = {self.t_s:.4f} s (numerical blow-up)")
@@ -211,6 +228,7 @@ class SimRig:
     def enter_safe_state(self) -> None:
         """Drive off, reconfiguration motor unpowered. Never raises."""
         self._command = SAFE_COMMAND
+        self._torques = (0.0, 0.0)
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -243,47 +261,68 @@ class SimRig:
         kin, spring = ph.drive_train_energy_J(self._s, self._p)
         return kin + spring
 
-    def _make_sample(self) -> RigSample:
-        v = self._s.tolist()
-        p = self._p_list
-        kin = 0.5 * (p[ph.P_IF] * v[ph.S_FLYWHEEL_VEL] ** 2 + p[ph.P_JH] * v[ph.S_HEMI_VEL] ** 2
-                     + p[ph.P_JL] * v[ph.S_LOAD_VEL] ** 2)
-        spring = 0.5 * (p[ph.P_K1] * v[ph.S_DEFL1] ** 2 + p[ph.P_K2] * v[ph.S_DEFL2] ** 2)
-        phi = v[ph.S_SPHERE_ANGLE]
+    def _make_sample(
+        self,
+        _state: Any = operator.itemgetter(
+            ph.S_SPHERE_ANGLE, ph.S_SPHERE_VEL, ph.S_FLYWHEEL_ANGLE, ph.S_FLYWHEEL_VEL, ph.S_LOAD_ANGLE,
+            ph.S_LOAD_VEL, ph.S_HEMI_VEL, ph.S_MOTOR_ANGLE, ph.S_MOTOR_VEL, ph.S_TAU_MOTOR, ph.S_TAU_DRIVE,
+            ph.S_TAU_FRICTION_IN, ph.S_TAU_FRICTION_OUT, ph.S_TAU_LUGRE, ph.S_TAU_TRANSMISSION,
+            ph.S_DEFL1, ph.S_DEFL2, ph.S_E_DAMPER, ph.S_E_FRICTION_IN, ph.S_E_FRICTION_OUT, ph.S_W_DRIVE,
+        ),
+        _tan: Any = math.tan,
+        _floor: Any = math.floor,
+        _new: Any = object.__new__,
+    ) -> RigSample:
+        """The sample of the current state: counts and the :data:`TRUTH_KEYS` channels.
+
+        Hot path (once per control period): the state is read with one ``itemgetter`` call and
+        the sample is filled without the dataclass ``__init__`` (same fields, same values).
+        """
+        (phi, wphi, thf, wf, thl, wl, wh, thm, wm, tau_m, tau_d, tau_fi, tau_fo, tau_lugre, tau_t,
+         d1, d2, e_damp, e_fi, e_fo, w_drive) = _state(self._s.tolist())
+        i_f, j_h, j_l, k1, k2 = self._energy_params
         X, rfr2 = self._ratio_consts
         truth = {
             "sphere_angle_rad": phi,
-            "sphere_velocity_rad_per_s": v[ph.S_SPHERE_VEL],
-            "ratio": (-rfr2 * (1.0 + X) + X * math.tan(phi)) / rfr2,
-            "flywheel_angle_rad": v[ph.S_FLYWHEEL_ANGLE],
-            "flywheel_velocity_rad_per_s": v[ph.S_FLYWHEEL_VEL],
-            "load_angle_rad": v[ph.S_LOAD_ANGLE],
-            "load_velocity_rad_per_s": v[ph.S_LOAD_VEL],
-            "fixed_hemisphere_velocity_rad_per_s": v[ph.S_HEMI_VEL],
-            "motor_angle_rad": v[ph.S_MOTOR_ANGLE],
-            "motor_velocity_rad_per_s": v[ph.S_MOTOR_VEL],
-            "motor_torque_applied_Nm": v[ph.S_TAU_MOTOR],
-            "drive_torque_applied_Nm": v[ph.S_TAU_DRIVE],
-            "input_friction_torque_Nm": v[ph.S_TAU_FRICTION_IN],
-            "output_friction_torque_Nm": v[ph.S_TAU_FRICTION_OUT],
-            "contact_friction_torque_Nm": v[ph.S_TAU_LUGRE],
-            "transmission_torque_Nm": v[ph.S_TAU_TRANSMISSION],
-            "kinetic_energy_J": kin,
-            "spring_energy_J": spring,
-            "dissipated_energy_J": v[ph.S_E_DAMPER] + v[ph.S_E_FRICTION_IN] + v[ph.S_E_FRICTION_OUT],
-            "drive_work_J": v[ph.S_W_DRIVE],
+            "sphere_velocity_rad_per_s": wphi,
+            "ratio": (-rfr2 * (1.0 + X) + X * _tan(phi)) / rfr2,
+            "flywheel_angle_rad": thf,
+            "flywheel_velocity_rad_per_s": wf,
+            "load_angle_rad": thl,
+            "load_velocity_rad_per_s": wl,
+            "fixed_hemisphere_velocity_rad_per_s": wh,
+            "motor_angle_rad": thm,
+            "motor_velocity_rad_per_s": wm,
+            "motor_torque_applied_Nm": tau_m,
+            "drive_torque_applied_Nm": tau_d,
+            "input_friction_torque_Nm": tau_fi,
+            "output_friction_torque_Nm": tau_fo,
+            "contact_friction_torque_Nm": tau_lugre,
+            "transmission_torque_Nm": tau_t,
+            "kinetic_energy_J": 0.5 * (i_f * wf ** 2 + j_h * wh ** 2 + j_l * wl ** 2),
+            "spring_energy_J": 0.5 * (k1 * d1 ** 2 + k2 * d2 ** 2),
+            "dissipated_energy_J": e_damp + e_fi + e_fo,
+            "drive_work_J": w_drive,
         }
-        if self._noise and self._params.encoder_noise_std_counts > 0:
+        (cf, mod_f), (cl, mod_l), (cm, mod_m) = self._count_scales
+        if self._noisy:
             nf, nl, nm = self._noise_counts()
+            counts_f = int(_floor(thf * cf + nf)) % mod_f
+            counts_l = int(_floor(thl * cl + nl)) % mod_l
+            counts_m = int(_floor(thm * cm + nm)) % mod_m
         else:
-            nf = nl = nm = 0.0
-        return RigSample(
-            t_s=self.t_s,
-            flywheel_counts=self._counts("flywheel", truth["flywheel_angle_rad"], nf),
-            load_counts=self._counts("load", truth["load_angle_rad"], nl),
-            motor_counts=self._counts("motor", truth["motor_angle_rad"], nm),
+            counts_f = int(_floor(thf * cf + 0.0)) % mod_f
+            counts_l = int(_floor(thl * cl + 0.0)) % mod_l
+            counts_m = int(_floor(thm * cm + 0.0)) % mod_m
+        sample = _new(RigSample)
+        sample.__dict__.update(
+            t_s=self._k * self._period_s,
+            flywheel_counts=counts_f,
+            load_counts=counts_l,
+            motor_counts=counts_m,
             truth=truth,
         )
+        return sample
 
     def energy_balance_J(self) -> float:
         """E(t) + dissipated − drive work − E(0), J: zero to round-off (see physics module)."""
