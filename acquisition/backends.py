@@ -4,7 +4,9 @@
     The simulated rig, ``acquisition.sim.SimRig(load_rig_params(rig), seed=seed)`` (imported
     lazily so that plans and the run loop do not pull in the simulator).
 ``'remote'``
-    The remote real-time target client; not available yet (its own issue).
+    The real-time target client ``acquisition.remote.RemoteRig(address)`` (protocol in
+    ``acquisition/remote/PROTOCOL.md``); ``rig`` and ``seed`` are the target's business (give
+    them to ``dhcvt serve-sim``), the rig parameters come from the handshake.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
     InvalidParameterError
         For an unknown backend name.
     RigError
-        For a backend that cannot be built here (``'remote'`` for now).
+        For ``'remote'`` without an address, or a target that does not answer the handshake.
     """
     if backend == "sim":
         from acquisition.rig_params import load_rig_params
@@ -48,11 +50,14 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
 
         return SimRig(load_rig_params(rig), seed=seed)
     if backend == "remote":
-        where = f" at {address}" if address else ""
-        raise RigError(
-            f"backend 'remote'{where}: the remote real-time target client is not available yet; "
-            "use --backend sim"
-        )
+        if not address:
+            raise RigError(
+                "backend 'remote' needs the target's address: give --address HOST:PORT (e.g. of "
+                "`dhcvt serve-sim`, which prints it)"
+            )
+        from acquisition.remote import RemoteRig
+
+        return RemoteRig(address)
     raise InvalidParameterError(f"backend {backend!r} unknown; expected one of {list(BACKEND_NAMES)}")
 
 
