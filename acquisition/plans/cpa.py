@@ -8,7 +8,7 @@ Phases (table 5.1; ``phase_index`` in brackets)::
     [1] 2–4 s    zero ratio
     [2] 4–10 s   zero ratio, flywheel spun to 350 rpm (36.65 rad/s) by the drive torque (drill)
     [3] 10 s –   motion: drill removed; the three control layers track the load profile
-                 servo PD (modified tuning, eq. 4.14) → torque abstraction (eq. 4.2) → ratio
+                 servo PD(+I) (see below) → torque abstraction (eq. 4.2) → ratio
                  controller (with the optional hysteresis compensator) → motor torque
 
 Servo tuning (a deviation from the report, measured on the simulator)
@@ -19,8 +19,64 @@ inertia (load disc + fixed hemisphere, 7.7e-4 kg·m² on the shipped rigs), and 
 loop (≈100 rad/s) adds lag. The report's modified gains (K_p = 9) then cross over at ≈190 rad/s,
 above the ratio loop, and on the simulator (hysteresis removed) the load limit-cycles at
 ≈50 rad/s with the servo torque saturated and ≈0.05 rad error. The default therefore designs
-the PD by the same rules of thumb on the rig's load-side inertia at 40 rad/s, with an
-acceleration feed-forward; ``servo_tuning="modified"`` reproduces the report's gains.
+the PD by the same rules of thumb on the rig's load-side inertia, with an acceleration
+feed-forward; ``servo_tuning="modified"`` reproduces the report's gains.
+
+Issue 6 (tracking ≤ 2 mrad RMS with compensation and friction feed-forward, as built)
+------------------------------------------------------------------------------------
+Measured on ``as-built``, seed 0, the exported /tmp/ds compensator and friction of the issue
+(``dhcvt acquire cpa --backend sim --option input_friction=F.json --option compensator=C.json``,
+scored by ``ident.validation_metrics.cpa_metrics``); RMS/max of the load tracking error over
+the 30 s motion phase, all of it controllable:
+
+=============================================  ==========  =========
+change (cumulative)                            RMS, mrad   max, mrad
+=============================================  ==========  =========
+before: servo 40 rad/s PD, ratio loop 100      5.09        17.7
+reference logged from the first sample         4.07        15.7
+servo crossover 80 rad/s                       2.23        10.0
+ratio loop 150 rad/s in the motion phase       1.99        12.6
+servo integral, τ_I = 0.1 s (the default)      1.71        9.4
+=============================================  ==========  =========
+
+(The same run without the compensator: zero-phase effective ratio 0.26, controllable motion
+2 ms; see the last point below.)
+
+* **Frame of the reference.** ``load_angle_ref_rad`` used to be in the controller's raw
+  counter frame, while the metric (and the figures) measure the load from the first sample.
+  The first load reading of the simulator is −1 count (read noise), so every logged error
+  carried a constant −3.14 mrad. The plan now measures its angles from the first sample
+  (``ControlledPlan.load_angle_from_start_rad``); the dynamics are unchanged.
+* **Servo crossover 40 → 80 rad/s.** The error is a velocity disturbance: the true ratio
+  misses the desired one by 0.03–0.06 (the mechanism's minor loops and stick-slip), i.e.
+  ω_f·δr ≈ 1–2 rad/s at the load, which a PD on a double integrator turns into a position
+  error ≈ √β·ω·d_v/ω_c²; doubling ω_c quarters it. With the other defaults: 70 rad/s 1.70,
+  80: 1.71, 100: 1.93 mrad (60 with the ratio loop at 200 and no integral: 2.24).
+* **Ratio loop 100 → 150 rad/s in the motion phase only.** After each reversal the motor
+  has to wind the flex arm up against the stuck frame (LuGre stiction ≈0.2 N·m at the motor);
+  the PID's integral does that, and a faster PID does it sooner. With the servo integral:
+  100: 1.91, 150: 1.71, 200: 1.69 mrad. The initialisation and storage phases keep
+  100 rad/s: on ``as-simulated`` a 200 rad/s ratio loop there leaves the load creeping at
+  0.24 rad/s at zero ratio.
+* **Integral action on the load error.** τ_I = 0.1 s: 1.71; 0.05 s: 1.75; 0.15 s: 1.73;
+  None: 1.99 mrad. The torque abstraction already integrates τ_ad into r, so the
+  loop is type 2 for a ratio offset; the servo integral makes it type 3 for the slow part of
+  the mechanism's creep.
+* **What is left** is a ±1-count hunting of the load (the loop integrates, the encoder is
+  quantised: 3.14 mrad/count, ≈0.9 mrad RMS alone; the error is ≈1.5 mrad RMS even in the
+  dwells). Tried and rejected: a dead band of ½ or 1 count on the servo error (2.4, 3.6
+  mrad: the mechanism creeps out of it), β = 5 (2.2), D on the Kalman velocity estimate
+  instead of the lead-lag (unstable: the ≈20 Hz estimator lags too much at 80 rad/s), a
+  Coulomb feed-forward of 0.1–0.18 N·m in the ratio loop (measured with the 40 rad/s servo:
+  the zero phase ends at r ≈ −0.04 instead of 0, the compensator having been fitted without
+  it, and the motion fails at once; also when applied in the motion phase only).
+* **Without the compensator** the report's failure stays: zero-phase ratio 0.26, and the
+  load then runs at ≈9.5 rad/s when the motion starts, past 20 mrad within 2 ms. It does not
+  recover: the mechanism's play (≈0.5 in ratio around 0) sits inside the position loop, so
+  every reversal of the load lets it run at the stuck ratio while r_des crosses the play; the
+  loop limit-cycles with an amplitude that grows with the ratio range it may use (±100 rad
+  with the full ±3.5; ``motion_ratio_limit=0.5``: ±2.8 rad; with a 20 rad/s PD servo and no
+  integral: ±0.21 rad). That is physics of the play, not something tuning removes.
 
 The load reference is the load angle at 10 s plus a repeated second-order stroke (h_m = 4 rad
 in t_m = 2 s, fig. 4.5, with ``dwell_s`` rests). During the motion phase an optional input
@@ -329,6 +385,15 @@ class CPAOptions(PlanOptions):
         check_positive("CPAOptions", servo_crossover_rad_per_s=self.servo_crossover_rad_per_s)
         if self.servo_beta <= 1.0:
             raise InvalidParameterError(f"CPAOptions.servo_beta must be > 1, got {self.servo_beta!r}")
+        check_positive("CPAOptions", ratio_bandwidth_rad_per_s=self.ratio_bandwidth_rad_per_s,
+                       motion_ratio_bandwidth_rad_per_s=self.motion_ratio_bandwidth_rad_per_s,
+                       ratio_integral_factor=self.ratio_integral_factor)
+        if self.ratio_beta <= 1.0:
+            raise InvalidParameterError(f"CPAOptions.ratio_beta must be > 1, got {self.ratio_beta!r}")
+        for name in ("servo_integral_time_s", "motion_ratio_limit"):
+            value = getattr(self, name)
+            if value is not None:
+                check_positive("CPAOptions", **{name: value})
         if self.input_friction_fraction > 1.0:
             raise InvalidParameterError(
                 f"CPAOptions.input_friction_fraction must be in [0, 1], got {self.input_friction_fraction!r}"
