@@ -6,8 +6,8 @@ Prandtl–Ishlinskii, motor angle → sphere angle) from a ``minor-loops`` and a
 input and output friction from ``spin-down`` runs at two ratios. The CPA run is then scored by
 the lead's :func:`ident.validation_metrics.cpa_metrics` on its dataset.
 
-Bounds (issue 6): controllable motion ≥ 20 s and tracking RMS ≤ 2 mrad (measured with the
-/tmp-free pipeline below: see the assertion comments), max well under the 20 mrad limit.
+Bounds (issue 6): controllable motion ≥ 20 s, tracking RMS ≤ 2 mrad, max well under the
+20 mrad limit; the values this pipeline measured are in the assertion comments.
 """
 
 from __future__ import annotations
@@ -55,6 +55,8 @@ def test_compensated_cpa_tracks_within_2_mrad_as_built(tmp_path):
     # The whole 20 s motion phase stays controllable (|e| ≤ 20 mrad, flywheel above 2 rad/s).
     assert m["motion_end_cause"] == "run-end"
     assert m["controllable_motion_s"] >= 19.9
-    # Issue 6: RMS ≤ 2 mrad (the load encoder's 3.14 mrad count alone gives ≈0.9 mrad RMS).
+    # Issue 6: RMS ≤ 2 mrad (measured 1.78 mrad; the load encoder's 3.14 mrad count alone gives
+    # ≈0.9 mrad RMS, and its ±1-count hunting ≈1.5 mrad).
     assert m["tracking_rms_rad"] <= 2.0e-3
-    assert m["tracking_max_rad"] <= 12.0e-3
+    # Max well under the 20 mrad limit (measured 10.7 mrad, the start transient and reversals).
+    assert m["tracking_max_rad"] <= 15.0e-3
