@@ -3,7 +3,9 @@
 Run: ``python benchmarks/bench_run_loop.py [--plans cpa staircase] [--seconds S] [--repeat 1]
 [--baseline REV]``
 
-Everything is measured in the same process, best of ``--repeat``, on SimRig (as-built, seed 0):
+Everything is measured in the same process as CPU time (``time.process_time``: on a shared
+machine wall time also counts waiting for a core), interleaved, best of ``--repeat``, on SimRig
+(as-built, seed 0):
 
 1. bare loop: ``read → plan.step → write → advance`` with nothing else (this tree's SimRig);
 2. ``run_plan`` of the *baseline*: ``acquisition/{run_loop,interlocks,dataset_writer,progress}.py``
@@ -70,13 +72,12 @@ def load_baseline(rev: str) -> dict[str, types.ModuleType]:
     return loaded
 
 
-def best_of(repeat: int, fn) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+def cpu_time(fn) -> float:
+    """CPU time of ``fn()`` in s (user + system of this process: robust on a shared machine,
+    where wall time also counts the time the process waits for a core)."""
+    t0 = time.process_time()
+    fn()
+    return time.process_time() - t0
 
 
 def csv_difference(a: Path, b: Path) -> str:
@@ -141,20 +142,23 @@ def main() -> None:
             for which in ("baseline", "this tree"):
                 variants.append((f"run_plan {which}, {label}",
                                  lambda s, truth=truth, which=which: looped(s, truth, which)))
-        results = {}
         for _, fn in variants:  # warm-up: imports, compiled kernels, file-system caches
             fn(0.05)
-        for label, fn in variants:
-            t_fixed = best_of(max(args.repeat, 3), lambda: fn(0.001))
-            t_long = best_of(args.repeat, lambda: fn(seconds))
-            results[label] = t_fixed, t_long
+        # interleaved repeats, best of each: a burst of load elsewhere hits all variants alike
+        fixed = {label: math.inf for label, _ in variants}
+        long = dict(fixed)
+        for _ in range(args.repeat):
+            for label, fn in variants:
+                fixed[label] = min(fixed[label], min(cpu_time(lambda: fn(0.001)) for _ in range(3)))
+                long[label] = min(long[label], cpu_time(lambda: fn(seconds)))
+        results = {label: (fixed[label], long[label]) for label, _ in variants}
         n = n_rows[plan_name]  # periods actually run (the plan may finish early)
         per = {label: (t_long - t_fixed) / n for label, (t_fixed, t_long) in results.items()}
         print(f"plan {plan_name!r}: {n} periods ({seconds} s planned), best of {args.repeat}, baseline {args.baseline[:7]}")
         bare_us = per["bare loop"]
         for label, cost in per.items():
             print(f"  {label:<34} {cost * 1e6:7.1f} us/period  real-time x{0.001 / cost:6.1f}  "
-                  f"x{cost / bare_us:.2f} of bare  (whole run {results[label][1]:.2f} s wall)")
+                  f"x{cost / bare_us:.2f} of bare  (whole run {results[label][1]:.2f} s CPU)")
         for truth, label in ((True, "all truth"), (False, "no truth")):
             b, t = per[f"run_plan baseline, {label}"], per[f"run_plan this tree, {label}"]
             same = csv_difference(last_out[f"baseline {truth}"] / "data.csv", last_out[f"this tree {truth}"] / "data.csv")

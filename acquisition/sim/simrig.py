@@ -144,7 +144,7 @@ class SimRig:
         self._command = SAFE_COMMAND
         self._torques = (0.0, 0.0)  # the held command as floats (what advance() passes on)
         self._rng = np.random.default_rng(self._seed)
-        self._noise_block = np.zeros((0, 3))
+        self._noise_block: list[list[float]] = []
         self._noise_pos = 0
         self._count_scale = {
             name: (spec.counts_per_rev / (2.0 * math.pi), 1 << spec.counter_bits)
@@ -244,14 +244,15 @@ class SimRig:
         }
 
     # --- internals ----------------------------------------------------------------------------
-    def _noise_counts(self) -> tuple[float, float, float]:
-        """Read noise for (flywheel, load, motor), drawn in blocks from the seeded generator."""
-        if self._noise_pos >= self._noise_block.shape[0]:
-            self._noise_block = self._params.encoder_noise_std_counts * self._rng.standard_normal((1024, 3))
+    def _noise_counts(self) -> list[float]:
+        """Read noise for (flywheel, load, motor), drawn in blocks of 1024 from the seeded generator."""
+        if self._noise_pos >= len(self._noise_block):
+            block = self._params.encoder_noise_std_counts * self._rng.standard_normal((1024, 3))
+            self._noise_block = block.tolist()  # rows as lists of Python floats (same values)
             self._noise_pos = 0
         row = self._noise_block[self._noise_pos]
         self._noise_pos += 1
-        return float(row[0]), float(row[1]), float(row[2])
+        return row
 
     def _counts(self, name: str, angle_rad: float, noise: float) -> int:
         counts_per_rad, modulus = self._count_scale[name]

@@ -1,0 +1,60 @@
+"""DatasetWriter formats rows a flush block at a time: same text as row by row, and a row it
+cannot write leaves a valid dataset (rows before it kept, closed 'aborted' with the reason)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from acquisition.dataset_writer import DatasetWriter
+from ident.dataset import read_dataset, row_template
+
+ENC = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
+COLS = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "motor_angle_cmd_rad", "truth_sphere_angle_rad")
+
+
+def _rows(rng, n):
+    return [(k * 0.001, int(a), int(b), int(c), float(x), float(y))
+            for k, a, b, c, x, y in zip(range(n), rng.integers(0, 2**32, n), rng.integers(0, 2**32, n),
+                                        rng.integers(0, 2**32, n), rng.normal(size=n) * 1e3,
+                                        rng.uniform(-1e-7, 1e7, n))]
+
+
+def test_block_text_equals_row_by_row_template(tmp_path, rng):
+    # 1234 rows at 1 kHz with a 0.25 s flush interval: several blocks of unequal length
+    rows = _rows(rng, 1234)
+    with DatasetWriter(tmp_path / "d", COLS, experiment="t", parameters={}, encoders=ENC) as w:
+        for row in rows[:600]:
+            w.append(row)
+        w.flush()  # an explicit flush between blocks
+        for row in rows[600:]:
+            w.append(list(row))  # a list is taken as its tuple
+    template = row_template(COLS)  # the format's own template (ident.dataset)
+    expected = ",".join(COLS) + "\n" + "".join(template % row for row in rows)
+    assert (tmp_path / "d" / "data.csv").read_text() == expected
+    assert read_dataset(tmp_path / "d").meta["n_rows"] == 1234
+
+
+def test_rows_reach_the_file_at_each_flush_interval(tmp_path, rng):
+    rows = _rows(rng, 400)
+    w = DatasetWriter(tmp_path / "d", COLS, experiment="t", parameters={}, encoders=ENC).open()
+    for row in rows[:251]:  # t_s 0 … 0.25 s: the 251st row reaches 0.25 s after the first
+        w.append(row)
+    text = (tmp_path / "d" / "data.csv").read_text()
+    assert text.count("\n") == 1 + 251
+    w.close()
+
+
+def test_unformattable_row_keeps_the_rows_before_it(tmp_path, rng):
+    rows = _rows(rng, 20)
+    bad = rows[7][:4] + ("not a number",) + rows[7][5:]
+    w = DatasetWriter(tmp_path / "d", COLS, experiment="t", parameters={}, encoders=ENC).open()
+    for row in rows[:7] + [bad] + rows[8:]:
+        w.append(row)
+    with pytest.raises(ValueError, match=r"data row 8 .*'not a number'.* 12 rows after it were dropped"):
+        w.close("complete")
+    ds = read_dataset(tmp_path / "d")
+    assert ds.status == "aborted"
+    assert "data row 8" in ds.reason
+    assert ds.meta["n_rows"] == 7
+    np.testing.assert_array_equal(ds.data["flywheel_counts"].to_numpy(), [r[1] for r in rows[:7]])
