@@ -262,9 +262,9 @@ class RemoteRig:
                 self._newest = (seq, body)
             elif seq in self._recent_set:
                 self.link_stats["duplicate_samples"] += 1
-            else:  # older than the newest, not seen before: reordered or delayed; counted as dropped then
+            else:  # older than the newest and not among the recent ones: reordered or delayed
                 self.link_stats["late_samples"] += 1
-                if self._rx_max - seq < _RECENT_WINDOW:
+                if self._rx_max - seq < _RECENT_WINDOW:  # inside the window it was counted dropped
                     self.link_stats["dropped_samples"] -= 1
                     self._remember(seq)
         elif t == P.MSG_ACK:

@@ -206,7 +206,10 @@ class SimTargetServer:
         """Serve until :meth:`stop` (every wait bounded by a control period or 20 ms)."""
         period_s = 0.001
         while not self._stop.is_set():
-            ticking = self.realtime and self._state in (P.STATE_RUNNING, P.STATE_FAULT) and self._rig is not None
+            # real time: the clock runs from the first COMMAND after START (until then the rig waits
+            # in the safe command, as the client may take a while to open its dataset)
+            ticking = self.realtime and self._rig is not None and (
+                self._state == P.STATE_FAULT or (self._state == P.STATE_RUNNING and self._wd_armed))
             if ticking:
                 period_s = float(self._rig.control_period_s)
                 timeout = max(0.0, min(_IDLE_POLL_S, self._next_tick - time.monotonic()))
@@ -228,6 +231,9 @@ class SimTargetServer:
                     self._handle(data, addr)
             now = time.monotonic()
             self._check_watchdog(now)
+            if not ticking and self.realtime and self._state == P.STATE_RUNNING and self._wd_armed:
+                ticking = True  # the first COMMAND arrived in this round
+                period_s = float(self._rig.control_period_s)
             if ticking and self._state in (P.STATE_RUNNING, P.STATE_FAULT):
                 n = 0
                 while now >= self._next_tick and n < MAX_CATCH_UP_PERIODS:
@@ -454,6 +460,8 @@ class SimTargetServer:
                     self._stats["missed_commands"] += seq - self._last_cmd_seq - 1
                 self._last_cmd_seq = seq
                 self._held = RigCommand(cmd.motor_torque_Nm, cmd.drive_torque_Nm)
+                if not self._wd_armed:
+                    self._next_tick = now  # the clock starts: this command is applied at once
                 self._last_cmd_time, self._wd_armed = now, True
             elif seq == self._last_cmd_seq:
                 self._stats["duplicate_commands"] += 1
