@@ -305,6 +305,47 @@ def test_killing_serve_sim_mid_run_leaves_an_aborted_readable_dataset(tmp_path):
     assert 300 <= len(ds.data) < 2413
 
 
+def test_sigterm_stops_serve_sim_cleanly():
+    proc, address = _start_serve_sim("--realtime")
+    try:
+        with RemoteRig(address, timeout_s=1.0) as rig:
+            assert rig.mode == "real-time" and rig.describe()["seed"] == SEED
+            rig.read()
+        proc.terminate()
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+    assert proc.returncode == 0
+    assert "stopped after 1 session(s)" in err
+
+
+def test_two_plans_on_one_remote_rig_continue_like_simrig(tmp_path):
+    """STOP after a plan and START for the next keep the rig where it is, as SimRig in process does."""
+    def two_plans(rig, where):
+        first = run_plan(rig, make_plan("ratio-test"), where / "a", progress=False, max_duration_s=0.4)
+        second = run_plan(rig, make_plan("spin-down", **SPIN_DOWN_SHORT), where / "b", progress=False,
+                          max_duration_s=0.4)
+        return first, second
+
+    sim = make_rig("sim", seed=SEED)
+    try:
+        two_plans(sim, tmp_path / "sim")
+    finally:
+        sim.close()
+    server = SimTargetServer(seed=SEED, watchdog_s=LOCKSTEP_WATCHDOG_S).start()
+    try:
+        with RemoteRig(server.address_text) as rig:
+            results = two_plans(rig, tmp_path / "remote")
+    finally:
+        server.stop()
+    assert [r.status for r in results] == ["complete", "complete"]
+    for name in ("a", "b"):
+        assert (tmp_path / "remote" / name / "data.csv").read_bytes() == (tmp_path / "sim" / name / "data.csv").read_bytes()
+    assert read_dataset(tmp_path / "remote" / "b").data["t_s"].iloc[0] == pytest.approx(0.4)
+
+
 @pytest.mark.hardware
 def test_hardware_target_handshake_and_one_sample():
     """Against a real target (DHCVT_RIG_ADDRESS=HOST:PORT): parameters arrive, one safe period runs."""
