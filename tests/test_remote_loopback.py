@@ -103,7 +103,7 @@ def test_no_target_is_a_clear_error():
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         address = f"127.0.0.1:{s.getsockname()[1]}"
-    with pytest.raises(RigError, match="(connection to target .* lost|no handshake answer)"):
+    with pytest.raises(RigError, match="(no target listening at 127.0.0.1:[0-9]+ .port unreachable|no handshake answer)"):
         RemoteRig(address, connect_timeout_s=0.5)
 
 

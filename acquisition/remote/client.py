@@ -132,6 +132,7 @@ class RemoteRig:
         self._cur_seq = -1
         self._sample: RigSample | None = None
         self._fault_text: str | None = None
+        self._connected = False
         self.link_stats: dict[str, int] = dict.fromkeys(
             ("samples_received", "duplicate_samples", "late_samples", "dropped_samples", "skipped_samples",
              "retransmits", "malformed", "foreign"), 0)
@@ -147,6 +148,7 @@ class RemoteRig:
             self._sock.close()
             self._closed = True
             raise
+        self._connected = True
 
     # --- handshake ----------------------------------------------------------------------------
     def _handshake(self, timeout_s: float, version: int) -> None:
@@ -205,10 +207,16 @@ class RemoteRig:
         try:
             self._sock.send(data)
         except ConnectionRefusedError:
-            raise RigError(f"RemoteRig: connection to target {self._address} lost (port unreachable: the "
-                           "target is not listening any more)") from None
+            raise self._refused() from None
         except OSError as exc:
             raise RigError(f"RemoteRig: sending to target {self._address} failed: {exc}") from None
+
+    def _refused(self) -> RigError:
+        if not self._connected:
+            return RigError(f"RemoteRig: no target listening at {self._address} (port unreachable); is "
+                            "`dhcvt serve-sim` or the target running there?")
+        return RigError(f"RemoteRig: connection to target {self._address} lost (port unreachable: the target is "
+                        "not listening any more)")
 
     def _recv_until(self, deadline: float) -> bytes | None:
         """One datagram, or ``None`` when ``deadline`` (monotonic s) passes first."""
@@ -218,8 +226,7 @@ class RemoteRig:
             except (BlockingIOError, InterruptedError):
                 pass
             except ConnectionRefusedError:
-                raise RigError(f"RemoteRig: connection to target {self._address} lost (port unreachable: the "
-                               "target is not listening any more)") from None
+                raise self._refused() from None
             except OSError as exc:
                 raise RigError(f"RemoteRig: receiving from target {self._address} failed: {exc}") from None
             wait = deadline - time.monotonic()
