@@ -107,6 +107,9 @@ class DatasetWriter:
         self._template = row_template(self.columns)
         self._block_template = ""
         self._block_template_n = 0
+        self._use_kernel = True  # format blocks with acquisition._csv_kernel (same text)
+        self._kinds: Any = None
+        self._format_rows: Any = None
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -177,6 +180,16 @@ class DatasetWriter:
             self.flush()
             self._last_flush_t_s = t_s
 
+    def _load_kernel(self) -> None:
+        """Import the compiled formatter (:mod:`acquisition._csv_kernel`) on the first flush."""
+        self._use_kernel = False  # one attempt per writer
+        try:
+            from acquisition import _csv_kernel
+        except ImportError:  # pragma: no cover - numba is a dependency of the simulator
+            return
+        self._kinds = _csv_kernel.column_kinds(self._template)
+        self._format_rows = _csv_kernel.format_rows
+
     def _format_block(self, rows: Sequence[tuple[Any, ...]]) -> str:
         """The CSV text of ``rows``: the row template repeated, applied once to all values."""
         n = len(rows)
@@ -199,6 +212,13 @@ class DatasetWriter:
             return
         rows = self._rows
         self._rows = []
+        if self._kinds is None and self._use_kernel:
+            self._load_kernel()
+        if self._kinds is not None:
+            chunk = self._format_rows(rows, self._kinds)  # compiled; None: use the template
+            if chunk is not None:
+                self._write_bytes(chunk)
+                return
         try:
             text = self._format_block(rows)
         except (TypeError, ValueError, OverflowError):
