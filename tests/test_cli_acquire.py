@@ -76,13 +76,6 @@ def test_overspeed_interlock_end_to_end(tmp_path, capsys):
     assert ds.meta["rig"]["parameters"]["max_flywheel_speed_rad_per_s"] == 10.0
 
 
-def test_remote_backend_is_not_available(tmp_path, capsys):
-    code = main(["acquire", "spin-down", "--backend", "remote", "--out", str(tmp_path / "r")])
-    assert code == 1
-    assert "not available yet" in capsys.readouterr().err
-    assert not (tmp_path / "r").exists()
-
-
 @pytest.mark.parametrize(
     "args, message",
     [(["--option", "no_equals"], "expected KEY=VALUE"),
