@@ -24,8 +24,8 @@ feed-forward; ``servo_tuning="modified"`` reproduces the report's gains.
 
 Issue 6 (tracking ≤ 2 mrad RMS with compensation and friction feed-forward, as built)
 ------------------------------------------------------------------------------------
-Measured on ``as-built``, seed 0, the exported /tmp/ds compensator and friction of the issue
-(``dhcvt acquire cpa --backend sim --option input_friction=F.json --option compensator=C.json``,
+Measured on ``as-built``, seed 0, with a compensator and friction fitted from encoder data of
+minor-loops/sweep and spin-down runs (as ``dhcvt demo`` does) (``dhcvt acquire cpa --backend sim --option input_friction=F.json --option compensator=C.json``,
 scored by ``ident.validation_metrics.cpa_metrics``); RMS/max of the load tracking error over
 the 30 s motion phase, all of it controllable:
 
