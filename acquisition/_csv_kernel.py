@@ -12,8 +12,7 @@ call instead of one C ``%`` conversion per value). The text is the same as
 * counts as decimal integers (``%d``) when they are integral and below 2**53;
 * ``t_s`` as the text the caller gives (``%s``, Python's shortest repr).
 
-Anything else (non-finite, |x| outside 1e-280 … 1e280, a near-tie, a non-integral or huge
-count) makes :func:`format_block` return a negative value and the caller uses the ``%``
+Anything else (non-finite, a near-tie, a non-integral or huge count) makes :func:`format_block` return a negative value and the caller uses the ``%``
 template for the block. References: C11 §7.21.6.1 (``%g``); Dekker (1971), "A floating-point
 technique for extending the available precision", Numer. Math. 18 (exact product).
 """
@@ -27,26 +26,30 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-#: Range of k in the table of 10**k; 134217729·10**k must stay finite (Veltkamp split).
-_K_MIN, _K_MAX = -275, 295
+#: Range of k in the table of powers of ten (every finite nonzero double needs k in it).
+_K_MIN, _K_MAX = -300, 340
+#: Powers of ten beyond [-275, 295] are stored scaled by 2**∓256 (and the value by 2**±256,
+#: exactly), so that no table entry or scaled value overflows in Dekker's split.
+_K_SAFE_MIN, _K_SAFE_MAX, _SCALE_BITS = -275, 295, 256
 #: Largest count written by the kernel (integers up to 2**53 are exact in a float64).
 _COUNT_MAX = 9007199254740992.0
-#: Magnitudes the kernel writes; outside them the template is used.
-_ABS_MIN, _ABS_MAX = 1e-280, 1e280
 
 
-def _pow10_table() -> tuple[np.ndarray, np.ndarray]:
-    """10**k for k in [_K_MIN, _K_MAX] as double-doubles (hi + lo), from exact rationals."""
-    hi = np.empty(_K_MAX - _K_MIN + 1)
-    lo = np.empty_like(hi)
+def _pow10_table() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """10**k·2**(−s) for k in [_K_MIN, _K_MAX] as double-doubles (hi + lo) from exact
+    rationals, and the factor 2**s by which the value is scaled (s = 0, ±256)."""
+    n = _K_MAX - _K_MIN + 1
+    hi, lo, scale = np.empty(n), np.empty(n), np.empty(n)
     for i, k in enumerate(range(_K_MIN, _K_MAX + 1)):
-        exact = Fraction(10) ** k
+        s = _SCALE_BITS if k > _K_SAFE_MAX else (-_SCALE_BITS if k < _K_SAFE_MIN else 0)
+        exact = Fraction(10) ** k / Fraction(2) ** s
         hi[i] = float(exact)
         lo[i] = float(exact - Fraction(hi[i]))
-    return hi, lo
+        scale[i] = math.ldexp(1.0, s)
+    return hi, lo, scale
 
 
-POW10_HI, POW10_LO = _pow10_table()
+POW10_HI, POW10_LO, POW10_SCALE = _pow10_table()
 #: ASCII of "00", "01", …, "99" (two digits per table entry).
 _PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode("ascii"), dtype=np.uint8).copy()
 
@@ -61,13 +64,16 @@ def _two_prod(a, b):
     return p, e
 
 @njit(cache=True)
-def _digits12(ax, E, hi, lo):
+def _digits12(ax, E, hi, lo, scale):
     """(D, ok): D = ax·10**(11−E) rounded to the nearest integer; ok is False within 1e-9 of a
     tie (the double-double product is good to ~1e-20 there, but the kernel does not decide)."""
     k = 11 - E
     i = k - _K_MIN
-    p, e = _two_prod(ax, hi[i])
-    e += ax * lo[i]
+    if i < 0 or i >= hi.shape[0]:
+        return 0, False
+    a = ax * scale[i]  # exact: a power of two, and the result is a normal double
+    p, e = _two_prod(a, hi[i])
+    e += a * lo[i]
     n = math.floor(p)
     frac = (p - n) + e
     if frac < 0.0:
@@ -95,9 +101,9 @@ def _put_uint(out, pos, v):
     return pos + n
 
 @njit(cache=True)
-def format_g12(out, pos, x, hi, lo, dig):
+def format_g12(out, pos, x, hi, lo, scale, dig):
     """Write ``x`` as C's ``%.12g`` at ``out[pos:]``; return the new pos, or −1 when the value
-    must go through the template (non-finite, outside [_ABS_MIN, _ABS_MAX], near a tie).
+    must go through the template (non-finite, near a tie).
 
     ``dig`` is a scratch array of 12 uint8. %g (C11 7.21.6.1): with P = 12 significant digits
     and X the decimal exponent of the *rounded* value, fixed notation with P − 1 − X decimals if
@@ -112,20 +118,18 @@ def format_g12(out, pos, x, hi, lo, dig):
         out[pos] = 48
         return pos + 1
     ax = abs(x)
-    if ax < _ABS_MIN or ax > _ABS_MAX:
-        return -1
     E = int(math.floor(math.log10(ax)))
-    d, ok = _digits12(ax, E, hi, lo)
+    d, ok = _digits12(ax, E, hi, lo, scale)
     if not ok:
         return -1
     if d >= 1000000000000:
         E += 1
-        d, ok = _digits12(ax, E, hi, lo)
+        d, ok = _digits12(ax, E, hi, lo, scale)
         if not ok:
             return -1
     elif d < 100000000000:
         E -= 1
-        d, ok = _digits12(ax, E, hi, lo)
+        d, ok = _digits12(ax, E, hi, lo, scale)
         if not ok:
             return -1
     if d >= 1000000000000 or d < 100000000000:
@@ -178,7 +182,7 @@ def format_g12(out, pos, x, hi, lo, dig):
     return pos
 
 @njit(cache=True)
-def format_block(values, kinds, t_text, t_offsets, hi, lo, out):
+def format_block(values, kinds, t_text, t_offsets, hi, lo, scale, out):
     """Write the CSV lines of ``values`` (n rows × m columns, float64) into ``out`` (uint8).
 
     ``kinds[c]``: 0 = text given in ``t_text[t_offsets[r]:t_offsets[r + 1]]`` (``t_s``),
@@ -202,7 +206,7 @@ def format_block(values, kinds, t_text, t_offsets, hi, lo, out):
                     return -1 - r
                 pos = _put_uint(out, pos, np.int64(v))
             else:
-                pos = format_g12(out, pos, v, hi, lo, dig)
+                pos = format_g12(out, pos, v, hi, lo, scale, dig)
                 if pos < 0:
                     return -1 - r
         out[pos] = 10; pos += 1
@@ -239,7 +243,7 @@ def format_rows(rows: Sequence[tuple[Any, ...]], kinds: np.ndarray) -> bytes | N
     -------
     bytes or None
         None when some value needs the template (not a number, non-finite, a near-tie, a
-        non-integral, negative or huge count, a magnitude outside 1e-280 … 1e280).
+        non-integral, negative or huge count).
     """
     try:
         values = np.array(rows, dtype=np.float64)
@@ -259,7 +263,7 @@ def format_rows(rows: Sequence[tuple[Any, ...]], kinds: np.ndarray) -> bytes | N
         t_bytes = np.zeros(0, dtype=np.uint8)
         offsets = np.zeros(len(rows) + 1, dtype=np.int64)
     out = np.empty(values.shape[0] * (values.shape[1] * 21 + 1) + t_bytes.shape[0], dtype=np.uint8)
-    n = format_block(values, kinds, t_bytes, offsets, POW10_HI, POW10_LO, out)
+    n = format_block(values, kinds, t_bytes, offsets, POW10_HI, POW10_LO, POW10_SCALE, out)
     if n < 0:
         return None
     return out[:n].tobytes()

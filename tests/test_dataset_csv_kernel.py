@@ -25,7 +25,7 @@ ENC = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
 
 def _g12(x: float) -> str | None:
     out = np.empty(64, np.uint8)
-    n = ck.format_g12(out, 0, x, ck.POW10_HI, ck.POW10_LO, np.empty(12, np.uint8))
+    n = ck.format_g12(out, 0, x, ck.POW10_HI, ck.POW10_LO, ck.POW10_SCALE, np.empty(12, np.uint8))
     return None if n < 0 else out[:n].tobytes().decode("ascii")
 
 
@@ -40,27 +40,29 @@ def _near_tie(x: float) -> bool:
 
 
 @settings(max_examples=3000, deadline=None)
-@given(st.floats(allow_nan=True, allow_infinity=True))
+@given(st.floats(allow_nan=True, allow_infinity=True) | st.integers(0, 2**64 - 1).map(
+    lambda bits: float(np.array(bits, dtype=np.uint64).view(np.float64))))  # any bit pattern too
 def test_any_float_is_written_as_percent_12g_or_declined(x):
     text = _g12(x)
     if text is not None:
         assert text == "%.12g" % x
-    else:  # declined only where documented: non-finite, out of range, near a tie
-        assert not math.isfinite(x) or not (1e-280 <= abs(x) <= 1e280) or _near_tie(x)
+    else:  # declined only where documented: non-finite or near a tie
+        assert not math.isfinite(x) or _near_tie(x)
 
 
 @pytest.mark.parametrize("x", [
     0.0, -0.0, 1.0, -1.0, 0.5, 0.1, 1e-4, 1e-5, 9.99999999999e-5, 9.9999999999949e-5,  # %g switch at 1e-4
     999999999999.0, 999999999999.4, 999999999999.6, 1e12, 1e11, 99999999999.96,       # and at 1e12
     2.0 ** -20, 1.0 / 3.0, -2.0 / 3.0, 1e-280, 1e280, 123456.789, 4294967295.0,
+    5e-324, 2.2250738585072014e-308, 1e-300, 8.618079171035e-290, 1.7976931348623157e308, 1e300,  # extremes
 ])
 def test_edge_values_match_the_c_format(x):
     assert _g12(x) == "%.12g" % x
 
 
-def test_exact_ties_and_extremes_are_declined():
+def test_exact_ties_and_non_finite_values_are_declined():
     # 123456789012.5 is exact in binary and a tie at 12 digits: C rounds it to even (…012)
-    for x in (123456789012.5, 5e-324, 1e-300, 1.7e308, math.inf, math.nan):
+    for x in (123456789012.5, -1234567.890625, math.inf, -math.inf, math.nan):  # both exact in binary
         assert _g12(x) is None
 
 
