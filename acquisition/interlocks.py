@@ -243,12 +243,13 @@ class Interlocks:
         """Forget all history (start of a run)."""
         lim = self.limits
         self._last_t_s: float | None = None
-        self._raw: dict[str, int] = {}
-        self._unwrapped: dict[str, int] = {}
+        # raw and unwrapped counts of (flywheel, load, motor), set by the first sample
+        self._counters: tuple[int, int, int, int, int, int] = (0, 0, 0, 0, 0, 0)
         self._fly_hist: deque[tuple[float, int]] = deque(maxlen=lim.speed_window_periods + 1)
         self._motor_torque_cmd_Nm = 0.0
         self._drive_torque_cmd_Nm = 0.0
         self._frozen: dict[str, tuple[int | None, float | None]] = {}
+        self._frozen_motor: tuple[int | None, float | None] = (None, None)  # (unwrapped count, since t_s)
         self.flywheel_speed_rad_per_s = 0.0
         self.motor_angle_rad = 0.0
         self.sphere_angle_rad = self._m2s.sphere_angle_at_motor_zero_rad
@@ -281,20 +282,6 @@ class Interlocks:
         return (-rfr2 * (1.0 + lim.planetary_constant) + lim.planetary_constant * math.tan(phi_c)) / rfr2
 
     # -- helpers -----------------------------------------------------------------------------
-
-    def _unwrap(self, name: str, raw: int) -> int:
-        bits = int(self.encoders[name].counter_bits)
-        modulus = 1 << bits
-        if name not in self._raw:
-            value = raw - modulus if raw >= modulus // 2 else raw  # two's complement start
-        else:
-            delta = (raw - self._raw[name]) % modulus
-            if delta >= modulus // 2:
-                delta -= modulus
-            value = self._unwrapped[name] + delta
-        self._raw[name] = raw
-        self._unwrapped[name] = value
-        return value
 
     def _validated(self, sample: RigSample | None) -> tuple[float, int, int, int]:
         """Full validation of a sample that the fast path did not accept.
@@ -377,20 +364,20 @@ class Interlocks:
                     f"interlock watchdog: sample missing: t_s jumped {dt:.6f} s from {last_t_s:.6f} "
                     f"(more than {lim.max_time_gap_periods} control periods of {self.control_period_s} s)"
                 )
-            # unwrap the counters (shortest signed step modulo the counter range)
-            raw, unwrapped = self._raw, self._unwrapped
-            delta = (motor_raw - raw["motor"]) % mod_m
-            motor = unwrapped["motor"] + (delta - mod_m if delta >= mod_m >> 1 else delta)
-            delta = (fly_raw - raw["flywheel"]) % mod_f
-            fly = unwrapped["flywheel"] + (delta - mod_f if delta >= mod_f >> 1 else delta)
-            delta = (load_raw - raw["load"]) % mod_l
-            load = unwrapped["load"] + (delta - mod_l if delta >= mod_l >> 1 else delta)
-            raw["motor"], raw["flywheel"], raw["load"] = motor_raw, fly_raw, load_raw
-            unwrapped["motor"], unwrapped["flywheel"], unwrapped["load"] = motor, fly, load
-        else:
-            motor = self._unwrap("motor", motor_raw)
-            fly = self._unwrap("flywheel", fly_raw)
-            self._unwrap("load", load_raw)
+            # unwrap the counters (shortest signed step modulo the counter range); the state
+            # (raw, unwrapped) of the three counters lives in one tuple
+            prev_f, prev_l, prev_m, fly, load, motor = self._counters
+            delta = (motor_raw - prev_m) % mod_m
+            motor += delta - mod_m if delta >= mod_m >> 1 else delta
+            delta = (fly_raw - prev_f) % mod_f
+            fly += delta - mod_f if delta >= mod_f >> 1 else delta
+            delta = (load_raw - prev_l) % mod_l
+            load += delta - mod_l if delta >= mod_l >> 1 else delta
+        else:  # first sample: two's complement start
+            motor = motor_raw - mod_m if motor_raw >= mod_m >> 1 else motor_raw
+            fly = fly_raw - mod_f if fly_raw >= mod_f >> 1 else fly_raw
+            load = load_raw - mod_l if load_raw >= mod_l >> 1 else load_raw
+        self._counters = (fly_raw, load_raw, motor_raw, fly, load, motor)
         self._last_t_s = t_s = float(t_s)
 
         # end stops from the motor encoder through the nominal kinematics (plain-float form of
@@ -421,7 +408,20 @@ class Interlocks:
 
         # a counter frozen while its actuator is commanded to move: the motor counter against
         # the motor torque limit, the flywheel counter against the drive torque limit (if set)
-        self._check_frozen("motor", motor, self._motor_torque_cmd_Nm, self._motor_push_Nm, motor_raw, t_s)
+        # (the motor check inline: it runs every cycle; same logic as _check_frozen)
+        if abs(self._motor_torque_cmd_Nm) >= self._motor_push_Nm:
+            last, since = self._frozen_motor
+            if last != motor:
+                self._frozen_motor = (motor, t_s)
+            elif since is None:
+                self._frozen_motor = (motor, t_s)
+            elif t_s - since >= lim.frozen_counter_timeout_s:
+                raise InterlockTripped(
+                    f"interlock watchdog: motor counter frozen at {motor_raw} for {t_s - since:.3f} s while "
+                    f"{self._motor_torque_cmd_Nm:.4f} N·m is commanded (t_s={t_s:.6f})"
+                )
+        else:
+            self._frozen_motor = (motor, None)
         if self._drive_push_Nm is not None:
             self._check_frozen("flywheel", fly, self._drive_torque_cmd_Nm, self._drive_push_Nm, fly_raw, t_s)
 
