@@ -137,6 +137,12 @@ class DatasetWriter:
         write_json_atomic(self.out_dir / META_FILE, self.meta)
         self._fh = open(self.out_dir / DATA_FILE, "ab", buffering=0)
         self._write_bytes(header_line(self.columns).encode("utf-8"))
+        # Load (and run once) the compiled formatter now, not at the first flush: on hardware
+        # the loop runs in real time and must not stall for an import or a compilation.
+        if self._use_kernel:
+            self._load_kernel()
+            if self._kinds is not None:
+                self._format_rows([(0.0,) * len(self.columns)], self._kinds)
         return self
 
     def __enter__(self) -> "DatasetWriter":
@@ -181,7 +187,7 @@ class DatasetWriter:
             self._last_flush_t_s = t_s
 
     def _load_kernel(self) -> None:
-        """Import the compiled formatter (:mod:`acquisition._csv_kernel`) on the first flush."""
+        """Import the compiled formatter (:mod:`acquisition._csv_kernel`), once per writer."""
         self._use_kernel = False  # one attempt per writer
         try:
             from acquisition import _csv_kernel
@@ -210,29 +216,28 @@ class DatasetWriter:
         """
         if self._fh is None or not self._rows:
             return
+        # Format first, then drop the rows from the buffer and write: an interrupt
+        # (KeyboardInterrupt from SIGINT/SIGTERM) while formatting leaves every row buffered
+        # for close(); only the write itself can be cut short, as with any write.
         rows = self._rows
+        chunk = self._format_rows(rows, self._kinds) if self._kinds is not None else None  # compiled
+        if chunk is None:  # the template (and the error path)
+            try:
+                chunk = self._format_block(rows).encode("utf-8")
+            except (TypeError, ValueError, OverflowError):
+                text, bad, error = self._format_until_bad(rows)
+                self._rows = []
+                self.n_rows -= len(rows) - bad
+                if text:
+                    self._write_bytes(text.encode("utf-8"))
+                first_row = self.n_rows + 1  # 1-based data row of the culprit
+                raise ValueError(
+                    f"DatasetWriter({self.out_dir}): data row {first_row} {rows[bad]!r} cannot be written with "
+                    f"the row format for columns {list(self.columns)} ({error}); expected numbers (ints for "
+                    f"*_counts); it and the {len(rows) - bad - 1} rows after it were dropped"
+                ) from None
         self._rows = []
-        if self._kinds is None and self._use_kernel:
-            self._load_kernel()
-        if self._kinds is not None:
-            chunk = self._format_rows(rows, self._kinds)  # compiled; None: use the template
-            if chunk is not None:
-                self._write_bytes(chunk)
-                return
-        try:
-            text = self._format_block(rows)
-        except (TypeError, ValueError, OverflowError):
-            text, bad, error = self._format_until_bad(rows)
-            self.n_rows -= len(rows) - bad
-            if text:
-                self._write_bytes(text.encode("utf-8"))
-            first_row = self.n_rows + 1  # 1-based data row of the culprit
-            raise ValueError(
-                f"DatasetWriter({self.out_dir}): data row {first_row} {rows[bad]!r} cannot be written with the "
-                f"row format for columns {list(self.columns)} ({error}); expected numbers (ints for *_counts); "
-                f"it and the {len(rows) - bad - 1} rows after it were dropped"
-            ) from None
-        self._write_bytes(text.encode("utf-8"))
+        self._write_bytes(chunk)
 
     def _format_until_bad(self, rows: Sequence[tuple[Any, ...]]) -> tuple[str, int, str]:
         """Text of the rows before the first unformattable one, its index and the error text."""

@@ -1,6 +1,6 @@
 """Crash safety with real processes: SIGKILL at random points, SIGTERM and SIGINT.
 
-A child process runs the real run loop and writer on the fake rig (a 120 s plan that never
+A child process runs the real run loop and writer on the fake rig (a 3600 s plan that never
 finishes in the test) and prints the run time its plan has reached. After the kill:
 
 * ``meta.json`` exists and says ``running`` (nothing closed it);
@@ -40,7 +40,7 @@ def report(sample):
 out = sys.argv[1]
 sys.stdout.write("ready\n"); sys.stdout.flush()
 try:
-    run_plan(FakeRig(), ConstantPlan(duration_s=120.0, drive_torque_Nm=0.001, on_step=report), out,
+    run_plan(FakeRig(), ConstantPlan(duration_s=3600.0, drive_torque_Nm=0.001, on_step=report), out,
              progress=False, flush_interval_s=0.25)
 except KeyboardInterrupt:
     sys.exit(130)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from acquisition.rig import RigCommand, RigSample
@@ -61,3 +62,22 @@ def test_non_finite_command_is_rejected_and_not_held():
     rig.enter_safe_state()
     rig.advance()
     assert rig.read().truth["drive_torque_applied_Nm"] == 0.0
+
+
+@pytest.mark.parametrize("noise", [True, False])
+def test_compiled_observation_equals_the_python_formulas_bit_for_bit(noise, rng):
+    # physics.observe (compiled) against SimRig._reference_sample (plain Python, the
+    # definition): every count and truth value identical, including the energies (x ** 2 is
+    # libm pow in Python, which differs from x * x in the last bit now and then)
+    rig = SimRig(load_rig_params("as-built"), seed=7, encoder_noise=noise)
+    first = rig._reference_sample(tuple(float(v) for v in rig._noise_block[0]))
+    assert rig.read() == first  # the sample at t = 0 uses the first noise row too
+    for k in range(3000):
+        rig.write(RigCommand(float(rng.uniform(-0.3, 0.3)), float(rng.uniform(-1.0, 3.0))))
+        rig.advance()
+        used = rig._noise_block[rig._noise_pos - 1] if rig._noisy else np.zeros(3)
+        ref = rig._reference_sample(tuple(float(v) for v in used))
+        got = rig.read()
+        assert (got.t_s, got.flywheel_counts, got.load_counts, got.motor_counts) == (
+            ref.t_s, ref.flywheel_counts, ref.load_counts, ref.motor_counts)
+        assert got.truth == ref.truth, k

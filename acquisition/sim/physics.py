@@ -421,6 +421,82 @@ def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub
     return ok
 
 
+#: Layout of the parameter array of :func:`observe`.
+(Q_IF, Q_JH, Q_JL, Q_K1, Q_K2, Q_X, Q_RFR2, Q_CPR_FLYWHEEL, Q_CPR_LOAD, Q_CPR_MOTOR, Q_TWO) = range(11)
+N_OBSERVE_PARAM = 11
+
+
+def pack_observe_params(p: np.ndarray, counts_per_rad: tuple[float, float, float]) -> np.ndarray:
+    """Parameter array of :func:`observe`: energies, ratio map, counts per rad, and 2.0."""
+    q = np.zeros(N_OBSERVE_PARAM)
+    q[Q_IF], q[Q_JH], q[Q_JL], q[Q_K1], q[Q_K2] = p[P_IF], p[P_JH], p[P_JL], p[P_K1], p[P_K2]
+    q[Q_X], q[Q_RFR2] = p[P_X], p[P_RFR2]
+    q[Q_CPR_FLYWHEEL], q[Q_CPR_LOAD], q[Q_CPR_MOTOR] = counts_per_rad
+    q[Q_TWO] = 2.0  # a run-time exponent: pow(x, 2.0) stays a libm call (see observe)
+    return q
+
+
+@njit(cache=True)
+def observe(s, q, noise, i):
+    """Truth channels and pre-modulo encoder counts of the state ``s``.
+
+    No fast-math, and every value is computed by the same operations in the same order as
+    the plain-Python formulas of ``SimRig`` (``x ** 2`` in Python is libm ``pow(|x|, 2.0)``,
+    which differs from ``x * x`` in the last bit for about 1 value in 1000; the exponent is
+    read from ``q`` so that the compiler keeps the ``pow`` call), so the results are
+    bit-identical to them.
+
+    Parameters
+    ----------
+    s : ndarray
+        Physics state (``S_*`` layout).
+    q : ndarray
+        :func:`pack_observe_params`.
+    noise : ndarray, shape (n, 3)
+        Read noise in counts of (flywheel, load, motor); row ``i`` is used.
+
+    Returns
+    -------
+    counts : tuple of 3 floats
+        ``floor(angle·counts_per_rad + noise)`` of the flywheel, load and motor encoders.
+    truth : tuple of 20 floats
+        In the order of ``acquisition.sim.simrig.TRUTH_KEYS``.
+    """
+    two = q[Q_TWO]
+    phi = s[S_SPHERE_ANGLE]
+    wf = s[S_FLYWHEEL_VEL]
+    wh = s[S_HEMI_VEL]
+    wl = s[S_LOAD_VEL]
+    d1 = s[S_DEFL1]
+    d2 = s[S_DEFL2]
+    X = q[Q_X]
+    rfr2 = q[Q_RFR2]
+    kin = 0.5 * (q[Q_IF] * math.pow(abs(wf), two) + q[Q_JH] * math.pow(abs(wh), two)
+                 + q[Q_JL] * math.pow(abs(wl), two))
+    spring = 0.5 * (q[Q_K1] * math.pow(abs(d1), two) + q[Q_K2] * math.pow(abs(d2), two))
+    thf = s[S_FLYWHEEL_ANGLE]
+    thl = s[S_LOAD_ANGLE]
+    thm = s[S_MOTOR_ANGLE]
+    counts = (np.floor(thf * q[Q_CPR_FLYWHEEL] + noise[i, 0]), np.floor(thl * q[Q_CPR_LOAD] + noise[i, 1]),
+              np.floor(thm * q[Q_CPR_MOTOR] + noise[i, 2]))
+    truth = (
+        phi, s[S_SPHERE_VEL], (-rfr2 * (1.0 + X) + X * math.tan(phi)) / rfr2,
+        thf, wf, thl, wl, wh, thm, s[S_MOTOR_VEL],
+        s[S_TAU_MOTOR], s[S_TAU_DRIVE], s[S_TAU_FRICTION_IN], s[S_TAU_FRICTION_OUT], s[S_TAU_LUGRE],
+        s[S_TAU_TRANSMISSION], kin, spring, s[S_E_DAMPER] + s[S_E_FRICTION_IN] + s[S_E_FRICTION_OUT],
+        s[S_W_DRIVE],
+    )
+    return counts, truth
+
+
+@njit(cache=True)
+def advance_and_observe(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub, h, q, noise, i):
+    """:func:`advance_control_period` then :func:`observe`, one call: ``(ok, counts, truth)``."""
+    ok = advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub, h)
+    counts, truth = observe(s, q, noise, i)
+    return ok, counts, truth
+
+
 @njit(cache=True)
 def run_open_loop(s, p, motor_torque_Nm, drive_torque_Nm, n_sub, h, record):
     """Advance len(motor_torque_Nm) control periods and record the state after each.

@@ -118,7 +118,7 @@ class SimRig:
         self._n_sub = params.physics_steps_per_control
         self._h = params.control_period_s / params.physics_steps_per_control
         self._period_s = params.control_period_s
-        self._advance_kernel = ph.advance_control_period
+        self._step_kernel = ph.advance_and_observe
         self._closed = False
         self.reset()
 
@@ -144,7 +144,7 @@ class SimRig:
         self._command = SAFE_COMMAND
         self._torques = (0.0, 0.0)  # the held command as floats (what advance() passes on)
         self._rng = np.random.default_rng(self._seed)
-        self._noise_block: list[list[float]] = []
+        self._noise_block = np.zeros((1 if not (self._noise and params.encoder_noise_std_counts > 0) else 0, 3))
         self._noise_pos = 0
         self._count_scale = {
             name: (spec.counts_per_rev / (2.0 * math.pi), 1 << spec.counter_bits)
@@ -154,8 +154,11 @@ class SimRig:
         self._count_scales = tuple(self._count_scale[name] for name in ("flywheel", "load", "motor"))
         p_list = self._p_list
         self._energy_params = (p_list[ph.P_IF], p_list[ph.P_JH], p_list[ph.P_JL], p_list[ph.P_K1], p_list[ph.P_K2])
+        self._q = ph.pack_observe_params(self._p, tuple(scale for scale, _ in self._count_scales))
         self._energy0 = self._total_energy()
-        self._sample = self._make_sample()
+        i = self._next_noise_row()  # first: it may draw a new block
+        counts, truth = ph.observe(self._s, self._q, self._noise_block, i)
+        self._sample = self._sample_of(counts, truth)
 
     def close(self) -> None:
         """Release the backend; later calls raise RigError."""
@@ -219,11 +222,14 @@ class SimRig:
         if self._closed:
             raise RigError("SimRig: the rig is closed")
         motor_Nm, drive_Nm = self._torques
-        ok = self._advance_kernel(self._s, self._p, motor_Nm, drive_Nm, self._n_sub, self._h)
+        i = self._next_noise_row()  # before reading self._noise_block: it may draw a new block
+        ok, counts, truth = self._step_kernel(
+            self._s, self._p, motor_Nm, drive_Nm, self._n_sub, self._h, self._q, self._noise_block, i
+        )
         self._k += 1
         if not ok:
             raise RigError(f"SimRig: state became non-finite at t = {self.t_s:.4f} s (numerical blow-up)")
-        self._sample = self._make_sample()
+        self._sample = self._sample_of(counts, truth)
 
     def enter_safe_state(self) -> None:
         """Drive off, reconfiguration motor unpowered. Never raises."""
@@ -244,15 +250,16 @@ class SimRig:
         }
 
     # --- internals ----------------------------------------------------------------------------
-    def _noise_counts(self) -> list[float]:
-        """Read noise for (flywheel, load, motor), drawn in blocks of 1024 from the seeded generator."""
-        if self._noise_pos >= len(self._noise_block):
-            block = self._params.encoder_noise_std_counts * self._rng.standard_normal((1024, 3))
-            self._noise_block = block.tolist()  # rows as lists of Python floats (same values)
+    def _next_noise_row(self) -> int:
+        """Row of :attr:`_noise_block` with the read noise of the next sample (flywheel, load,
+        motor, counts); blocks of 1024 rows are drawn from the seeded generator as needed."""
+        if not self._noisy:
+            return 0  # the block is one row of zeros
+        if self._noise_pos >= self._noise_block.shape[0]:
+            self._noise_block = self._params.encoder_noise_std_counts * self._rng.standard_normal((1024, 3))
             self._noise_pos = 0
-        row = self._noise_block[self._noise_pos]
         self._noise_pos += 1
-        return row
+        return self._noise_pos - 1
 
     def _counts(self, name: str, angle_rad: float, noise: float) -> int:
         counts_per_rad, modulus = self._count_scale[name]
@@ -262,8 +269,26 @@ class SimRig:
         kin, spring = ph.drive_train_energy_J(self._s, self._p)
         return kin + spring
 
-    def _make_sample(
+    def _sample_of(self, counts: tuple[float, float, float], truth: tuple[float, ...],
+                   _new: Any = object.__new__, _keys: tuple[str, ...] = TRUTH_KEYS) -> RigSample:
+        """The RigSample of :func:`physics.observe`'s output (counts modulo the counter range).
+
+        Hot path: filled without the dataclass ``__init__`` (same fields, same values).
+        """
+        (_, mod_f), (_, mod_l), (_, mod_m) = self._count_scales
+        sample = _new(RigSample)
+        sample.__dict__.update(
+            t_s=self._k * self._period_s,
+            flywheel_counts=int(counts[0]) % mod_f,
+            load_counts=int(counts[1]) % mod_l,
+            motor_counts=int(counts[2]) % mod_m,
+            truth=dict(zip(_keys, truth)),
+        )
+        return sample
+
+    def _reference_sample(
         self,
+        noise: tuple[float, float, float] = (0.0, 0.0, 0.0),
         _state: Any = operator.itemgetter(
             ph.S_SPHERE_ANGLE, ph.S_SPHERE_VEL, ph.S_FLYWHEEL_ANGLE, ph.S_FLYWHEEL_VEL, ph.S_LOAD_ANGLE,
             ph.S_LOAD_VEL, ph.S_HEMI_VEL, ph.S_MOTOR_ANGLE, ph.S_MOTOR_VEL, ph.S_TAU_MOTOR, ph.S_TAU_DRIVE,
@@ -274,10 +299,10 @@ class SimRig:
         _floor: Any = math.floor,
         _new: Any = object.__new__,
     ) -> RigSample:
-        """The sample of the current state: counts and the :data:`TRUTH_KEYS` channels.
+        """The sample of the current state in plain Python, with the read noise ``noise``.
 
-        Hot path (once per control period): the state is read with one ``itemgetter`` call and
-        the sample is filled without the dataclass ``__init__`` (same fields, same values).
+        The definition of the sample that :func:`physics.observe` computes (compiled, once per
+        period); kept for the test that the two agree bit for bit.
         """
         (phi, wphi, thf, wf, thl, wl, wh, thm, wm, tau_m, tau_d, tau_fi, tau_fo, tau_lugre, tau_t,
          d1, d2, e_damp, e_fi, e_fo, w_drive) = _state(self._s.tolist())
@@ -306,15 +331,10 @@ class SimRig:
             "drive_work_J": w_drive,
         }
         (cf, mod_f), (cl, mod_l), (cm, mod_m) = self._count_scales
-        if self._noisy:
-            nf, nl, nm = self._noise_counts()
-            counts_f = int(_floor(thf * cf + nf)) % mod_f
-            counts_l = int(_floor(thl * cl + nl)) % mod_l
-            counts_m = int(_floor(thm * cm + nm)) % mod_m
-        else:
-            counts_f = int(_floor(thf * cf + 0.0)) % mod_f
-            counts_l = int(_floor(thl * cl + 0.0)) % mod_l
-            counts_m = int(_floor(thm * cm + 0.0)) % mod_m
+        nf, nl, nm = noise
+        counts_f = int(_floor(thf * cf + nf)) % mod_f
+        counts_l = int(_floor(thl * cl + nl)) % mod_l
+        counts_m = int(_floor(thm * cm + nm)) % mod_m
         sample = _new(RigSample)
         sample.__dict__.update(
             t_s=self._k * self._period_s,
