@@ -73,3 +73,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         name = type(exc).__name__
         print(f"dhcvt: error: {name}: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+
+
+if __name__ == "__main__":  # python -m dhcvt.cli ... (python -m dhcvt works too)
+    sys.exit(main())
