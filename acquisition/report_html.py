@@ -25,6 +25,8 @@ SUMMARY_ROWS: tuple[tuple[str, str, str, float], ...] = (
     ("tracking_max_rad", "motion phase: load tracking error max", "mrad", 1e3),
     ("flywheel_energy_at_motion_start_J", "flywheel energy at motion start", "J", 1.0),
     ("drive_work_motion_J", "input motor work during motion", "J", 1.0),
+    ("truth_friction_loss_motion_J", "friction loss during motion (simulator truth check)", "J", 1.0),
+    ("drive_work_over_friction_loss", "input motor work / friction loss (truth check)", "", 1.0),
     ("ratio_error_rms", "staircase: ratio error RMS", "", 1.0),
     ("ratio_error_max", "staircase: ratio error max", "", 1.0),
     ("loop_width_at_zero", "staircase: loop width at r = 0", "", 1.0),

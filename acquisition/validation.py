@@ -161,6 +161,46 @@ def acceptance_checks(metrics: Mapping[str, Mapping[str, Any]]) -> tuple[Accepta
     return tuple(out)
 
 
+#: Simulator truth logged for :func:`friction_energy_check` (names without ``truth_``).
+ENERGY_TRUTH_CHANNELS = (
+    "input_friction_torque_Nm",
+    "output_friction_torque_Nm",
+    "flywheel_velocity_rad_per_s",
+    "load_velocity_rad_per_s",
+)
+
+
+def friction_energy_check(ds: Any) -> dict[str, float]:
+    """Simulator check of the input motor's work against the friction energy it offset.
+
+    Over the CPA motion phase (``phase_index`` 3): the energy the drive train actually lost to
+    friction, ∫(T_in·ω_f + T_out·ω_l) dt, from the simulator's truth channels (what no real rig
+    can measure; hence a *check*, kept out of the metrics module), and its ratio to the input
+    motor's work ∫τ_drive·ω_f dt (commands and encoder estimates). Empty when the truth channels
+    are not in the dataset.
+    """
+    cols = [f"truth_{c}" for c in ENERGY_TRUTH_CHANNELS]
+    data = ds.data
+    if not all(c in data.columns for c in cols):
+        return {}
+    import numpy as np
+
+    motion = data["phase_index"].to_numpy() == 3
+    if motion.sum() < 2:
+        return {}
+    t = data["t_s"].to_numpy()[motion]
+    dt = np.diff(t, append=t[-1])
+    loss = (data["truth_input_friction_torque_Nm"].to_numpy()[motion] * data["truth_flywheel_velocity_rad_per_s"].to_numpy()[motion]
+            + data["truth_output_friction_torque_Nm"].to_numpy()[motion] * data["truth_load_velocity_rad_per_s"].to_numpy()[motion])
+    work = data["drive_torque_Nm"].to_numpy()[motion] * data["flywheel_velocity_est_rad_per_s"].to_numpy()[motion]
+    loss_J = float(np.sum(loss * dt))
+    work_J = float(np.sum(work * dt))
+    return {
+        "truth_friction_loss_motion_J": loss_J,
+        "drive_work_over_friction_loss": work_J / loss_J if loss_J > 0 else float("nan"),
+    }
+
+
 def _metrics_of(ds: Any) -> dict[str, Any]:
     from ident.validation_metrics import cpa_metrics, staircase_metrics
 
@@ -185,7 +225,7 @@ def run_validation(
     cpa_options: Mapping[str, Any] | None = None,
     progress: bool = True,
     figures: bool = True,
-    truth_channels: Sequence[str] | None = (),
+    truth_channels: Sequence[str] | None = "energy",
     on_run: Callable[[str], None] | None = None,
 ) -> ValidationResult:
     """Run the validation experiments, write their datasets, metrics and figures.
@@ -204,9 +244,11 @@ def run_validation(
         Default :func:`default_runs`.
     staircase_options, cpa_options : mapping, optional
         Plan options for a shortened variant (tests, quick demo).
-    truth_channels : sequence of str or None
-        Truth channels to log (simulator): ``()`` none (default: the metrics never need them),
-        ``None`` all.
+    truth_channels : sequence of str, None or ``"energy"``
+        Truth channels to log on the simulator: ``"energy"`` (default) logs the friction
+        torques and velocities for the energy check of CPA runs (:func:`friction_energy_check`;
+        the metrics themselves never read truth), ``()`` none, ``None`` all. Ignored on other
+        backends, which report no truth.
     on_run : callable, optional
         Called with each label before its run (progress reporting).
     """
@@ -234,13 +276,18 @@ def run_validation(
         try:
             plan = make_plan(run.plan, **dict(run.options))
             path = out / "datasets" / run.label
-            result = run_plan(rig_obj, plan, path, progress=progress, truth_channels=truth_channels)
+            truth = truth_channels
+            if isinstance(truth, str) and truth == "energy":
+                truth = ENERGY_TRUTH_CHANNELS if backend == "sim" else ()
+            result = run_plan(rig_obj, plan, path, progress=progress, truth_channels=truth)
         finally:
             rig_obj.close()
         datasets[run.label] = str(path)
         statuses[run.label] = result.status if result.reason is None else f"{result.status}: {result.reason}"
         ds = read_dataset(path, allow_incomplete=True)
         m = _metrics_of(ds)
+        if ds.experiment == "cpa":
+            m.update(friction_energy_check(ds))
         m["hysteresis_compensation"] = run.hysteresis_compensation
         m["friction_compensation"] = run.friction_compensation
         metrics[run.label] = m

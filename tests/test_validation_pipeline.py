@@ -54,6 +54,12 @@ def test_friction_feed_forward_keeps_the_motion_going_and_tracking(demo):
     # the input motor supplied energy during the motion; the flywheel did not run down
     assert both["drive_work_motion_J"] > 0.0
     assert both["flywheel_run_down_s"] >= 20.0
+    # energy accounting (simulator truth check): the motor's work, set from the *identified*
+    # friction, matches the friction energy the drive train really lost within 5 %
+    assert both["drive_work_over_friction_loss"] == pytest.approx(1.0, abs=0.05)
+    # without feed-forward the flywheel's ≈10.4 J (report eq. 3.4) is what friction takes
+    hy = m["cpa-hysteresis"]
+    assert hy["truth_friction_loss_motion_J"] == pytest.approx(hy["flywheel_energy_at_motion_start_J"], rel=0.15)
 
 
 def test_outputs_are_written_and_consistent(demo):
