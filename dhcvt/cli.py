@@ -19,6 +19,12 @@ import dhcvt.commands
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
 
+#: Help of the command words that only group subcommands.
+GROUP_HELP = {
+    ("datasets",): "list, show, recover and import datasets (ls, show, recover, import)",
+    ("fit",): "fit models from datasets or tables (friction, hysteresis)",
+}
+
 
 def _command_modules() -> list[ModuleType]:
     mods = []
@@ -45,7 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
         for depth in range(1, len(words)):
             prefix = words[:depth]
             if prefix not in groups:
-                group_parser = groups[prefix[:-1]].add_parser(prefix[-1], help=f"{prefix[-1]} commands")
+                text = GROUP_HELP.get(prefix, f"{prefix[-1]} commands")
+                group_parser = groups[prefix[:-1]].add_parser(prefix[-1], help=text, description=text)
+                group_parser.set_defaults(_help_parser=group_parser)
                 parsers[prefix] = group_parser
                 groups[prefix] = group_parser.add_subparsers(dest="_".join(prefix) + "_command", metavar="COMMAND")
         sub = groups[words[:-1]].add_parser(words[-1], help=mod.HELP, description=mod.HELP)
@@ -60,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     run = getattr(args, "_run", None)
     if run is None:
-        parser.print_help(sys.stderr)
+        getattr(args, "_help_parser", parser).print_help(sys.stderr)
         return EXIT_USAGE
     try:
         return int(run(args) or 0)
