@@ -107,6 +107,10 @@ class StrokeProfile:
             s, v, acc = h - 0.5 * a * r * r, a * r, -a
         return start + direction * s, direction * v, direction * acc
 
+    def sample(self, t_s: float) -> tuple[float, float, float]:
+        """(position rad, velocity rad/s, acceleration rad/s²) at t_s in one evaluation."""
+        return self._sample(t_s)
+
     def position_rad(self, t_s: float) -> float:
         """Reference load position at time t_s since the profile's start, rad."""
         return self._sample(t_s)[0]

@@ -364,11 +364,26 @@ class RatioController:
 
     def step(self, ratio_desired: float, motor_angle_rad: float) -> RatioControlOutput:
         """One period: desired ratio and measured motor angle (rad) → motor torque and command."""
+        return RatioControlOutput(*self.step_values(ratio_desired, motor_angle_rad))
+
+    def step_values(self, ratio_desired: float, motor_angle_rad: float) -> tuple[float, float, float, float, float, bool]:
+        """:meth:`step` without building the output object (the plans' 1 kHz path).
+
+        Returns
+        -------
+        tuple
+            The fields of :class:`RatioControlOutput` in its order: (motor_torque_Nm,
+            motor_angle_cmd_rad, sphere_angle_desired_rad, ratio_desired, feedforward_torque_Nm,
+            saturated).
+        """
         p = self.params
         r = min(max(float(ratio_desired), p.ratio_min), p.ratio_max)
         phi = float(self.ratio_map.sphere_angle_rad(r))
-        cmd = self.motor_angle_command_rad(phi)
-        return self.track(cmd, motor_angle_rad, sphere_angle_desired_rad=phi, ratio_desired=r)
+        if self.compensator is not None:
+            cmd = float(self.compensator.step(phi))
+        else:
+            cmd = float(self.motor_to_sphere.motor_angle_rad(phi))
+        return self._track_values(cmd, float(motor_angle_rad), phi, float(r))
 
     def track(
         self,
@@ -383,8 +398,20 @@ class RatioController:
         ``sphere_angle_desired_rad`` sets where the gravity residual is evaluated (default: the
         nominal sphere angle of the command).
         """
-        p = self.params
-        dt = self.dt_s
+        return RatioControlOutput(*self.track_values(
+            motor_angle_cmd_rad, motor_angle_rad,
+            sphere_angle_desired_rad=sphere_angle_desired_rad, ratio_desired=ratio_desired,
+        ))
+
+    def track_values(
+        self,
+        motor_angle_cmd_rad: float,
+        motor_angle_rad: float,
+        *,
+        sphere_angle_desired_rad: float | None = None,
+        ratio_desired: float | None = None,
+    ) -> tuple[float, float, float, float, float, bool]:
+        """:meth:`track` without building the output object (fields as :meth:`step_values`)."""
         cmd = float(motor_angle_cmd_rad)
         phi = (
             float(self.motor_to_sphere.sphere_angle_rad(cmd))
@@ -393,9 +420,18 @@ class RatioController:
         )
         if ratio_desired is None:
             ratio_desired = float(self.ratio_map.ratio(phi))
+        return self._track_values(cmd, float(motor_angle_rad), phi, float(ratio_desired))
+
+    def _track_values(
+        self, cmd: float, motor_angle_rad: float, phi: float, ratio_desired: float
+    ) -> tuple[float, float, float, float, float, bool]:
+        """The PID with feed-forward; all arguments already floats (rad, rad, rad, 1)."""
+        p = self.params
+        dt = self.dt_s
         # Command velocity for the friction feed-forward: filtered backward difference.
-        if self._cmd_prev is not None:
-            raw_velocity = (cmd - self._cmd_prev) / dt
+        cmd_prev = self._cmd_prev
+        if cmd_prev is not None:
+            raw_velocity = (cmd - cmd_prev) / dt
             alpha = dt / (p.command_velocity_filter_s + dt)
             self._cmd_velocity += alpha * (raw_velocity - self._cmd_velocity)
         self._cmd_prev = cmd
@@ -405,7 +441,7 @@ class RatioController:
         if p.coulomb_torque_Nm or p.viscous_Nm_s_per_rad:
             v = self._cmd_velocity
             ff += p.coulomb_torque_Nm * math.tanh(v / p.friction_smoothing_velocity_rad_per_s) + p.viscous_Nm_s_per_rad * v
-        e = cmd - float(motor_angle_rad)
+        e = cmd - motor_angle_rad
         if not self._started:
             self._e_prev = e
             self._v_prev = p.proportional_gain_Nm_per_rad * e
@@ -418,15 +454,8 @@ class RatioController:
         saturated = abs(u) > limit
         # Conditional integration: integrate unless saturated and the PD pushes further out.
         if math.isfinite(p.integral_time_constant_s) and not (saturated and v_pd * u > 0):
-            self._integral += v_pd * dt / p.integral_time_constant_s
+            integral = self._integral + v_pd * dt / p.integral_time_constant_s
             # The integral alone never needs to exceed the torque range.
-            self._integral = min(max(self._integral, -2.0 * limit), 2.0 * limit)
+            self._integral = min(max(integral, -2.0 * limit), 2.0 * limit)
         u = min(max(u, -limit), limit)
-        return RatioControlOutput(
-            motor_torque_Nm=u,
-            motor_angle_cmd_rad=cmd,
-            sphere_angle_desired_rad=phi,
-            ratio_desired=float(ratio_desired),
-            feedforward_torque_Nm=ff,
-            saturated=saturated,
-        )
+        return (u, cmd, phi, ratio_desired, ff, saturated)

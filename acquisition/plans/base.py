@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
+from acquisition.control.encoders import EncoderTriple
 from acquisition.plan import PlanStep, RigInfo
 from acquisition.rig import RigCommand, RigSample
 from hysteresis.errors import InvalidParameterError
@@ -183,7 +184,7 @@ def smoothstep(x: float) -> float:
     return x * x * (3.0 - 2.0 * x)
 
 
-@dataclass
+@dataclass(slots=True)
 class ControlDecision:
     """What a plan's :meth:`ControlledPlan.control` decides for one period.
 
@@ -243,49 +244,76 @@ class ControlledPlan:
         self.drill = FlywheelDrive(FlywheelDriveParams(torque_limit_Nm=limit), self.dt_s)
         self.ratio_min = float(getattr(params, "ratio_min", -3.5))
         self.ratio_max = float(getattr(params, "ratio_max", 3.5))
+        channels = self.channels
+        self.encoders = EncoderTriple(channels["flywheel"], channels["load"], channels["motor"])
         self._t0: float | None = None
         self._first_step = True
         self.on_start()
+        # duration_s() depends on the options (and what __init__/on_start built) only: evaluate
+        # the end test's bound once (the same expression the test used to evaluate each period).
+        self._end_t_s = self.duration_s() - 0.5 * self.dt_s
 
     def step(self, sample: RigSample) -> PlanStep:
-        if self._t0 is None:
-            self._t0 = float(sample.t_s)
-        t = float(sample.t_s) - self._t0
+        """One control period: encoders → :meth:`control` → ratio controller → :class:`PlanStep`.
+
+        Written for the 1 kHz loop (one merged encoder update, the controller's tuple-returning
+        :meth:`~acquisition.control.RatioController.step_values`, no output objects in between);
+        every value is computed by the same operations, in the same order, as the plain
+        formulation (tests/test_plans_step_reference.py keeps one for comparison).
+        """
+        t0 = self._t0
+        if t0 is None:
+            t0 = self._t0 = float(sample.t_s)
+        t = float(sample.t_s) - t0
         self.t_s = t
-        self.flywheel_angle_rad, self.flywheel_velocity_rad_per_s = self.channels["flywheel"].update(sample.flywheel_counts)
-        self.load_angle_rad, self.load_velocity_rad_per_s = self.channels["load"].update(sample.load_counts)
-        self.motor_angle_rad, self.motor_velocity_rad_per_s = self.channels["motor"].update(sample.motor_counts)
+        (
+            self.flywheel_angle_rad,
+            w_f,
+            self.load_angle_rad,
+            w_l,
+            motor_angle_rad,
+            self.motor_velocity_rad_per_s,
+        ) = self.encoders.update(sample.flywheel_counts, sample.load_counts, sample.motor_counts)
+        self.flywheel_velocity_rad_per_s = w_f
+        self.load_velocity_rad_per_s = w_l
+        self.motor_angle_rad = motor_angle_rad
         if self._first_step:
             # Counters start anywhere (a real rig's do, and the simulator's read noise can put the
             # first reading at -1 count): plans that log angles measure them from here, as the
             # dataset metrics do (ident.validation_metrics).
             self.initial_load_angle_rad = self.load_angle_rad
             self.initial_flywheel_angle_rad = self.flywheel_angle_rad
-            self.initial_motor_angle_rad = self.motor_angle_rad
+            self.initial_motor_angle_rad = motor_angle_rad
             self.initial_ratio = float(
-                self.rig_params.ratio_map.ratio(self.rig_params.motor_to_sphere.sphere_angle_rad(self.motor_angle_rad))
+                self.rig_params.ratio_map.ratio(self.rig_params.motor_to_sphere.sphere_angle_rad(motor_angle_rad))
             )
             # The compensator starts virgin where the motor rests (see the ratio-controller hook).
-            self.controller.reset(self.motor_angle_rad)
+            self.controller.reset(motor_angle_rad)
             self._first_step = False
         decision = self.control(t)
-        if decision.motor_angle_cmd_rad is not None:
-            out = self.controller.track(decision.motor_angle_cmd_rad, self.motor_angle_rad)
+        motor_cmd = decision.motor_angle_cmd_rad
+        if motor_cmd is not None:
+            motor_torque, motor_cmd, _, ratio_desired, _, _ = self.controller.track_values(motor_cmd, motor_angle_rad)
         else:
-            out = self.controller.step(float(decision.ratio_desired), self.motor_angle_rad)
-        drive = min(max(float(decision.drive_torque_Nm), -self.drive_torque_limit_Nm), self.drive_torque_limit_Nm)
+            motor_torque, motor_cmd, _, ratio_desired, _, _ = self.controller.step_values(
+                decision.ratio_desired, motor_angle_rad
+            )
+        limit = self.drive_torque_limit_Nm
+        drive = min(max(float(decision.drive_torque_Nm), -limit), limit)
+        # measured_ratio(), inline (eq. 5.2)
+        measured = 0.0 if abs(w_f) < MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S else w_l / w_f
         logged = (
-            out.motor_angle_cmd_rad,
-            out.ratio_desired,
+            motor_cmd,
+            ratio_desired,
             drive,
-            out.motor_torque_Nm,
+            motor_torque,
             float(decision.phase_index),
-            self.measured_ratio(),
-            self.flywheel_velocity_rad_per_s,
-            self.load_velocity_rad_per_s,
-        ) + tuple(float(x) for x in decision.extra)
-        done = bool(decision.done) or t >= self.duration_s() - 0.5 * self.dt_s
-        return PlanStep(RigCommand(motor_torque_Nm=out.motor_torque_Nm, drive_torque_Nm=drive), logged, done)
+            measured,
+            w_f,
+            w_l,
+        ) + tuple(map(float, decision.extra))
+        done = bool(decision.done) or t >= self._end_t_s
+        return PlanStep(RigCommand(motor_torque, drive), logged, done)
 
     # -- for subclasses ------------------------------------------------------------------------
     _first_step = True

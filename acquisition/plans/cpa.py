@@ -513,11 +513,12 @@ class CPAPlan(ControlledPlan):
             if o.motion_ratio_bandwidth_rad_per_s != o.ratio_bandwidth_rad_per_s:
                 self.controller.retune(self._ratio_params(o.motion_ratio_bandwidth_rad_per_s))
         t_motion = t_s - o.motion_start_s
-        ref = self._load_origin_rad + self.profile.position_rad(t_motion)
-        error = ref - self.load_angle_from_start_rad
+        ref_position_rad, _, ref_acceleration_rad_per_s2 = self.profile.sample(t_motion)
+        ref = self._load_origin_rad + ref_position_rad
+        error = ref - (self.load_angle_rad - self.initial_load_angle_rad)  # load_angle_from_start_rad
         tau = self.servo.step(error) + self._servo_integral_Nm
         if o.servo_acceleration_feedforward:
-            tau += self.servo_inertia_kg_m2 * self.profile.acceleration_rad_per_s2(t_motion)
+            tau += self.servo_inertia_kg_m2 * ref_acceleration_rad_per_s2
         limit = o.servo_torque_limit_Nm
         if o.servo_integral_time_s is not None and not (abs(tau) >= limit and error * tau > 0):
             self._servo_integral_Nm += (

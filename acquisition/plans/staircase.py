@@ -123,7 +123,9 @@ class StaircasePlan(ControlledPlan):
         self._from = self.levels[0]
         self._t_level = self.options.init_time_s  # time the current level's transition began
         self._hold_start: float | None = self.options.init_time_s
-        self._window: deque[tuple[float, float]] = deque()
+        # the settling window: sample times (s) and measured ratios, oldest first
+        self._window_t_s: deque[float] = deque()
+        self._window_ratios: deque[float] = deque()
         self._settled_flag = 0.0
         self._finished = False
 
@@ -134,9 +136,10 @@ class StaircasePlan(ControlledPlan):
         hundredths at large ratios) from hiding a ratio that has stopped moving.
         """
         o = self.options
-        if not self._window or t_s - self._window[0][0] < o.settle_window_s - 1.5 * self.dt_s:
+        times = self._window_t_s
+        if not times or t_s - times[0] < o.settle_window_s - 1.5 * self.dt_s:
             return False
-        values = [v for _, v in self._window]
+        values = list(self._window_ratios)
         half = len(values) // 2
         first = sum(values[:half]) / half
         second = sum(values[half:]) / (len(values) - half)
@@ -154,18 +157,25 @@ class StaircasePlan(ControlledPlan):
             elapsed = t_s - self._t_level
             if elapsed * o.transition_rate_per_s >= dist:
                 self._hold_start = t_s
-                self._window.clear()
+                self._window_t_s.clear()
+                self._window_ratios.clear()
                 r = target
             else:
                 r = self._from + math.copysign(elapsed * o.transition_rate_per_s, target - self._from)
                 return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=1,
                                        extra=(float(self._level), 0.0))
         # holding
-        self._window.append((t_s, self.measured_ratio()))
-        while self._window and t_s - self._window[0][0] > o.settle_window_s:
-            self._window.popleft()
+        times, ratios = self._window_t_s, self._window_ratios
+        times.append(t_s)
+        ratios.append(self.measured_ratio())
+        while times and t_s - times[0] > o.settle_window_s:
+            times.popleft()
+            ratios.popleft()
         held = t_s - self._hold_start
-        settled = held >= o.min_hold_s and self._settled(t_s)
+        steady = None  # _settled(t_s), evaluated at most once (the window does not change below)
+        if held >= o.min_hold_s:
+            steady = self._settled(t_s)
+        settled = held >= o.min_hold_s and steady
         if settled or held >= o.max_hold_s:
             finished = self._level
             done = finished + 1 >= len(self.levels)
@@ -176,6 +186,8 @@ class StaircasePlan(ControlledPlan):
                 self._hold_start = None
             return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
                                    extra=(float(finished), 1.0 if settled else 0.0), done=done)
-        steady_now = held >= o.settle_window_s and self._settled(t_s)
+        if held >= o.settle_window_s and steady is None:
+            steady = self._settled(t_s)
+        steady_now = held >= o.settle_window_s and steady
         return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
                                extra=(float(self._level), 1.0 if steady_now else 0.0))
