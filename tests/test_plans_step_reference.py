@@ -17,7 +17,7 @@ import math
 
 import pytest
 
-from acquisition.control import EncoderChannel
+from acquisition.control import EncoderChannel, FlywheelDrive, RatioControlOutput, RatioController
 from acquisition.control.encoders import EncoderTriple
 from acquisition.plan import PlanStep, RigInfo
 from acquisition.plans import make_plan
@@ -26,6 +26,78 @@ from acquisition.plans.staircase import StaircasePlan
 from acquisition.rig import EncoderSpec, RigCommand
 from acquisition.rig_params import load_rig_params
 from acquisition.sim import SimRig
+
+
+class ReferenceRatioController(RatioController):
+    """``RatioController.step``/``track`` as they were: one expression per line, min/max clamps."""
+
+    def step(self, ratio_desired, motor_angle_rad):
+        p = self.params
+        r = min(max(float(ratio_desired), p.ratio_min), p.ratio_max)
+        phi = float(self.ratio_map.sphere_angle_rad(r))
+        cmd = self.motor_angle_command_rad(phi)
+        return self.track(cmd, motor_angle_rad, sphere_angle_desired_rad=phi, ratio_desired=r)
+
+    def track(self, motor_angle_cmd_rad, motor_angle_rad, *, sphere_angle_desired_rad=None, ratio_desired=None):
+        p = self.params
+        dt = self.dt_s
+        cmd = float(motor_angle_cmd_rad)
+        phi = (
+            float(self.motor_to_sphere.sphere_angle_rad(cmd))
+            if sphere_angle_desired_rad is None
+            else float(sphere_angle_desired_rad)
+        )
+        if ratio_desired is None:
+            ratio_desired = float(self.ratio_map.ratio(phi))
+        if self._cmd_prev is not None:
+            raw_velocity = (cmd - self._cmd_prev) / dt
+            alpha = dt / (p.command_velocity_filter_s + dt)
+            self._cmd_velocity += alpha * (raw_velocity - self._cmd_velocity)
+        self._cmd_prev = cmd
+        ff = 0.0
+        if p.gravity_feedforward and self.gravity_residual is not None:
+            ff += float(self.gravity_residual(phi))
+        if p.coulomb_torque_Nm or p.viscous_Nm_s_per_rad:
+            v = self._cmd_velocity
+            ff += p.coulomb_torque_Nm * math.tanh(v / p.friction_smoothing_velocity_rad_per_s) + p.viscous_Nm_s_per_rad * v
+        e = cmd - float(motor_angle_rad)
+        if not self._started:
+            self._e_prev = e
+            self._v_prev = p.proportional_gain_Nm_per_rad * e
+            self._started = True
+        v_pd = self._b0 * e + self._b1 * self._e_prev - self._a1 * self._v_prev
+        self._e_prev = e
+        self._v_prev = v_pd
+        limit = p.motor_torque_limit_Nm
+        u = ff + v_pd + self._integral
+        saturated = abs(u) > limit
+        if math.isfinite(p.integral_time_constant_s) and not (saturated and v_pd * u > 0):
+            self._integral += v_pd * dt / p.integral_time_constant_s
+            self._integral = min(max(self._integral, -2.0 * limit), 2.0 * limit)
+        u = min(max(u, -limit), limit)
+        return RatioControlOutput(u, cmd, phi, float(ratio_desired), ff, saturated)
+
+
+class ReferenceFlywheelDrive(FlywheelDrive):
+    """``FlywheelDrive.torque_Nm`` as it was (min/max clamps, integral updated in place)."""
+
+    def torque_Nm(self, target_velocity_rad_per_s, flywheel_velocity_rad_per_s):
+        p = self.params
+        target = float(target_velocity_rad_per_s)
+        sign = 1.0 if target >= 0 else -1.0
+        error = sign * (target - float(flywheel_velocity_rad_per_s))
+        if abs(error) <= p.integration_band_fraction * abs(target):
+            self._integral_Nm += p.gain_Nm_s_per_rad * error * self.dt_s / p.integral_time_s
+        self._integral_Nm = min(max(self._integral_Nm, 0.0), p.torque_limit_Nm)
+        u = p.gain_Nm_s_per_rad * error + self._integral_Nm
+        return sign * min(max(u, 0.0), p.torque_limit_Nm)
+
+
+def start_reference(plan, info) -> None:
+    """Start ``plan`` and swap its controller and drill for the reference implementations."""
+    plan.start(info)
+    plan.controller.__class__ = ReferenceRatioController
+    plan.drill.__class__ = ReferenceFlywheelDrive
 
 
 def reference_step(plan, sample) -> PlanStep:
@@ -166,7 +238,7 @@ def test_fast_step_is_bit_identical_to_reference(name, options, periods):
         options["input_friction"] = CoulombViscousFeedForward(0.01, 1e-4, 0.5)
     info, samples, fast = _record(make_plan(name, **options), periods)
     ref_plan = make_plan(name, **options)
-    ref_plan.start(info)
+    start_reference(ref_plan, info)
     ref = [reference_step(ref_plan, s) for s in samples]
     assert len(fast) == len(ref) > 1000
     mismatch = next((i for i, (a, b) in enumerate(zip(fast, ref)) if _bits(a) != _bits(b)), None)
@@ -181,7 +253,7 @@ def test_staircase_window_and_fast_step_bit_identical_to_reference():
     info, samples, fast = _record(make_plan("staircase", **options), 20_000)
     assert fast[-1].done  # the whole staircase, every level held or settled
     ref_plan = ReferenceStaircase(**options)
-    ref_plan.start(info)
+    start_reference(ref_plan, info)
     ref = [reference_step(ref_plan, s) for s in samples]
     assert [_bits(a) for a in fast] == [_bits(b) for b in ref]
     assert any(step.logged[-1] == 1.0 for step in fast)  # some level did settle (the window ran)

@@ -91,8 +91,16 @@ class FlywheelDrive:
         target = float(target_velocity_rad_per_s)
         sign = 1.0 if target >= 0 else -1.0
         error = sign * (target - float(flywheel_velocity_rad_per_s))
+        gain = p.gain_Nm_s_per_rad
+        limit = p.torque_limit_Nm
+        integral = self._integral_Nm
         if abs(error) <= p.integration_band_fraction * abs(target):
-            self._integral_Nm += p.gain_Nm_s_per_rad * error * self.dt_s / p.integral_time_s
-        self._integral_Nm = min(max(self._integral_Nm, 0.0), p.torque_limit_Nm)
-        u = p.gain_Nm_s_per_rad * error + self._integral_Nm
-        return sign * min(max(u, 0.0), p.torque_limit_Nm)
+            integral = integral + gain * error * self.dt_s / p.integral_time_s
+        # min(max(x, 0), limit) written out (same result for every x, NaN and -0.0 included)
+        integral = 0.0 if 0.0 > integral else integral
+        integral = limit if limit < integral else integral
+        self._integral_Nm = integral
+        u = gain * error + integral
+        u = 0.0 if 0.0 > u else u
+        u = limit if limit < u else u
+        return sign * u

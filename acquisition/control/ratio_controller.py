@@ -292,15 +292,43 @@ class RatioController:
             )
         if not (math.isfinite(dt_s) and dt_s > 0):
             raise InvalidParameterError(f"RatioController: dt_s must be finite and > 0, got {dt_s!r}")
-        self.params = params
         self.ratio_map = ratio_map
         self.motor_to_sphere = motor_to_sphere
         self.dt_s = float(dt_s)
         self.gravity_residual = gravity_residual_torque_at_motor_Nm
         self.compensator = compensator
+        self.params = params  # also derives the per-period constants (see the setter)
+        self.reset()
+
+    @property
+    def params(self) -> RatioControllerParams:
+        """The tuning; setting it (or :meth:`retune`) re-derives the lead-lag coefficients."""
+        return self._params
+
+    @params.setter
+    def params(self, params: RatioControllerParams) -> None:
+        self._params = params
         pd = ServoPDParams(params.proportional_gain_Nm_per_rad, params.zero_time_constant_s, params.pole_time_constant_s)
         self._b0, self._b1, self._a1 = tustin_lead_lag(pd, self.dt_s)
-        self.reset()
+        dt = self.dt_s
+        limit = params.motor_torque_limit_Nm
+        # What _track_values needs each period, each by the expression it used to evaluate there.
+        self._consts = (
+            dt,
+            dt / (params.command_velocity_filter_s + dt),  # command-velocity filter gain
+            bool(params.gravity_feedforward),
+            bool(params.coulomb_torque_Nm or params.viscous_Nm_s_per_rad),
+            params.proportional_gain_Nm_per_rad,
+            limit,
+            -limit,
+            math.isfinite(params.integral_time_constant_s),
+            params.integral_time_constant_s,
+            -2.0 * limit,
+            2.0 * limit,
+            self._b0,
+            self._b1,
+            self._a1,
+        )
 
     @classmethod
     def from_rig(
@@ -334,8 +362,6 @@ class RatioController:
                 f"RatioController.retune: params must be RatioControllerParams, got {type(params).__name__}"
             )
         self.params = params
-        pd = ServoPDParams(params.proportional_gain_Nm_per_rad, params.zero_time_constant_s, params.pole_time_constant_s)
-        self._b0, self._b1, self._a1 = tustin_lead_lag(pd, self.dt_s)
 
     def reset(self, motor_angle_rad: float | None = None) -> None:
         """Clear the PID memory, the command-velocity filter and the compensator's state.
@@ -376,8 +402,11 @@ class RatioController:
             motor_angle_cmd_rad, sphere_angle_desired_rad, ratio_desired, feedforward_torque_Nm,
             saturated).
         """
-        p = self.params
-        r = min(max(float(ratio_desired), p.ratio_min), p.ratio_max)
+        p = self._params
+        r = float(ratio_desired)
+        lo, hi = p.ratio_min, p.ratio_max
+        r = lo if lo > r else r  # min(max(r, lo), hi), as in _track_values
+        r = hi if hi < r else r
         phi = float(self.ratio_map.sphere_angle_rad(r))
         if self.compensator is not None:
             cmd = float(self.compensator.step(phi))
@@ -425,37 +454,44 @@ class RatioController:
     def _track_values(
         self, cmd: float, motor_angle_rad: float, phi: float, ratio_desired: float
     ) -> tuple[float, float, float, float, float, bool]:
-        """The PID with feed-forward; all arguments already floats (rad, rad, rad, 1)."""
-        p = self.params
-        dt = self.dt_s
+        """The PID with feed-forward; all arguments already floats (rad, rad, rad, 1).
+
+        Clamps are written as ``lo if lo > x else x`` / ``hi if hi < y else y``, which is what
+        ``min(max(x, lo), hi)`` returns for every input (NaN and signed zeros included).
+        """
+        (dt, alpha, gravity_on, friction_on, kp, limit, neg_limit, integrate, tau_i, i_lo, i_hi,
+         b0, b1, a1) = self._consts
         # Command velocity for the friction feed-forward: filtered backward difference.
         cmd_prev = self._cmd_prev
         if cmd_prev is not None:
             raw_velocity = (cmd - cmd_prev) / dt
-            alpha = dt / (p.command_velocity_filter_s + dt)
             self._cmd_velocity += alpha * (raw_velocity - self._cmd_velocity)
         self._cmd_prev = cmd
         ff = 0.0
-        if p.gravity_feedforward and self.gravity_residual is not None:
+        if gravity_on and self.gravity_residual is not None:
             ff += float(self.gravity_residual(phi))
-        if p.coulomb_torque_Nm or p.viscous_Nm_s_per_rad:
+        if friction_on:
+            p = self._params
             v = self._cmd_velocity
             ff += p.coulomb_torque_Nm * math.tanh(v / p.friction_smoothing_velocity_rad_per_s) + p.viscous_Nm_s_per_rad * v
         e = cmd - motor_angle_rad
-        if not self._started:
-            self._e_prev = e
-            self._v_prev = p.proportional_gain_Nm_per_rad * e
+        if self._started:
+            e_prev, v_prev = self._e_prev, self._v_prev
+        else:
+            e_prev, v_prev = e, kp * e
             self._started = True
-        v_pd = self._b0 * e + self._b1 * self._e_prev - self._a1 * self._v_prev
+        v_pd = b0 * e + b1 * e_prev - a1 * v_prev
         self._e_prev = e
         self._v_prev = v_pd
-        limit = p.motor_torque_limit_Nm
-        u = ff + v_pd + self._integral
+        integral = self._integral
+        u = ff + v_pd + integral
         saturated = abs(u) > limit
         # Conditional integration: integrate unless saturated and the PD pushes further out.
-        if math.isfinite(p.integral_time_constant_s) and not (saturated and v_pd * u > 0):
-            integral = self._integral + v_pd * dt / p.integral_time_constant_s
+        if integrate and not (saturated and v_pd * u > 0):
+            integral = integral + v_pd * dt / tau_i
             # The integral alone never needs to exceed the torque range.
-            self._integral = min(max(integral, -2.0 * limit), 2.0 * limit)
-        u = min(max(u, -limit), limit)
+            integral = i_lo if i_lo > integral else integral
+            self._integral = i_hi if i_hi < integral else integral
+        u = neg_limit if neg_limit > u else u
+        u = limit if limit < u else u
         return (u, cmd, phi, ratio_desired, ff, saturated)

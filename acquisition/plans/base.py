@@ -299,7 +299,9 @@ class ControlledPlan:
                 decision.ratio_desired, motor_angle_rad
             )
         limit = self.drive_torque_limit_Nm
-        drive = min(max(float(decision.drive_torque_Nm), -limit), limit)
+        drive = float(decision.drive_torque_Nm)
+        drive = -limit if -limit > drive else drive  # min(max(drive, -limit), limit), bit for bit
+        drive = limit if limit < drive else drive
         # measured_ratio(), inline (eq. 5.2)
         measured = 0.0 if abs(w_f) < MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S else w_l / w_f
         logged = (
