@@ -14,6 +14,7 @@ have the same bits (``float.hex``), so an expression reordered by the optimisati
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -216,11 +217,16 @@ def _record(plan, periods: int):
     return info, samples, steps
 
 
+#: A compensator JSON in the repository (the hysteresis package's golden file).
+GOLDEN = Path(__file__).resolve().parent / "golden"
+
 CASES = [
     # (plan, options, periods): every plan's control path (ratio / motor-angle command), cpa
     # into its motion phase (t ≥ 10 s: servo, torque abstraction, retuned controller)
     ("cpa", {}, 10_600),
     ("cpa", {"input_friction": "COULOMB", "reconfiguration_friction": "0.02,0.001"}, 10_600),
+    ("cpa", {"compensator": str(GOLDEN / "compensator_v1_pi.json")}, 10_600),
+    ("staircase", {"compensator": str(GOLDEN / "compensator_v1_pi.json")}, 8_000),
     ("friction-sweep", {}, 2_500),
     ("spin-down", {}, 2_500),
     ("ratio-test", {}, 2_500),

@@ -376,6 +376,7 @@ class RatioController:
         self._cmd_prev: float | None = None
         self._cmd_velocity = 0.0
         self._started = False
+        self._setpoint_cache: tuple = (None, None, None, 0.0, None)  # see step_values
         if self.compensator is not None:
             if motor_angle_rad is not None and _accepts_argument(self.compensator.reset):
                 self.compensator.reset(float(motor_angle_rad))
@@ -407,11 +408,24 @@ class RatioController:
         lo, hi = p.ratio_min, p.ratio_max
         r = lo if lo > r else r  # min(max(r, lo), hi), as in _track_values
         r = hi if hi < r else r
-        phi = float(self.ratio_map.sphere_angle_rad(r))
-        if self.compensator is not None:
-            cmd = float(self.compensator.step(phi))
+        # Held set-points (a plan's constant or level, the clamp bound) come back as the very same
+        # float object period after period: then φ_des and the nominal command are the values
+        # computed for it before (pure functions of r on the frozen maps), not recomputed. The
+        # identity test is exact: the cache keeps the object alive, so equal identity means the
+        # same bits. A compensator is still stepped every period (it has memory).
+        ratio_map, motor_to_sphere = self.ratio_map, self.motor_to_sphere
+        cached_r, cached_map, cached_m2s, phi, nominal = self._setpoint_cache
+        if not (r is cached_r and ratio_map is cached_map and motor_to_sphere is cached_m2s):
+            phi = float(ratio_map.sphere_angle_rad(r))
+            nominal = None
+        compensator = self.compensator
+        if compensator is not None:
+            cmd = float(compensator.step(phi))
         else:
-            cmd = float(self.motor_to_sphere.motor_angle_rad(phi))
+            if nominal is None:
+                nominal = float(motor_to_sphere.motor_angle_rad(phi))
+            cmd = nominal
+        self._setpoint_cache = (r, ratio_map, motor_to_sphere, phi, nominal)
         return self._track_values(cmd, float(motor_angle_rad), phi, float(r))
 
     def track(

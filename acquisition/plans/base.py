@@ -7,7 +7,8 @@ and set them (``dhcvt acquire PLAN --option KEY=VALUE``; string values are conve
 
 :class:`ControlledPlan` does what every plan needs each control period:
 
-1. raw counters → unwrapped angles → velocity estimates (:class:`~acquisition.control.EncoderChannel`);
+1. raw counters → unwrapped angles → velocity estimates (:class:`~acquisition.control.EncoderChannel`
+   arithmetic, the three channels merged in :class:`~acquisition.control.encoders.EncoderTriple`);
 2. the plan's own logic (:meth:`ControlledPlan.control`) picks a desired ratio *or* a motor angle
    command, and a drive torque;
 3. the :class:`~acquisition.control.RatioController` turns that into the motor torque.
@@ -227,6 +228,7 @@ class ControlledPlan:
         return self.options.to_dict()
 
     def duration_s(self) -> float:  # pragma: no cover - abstract
+        """Planned run time, s; fixed once :meth:`start` has run (the end test uses its value then)."""
         raise NotImplementedError
 
     def command_columns(self) -> tuple[str, ...]:
@@ -244,6 +246,9 @@ class ControlledPlan:
         self.drill = FlywheelDrive(FlywheelDriveParams(torque_limit_Nm=limit), self.dt_s)
         self.ratio_min = float(getattr(params, "ratio_min", -3.5))
         self.ratio_max = float(getattr(params, "ratio_max", 3.5))
+        # The channels give the specifications and filter gains; the per-period updates run in
+        # the merged EncoderTriple (same arithmetic), so the channel objects' own state stays at
+        # its reset values: read the plan's *_angle_rad / *_velocity_rad_per_s attributes.
         channels = self.channels
         self.encoders = EncoderTriple(channels["flywheel"], channels["load"], channels["motor"])
         self._t0: float | None = None
