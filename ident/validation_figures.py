@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from ident.encoder import counts_to_angle_rad
 from ident.ratio import staircase_steady_states
+from ident.validation_metrics import encoder_angle_from_start_rad
 
 __all__ = ["plot_validation"]
 
@@ -36,11 +36,6 @@ def _pyplot():
     return plt
 
 
-def _angle(ds: Any, name: str) -> np.ndarray:
-    a = counts_to_angle_rad(ds.data[f"{name}_counts"].to_numpy(), ds.counts_per_rev(name), ds.counter_bits(name))
-    return a - a[0]
-
-
 def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
     plt = _pyplot()
     fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True)
@@ -48,7 +43,7 @@ def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
         d = ds.data
         t = d["t_s"].to_numpy()
         c = _COLOURS.get(label)
-        load = _angle(ds, "load")
+        load = encoder_angle_from_start_rad(ds, "load")
         axes[0].plot(t, d["flywheel_velocity_est_rad_per_s"], color=c, lw=0.8, label=label)
         axes[1].plot(t, d["ratio_measured"], color=c, lw=0.6, label=f"{label} measured")
         axes[1].plot(t, d["ratio_desired"], color=c, lw=0.6, ls="--")

@@ -27,13 +27,14 @@ from ident.encoder import counts_to_angle_rad
 from ident.errors import DatasetError
 from ident.ratio import MIN_FLYWHEEL_SPEED_RAD_PER_S, staircase_steady_states
 
-__all__ = ["CPA_PHASES", "cpa_metrics", "staircase_metrics"]
+__all__ = ["CPA_PHASES", "cpa_metrics", "encoder_angle_from_start_rad", "staircase_metrics"]
 
 #: phase_index values of the CPA plan.
 CPA_PHASES = {"init": 0, "zero": 1, "spin_up": 2, "motion": 3}
 
 
-def _angle(ds: Any, name: str) -> np.ndarray:
+def encoder_angle_from_start_rad(ds: Any, name: str) -> np.ndarray:
+    """Unwrapped angle of encoder ``name`` in rad, measured from the dataset's first sample."""
     col = f"{name}_counts"
     if col not in ds.data.columns:
         raise DatasetError(f"{ds.path}: column {col!r} missing; expected the {name} encoder counter")
@@ -79,8 +80,8 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
     ds = ds.without_truth()
     t = _column(ds, "t_s")
     phase = _column(ds, "phase_index").astype(int)
-    th_f = _angle(ds, "flywheel")
-    th_l = _angle(ds, "load")
+    th_f = encoder_angle_from_start_rad(ds, "flywheel")
+    th_l = encoder_angle_from_start_rad(ds, "load")
     ref = _column(ds, "load_angle_ref_rad")
     drive = _column(ds, "drive_torque_Nm")
     w_f = _column(ds, "flywheel_velocity_est_rad_per_s")
