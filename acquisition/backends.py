@@ -11,9 +11,9 @@
 
 from __future__ import annotations
 
-from acquisition.errors import RigError
-from acquisition.rig import Rig
-from hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.rig import Rig
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 BACKEND_NAMES = ("sim", "remote")
 
@@ -45,8 +45,8 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
         For ``'remote'`` without an address, or a target that does not answer the handshake.
     """
     if backend == "sim":
-        from acquisition.rig_params import load_rig_params
-        from acquisition.sim import SimRig
+        from dhcvt.acquisition.rig_params import load_rig_params
+        from dhcvt.acquisition.sim import SimRig
 
         return SimRig(load_rig_params(rig), seed=seed)
     if backend == "remote":
@@ -55,7 +55,7 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
                 "backend 'remote' needs the target's address: give --address HOST:PORT (e.g. of "
                 "`dhcvt serve-sim`, which prints it)"
             )
-        from acquisition.remote import RemoteRig
+        from dhcvt.acquisition.remote import RemoteRig
 
         return RemoteRig(address)
     raise InvalidParameterError(f"backend {backend!r} unknown; expected one of {list(BACKEND_NAMES)}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 
 class RigParameterError(ValueError):

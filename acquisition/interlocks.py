@@ -36,9 +36,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from acquisition.errors import InterlockTripped, InvalidParameterError
-from acquisition.rig import RigCommand, RigSample
-from ident.kinematics import (
+from dhcvt.acquisition.errors import InterlockTripped, InvalidParameterError
+from dhcvt.acquisition.rig import RigCommand, RigSample
+from dhcvt.ident.kinematics import (
     FIXED_RATIO_DEFAULT,
     MOTOR_TO_SPHERE_REDUCTION_DEFAULT,
     PLANETARY_CONSTANT_DEFAULT,

@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
-from acquisition.rig import EncoderSpec, RigCommand, RigSample
+from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
 
 
 @dataclass(frozen=True)

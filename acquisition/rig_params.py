@@ -37,9 +37,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from acquisition.errors import RigParameterError
-from acquisition.rig import ENCODER_NAMES, EncoderSpec
-from ident.kinematics import MotorToSphere, RatioMap
+from dhcvt.acquisition.errors import RigParameterError
+from dhcvt.acquisition.rig import ENCODER_NAMES, EncoderSpec
+from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
 RIGS_DIR = Path(__file__).resolve().parent / "rigs"
 SHIPPED_RIGS = ("as-built", "as-simulated")

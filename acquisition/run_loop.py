@@ -32,13 +32,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
-from acquisition.dataset_writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
-from acquisition.errors import InterlockTripped
-from acquisition.interlocks import InterlockLimits, Interlocks
-from acquisition.plan import Plan, RigInfo
-from acquisition.progress import ProgressBar
-from acquisition.rig import SAFE_COMMAND, Rig
-from ident.dataset import COUNT_COLUMNS, STATUS_ABORTED, STATUS_COMPLETE, TIME_COLUMN, TRUTH_PREFIX
+from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
+from dhcvt.acquisition.errors import InterlockTripped
+from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
+from dhcvt.acquisition.plan import Plan, RigInfo
+from dhcvt.acquisition.progress import ProgressBar
+from dhcvt.acquisition.rig import SAFE_COMMAND, Rig
+from dhcvt.datasets.dataset import COUNT_COLUMNS, STATUS_ABORTED, STATUS_COMPLETE, TIME_COLUMN, TRUTH_PREFIX
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-import hysteresis as H  # noqa: E402
-from hysteresis.parameters import PIParameters  # noqa: E402
+from dhcvt import hysteresis as H # noqa: E402
+from dhcvt.hysteresis.parameters import PIParameters  # noqa: E402
 
 N_SAMPLES = 600_000
 N_OPS = 32
@@ -126,7 +126,7 @@ def main(argv=None) -> int:
 
     # 1. forward
     P = pi.channels()
-    from hysteresis import play as _k
+    from dhcvt.hysteresis import play as _k
 
     pi.evaluate(u[:100], pi.virgin_state(u[0]))  # compile/warm
     t_numba = best_of(lambda: _k._forward(u, P, pi.offset, pi.virgin_state(u[0])))

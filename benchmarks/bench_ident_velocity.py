@@ -22,7 +22,7 @@ import time
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
-from ident.velocity import OnlineVelocityEstimator, constant_acceleration_model
+from dhcvt.ident.velocity import OnlineVelocityEstimator, constant_acceleration_model
 
 
 def best_of(repeat: int, fn) -> float:

@@ -36,22 +36,22 @@ from pathlib import Path
 
 import numpy as np
 
-from acquisition.backends import make_rig
-from acquisition.plan import RigInfo
-from acquisition.plans import make_plan
-from acquisition.rig_params import load_rig_params
-from acquisition.run_loop import run_plan
+from dhcvt.acquisition.backends import make_rig
+from dhcvt.acquisition.plan import RigInfo
+from dhcvt.acquisition.plans import make_plan
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.run_loop import run_plan
 
 REPO = Path(__file__).resolve().parents[1]
 #: Revision whose run-loop side is the baseline (the last one before the overhead work).
 BASELINE_REV_DEFAULT = "1a96678b028405bf649964d10660bba983634ed7"
 # module name -> path; loaded in this order, each importing the earlier ones
 BASELINE_MODULES = (
-    ("acquisition.progress", "acquisition/progress.py"),
-    ("acquisition.dataset_writer", "acquisition/dataset_writer.py"),
-    ("acquisition.interlocks", "acquisition/interlocks.py"),
-    ("acquisition.sim.simrig", "acquisition/sim/simrig.py"),
-    ("acquisition.run_loop", "acquisition/run_loop.py"),
+    ("dhcvt.acquisition.progress", "acquisition/progress.py"),
+    ("dhcvt.datasets.writer", "acquisition/dataset_writer.py"),
+    ("dhcvt.acquisition.interlocks", "acquisition/interlocks.py"),
+    ("dhcvt.acquisition.sim.simrig", "acquisition/sim/simrig.py"),
+    ("dhcvt.acquisition.run_loop", "acquisition/run_loop.py"),
 )
 
 
@@ -103,8 +103,8 @@ def main() -> None:
     ap.add_argument("--baseline", default=BASELINE_REV_DEFAULT, help="git revision of the baseline run loop")
     args = ap.parse_args()
     base = load_baseline(args.baseline)
-    base_run_plan = base["acquisition.run_loop"].run_plan
-    base_simrig = base["acquisition.sim.simrig"].SimRig
+    base_run_plan = base["dhcvt.acquisition.run_loop"].run_plan
+    base_simrig = base["dhcvt.acquisition.sim.simrig"].SimRig
     tmp = Path(tempfile.mkdtemp(prefix="bench-run-loop-"))
     counter = iter(range(10**6))
     params = load_rig_params("as-built")

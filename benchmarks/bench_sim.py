@@ -22,11 +22,11 @@ import time
 
 import numpy as np
 
-from acquisition.rig import RigCommand, RigSample
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from acquisition.sim import physics as ph
-from acquisition.sim.testing import MotorAnglePD
+from dhcvt.acquisition.rig import RigCommand, RigSample
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.acquisition.sim import physics as ph
+from dhcvt.acquisition.sim.testing import MotorAnglePD
 
 
 def best_of(repeat: int, fn) -> tuple[float, float]:
@@ -127,8 +127,8 @@ def main(argv: list[str] | None = None) -> None:
 
     # 4. CPA plan, when the plans package is there
     try:
-        from acquisition.plans import make_plan
-        from acquisition.plans.driver import drive_plan
+        from dhcvt.acquisition.plans import make_plan
+        from dhcvt.acquisition.plans.driver import drive_plan
     except ImportError as exc:  # pragma: no cover - depends on the tree
         print(f"(CPA skipped: {exc})")
     else:

@@ -13,27 +13,27 @@ Main names::
     doc = load_compensator(path); doc.compensator()
 """
 
-from hysteresis.checks import (
+from dhcvt.hysteresis.checks import (
     Finding,
     HysteresisDataWarning,
     RepresentabilityReport,
     check_representable,
 )
-from hysteresis.codegen import generate_c, write_c
-from hysteresis.errors import (
+from dhcvt.hysteresis.codegen import generate_c, write_c
+from dhcvt.hysteresis.errors import (
     CompensatorFormatError,
     InvalidParameterError,
     NotFittedError,
     NotInvertibleError,
     UnrepresentableDataError,
 )
-from hysteresis.inverse import (
+from dhcvt.hysteresis.inverse import (
     BracketingInverse,
     Compensator,
     InversePrandtlIshlinskii,
     resting_input,
 )
-from hysteresis.io import (
+from dhcvt.hysteresis.io import (
     SCHEMA,
     SCHEMA_VERSION,
     CompensatorDocument,
@@ -41,11 +41,11 @@ from hysteresis.io import (
     load_compensator,
     save_compensator,
 )
-from hysteresis.metrics import FitMetrics, fit_metrics
-from hysteresis.models import ConvergenceWarning, ModifiedPrandtlIshlinskii, PrandtlIshlinskii
-from hysteresis.parameters import ModifiedPIParameters, PIParameters, parameters_from_dict
-from hysteresis.play import play_operator
-from hysteresis.selection import Candidate, CandidateResult, ModelSelection, default_candidates, select_model
+from dhcvt.hysteresis.metrics import FitMetrics, fit_metrics
+from dhcvt.hysteresis.models import ConvergenceWarning, ModifiedPrandtlIshlinskii, PrandtlIshlinskii
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, parameters_from_dict
+from dhcvt.hysteresis.play import play_operator
+from dhcvt.hysteresis.selection import Candidate, CandidateResult, ModelSelection, default_candidates, select_model
 
 __all__ = [
     "SCHEMA",

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from hysteresis.errors import InvalidParameterError, UnrepresentableDataError
-from hysteresis.play import _as_signal
+from dhcvt.hysteresis.errors import InvalidParameterError, UnrepresentableDataError
+from dhcvt.hysteresis.play import _as_signal
 
 __all__ = ["Finding", "RepresentabilityReport", "check_representable", "HysteresisDataWarning"]
 
@@ -132,8 +132,8 @@ def _rate_gain(u: np.ndarray, y: np.ndarray, rate: np.ndarray, n_operators: int 
     """Fraction of a classical PI fit's squared error that a joint fit with an extra
     ``beta * rate`` regressor removes, and the RMS of that rate term (least squares on the
     normal equations, chunked; weights unconstrained: this is a diagnostic, not a model)."""
-    from hysteresis import play as _k
-    from hysteresis.parameters import PIParameters
+    from dhcvt.hysteresis import play as _k
+    from dhcvt.hysteresis.parameters import PIParameters
 
     centre = 0.5 * (float(u.max()) + float(u.min()))
     half = 0.5 * float(np.ptp(u))

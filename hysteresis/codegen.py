@@ -19,8 +19,8 @@ import re
 
 import numpy as np
 
-from hysteresis.errors import InvalidParameterError
-from hysteresis.inverse import BracketingInverse, InversePrandtlIshlinskii, InverseModel
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.inverse import BracketingInverse, InversePrandtlIshlinskii, InverseModel
 
 __all__ = ["generate_c", "write_c"]
 

@@ -23,10 +23,10 @@ from typing import Union
 
 import numpy as np
 
-from hysteresis import play as _k
-from hysteresis.errors import InvalidParameterError
-from hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
-from hysteresis.play import _as_signal
+from dhcvt.hysteresis import play as _k
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
+from dhcvt.hysteresis.play import _as_signal
 
 __all__ = ["InversePrandtlIshlinskii", "BracketingInverse", "Compensator", "InverseModel", "resting_input"]
 

@@ -36,12 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from hysteresis import play as _k
-from hysteresis.errors import CompensatorFormatError, InvalidParameterError, NotInvertibleError
-from hysteresis.inverse import BracketingInverse, Compensator, InverseModel, InversePrandtlIshlinskii
-from hysteresis.metrics import FitMetrics
-from hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state, parameters_from_dict
-from hysteresis.play import _as_signal
+from dhcvt.hysteresis import play as _k
+from dhcvt.hysteresis.errors import CompensatorFormatError, InvalidParameterError, NotInvertibleError
+from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InverseModel, InversePrandtlIshlinskii
+from dhcvt.hysteresis.metrics import FitMetrics
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state, parameters_from_dict
+from dhcvt.hysteresis.play import _as_signal
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "CompensatorDocument", "save_compensator", "load_compensator", "document_from_dict"]
 

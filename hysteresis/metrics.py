@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 __all__ = ["FitMetrics", "fit_metrics"]
 

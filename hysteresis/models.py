@@ -28,13 +28,13 @@ import numpy as np
 import scipy.linalg
 from scipy.optimize import lsq_linear, minimize
 
-from hysteresis import play as _k
-from hysteresis.checks import check_representable
-from hysteresis.errors import InvalidParameterError, NotFittedError
-from hysteresis.inverse import BracketingInverse, Compensator, InversePrandtlIshlinskii
-from hysteresis.metrics import FitMetrics, fit_metrics
-from hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
-from hysteresis.play import _as_signal
+from dhcvt.hysteresis import play as _k
+from dhcvt.hysteresis.checks import check_representable
+from dhcvt.hysteresis.errors import InvalidParameterError, NotFittedError
+from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InversePrandtlIshlinskii
+from dhcvt.hysteresis.metrics import FitMetrics, fit_metrics
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
+from dhcvt.hysteresis.play import _as_signal
 
 __all__ = ["PrandtlIshlinskii", "ModifiedPrandtlIshlinskii", "ConvergenceWarning"]
 
@@ -600,7 +600,7 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
 
 def _slope_coupling(p: ModifiedPIParameters) -> np.ndarray:
     """M[j, k*n + i] = max over segment j of g of (|B_k'(u)| r_i + B_k(u))."""
-    from hysteresis.parameters import _hat_np, _hat_slope_np
+    from dhcvt.hysteresis.parameters import _hat_np, _hat_slope_np
 
     b = np.array(p.slope_breakpoints)
     knots = np.array(p.density_knots)
@@ -635,7 +635,7 @@ def _slope_constraints(p: ModifiedPIParameters, eps: float) -> tuple[np.ndarray,
     holding the piece (no a-term outside the knots, where the hats are flat).
     Works in any consistent units (here the fit's normalised ones: r/Δ is scale free).
     """
-    from hysteresis.parameters import _hat_np
+    from dhcvt.hysteresis.parameters import _hat_np
 
     b = np.array(p.slope_breakpoints)
     knots = np.array(p.density_knots)

@@ -50,9 +50,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from hysteresis.errors import InvalidParameterError, NotInvertibleError
-from hysteresis import play as _k
-from hysteresis.play import pack_channels
+from dhcvt.hysteresis.errors import InvalidParameterError, NotInvertibleError
+from dhcvt.hysteresis import play as _k
+from dhcvt.hysteresis.play import pack_channels
 
 __all__ = ["PIParameters", "ModifiedPIParameters", "parameters_from_dict"]
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 ROW_LO = 0
 ROW_HI = 1

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from hysteresis.errors import InvalidParameterError
-from hysteresis.metrics import fit_metrics
-from hysteresis.models import ModifiedPrandtlIshlinskii, PrandtlIshlinskii
-from hysteresis.play import _as_signal
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.metrics import fit_metrics
+from dhcvt.hysteresis.models import ModifiedPrandtlIshlinskii, PrandtlIshlinskii
+from dhcvt.hysteresis.play import _as_signal
 
 __all__ = ["Candidate", "CandidateResult", "ModelSelection", "select_model", "default_candidates"]
 
@@ -161,7 +161,7 @@ def select_model(
     n_fit = int(round(u_arr.size * (1.0 - holdout_fraction))) if n_holdout is None else u_arr.size - int(n_holdout)
     if n_fit < 10 or u_arr.size - n_fit < 10:
         raise InvalidParameterError(f"holdout_fraction {holdout_fraction}: leaves {n_fit} fit and {u_arr.size - n_fit} held-out samples; need >= 10 each")
-    from hysteresis.checks import check_representable
+    from dhcvt.hysteresis.checks import check_representable
 
     if check != "ignore":
         check_representable(u_arr, y_arr).enforce(check)

@@ -28,7 +28,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ident.errors import InvalidParameterError
+from dhcvt.ident.errors import InvalidParameterError
 
 __all__ = ["EncoderUnwrapper", "counts_to_angle_rad", "unwrap_counts"]
 

@@ -2,14 +2,8 @@
 
 from __future__ import annotations
 
-from hysteresis.errors import InvalidParameterError
-
-
-class DatasetError(ValueError):
-    """A dataset file, column or metadata key is missing or malformed.
-
-    The message names the file, the column or key, and what was expected.
-    """
+from dhcvt.datasets.errors import DatasetError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 
 class IdentificationError(ValueError):

@@ -114,7 +114,7 @@ def save_idim_figures(
 
 
 def _coast_data(datasets: Sequence[Any], coast: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    from ident.encoder import counts_to_angle_rad
+    from dhcvt.ident.encoder import counts_to_angle_rad
 
     for ds in datasets:
         if str(ds.path) != coast.source:

@@ -35,11 +35,11 @@ from typing import Any
 
 import numpy as np
 
-import hysteresis
-from ident.dataset import Dataset, read_dataset
-from ident.encoder import counts_to_angle_rad
-from ident.errors import IdentificationError, InvalidParameterError
-from ident.ratio import experimental_ratio, measured_sphere_angle_rad, ratio_map_of_dataset, staircase_steady_states
+from dhcvt import hysteresis
+from dhcvt.datasets.dataset import Dataset, read_dataset
+from dhcvt.ident.encoder import counts_to_angle_rad
+from dhcvt.ident.errors import IdentificationError, InvalidParameterError
+from dhcvt.ident.ratio import experimental_ratio, measured_sphere_angle_rad, ratio_map_of_dataset, staircase_steady_states
 
 __all__ = [
     "CONTINUOUS_EXPERIMENTS",
@@ -294,7 +294,7 @@ def fit_hysteresis_datasets(
         provenance=provenance,
     )
     if figures:
-        from ident.hysteresis_figures import plot_hysteresis_fit
+        from dhcvt.ident.hysteresis_figures import plot_hysteresis_fit
 
         stem = Path(out).with_suffix("")
         plot_hysteresis_fit(u, y, y_hat, n_fit, f"{stem}-loop.png", f"{stem}-residuals.png")

@@ -63,8 +63,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hysteresis.errors import NotFittedError
-from ident.errors import IdentificationError, InvalidParameterError
+from dhcvt.hysteresis.errors import NotFittedError
+from dhcvt.ident.errors import IdentificationError, InvalidParameterError
 
 __all__ = [
     "IDIMResult",

@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 PLANETARY_CONSTANT_DEFAULT = 28.15 / 7.925
 FIXED_RATIO_DEFAULT = 30.25 / 31.413

@@ -31,9 +31,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ident.encoder import counts_to_angle_rad
-from ident.errors import DatasetError, IdentificationError, InvalidParameterError
-from ident.kinematics import RatioMap
+from dhcvt.ident.encoder import counts_to_angle_rad
+from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
+from dhcvt.ident.kinematics import RatioMap
 
 __all__ = [
     "MIN_FLYWHEEL_SPEED_RAD_PER_S",

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from ident.ratio import staircase_steady_states
-from ident.validation_metrics import encoder_angle_from_start_rad
+from dhcvt.ident.ratio import staircase_steady_states
+from dhcvt.ident.validation_metrics import encoder_angle_from_start_rad
 
 __all__ = ["plot_validation"]
 

@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ident.encoder import counts_to_angle_rad
-from ident.errors import DatasetError
-from ident.ratio import MIN_FLYWHEEL_SPEED_RAD_PER_S, staircase_steady_states
+from dhcvt.ident.encoder import counts_to_angle_rad
+from dhcvt.ident.errors import DatasetError
+from dhcvt.ident.ratio import MIN_FLYWHEEL_SPEED_RAD_PER_S, staircase_steady_states
 
 __all__ = ["CPA_PHASES", "cpa_metrics", "encoder_angle_from_start_rad", "staircase_metrics"]
 

@@ -43,7 +43,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ident.errors import IdentificationError, InvalidParameterError
+from dhcvt.ident.errors import IdentificationError, InvalidParameterError
 
 __all__ = [
     "JERK_PSD_DEFAULT_RAD2_PER_S5",

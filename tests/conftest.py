@@ -37,9 +37,9 @@ def sim_dataset(tmp_path_factory):
              **options):
         key = (plan, rig, seed, tuple(truth), tuple(sorted(options.items())))
         if key not in cache:
-            from acquisition.backends import make_rig
-            from acquisition.plans import make_plan
-            from acquisition.run_loop import run_plan
+            from dhcvt.acquisition.backends import make_rig
+            from dhcvt.acquisition.plans import make_plan
+            from dhcvt.acquisition.run_loop import run_plan
 
             path = tmp_path_factory.mktemp(plan.replace("-", "_")) / "dataset"
             backend = make_rig("sim", rig=rig, seed=seed)

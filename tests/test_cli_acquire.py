@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from acquisition.plans import PLAN_NAMES
+from dhcvt.acquisition.plans import PLAN_NAMES
 from dhcvt.cli import main
-from ident.dataset import read_dataset
+from dhcvt.datasets.dataset import read_dataset
 
 RIGS_DIR = Path(__file__).resolve().parent.parent / "acquisition" / "rigs"
 

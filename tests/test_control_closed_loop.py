@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acquisition.plans import drive_plan, make_plan, summarize_cpa
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from ident.encoder import counts_to_angle_rad
+from dhcvt.acquisition.plans import drive_plan, make_plan, summarize_cpa
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.ident.encoder import counts_to_angle_rad
 
 CPA_SPEED_RAD_PER_S = 350 * 2 * np.pi / 60  # report §5.3: 350 rpm ≈ 36.65 rad/s
 

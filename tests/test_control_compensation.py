@@ -12,11 +12,11 @@ import warnings
 import numpy as np
 import pytest
 
-import hysteresis
-from acquisition.plans import drive_plan, make_plan, run_cpa
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from ident.encoder import counts_to_angle_rad
+from dhcvt import hysteresis
+from dhcvt.acquisition.plans import drive_plan, make_plan, run_cpa
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.ident.encoder import counts_to_angle_rad
 
 
 @pytest.mark.slow

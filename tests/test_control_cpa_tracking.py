@@ -16,14 +16,14 @@ import warnings
 
 import pytest
 
-from acquisition.plans import make_plan
-from acquisition.rig_params import load_rig_params
-from acquisition.run_loop import run_plan
-from acquisition.sim import SimRig
-from ident.dataset import read_dataset
-from ident.friction import fit_friction_datasets
-from ident.hysteresis_fit import fit_hysteresis_datasets
-from ident.validation_metrics import cpa_metrics
+from dhcvt.acquisition.plans import make_plan
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.run_loop import run_plan
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.datasets.dataset import read_dataset
+from dhcvt.ident.friction import fit_friction_datasets
+from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets
+from dhcvt.ident.validation_metrics import cpa_metrics
 
 
 def _acquire(tmp_path, name, plan_name, seed, **options):

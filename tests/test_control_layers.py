@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from acquisition.control import (
+from dhcvt.acquisition.control import (
     CoulombViscousFeedForward,
     EncoderChannel,
     FlywheelDrive,
@@ -29,10 +29,10 @@ from acquisition.control import (
     ratio_rate_per_s,
     rule_of_thumb_phase_margin_deg,
 )
-from acquisition.control.servo import max_acceleration_rad_per_s2
-from acquisition.rig import EncoderSpec
-from hysteresis.errors import InvalidParameterError
-from ident.kinematics import MotorToSphere, RatioMap
+from dhcvt.acquisition.control.servo import max_acceleration_rad_per_s2
+from dhcvt.acquisition.rig import EncoderSpec
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
 I_F = 0.0155  # report table 4.2 / appendix A.1, kg·m²
 I_L = 6.3e-4  # report §4.3, kg·m²
@@ -98,7 +98,7 @@ def test_servo_pd_tustin_matches_continuous_response():
     p = modified_servo_pd()
     T = 1e-3
     pd = ServoPD(p, T)
-    from acquisition.control.servo import tustin_lead_lag
+    from dhcvt.acquisition.control.servo import tustin_lead_lag
 
     b0, b1, a1 = tustin_lead_lag(p, T)
     assert (b0 + b1) / (1 + a1) == pytest.approx(p.proportional_gain_Nm_per_rad, rel=1e-12)

@@ -5,10 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from acquisition.dataset_writer import DatasetWriter
-from acquisition.run_loop import run_plan
+from dhcvt.datasets.writer import DatasetWriter
+from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.cli import main
-from ident.dataset import read_dataset, read_meta
+from dhcvt.datasets.dataset import read_dataset, read_meta
 from test_runloop_fakes import ConstantPlan, FakeRig
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "datasets" / "examples"

@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ident.dataset import DatasetError, read_dataset, read_meta, recover_dataset
+from dhcvt.datasets.dataset import DatasetError, read_dataset, read_meta, recover_dataset
 
 TESTS_DIR = Path(__file__).resolve().parent
 
 CHILD = r"""
 import sys
-from acquisition.run_loop import run_plan
+from dhcvt.acquisition.run_loop import run_plan
 from test_runloop_fakes import ConstantPlan, FakeRig
 
 def report(sample):

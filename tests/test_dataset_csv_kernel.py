@@ -13,9 +13,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from acquisition import _csv_kernel as ck
-from acquisition.dataset_writer import DatasetWriter
-from ident.dataset import row_template
+from dhcvt.datasets import _csv_kernel as ck
+from dhcvt.datasets.writer import DatasetWriter
+from dhcvt.datasets.dataset import row_template
 
 COLS = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "a_rad", "b_Nm")
 TEMPLATE = row_template(COLS)

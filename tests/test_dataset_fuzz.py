@@ -19,7 +19,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ident.dataset import DatasetError, read_dataset, recover_dataset, write_dataset
+from dhcvt.datasets.dataset import DatasetError, read_dataset, recover_dataset, write_dataset
 
 ENC = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
 

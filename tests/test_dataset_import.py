@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from ident.dataset import DatasetError, read_dataset
-from ident.dataset_import import import_log, load_log_map
+from dhcvt.datasets.dataset import DatasetError, read_dataset
+from dhcvt.datasets.log_import import import_log, load_log_map
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "datasets" / "examples"
 LOG = EXAMPLES / "20sim-4c-log.csv"

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from acquisition.dataset_writer import DatasetWriter
-from ident.dataset import (
+from dhcvt.datasets.writer import DatasetWriter
+from dhcvt.datasets.dataset import (
     DatasetError,
     column_unit,
     read_dataset,
@@ -284,13 +284,14 @@ def test_writer_refuses_bad_flush_interval_and_row_length(tmp_path):
 
 
 def test_reader_and_import_do_not_import_acquisition():
-    """ident reads datasets without the acquisition package (DESIGN §2: one-way dependencies)."""
+    """The dataset format stands below both users of it (DESIGN §2: one-way dependencies):
+    reading and importing datasets imports neither acquisition nor identification."""
     import subprocess
     import sys
 
     code = (
-        "import sys, ident.dataset, ident.dataset_import; "
-        "bad = sorted(m for m in sys.modules if m == 'acquisition' or m.startswith('acquisition.')); "
+        "import sys, dhcvt.datasets.dataset, dhcvt.datasets.log_import, dhcvt.datasets.writer; "
+        "bad = sorted(m for m in sys.modules if m.split('.')[:2] in (['dhcvt', 'acquisition'], ['dhcvt', 'ident'])); "
         "print(bad); sys.exit(1 if bad else 0)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

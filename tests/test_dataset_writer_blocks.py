@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from acquisition.dataset_writer import DatasetWriter
-from ident.dataset import read_dataset, row_template
+from dhcvt.datasets.writer import DatasetWriter
+from dhcvt.datasets.dataset import read_dataset, row_template
 
 ENC = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
 COLS = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "motor_angle_cmd_rad", "truth_sphere_angle_rad")

@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import hysteresis as H
+from dhcvt import hysteresis as H
 from dhcvt.cli import main
-from hysteresis.parameters import PIParameters
+from dhcvt.hysteresis.parameters import PIParameters
 
 PI = PIParameters(thresholds=(0.0, 2.0, 4.0, 8.0), weights=(1.0 / 201.6, 0.001, 0.0008, 0.0005), offset=0.1)
 
@@ -73,9 +73,9 @@ def test_fit_datasets_calls_ident_function(tmp_path, monkeypatch):
     def fake(paths, out, **kwargs):
         calls["args"] = (paths, out, kwargs)
 
-    mod = types.ModuleType("ident.hysteresis_fit")
+    mod = types.ModuleType("dhcvt.ident.hysteresis_fit")
     mod.fit_hysteresis_datasets = fake
-    monkeypatch.setitem(sys.modules, "ident.hysteresis_fit", mod)
+    monkeypatch.setitem(sys.modules, "dhcvt.ident.hysteresis_fit", mod)
     out = str(tmp_path / "c.json")
     assert main(["fit", "hysteresis", "runA", "runB", "--out", out, "--model", "modified-pi", "--n-operators", "6", "--holdout", "runA"]) == 0
     paths, out_arg, kwargs = calls["args"]
@@ -86,7 +86,7 @@ def test_fit_datasets_calls_ident_function(tmp_path, monkeypatch):
 
 
 def test_fit_datasets_without_ident_function_is_a_clear_error(tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(sys.modules, "ident.hysteresis_fit", None)  # import raises ImportError
+    monkeypatch.setitem(sys.modules, "dhcvt.ident.hysteresis_fit", None)  # import raises ImportError
     assert main(["fit", "hysteresis", "runA", "--out", str(tmp_path / "c.json")]) == 1
     assert "fit_hysteresis_datasets" in capsys.readouterr().err
 

@@ -8,8 +8,8 @@ import subprocess
 import numpy as np
 import pytest
 
-import hysteresis as H
-from hysteresis.parameters import ModifiedPIParameters, PIParameters
+from dhcvt import hysteresis as H
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters
 
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler on this machine")

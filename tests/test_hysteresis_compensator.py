@@ -7,8 +7,8 @@ import warnings
 import numpy as np
 import pytest
 
-import hysteresis as H
-from hysteresis.parameters import PIParameters
+from dhcvt import hysteresis as H
+from dhcvt.hysteresis.parameters import PIParameters
 
 PI = PIParameters(thresholds=(0.0, 0.4, 0.8), weights=(1.0, 0.5, 0.25), offset=0.3)
 

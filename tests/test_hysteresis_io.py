@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import hysteresis as H
-from hysteresis.parameters import PIParameters
+from dhcvt import hysteresis as H
+from dhcvt.hysteresis.parameters import PIParameters
 
 GOLDEN = Path(__file__).parent / "golden"
 

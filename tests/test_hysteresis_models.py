@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import hysteresis as H
-from hysteresis.parameters import PIParameters
+from dhcvt import hysteresis as H
+from dhcvt.hysteresis.parameters import PIParameters
 
 # Worked example (STYLE.md, "Reference values"; inverse formulas of issue 3, after Kuhnen 2003):
 # thresholds (0, 1), weights (1, 1), input 0 -> 3 -> 0 in steps of 1.

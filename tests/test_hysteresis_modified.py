@@ -9,9 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numba import njit
 
-import hysteresis as H
-from hysteresis import play as _k
-from hysteresis.parameters import ModifiedPIParameters
+from dhcvt import hysteresis as H
+from dhcvt.hysteresis import play as _k
+from dhcvt.hysteresis.parameters import ModifiedPIParameters
 
 # Rig scale (issue 3 / DESIGN §3): motor angle -120..55 rad -> sphere angle ≈ motor / 201.6,
 # loop half-width ≈ 0.03 rad, wider at one end, asymmetric up/down.

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ident.encoder import EncoderUnwrapper, counts_to_angle_rad, unwrap_counts
-from ident.errors import InvalidParameterError
+from dhcvt.ident.encoder import EncoderUnwrapper, counts_to_angle_rad, unwrap_counts
+from dhcvt.ident.errors import InvalidParameterError
 
 
 def test_unsigned_16_bit_wrap_forward_and_back():

@@ -21,9 +21,9 @@ import pandas as pd
 import pytest
 from scipy.integrate import solve_ivp
 
-from ident.dataset import read_dataset, write_dataset
-from ident.errors import DatasetError, IdentificationError
-from ident.friction import (
+from dhcvt.datasets.dataset import read_dataset, write_dataset
+from dhcvt.ident.errors import DatasetError, IdentificationError
+from dhcvt.ident.friction import (
     CoastDownFit,
     FrictionFitWarning,
     FrictionResult,
@@ -359,7 +359,7 @@ def test_truth_scan_would_catch_a_reader(tmp_path):
 
 
 def test_windup_travel_detects_the_knee():
-    from ident.friction import windup_travel_rad
+    from dhcvt.ident.friction import windup_travel_rad
 
     s = np.linspace(0, 60, 6001)
     torque = np.where(s < 12.0, -0.2 + 0.4 * s / 12.0, 0.2 + 0.0005 * (s - 12.0))  # knee at 12 rad

@@ -14,11 +14,11 @@ import pytest
 
 from conftest import MINOR_LOOPS_SHORT
 from dhcvt.cli import main
-from hysteresis import load_compensator
-from ident.dataset import read_dataset
-from ident.encoder import counts_to_angle_rad
-from ident.errors import IdentificationError, InvalidParameterError
-from ident.hysteresis_fit import fit_hysteresis_datasets, hysteresis_record
+from dhcvt.hysteresis import load_compensator
+from dhcvt.datasets.dataset import read_dataset
+from dhcvt.ident.encoder import counts_to_angle_rad
+from dhcvt.ident.errors import IdentificationError, InvalidParameterError
+from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets, hysteresis_record
 
 pytestmark = pytest.mark.slow
 

@@ -16,9 +16,9 @@ import warnings
 import numpy as np
 import pytest
 
-from hysteresis.errors import NotFittedError
-from ident.errors import IdentificationError, InvalidParameterError
-from ident.idim import IDIMResult, IllConditionedWarning, InverseDynamicsIdentifier, choose_cutoff_hz
+from dhcvt.hysteresis.errors import NotFittedError
+from dhcvt.ident.errors import IdentificationError, InvalidParameterError
+from dhcvt.ident.idim import IDIMResult, IllConditionedWarning, InverseDynamicsIdentifier, choose_cutoff_hz
 
 DT_S = 1e-3
 TRUTH = {"inertia": 0.012, "viscous": 0.04, "coulomb": 0.15, "offset": 0.05}

@@ -14,10 +14,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ident.dataset import read_dataset, write_dataset
-from ident.errors import IdentificationError
-from ident.kinematics import RatioMap
-from ident.ratio import (
+from dhcvt.datasets.dataset import read_dataset, write_dataset
+from dhcvt.ident.errors import IdentificationError
+from dhcvt.ident.kinematics import RatioMap
+from dhcvt.ident.ratio import (
     MIN_FLYWHEEL_SPEED_RAD_PER_S,
     detect_steady,
     experimental_ratio,

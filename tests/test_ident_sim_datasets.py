@@ -14,17 +14,17 @@ import math
 import numpy as np
 import pytest
 
-from ident.dataset import read_dataset, write_dataset
-from ident.friction import fit_friction
-from ident.ratio import staircase_steady_states
+from dhcvt.datasets.dataset import read_dataset, write_dataset
+from dhcvt.ident.friction import fit_friction
+from dhcvt.ident.ratio import staircase_steady_states
 
 pytestmark = pytest.mark.slow
 
 
 def _run(tmp_path, plan_name, **options):
-    from acquisition.backends import make_rig
-    from acquisition.plans import make_plan
-    from acquisition.plans.driver import drive_plan
+    from dhcvt.acquisition.backends import make_rig
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.plans.driver import drive_plan
 
     rig = make_rig("sim", rig="as-built", seed=3)
     plan = make_plan(plan_name, **options)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.signal import savgol_filter
 
-from ident.encoder import counts_to_angle_rad
-from ident.errors import IdentificationError, InvalidParameterError
-from ident.velocity import OnlineVelocityEstimator, smooth_velocity
+from dhcvt.ident.encoder import counts_to_angle_rad
+from dhcvt.ident.errors import IdentificationError, InvalidParameterError
+from dhcvt.ident.velocity import OnlineVelocityEstimator, smooth_velocity
 
 CPR = 2000
 DT_S = 1e-3
@@ -96,7 +96,7 @@ def test_online_gain_matches_time_varying_filterpy_limit():
     """The steady-state gain equals the limit of filterpy's time-varying Kalman gain."""
     from filterpy.kalman import KalmanFilter
 
-    from ident.velocity import constant_acceleration_model
+    from dhcvt.ident.velocity import constant_acceleration_model
 
     est = OnlineVelocityEstimator(DT_S, CPR)
     kf = KalmanFilter(dim_x=3, dim_z=1)

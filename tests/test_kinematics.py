@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from hysteresis.errors import InvalidParameterError
-from ident.kinematics import MotorToSphere, RatioMap
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
 
 def test_range_matches_report():

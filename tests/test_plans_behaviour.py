@@ -7,13 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from acquisition.control import CoulombViscousFeedForward
-from acquisition.plans import drive_plan, make_plan
-from acquisition.plans.cpa import load_input_friction
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from hysteresis.errors import InvalidParameterError
-from ident.encoder import counts_to_angle_rad
+from dhcvt.acquisition.control import CoulombViscousFeedForward
+from dhcvt.acquisition.plans import drive_plan, make_plan
+from dhcvt.acquisition.plans.cpa import load_input_friction
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.ident.encoder import counts_to_angle_rad
 
 CPA_SPEED_RAD_PER_S = 350 * 2 * np.pi / 60  # report §5.3
 
@@ -196,8 +196,7 @@ def test_input_friction_from_json(tmp_path):
 def test_cpa_loads_a_hysteresis_compensator_json(tmp_path):
     # The hook with the hysteresis package's own document and streaming compensator: a small
     # classical PI from motor angle (rad) to sphere angle (rad) around the nominal reduction.
-    import hysteresis
-
+    from dhcvt import hysteresis
     params = load_rig_params("as-built")
     red = params.motor_to_sphere.reduction
     phi0 = params.motor_to_sphere.sphere_angle_at_motor_zero_rad
@@ -223,7 +222,7 @@ def test_cpa_loads_a_hysteresis_compensator_json(tmp_path):
 
 
 def test_run_cpa_writes_dataset_and_summary_matches_in_memory(tmp_path):
-    from acquisition.plans import run_cpa
+    from dhcvt.acquisition.plans import run_cpa
 
     short = dict(motion_time_s=2.0)
     result, summary = run_cpa(SimRig(load_rig_params("as-built"), seed=4), tmp_path / "cpa", **short)

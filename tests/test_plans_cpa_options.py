@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from acquisition.control import RatioController, RatioControllerParams
-from acquisition.plans import drive_plan, make_plan
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from hysteresis.errors import InvalidParameterError
-from ident.encoder import counts_to_angle_rad
+from dhcvt.acquisition.control import RatioController, RatioControllerParams
+from dhcvt.acquisition.plans import drive_plan, make_plan
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.ident.encoder import counts_to_angle_rad
 
 
 @pytest.mark.parametrize(

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from acquisition.plan import Plan
-from acquisition.plans import (
+from dhcvt.acquisition.plan import Plan
+from dhcvt.acquisition.plans import (
     BASE_COLUMNS,
     PLAN_NAMES,
     UnknownPlanError,
@@ -19,9 +19,9 @@ from acquisition.plans import (
     plan_options,
     plan_summary,
 )
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 ISSUE_4_NAMES = ("ratio-test", "sweep", "staircase", "minor-loops", "spin-down", "friction-sweep", "cpa")
 
@@ -111,8 +111,8 @@ def test_short_plan_runs_on_simrig(name):
 
 
 def test_plan_through_run_loop_writes_a_valid_dataset(tmp_path):
-    from acquisition.run_loop import run_plan
-    from ident.dataset import read_dataset
+    from dhcvt.acquisition.run_loop import run_plan
+    from dhcvt.datasets.dataset import read_dataset
 
     rig = SimRig(load_rig_params("as-built"), seed=2)
     plan = make_plan("cpa", **SHORT_OPTIONS["cpa"])

@@ -18,15 +18,15 @@ from pathlib import Path
 
 import pytest
 
-from acquisition.control import EncoderChannel, FlywheelDrive, RatioControlOutput, RatioController
-from acquisition.control.encoders import EncoderTriple
-from acquisition.plan import PlanStep, RigInfo
-from acquisition.plans import make_plan
-from acquisition.plans.base import ControlDecision
-from acquisition.plans.staircase import StaircasePlan
-from acquisition.rig import EncoderSpec, RigCommand
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
+from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, RatioControlOutput, RatioController
+from dhcvt.acquisition.control.encoders import EncoderTriple
+from dhcvt.acquisition.plan import PlanStep, RigInfo
+from dhcvt.acquisition.plans import make_plan
+from dhcvt.acquisition.plans.base import ControlDecision
+from dhcvt.acquisition.plans.staircase import StaircasePlan
+from dhcvt.acquisition.rig import EncoderSpec, RigCommand
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
 
 
 class ReferenceRatioController(RatioController):
@@ -239,7 +239,7 @@ CASES = [
 def test_fast_step_is_bit_identical_to_reference(name, options, periods):
     options = dict(options)
     if options.get("input_friction") == "COULOMB":
-        from acquisition.control import CoulombViscousFeedForward
+        from dhcvt.acquisition.control import CoulombViscousFeedForward
 
         options["input_friction"] = CoulombViscousFeedForward(0.01, 1e-4, 0.5)
     info, samples, fast = _record(make_plan(name, **options), periods)

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from ident.dataset import read_dataset
-from ident.friction import fit_friction
-from ident.validation_metrics import staircase_metrics
+from dhcvt.datasets.dataset import read_dataset
+from dhcvt.ident.friction import fit_friction
+from dhcvt.ident.validation_metrics import staircase_metrics
 
 REFERENCE = Path(__file__).resolve().parents[1] / "datasets" / "reference"
 

@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import pytest
 
-from acquisition.backends import make_rig
-from acquisition.errors import RigError
-from acquisition.plans import make_plan
-from acquisition.remote import RemoteRig
-from acquisition.remote import protocol as P
-from acquisition.remote.faults import FaultProxy, FaultRule
-from acquisition.remote.server import SimTargetServer
-from acquisition.rig import RigCommand
-from acquisition.run_loop import run_plan
+from dhcvt.acquisition.backends import make_rig
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.plans import make_plan
+from dhcvt.acquisition.remote import RemoteRig
+from dhcvt.acquisition.remote import protocol as P
+from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
+from dhcvt.acquisition.remote.server import SimTargetServer
+from dhcvt.acquisition.rig import RigCommand
+from dhcvt.acquisition.run_loop import run_plan
 
 SPIN_DOWN_SHORT = {"speeds_rad_per_s": "10", "init_time_s": "0.2", "ratio_settle_s": "0.1",
                    "coast_timeout_s": "1.0", "rest_s": "0.1", "spin_up_timeout_s": "2"}
@@ -150,7 +150,7 @@ def test_realtime_gap_within_max_is_counted_not_fatal():
 
 def test_lockstep_silent_link_is_a_client_watchdog_error(tmp_path):
     """Every SAMPLE lost from period 300 on: the client gives up after timeout_s, the dataset is aborted."""
-    from ident.dataset import read_dataset
+    from dhcvt.datasets.dataset import read_dataset
 
     server = SimTargetServer(seed=SEED, watchdog_s=5.0).start()
     proxy = FaultProxy(server.address, down=FaultRule(msg_types=SAMPLES, drop_burst=(300, 10**9))).start()

@@ -17,17 +17,17 @@ from pathlib import Path
 
 import pytest
 
-from acquisition.backends import make_rig
-from acquisition.errors import RigError
-from acquisition.plans import make_plan
-from acquisition.remote import RemoteRig
-from acquisition.remote import protocol as P
-from acquisition.remote.server import SimTargetServer
-from acquisition.rig import RigCommand
-from acquisition.rig_params import RigParams, load_rig_params
-from acquisition.run_loop import run_plan
+from dhcvt.acquisition.backends import make_rig
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.plans import make_plan
+from dhcvt.acquisition.remote import RemoteRig
+from dhcvt.acquisition.remote import protocol as P
+from dhcvt.acquisition.remote.server import SimTargetServer
+from dhcvt.acquisition.rig import RigCommand
+from dhcvt.acquisition.rig_params import RigParams, load_rig_params
+from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.cli import main
-from ident.dataset import read_dataset
+from dhcvt.datasets.dataset import read_dataset
 
 #: A spin-down with one speed, cut short (2413 control periods on as-built, seed 3).
 SPIN_DOWN_SHORT = {"speeds_rad_per_s": "10", "init_time_s": "0.2", "ratio_settle_s": "0.1",

@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from acquisition.errors import RigError
-from acquisition.remote import protocol as P
-from acquisition.remote.client import parse_address
-from acquisition.remote.faults import FaultRule
-from hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.remote import protocol as P
+from dhcvt.acquisition.remote.client import parse_address
+from dhcvt.acquisition.remote.faults import FaultRule
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 u32 = st.integers(0, 2**32 - 1)

@@ -7,9 +7,9 @@ import json
 
 import pytest
 
-from acquisition.rig import RigCommand
-from acquisition.run_loop import RunResult, run_plan
-from ident.dataset import read_dataset
+from dhcvt.acquisition.rig import RigCommand
+from dhcvt.acquisition.run_loop import RunResult, run_plan
+from dhcvt.datasets.dataset import read_dataset
 from test_runloop_fakes import ConstantPlan, FakeRig
 
 

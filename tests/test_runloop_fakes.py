@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from acquisition.plan import PlanStep, RigInfo
-from acquisition.rig import EncoderSpec, RigCommand, RigSample
+from dhcvt.acquisition.plan import PlanStep, RigInfo
+from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
 
 
 @dataclass(frozen=True)

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from acquisition.errors import InterlockTripped
-from acquisition.interlocks import InterlockLimits, Interlocks
-from acquisition.rig import EncoderSpec, RigCommand, RigSample
+from dhcvt.acquisition.errors import InterlockTripped
+from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
+from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
 
 ENC = {"flywheel": EncoderSpec(2000, 16), "load": EncoderSpec(2000, 32), "motor": EncoderSpec(2000, 32)}
 LIMITS = InterlockLimits(motor_torque_limit_Nm=0.5, max_flywheel_speed_rad_per_s=100.0,

@@ -11,11 +11,11 @@ import math
 
 import pytest
 
-from acquisition.errors import InterlockTripped
-from acquisition.interlocks import InterlockLimits, Interlocks
-from acquisition.rig import EncoderSpec, RigCommand, RigSample
-from acquisition.run_loop import run_plan
-from ident.dataset import read_dataset
+from dhcvt.acquisition.errors import InterlockTripped
+from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
+from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
+from dhcvt.acquisition.run_loop import run_plan
+from dhcvt.datasets.dataset import read_dataset
 from test_runloop_fakes import ConstantPlan, FakeParams, FakeRig
 
 

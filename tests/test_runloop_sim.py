@@ -6,12 +6,12 @@ import math
 
 import pytest
 
-from acquisition.backends import make_rig
-from acquisition.interlocks import InterlockLimits
-from acquisition.plans import make_plan
-from acquisition.run_loop import run_plan
-from ident.dataset import read_dataset
-from ident.kinematics import RatioMap
+from dhcvt.acquisition.backends import make_rig
+from dhcvt.acquisition.interlocks import InterlockLimits
+from dhcvt.acquisition.plans import make_plan
+from dhcvt.acquisition.run_loop import run_plan
+from dhcvt.datasets.dataset import read_dataset
+from dhcvt.ident.kinematics import RatioMap
 
 
 def test_end_stop_trip_on_simrig_leaves_the_rig_unpowered(tmp_path):

@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from acquisition.rig import RigCommand
-from acquisition.rig_params import FrictionParams, load_rig_params
-from acquisition.sim import SimRig
-from acquisition.sim.testing import run_motor_angle_profile
+from dhcvt.acquisition.rig import RigCommand
+from dhcvt.acquisition.rig_params import FrictionParams, load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.acquisition.sim.testing import run_motor_angle_profile
 
 W350 = 350 * math.pi / 30  # report §3.3.2: 350 rpm
 

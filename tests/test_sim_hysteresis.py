@@ -13,9 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from acquisition.sim.testing import run_motor_angle_profile, triangle_profile
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.acquisition.sim.testing import run_motor_angle_profile, triangle_profile
 
 PERIOD_S = 12.0
 AMPLITUDE_RAD = 30.0  # motor angle, ≈ ±8.5° of sphere angle around r = 0

@@ -9,8 +9,8 @@ import re
 
 import pytest
 
-from acquisition.errors import RigParameterError
-from acquisition.rig_params import (
+from dhcvt.acquisition.errors import RigParameterError
+from dhcvt.acquisition.rig_params import (
     RIGS_DIR,
     FrictionParams,
     RigParams,

@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from acquisition.errors import RigError
-from acquisition.rig import ENCODER_NAMES, EncoderSpec, Rig, RigCommand, RigSample
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import TRUTH_KEYS, SimRig
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.rig import ENCODER_NAMES, EncoderSpec, Rig, RigCommand, RigSample
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import TRUTH_KEYS, SimRig
 
 REQUIRED_TRUTH = (
     "sphere_angle_rad", "ratio", "flywheel_angle_rad", "flywheel_velocity_rad_per_s", "load_angle_rad",

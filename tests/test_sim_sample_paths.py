@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from acquisition.rig import RigCommand, RigSample
-from acquisition.rig_params import load_rig_params
-from acquisition.sim import SimRig
-from acquisition.sim.simrig import TRUTH_KEYS
+from dhcvt.acquisition.rig import RigCommand, RigSample
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.acquisition.sim.simrig import TRUTH_KEYS
 
 
 def _trajectory(command, n=200):

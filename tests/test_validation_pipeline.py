@@ -11,8 +11,8 @@ import json
 
 import pytest
 
-from acquisition.pipeline import run_demo
-from acquisition.validation import acceptance_checks
+from dhcvt.validation.pipeline import run_demo
+from dhcvt.validation.runs import acceptance_checks
 from dhcvt.cli import main
 
 pytestmark = pytest.mark.slow

@@ -15,10 +15,10 @@ Helpers: :mod:`~acquisition.control.profile` (second-order stroke profile, fig. 
 :mod:`~acquisition.control.drive` (the hand drill as a push-only speed controller).
 """
 
-from acquisition.control.drive import CPA_FLYWHEEL_SPEED_RAD_PER_S, FlywheelDrive, FlywheelDriveParams
-from acquisition.control.encoders import EncoderChannel
-from acquisition.control.profile import StrokeProfile
-from acquisition.control.ratio_controller import (
+from dhcvt.acquisition.control.drive import CPA_FLYWHEEL_SPEED_RAD_PER_S, FlywheelDrive, FlywheelDriveParams
+from dhcvt.acquisition.control.encoders import EncoderChannel
+from dhcvt.acquisition.control.profile import StrokeProfile
+from dhcvt.acquisition.control.ratio_controller import (
     CoulombViscousFeedForward,
     HysteresisCompensator,
     InputFrictionFeedForward,
@@ -26,7 +26,7 @@ from acquisition.control.ratio_controller import (
     RatioControllerParams,
     RatioControlOutput,
 )
-from acquisition.control.servo import (
+from dhcvt.acquisition.control.servo import (
     LoopMargins,
     ServoPD,
     ServoPDParams,
@@ -35,7 +35,7 @@ from acquisition.control.servo import (
     modified_servo_pd,
     rule_of_thumb_phase_margin_deg,
 )
-from acquisition.control.torque_abstraction import (
+from dhcvt.acquisition.control.torque_abstraction import (
     TorqueAbstraction,
     TorqueAbstractionParams,
     ratio_rate_per_s,

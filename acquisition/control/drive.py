@@ -23,7 +23,7 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 #: 350 rpm, the CPA run speed (report §5.2–5.3), rad/s.
 CPA_FLYWHEEL_SPEED_RAD_PER_S = 350.0 * 2.0 * math.pi / 60.0

@@ -13,7 +13,7 @@ Velocity comes from the causal steady-state Kalman filter :class:`ident.velocity
 
 Examples
 --------
->>> from acquisition.rig import EncoderSpec
+>>> from dhcvt.acquisition.rig import EncoderSpec
 >>> ch = EncoderChannel(EncoderSpec(counts_per_rev=2000, counter_bits=16), dt_s=0.001)
 >>> round(ch.update(65535)[0], 6)  # first reading: -1 count
 -0.003142
@@ -25,9 +25,9 @@ from __future__ import annotations
 
 import math
 
-from acquisition.rig import EncoderSpec
-from ident.encoder import EncoderUnwrapper
-from ident.velocity import OnlineVelocityEstimator
+from dhcvt.acquisition.rig import EncoderSpec
+from dhcvt.ident.encoder import EncoderUnwrapper
+from dhcvt.ident.velocity import OnlineVelocityEstimator
 
 
 class EncoderChannel:
@@ -92,7 +92,7 @@ class EncoderTriple:
 
     Examples
     --------
-    >>> from acquisition.rig import EncoderSpec
+    >>> from dhcvt.acquisition.rig import EncoderSpec
     >>> spec = EncoderSpec(counts_per_rev=2000, counter_bits=16)
     >>> ch = [EncoderChannel(spec, 0.001) for _ in range(3)]
     >>> enc = EncoderTriple(*ch)

@@ -37,7 +37,7 @@ controller did and why the rig ran at r ≈ 0.3 when 0 was commanded.
 
 Examples
 --------
->>> from ident.kinematics import MotorToSphere, RatioMap
+>>> from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 >>> p = RatioControllerParams.design(reflected_inertia_at_motor_kg_m2=2e-5, motor_torque_limit_Nm=0.5)
 >>> c = RatioController(p, RatioMap(), MotorToSphere(), dt_s=0.001)
 >>> out = c.step(ratio_desired=0.0, motor_angle_rad=0.0)
@@ -53,9 +53,9 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol, runtime_checkable
 
-from acquisition.control.servo import ServoPDParams, rule_of_thumb_pd, tustin_lead_lag
-from hysteresis.errors import InvalidParameterError
-from ident.kinematics import MotorToSphere, RatioMap
+from dhcvt.acquisition.control.servo import ServoPDParams, rule_of_thumb_pd, tustin_lead_lag
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
 
 def _accepts_argument(method: Callable[..., Any]) -> bool:

@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 #: Report eq. 4.8: I_total = I_system + I_load (kg·m²).
 REPORT_TOTAL_INERTIA_KG_M2 = 2.38e-3

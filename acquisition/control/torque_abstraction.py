@@ -33,7 +33,7 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 
 def ratio_rate_per_s(

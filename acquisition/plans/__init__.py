@@ -24,7 +24,7 @@ Examples
 >>> make_plan("nope")
 Traceback (most recent call last):
 ...
-acquisition.plans.base.UnknownPlanError: unknown plan 'nope'; known plans are ['ratio-test', 'sweep', 'staircase', 'minor-loops', 'spin-down', 'friction-sweep', 'cpa']
+dhcvt.acquisition.plans.base.UnknownPlanError: unknown plan 'nope'; known plans are ['ratio-test', 'sweep', 'staircase', 'minor-loops', 'spin-down', 'friction-sweep', 'cpa']
 """
 
 from __future__ import annotations
@@ -32,21 +32,21 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from acquisition.plans.base import (
+from dhcvt.acquisition.plans.base import (
     BASE_COLUMNS,
     ControlledPlan,
     PlanOptions,
     UnknownPlanError,
     UnknownPlanOptionError,
 )
-from acquisition.plans.cpa import CPAOptions, CPAPlan, CPASummary, run_cpa, summarize_cpa
-from acquisition.plans.driver import drive_plan
-from acquisition.plans.friction_sweep import FrictionSweepOptions, FrictionSweepPlan
-from acquisition.plans.minor_loops import MinorLoopsOptions, MinorLoopsPlan
-from acquisition.plans.ratio_test import RatioTestOptions, RatioTestPlan
-from acquisition.plans.spin_down import SpinDownOptions, SpinDownPlan
-from acquisition.plans.staircase import StaircaseOptions, StaircasePlan
-from acquisition.plans.sweep import SweepOptions, SweepPlan
+from dhcvt.acquisition.plans.cpa import CPAOptions, CPAPlan, CPASummary, run_cpa, summarize_cpa
+from dhcvt.acquisition.plans.driver import drive_plan
+from dhcvt.acquisition.plans.friction_sweep import FrictionSweepOptions, FrictionSweepPlan
+from dhcvt.acquisition.plans.minor_loops import MinorLoopsOptions, MinorLoopsPlan
+from dhcvt.acquisition.plans.ratio_test import RatioTestOptions, RatioTestPlan
+from dhcvt.acquisition.plans.spin_down import SpinDownOptions, SpinDownPlan
+from dhcvt.acquisition.plans.staircase import StaircaseOptions, StaircasePlan
+from dhcvt.acquisition.plans.sweep import SweepOptions, SweepPlan
 
 PLAN_CLASSES: dict[str, type[ControlledPlan]] = {
     cls.name: cls

@@ -30,11 +30,11 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
-from acquisition.control.encoders import EncoderTriple
-from acquisition.plan import PlanStep, RigInfo
-from acquisition.rig import RigCommand, RigSample
-from hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
+from dhcvt.acquisition.control.encoders import EncoderTriple
+from dhcvt.acquisition.plan import PlanStep, RigInfo
+from dhcvt.acquisition.rig import RigCommand, RigSample
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 BASE_COLUMNS = (
     "motor_angle_cmd_rad",

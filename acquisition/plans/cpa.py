@@ -105,7 +105,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
-from acquisition.control import (
+from dhcvt.acquisition.control import (
     CPA_FLYWHEEL_SPEED_RAD_PER_S,
     CoulombViscousFeedForward,
     RatioController,
@@ -116,8 +116,8 @@ from acquisition.control import (
     TorqueAbstractionParams,
     modified_servo_pd,
 )
-from acquisition.control.servo import rule_of_thumb_pd
-from acquisition.plans.base import (
+from dhcvt.acquisition.control.servo import rule_of_thumb_pd
+from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
     PlanOptions,
@@ -125,7 +125,7 @@ from acquisition.plans.base import (
     check_positive,
     smoothstep,
 )
-from hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 
 def load_compensator_object(spec: Any) -> Any:
@@ -137,8 +137,7 @@ def load_compensator_object(spec: Any) -> Any:
     if spec is None:
         return None
     if isinstance(spec, (str, Path)):
-        import hysteresis
-
+        from dhcvt import hysteresis
         loaded = hysteresis.load_compensator(spec)
         for attr in ("streaming", "compensator", "streaming_compensator"):
             factory = getattr(loaded, attr, None)
@@ -591,7 +590,7 @@ def summarize_cpa(
     """
     import numpy as np
 
-    from ident.encoder import counts_to_angle_rad
+    from dhcvt.ident.encoder import counts_to_angle_rad
 
     o = CPAOptions() if options is None else options
     t = frame["t_s"].to_numpy(dtype=float)
@@ -632,7 +631,7 @@ def run_cpa(rig: Any, out_dir: str | Path | None = None, *, progress: bool = Fal
     in-memory :func:`acquisition.plans.driver.drive_plan` and the first item is the log
     (DataFrame). Options are those of :class:`CPAOptions`.
     """
-    from acquisition.plans.driver import drive_plan
+    from dhcvt.acquisition.plans.driver import drive_plan
 
     plan = CPAPlan(CPAOptions.from_options(**options))
     spec = rig.encoders["load"]
@@ -640,8 +639,8 @@ def run_cpa(rig: Any, out_dir: str | Path | None = None, *, progress: bool = Fal
         frame = drive_plan(rig, plan)
         result: Any = frame
     else:
-        from acquisition.run_loop import run_plan
-        from ident.dataset import read_dataset
+        from dhcvt.acquisition.run_loop import run_plan
+        from dhcvt.datasets.dataset import read_dataset
 
         result = run_plan(rig, plan, out_dir, progress=progress)
         frame = read_dataset(out_dir, allow_incomplete=True).data

@@ -14,7 +14,7 @@ from typing import Any
 
 import pandas as pd
 
-from acquisition.plan import RigInfo
+from dhcvt.acquisition.plan import RigInfo
 
 
 def drive_plan(rig: Any, plan: Any, *, max_duration_s: float | None = None) -> pd.DataFrame:

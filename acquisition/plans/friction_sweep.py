@@ -23,9 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from acquisition.control import RatioController
-from hysteresis.errors import InvalidParameterError
-from acquisition.plans.base import (
+from dhcvt.acquisition.control import RatioController
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
     PlanOptions,
@@ -36,7 +36,7 @@ from acquisition.plans.base import (
     check_ratio,
     smoothstep,
 )
-from ident.kinematics import MotorToSphere, RatioMap
+from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
 
 @dataclass(frozen=True)

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hysteresis.errors import InvalidParameterError
-from acquisition.plans.base import (
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.plans.base import (
     PlanOptions,
     RatioSchedule,
     ScheduleBuilder,

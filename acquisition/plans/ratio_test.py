@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from acquisition.plans.base import (
+from dhcvt.acquisition.plans.base import (
     PlanOptions,
     RatioSchedule,
     ScheduleBuilder,

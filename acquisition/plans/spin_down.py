@@ -22,9 +22,9 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from acquisition.control import CPA_FLYWHEEL_SPEED_RAD_PER_S
-from hysteresis.errors import InvalidParameterError
-from acquisition.plans.base import (
+from dhcvt.acquisition.control import CPA_FLYWHEEL_SPEED_RAD_PER_S
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
     PlanOptions,

@@ -26,9 +26,9 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from acquisition.control import RatioController
-from hysteresis.errors import InvalidParameterError
-from acquisition.plans.base import (
+from dhcvt.acquisition.control import RatioController
+from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
     PlanOptions,
@@ -105,7 +105,7 @@ class StaircasePlan(ControlledPlan):
         up = [o.ratio_min + k * o.step for k in range(n + 1)]
         down = up[-2::-1]
         self.levels: tuple[float, ...] = tuple(round(x, 12) for x in up + down)
-        from acquisition.plans.cpa import load_compensator_object
+        from dhcvt.acquisition.plans.cpa import load_compensator_object
 
         self.compensator = load_compensator_object(o.compensator)
 

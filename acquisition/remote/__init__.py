@@ -15,20 +15,20 @@ from __future__ import annotations
 
 from typing import Any
 
-from acquisition.remote.client import RemoteRig, parse_address
-from acquisition.remote.protocol import PROTOCOL_VERSION, ProtocolError
+from dhcvt.acquisition.remote.client import RemoteRig, parse_address
+from dhcvt.acquisition.remote.protocol import PROTOCOL_VERSION, ProtocolError
 
 
 def __getattr__(name: str) -> Any:
     if name == "SimTargetServer":
-        from acquisition.remote.server import SimTargetServer
+        from dhcvt.acquisition.remote.server import SimTargetServer
 
         return SimTargetServer
     if name in ("FaultProxy", "FaultRule"):
-        from acquisition.remote import faults
+        from dhcvt.acquisition.remote import faults
 
         return getattr(faults, name)
-    raise AttributeError(f"module 'acquisition.remote' has no attribute {name!r}")
+    raise AttributeError(f"module 'dhcvt.acquisition.remote' has no attribute {name!r}")
 
 
 __all__ = ["PROTOCOL_VERSION", "FaultProxy", "FaultRule", "ProtocolError", "RemoteRig", "SimTargetServer",

@@ -34,10 +34,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from acquisition.errors import RigError
-from acquisition.rig import SAFE_COMMAND, EncoderSpec, RigCommand, RigSample
-from acquisition.remote import protocol as P
-from hysteresis.errors import InvalidParameterError
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.rig import SAFE_COMMAND, EncoderSpec, RigCommand, RigSample
+from dhcvt.acquisition.remote import protocol as P
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 TIMEOUT_DEFAULT_S = 0.5
 RETRANSMIT_DEFAULT_S = 0.02
@@ -152,7 +152,7 @@ class RemoteRig:
 
     # --- handshake ----------------------------------------------------------------------------
     def _handshake(self, timeout_s: float, version: int) -> None:
-        from acquisition.rig_params import RigParams
+        from dhcvt.acquisition.rig_params import RigParams
 
         hello = P.encode_hello(self._session, {"client": "dhcvt RemoteRig", "pid": os.getpid()}, version=version)
         deadline = time.monotonic() + timeout_s

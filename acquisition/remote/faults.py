@@ -25,7 +25,7 @@ import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from acquisition.remote import protocol as P
+from dhcvt.acquisition.remote import protocol as P
 
 
 @dataclass(frozen=True)

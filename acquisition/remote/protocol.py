@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from acquisition.errors import RigError
+from dhcvt.acquisition.errors import RigError
 
 #: Protocol version spoken by this module (header byte 4). Peers of another version are refused.
 PROTOCOL_VERSION = 1

@@ -36,9 +36,9 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
-from acquisition.errors import RigError
-from acquisition.rig import SAFE_COMMAND, Rig, RigCommand
-from acquisition.remote import protocol as P
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.rig import SAFE_COMMAND, Rig, RigCommand
+from dhcvt.acquisition.remote import protocol as P
 
 WATCHDOG_DEFAULT_S = 0.1
 #: Real time: ticks run back to back to catch up at most this many periods, then the clock resyncs.
@@ -90,8 +90,8 @@ class SimTargetServer:
         if not (isinstance(watchdog_s, (int, float)) and math.isfinite(watchdog_s) and 0.0 < watchdog_s <= 60.0):
             raise ValueError(f"SimTargetServer: watchdog_s must be in (0, 60] s, got {watchdog_s!r}")
         if rig_factory is None:
-            from acquisition.rig_params import load_rig_params
-            from acquisition.sim import SimRig
+            from dhcvt.acquisition.rig_params import load_rig_params
+            from dhcvt.acquisition.sim import SimRig
 
             params = load_rig_params(rig)
 

@@ -2,8 +2,8 @@
 
 Examples
 --------
->>> from acquisition.rig_params import load_rig_params
->>> from acquisition.rig import RigCommand
+>>> from dhcvt.acquisition.rig_params import load_rig_params
+>>> from dhcvt.acquisition.rig import RigCommand
 >>> rig = SimRig(load_rig_params("as-built"), seed=1, encoder_noise=False)
 >>> s = rig.read()
 >>> (s.t_s, s.flywheel_counts, s.load_counts)
@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from acquisition.errors import RigError
-from acquisition.rig import ENCODER_NAMES, EncoderSpec, RigCommand, RigSample, SAFE_COMMAND
-from acquisition.rig_params import RigParams
-from acquisition.sim import physics as ph
+from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.rig import ENCODER_NAMES, EncoderSpec, RigCommand, RigSample, SAFE_COMMAND
+from dhcvt.acquisition.rig_params import RigParams
+from dhcvt.acquisition.sim import physics as ph
 
 TRUTH_KEYS = (
     "sphere_angle_rad",

@@ -7,8 +7,8 @@ that tests can sweep the mechanism and look at the hysteresis that emerges.
 Examples
 --------
 >>> import numpy as np
->>> from acquisition.rig_params import load_rig_params
->>> from acquisition.sim import SimRig
+>>> from dhcvt.acquisition.rig_params import load_rig_params
+>>> from dhcvt.acquisition.sim import SimRig
 >>> rig = SimRig(load_rig_params("as-built"), encoder_noise=False)
 >>> cmd = np.linspace(0.0, 20.0, 2000)               # motor angle profile, rad
 >>> log = run_motor_angle_profile(rig, cmd)
@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from acquisition.rig import EncoderSpec, RigCommand
+from dhcvt.acquisition.rig import EncoderSpec, RigCommand
 
 
 class MotorAnglePD:

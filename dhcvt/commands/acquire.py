@@ -10,13 +10,13 @@ HELP = "run an experiment plan on a rig backend (simulator or rig) and log it as
 
 
 def _plan_names() -> tuple[str, ...]:
-    from acquisition.plans import PLAN_NAMES
+    from dhcvt.acquisition.plans import PLAN_NAMES
 
     return tuple(PLAN_NAMES)
 
 
 def _plans_epilog() -> str:
-    from acquisition.plans import PLAN_NAMES, plan_summary
+    from dhcvt.acquisition.plans import PLAN_NAMES, plan_summary
 
     width = max(len(n) for n in PLAN_NAMES)
     lines = ["plans:"]
@@ -34,7 +34,7 @@ def _plans_epilog() -> str:
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    from acquisition.backends import BACKEND_NAMES
+    from dhcvt.acquisition.backends import BACKEND_NAMES
 
     names = _plan_names()
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
@@ -87,9 +87,9 @@ def parse_options(items: list[str]) -> dict[str, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from acquisition.backends import make_rig
-    from acquisition.plans import make_plan
-    from acquisition.run_loop import run_plan
+    from dhcvt.acquisition.backends import make_rig
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.run_loop import run_plan
 
     plan = make_plan(args.plan, **parse_options(args.option))
     parse_truth(args.truth)  # reject a bad --truth before building the rig

@@ -28,7 +28,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    import hysteresis
+    from dhcvt import hysteresis
     from dhcvt.commands.fit_hysteresis import read_columns
 
     doc = hysteresis.load_compensator(args.compensator)

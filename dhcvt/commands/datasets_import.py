@@ -16,7 +16,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ident.dataset_import import import_log
+    from dhcvt.datasets.log_import import import_log
 
     meta = import_log(args.log, args.map, args.out)
     print(f"{args.out}: imported {meta['n_rows']} rows ({meta['experiment']['name']}, {len(meta['columns'])} columns)")

@@ -16,7 +16,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def _candidates(root: Path) -> list[Path]:
-    from ident.dataset import META_FILE
+    from dhcvt.datasets.dataset import META_FILE
 
     if (root / META_FILE).exists():
         return [root]
@@ -24,7 +24,7 @@ def _candidates(root: Path) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ident.dataset import DatasetError, read_dataset, read_meta
+    from dhcvt.datasets.dataset import DatasetError, read_dataset, read_meta
 
     root = Path(args.directory)
     if not root.is_dir():

@@ -15,7 +15,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ident.dataset import read_meta, recover_dataset
+    from dhcvt.datasets.dataset import read_meta, recover_dataset
 
     before = read_meta(args.dataset)["status"]
     meta = recover_dataset(args.dataset, force=args.force)

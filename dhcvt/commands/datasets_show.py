@@ -15,7 +15,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ident.dataset import STATUS_RUNNING, column_unit, read_dataset, read_meta
+    from dhcvt.datasets.dataset import STATUS_RUNNING, column_unit, read_dataset, read_meta
 
     meta = read_meta(args.dataset)
     if args.json:

@@ -23,7 +23,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from acquisition.pipeline import format_summary, run_demo
+    from dhcvt.validation.pipeline import format_summary, run_demo
 
     result = run_demo(args.out, rig=args.rig, seed=args.seed, profile="quick" if args.quick else "full",
                       progress=args.progress, overwrite=args.overwrite, log=lambda line: print(line, flush=True))

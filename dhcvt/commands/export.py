@@ -15,8 +15,7 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import hysteresis
-
+    from dhcvt import hysteresis
     doc = hysteresis.load_compensator(args.compensator)
     paths = hysteresis.write_c(
         args.c_dir, doc.inverse, prefix=args.prefix, input_name=doc.input_name, output_name=doc.output_name

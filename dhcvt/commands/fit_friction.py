@@ -57,8 +57,8 @@ def _read_log(path: str, time_col: str, position_col: str, torque_col: str, args
     import numpy as np
     import pandas as pd
 
-    from ident.encoder import counts_to_angle_rad
-    from ident.errors import DatasetError
+    from dhcvt.ident.encoder import counts_to_angle_rad
+    from dhcvt.ident.errors import DatasetError
 
     try:
         frame = pd.read_csv(path)
@@ -96,8 +96,8 @@ def _write_json(path: Path, doc: dict[str, Any]) -> None:
 
 
 def _run_csv(args: argparse.Namespace) -> int:
-    from ident.errors import InvalidParameterError
-    from ident.idim import InverseDynamicsIdentifier
+    from dhcvt.ident.errors import InvalidParameterError
+    from dhcvt.ident.idim import InverseDynamicsIdentifier
 
     if not args.position_col or not args.torque_col:
         raise InvalidParameterError("--csv needs --position-col and --torque-col")
@@ -124,7 +124,7 @@ def _run_csv(args: argparse.Namespace) -> int:
     doc["warnings"] = [str(w.message) for w in caught]
     out = Path(args.out)
     if not args.no_figures:
-        from ident.friction_figures import save_idim_figures
+        from dhcvt.ident.friction_figures import save_idim_figures
 
         out.parent.mkdir(parents=True, exist_ok=True)
         doc["figures"] = save_idim_figures(est, t, q, tau, out)
@@ -137,7 +137,7 @@ def _run_csv(args: argparse.Namespace) -> int:
 
 
 def _run_datasets(args: argparse.Namespace) -> int:
-    from ident.friction import fit_friction_datasets
+    from dhcvt.ident.friction import fit_friction_datasets
 
     options: dict[str, Any] = {"stribeck": args.reconfiguration_stribeck}
     if args.min_speed_rad_per_s is not None:
@@ -160,7 +160,7 @@ def _run_datasets(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ident.errors import InvalidParameterError
+    from dhcvt.ident.errors import InvalidParameterError
 
     if args.csv and args.datasets:
         raise InvalidParameterError("give either DATASET directories or --csv FILE, not both")

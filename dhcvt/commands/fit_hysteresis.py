@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("nothing to fit: give DATASET paths or --csv FILE --input-col U --output-col Y")
     if args.datasets:
         try:
-            from ident.hysteresis_fit import fit_hysteresis_datasets
+            from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets
         except ImportError as exc:
             raise RuntimeError(
                 f"fitting rig datasets needs ident.hysteresis_fit.fit_hysteresis_datasets, which is not available ({exc}); "
@@ -131,8 +131,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.input_col or not args.output_col:
         raise ValueError("--csv needs --input-col U and --output-col Y")
 
-    import hysteresis
-
+    from dhcvt import hysteresis
     cols = read_columns(args.csv, [args.input_col, args.output_col])
     u, y = cols[args.input_col], cols[args.output_col]
     opts = _estimator_options(args)

@@ -31,8 +31,8 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from acquisition.errors import InvalidParameterError
-    from acquisition.remote.server import SimTargetServer
+    from dhcvt.acquisition.errors import InvalidParameterError
+    from dhcvt.acquisition.remote.server import SimTargetServer
 
     if not 0 <= args.port <= 65535:
         raise InvalidParameterError(f"--port {args.port}: expected 0..65535")

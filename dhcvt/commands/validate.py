@@ -9,7 +9,7 @@ HELP = "run the staircase and CPA experiments with and without compensation; wri
 
 
 def _options(pairs: list[str] | None, flag: str) -> dict[str, str]:
-    from acquisition.errors import InvalidParameterError
+    from dhcvt.acquisition.errors import InvalidParameterError
 
     out: dict[str, str] = {}
     for item in pairs or []:
@@ -21,7 +21,7 @@ def _options(pairs: list[str] | None, flag: str) -> dict[str, str]:
 
 
 def register(parser: argparse.ArgumentParser) -> None:
-    from acquisition.backends import BACKEND_NAMES
+    from dhcvt.acquisition.backends import BACKEND_NAMES
 
     parser.add_argument("--backend", required=True, choices=BACKEND_NAMES, help="rig backend")
     parser.add_argument("--compensator", required=True, metavar="COMP.json",
@@ -41,8 +41,8 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from acquisition.pipeline import format_summary
-    from acquisition.validation import run_validation
+    from dhcvt.validation.pipeline import format_summary
+    from dhcvt.validation.runs import run_validation
 
     result = run_validation(
         args.out, compensator=args.compensator, friction=args.friction, backend=args.backend, rig=args.rig,

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from acquisition.errors import InvalidParameterError
+from dhcvt.acquisition.errors import InvalidParameterError
 
 __all__ = ["DEMO_OUTPUTS", "DEMO_PROFILES", "DemoResult", "format_summary", "run_demo"]
 
@@ -81,9 +81,9 @@ class DemoResult:
 
 def _run_identification(out: Path, plans: Any, *, backend: str, rig: str, seed: int, address: str | None,
                         progress: bool, log: Callable[[str], None]) -> dict[str, str]:
-    from acquisition.backends import make_rig
-    from acquisition.plans import make_plan
-    from acquisition.run_loop import run_plan
+    from dhcvt.acquisition.backends import make_rig
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.run_loop import run_plan
 
     paths: dict[str, str] = {}
     for name, options in plans:
@@ -131,11 +131,11 @@ def run_demo(
     log : callable
         Receives one line per step.
     """
-    import hysteresis
-    from acquisition.report_html import write_html_report
-    from acquisition.validation import run_validation
-    from ident.friction import fit_friction_datasets
-    from ident.hysteresis_fit import fit_hysteresis_datasets
+    from dhcvt import hysteresis
+    from dhcvt.validation.report_html import write_html_report
+    from dhcvt.validation.runs import run_validation
+    from dhcvt.ident.friction import fit_friction_datasets
+    from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets
 
     if profile not in DEMO_PROFILES:
         raise InvalidParameterError(f"profile: expected one of {sorted(DEMO_PROFILES)}, got {profile!r}")
@@ -201,7 +201,7 @@ def run_demo(
 
 def format_summary(metrics: Mapping[str, Mapping[str, Any]], checks: Any) -> str:
     """The terminal summary: metrics table and acceptance checks."""
-    from acquisition.report_html import format_value, summary_table_rows
+    from dhcvt.validation.report_html import format_value, summary_table_rows
 
     header, rows = summary_table_rows(metrics)
     table = [header] + rows

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ident.errors import DatasetError
+from dhcvt.datasets.errors import DatasetError
 
 # --------------------------------------------------------------------------------------------
 # Format constants (shared with acquisition.dataset_writer)

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ident.dataset import (
+from dhcvt.datasets.dataset import (
     COUNT_COLUMNS,
     ENCODER_NAMES,
     TIME_COLUMN,

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from acquisition.errors import InvalidParameterError
+from dhcvt.acquisition.errors import InvalidParameterError
 
 __all__ = [
     "AcceptanceCheck",
@@ -202,7 +202,7 @@ def friction_energy_check(ds: Any) -> dict[str, float]:
 
 
 def _metrics_of(ds: Any) -> dict[str, Any]:
-    from ident.validation_metrics import cpa_metrics, staircase_metrics
+    from dhcvt.ident.validation_metrics import cpa_metrics, staircase_metrics
 
     if ds.experiment == "cpa":
         return cpa_metrics(ds)
@@ -252,10 +252,10 @@ def run_validation(
     on_run : callable, optional
         Called with each label before its run (progress reporting).
     """
-    from acquisition.backends import make_rig
-    from acquisition.plans import make_plan
-    from acquisition.run_loop import run_plan
-    from ident.dataset import read_dataset
+    from dhcvt.acquisition.backends import make_rig
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.run_loop import run_plan
+    from dhcvt.datasets.dataset import read_dataset
 
     for path, what in ((compensator, "compensator"), (friction, "friction")):
         if path is not None and not Path(path).is_file():
@@ -294,7 +294,7 @@ def run_validation(
     checks = acceptance_checks(metrics)
     figure_paths: tuple[str, ...] = ()
     if figures:
-        from ident.validation_figures import plot_validation
+        from dhcvt.ident.validation_figures import plot_validation
 
         figure_paths = tuple(plot_validation({k: read_dataset(v, allow_incomplete=True) for k, v in datasets.items()}, out))
     result = ValidationResult(str(out), metrics, checks, datasets, statuses, figure_paths)

@@ -17,7 +17,7 @@ Guarantees
 Examples
 --------
 >>> import tempfile, pathlib
->>> from ident.dataset import read_dataset
+>>> from dhcvt.datasets.dataset import read_dataset
 >>> out = pathlib.Path(tempfile.mkdtemp()) / "run"
 >>> cols = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "ratio_desired")
 >>> enc = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
@@ -38,7 +38,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from ident.dataset import (
+from dhcvt.datasets.dataset import (
     DATA_FILE,
     META_FILE,
     STATUS_ABORTED,
@@ -107,7 +107,7 @@ class DatasetWriter:
         self._template = row_template(self.columns)
         self._block_template = ""
         self._block_template_n = 0
-        self._use_kernel = True  # format blocks with acquisition._csv_kernel (same text)
+        self._use_kernel = True  # format blocks with dhcvt.datasets._csv_kernel (same text)
         self._kinds: Any = None
         self._format_rows: Any = None
 
@@ -187,10 +187,10 @@ class DatasetWriter:
             self._last_flush_t_s = t_s
 
     def _load_kernel(self) -> None:
-        """Import the compiled formatter (:mod:`acquisition._csv_kernel`), once per writer."""
+        """Import the compiled formatter (:mod:`dhcvt.datasets._csv_kernel`), once per writer."""
         self._use_kernel = False  # one attempt per writer
         try:
-            from acquisition import _csv_kernel
+            from dhcvt.datasets import _csv_kernel
         except ImportError:  # pragma: no cover - numba is a dependency of the simulator
             return
         self._kinds = _csv_kernel.column_kinds(self._template)

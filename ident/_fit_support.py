@@ -1,0 +1,79 @@
+"""Shared helpers of the friction fits: dataset columns, rig values, speed windows, weighted LS.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from dhcvt.ident.encoder import counts_to_angle_rad
+from dhcvt.ident.errors import DatasetError
+
+
+def _column(ds: Any, name: str) -> np.ndarray:
+    if name not in ds.data.columns:
+        raise DatasetError(
+            f"{ds.path}: column {name!r} missing; expected it in a {ds.experiment!r} dataset "
+            f"(columns: {list(ds.data.columns)[:12]}...)"
+        )
+    return ds.data[name].to_numpy()
+
+
+def _rig_value(ds: Any, section: str, key: str) -> float:
+    params = ds.meta.get("rig", {}).get("parameters")
+    where = f"{ds.path}/meta.json"
+    if not isinstance(params, Mapping):
+        raise DatasetError(f"{where}: key 'rig.parameters' missing; expected the rig parameters (for '{section}.{key}')")
+    sec = params.get(section)
+    if not isinstance(sec, Mapping) or key not in sec:
+        raise DatasetError(f"{where}: key 'rig.parameters.{section}.{key}' missing; expected a number")
+    value = sec[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise DatasetError(f"{where}: key 'rig.parameters.{section}.{key}' is {value!r}; expected a finite number")
+    return float(value)
+
+
+def _angle(ds: Any, encoder: str) -> np.ndarray:
+    return counts_to_angle_rad(_column(ds, f"{encoder}_counts"), ds.counts_per_rev(encoder), ds.counter_bits(encoder))
+
+
+def _contiguous(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) index ranges where mask is True."""
+    m = np.concatenate(([False], mask.astype(bool), [False]))
+    d = np.diff(m.astype(int))
+    return list(zip(np.nonzero(d == 1)[0].tolist(), np.nonzero(d == -1)[0].tolist()))
+
+
+def _window_speed(t: np.ndarray, th: np.ndarray, half_window: int) -> np.ndarray:
+    """Speed by the angle difference over ±half_window samples (for window selection only)."""
+    n = th.size
+    i_lo = np.clip(np.arange(n) - half_window, 0, n - 1)
+    i_hi = np.clip(np.arange(n) + half_window, 0, n - 1)
+    return (th[i_hi] - th[i_lo]) / np.maximum(t[i_hi] - t[i_lo], 1e-12)
+
+
+
+
+def _wls(X: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """WLS with covariance inflated by the Birge ratio; returns θ, cov, dof, residual RMS."""
+    w = 1.0 / np.maximum(sigma, 1e-300)
+    Xw, yw = X * w[:, None], y * w
+    theta, *_ = np.linalg.lstsq(Xw, yw, rcond=None)
+    cov = np.linalg.pinv(Xw.T @ Xw)
+    r = y - X @ theta
+    dof = X.shape[0] - X.shape[1]
+    if dof > 0:
+        chi2_red = float(((r * w) ** 2).sum()) / dof
+        cov = cov * max(chi2_red, 1.0)
+    return theta, cov, dof, float(np.sqrt(np.mean(r * r)))
+
+
+def _t95(dof: int) -> float:
+    from scipy.stats import t as student_t
+
+    return float(student_t.ppf(0.975, dof)) if dof > 0 else 1.959963984540054
+
+

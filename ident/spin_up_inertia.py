@@ -1,0 +1,132 @@
+"""Inertia where a known torque acts: the drill's spin-ups in spin-down datasets.
+
+The drill's spin-ups give the inertias without CAD: τ_drive = J_k·(ω̇ + α_k + β_k·ω) with the
+coast rates α_k, β_k of the same ratio (:mod:`dhcvt.ident.coast_down`), and J_k = J_in +
+r_k²·J_load (:func:`fit_spin_up_inertia`, :class:`InertiaEstimate`). The friction torques are
+still scaled with the rig parameters' inertias; the identified ones are reported beside them.
+
+This module never reads a ``truth_`` column.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from dhcvt.ident._fit_support import _angle, _column, _contiguous, _t95, _wls
+from dhcvt.ident.friction_result import CoastDownFit, InertiaEstimate
+
+
+SPIN_DOWN_SPIN_UP_PHASE = 2
+
+
+def _ls_ratio(th_f: np.ndarray, th_l: np.ndarray) -> float:
+    x = th_f - th_f.mean()
+    sxx = float(x @ x)
+    return float(x @ (th_l - th_l.mean()) / sxx) if sxx > 0 else float("nan")
+
+
+def fit_spin_up_inertia(
+    datasets: Sequence[Any],
+    coasts: Sequence[CoastDownFit],
+    *,
+    trim_s: float = 0.03,
+    ratio_match: float = 0.02,
+) -> InertiaEstimate | None:
+    """Inertias from the drill spin-ups of spin-down datasets (see :class:`InertiaEstimate`).
+
+    Parameters
+    ----------
+    datasets : sequence of ident.dataset.Dataset
+        Spin-down datasets (``phase_index`` 2 rows with ``drive_torque_Nm`` > 0).
+    coasts : sequence of CoastDownFit
+        Their coast-down fits (rates α, β per ratio).
+    trim_s : float
+        Left out at both ends of a spin-up (drill engagement, smoother edges), s.
+    ratio_match : float
+        A spin-up uses the coasts whose measured ratio is within this of its own.
+
+    Returns
+    -------
+    InertiaEstimate or None
+        None when no dataset has spin-ups, coasts at a matching ratio and the drive envelope
+        (``drive_torque_limit_Nm``, ``drive_no_load_speed_rad_per_s``) in its rig parameters.
+    """
+    from dhcvt.ident.velocity import smooth_velocity
+
+    J_k, s_k, r_k = [], [], []
+    num = den = 0.0
+    resid2 = tau2 = 0.0
+    for ds in datasets:
+        params = ds.meta.get("rig", {}).get("parameters") or {}
+        w_nl = params.get("drive_no_load_speed_rad_per_s")
+        t_lim = params.get("drive_torque_limit_Nm")
+        if not all(isinstance(x, (int, float)) and x > 0 for x in (w_nl, t_lim)):
+            continue
+        if "drive_torque_Nm" not in ds.data.columns:
+            continue
+        t = _column(ds, "t_s").astype(float)
+        phase = _column(ds, "phase_index")
+        cmd = ds.data["drive_torque_Nm"].to_numpy(dtype=float)
+        th_f = _angle(ds, "flywheel")
+        th_l = _angle(ds, "load")
+        dt = float(np.median(np.diff(t)))
+        trim = int(math.ceil(trim_s / dt))
+        mine = [c for c in coasts if c.source == str(ds.path)]
+        for start, stop in _contiguous((phase == SPIN_DOWN_SPIN_UP_PHASE) & (cmd > 0)):
+            a, b = start + trim, stop - trim
+            if b - a < 30:
+                continue
+            r = _ls_ratio(th_f[a:b], th_l[a:b])
+            match = [c for c in mine if abs(c.ratio - r) <= ratio_match]
+            if not match:
+                continue
+            alpha = float(np.mean([c.coulomb_decel_rad_per_s2 for c in match]))
+            beta = float(np.mean([c.viscous_rate_per_s for c in match]))
+            # smoother over the whole spin-up, evaluated inside the trimmed window
+            _, w, acc = smooth_velocity(t[start:stop], th_f[start:stop], ds.counts_per_rev("flywheel"),
+                                        jerk_psd_rad2_per_s5=1.0e4)
+            w, acc = w[a - start:b - start], acc[a - start:b - start]
+            # the command of sample k acts over [t_k, t_k+1): compare with the mid-interval state
+            w_mid = 0.5 * (w[:-1] + w[1:])
+            acc_mid = 0.5 * (acc[:-1] + acc[1:])
+            # the drive source's envelope: the command arrives as commanded up to the available
+            # torque, which falls linearly from the limit to zero at the no-load speed
+            avail = float(t_lim) * np.clip(1.0 - np.abs(w_mid) / float(w_nl), 0.0, 1.0)
+            tau = np.minimum(cmd[a:b - 1], avail)
+            g = acc_mid + alpha + beta * w_mid
+            gg = float(g @ g)
+            if gg <= 0:
+                continue
+            j = float(g @ tau) / gg
+            res = tau - j * g
+            dof = max(res.size - 1, 1)
+            J_k.append(j)
+            s_k.append(math.sqrt(float(res @ res) / dof / gg))
+            r_k.append(r)
+            resid2 += float(res @ res)
+            tau2 += float(tau @ tau)
+    if not J_k:
+        return None
+    J = np.array(J_k)
+    sJ = np.maximum(np.array(s_k), 1e-9 * np.abs(J))
+    r2 = np.array(r_k) ** 2
+    separate = float(r2.max() - r2.min()) >= 0.2
+    X = np.column_stack([np.ones_like(J), r2]) if separate else np.ones((J.size, 1))
+    theta, cov, dof, _ = _wls(X, J, sJ)
+    tq = _t95(dof)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    j_in = float(theta[0])
+    return InertiaEstimate(
+        input_inertia_kg_m2=j_in,
+        input_ci95=(j_in - tq * float(sd[0]), j_in + tq * float(sd[0])),
+        load_inertia_kg_m2=float(theta[1]) if separate else None,
+        load_ci95=(float(theta[1] - tq * sd[1]), float(theta[1] + tq * sd[1])) if separate else None,
+        n_spin_ups=int(J.size),
+        relative_error=math.sqrt(resid2 / tau2) if tau2 > 0 else float("nan"),
+    )
+
+
