@@ -105,7 +105,7 @@ double {p}_forward_step({p}_state *s, double u)
 _ANALYTIC = """
 double {p}_step({p}_state *s, double target)
 {{
-    /* analytic inverse PI from the forward play states (Kuhnen 2003; formulas as stated in issue 3) */
+    /* analytic inverse PI from the forward play states (Kuhnen 2003) */
     double after[{P}_N_STATE];
     double v = target - {p}_offset;
     double s_after = 0.0, W = 0.0, u = 0.0;

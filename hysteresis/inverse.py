@@ -1,7 +1,7 @@
 """Inverses of the PI models and the streaming compensator.
 
 * :class:`InversePrandtlIshlinskii`: the analytic inverse of a classical PI model (itself a PI
-  model of the output, Kuhnen 2003; formulas as stated in issue 3).
+  model of the output, Kuhnen 2003).
 * :class:`BracketingInverse`: the exact per-sample inverse of any model of this package whose
   next-step map is strictly increasing (the modified PI, and the classical PI too): at each
   sample solve ``model(u_next | state) = target`` for ``u_next`` by bracketing on the valid
@@ -60,7 +60,7 @@ class InversePrandtlIshlinskii:
 
     Examples
     --------
-    Worked example (STYLE.md; Kuhnen 2003; formulas as stated in issue 3): thresholds (0, 1), weights (1, 1).
+    Worked example (STYLE.md; Kuhnen 2003): thresholds (0, 1), weights (1, 1).
 
     >>> inv = InversePrandtlIshlinskii.from_forward(PIParameters((0.0, 1.0), (1.0, 1.0)), (-10.0, 10.0))
     >>> inv.parameters.weights

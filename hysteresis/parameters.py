@@ -174,7 +174,7 @@ class PIParameters:
             r'_i = \\sum_{j \\le i} w_j (r_i - r_j), \\quad
             w'_0 = 1/w_0, \\quad w'_i = 1/W_i - 1/W_{i-1}, \\quad o' = -o / W_{n-1}
 
-        (Kuhnen 2003; formulas as stated in issue 3; Al Janaideh & Krejci 2013), so that
+        (Kuhnen 2003; Al Janaideh & Krejci 2013), so that
         :math:`u = o' + \\sum_i w'_i F_{r'_i}[y]`.
         """
         self.check_invertible()

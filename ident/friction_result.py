@@ -249,7 +249,7 @@ class InertiaEstimate:
 
     During a spin-up J_k·ω̇ = τ_drive − C_k − V_k·ω, so with the coast-down rates α_k = C_k/J_k
     and β_k = V_k/J_k of the same ratio, τ_drive = J_k·(ω̇ + α_k + β_k·ω): one parameter per
-    spin-up by least squares, then J_k = J_in + r_k²·J_load over the spin-ups (issue 8: J no
+    spin-up by least squares, then J_k = J_in + r_k²·J_load over the spin-ups (J no
     longer from CAD). The drive torque is the logged command limited by the drive source's
     torque-speed envelope, τ = min(τ_cmd, τ_lim·clip(1 − ω/ω_no-load, 0, 1)), with the rig
     parameters ``drive_torque_limit_Nm`` and ``drive_no_load_speed_rad_per_s`` (the

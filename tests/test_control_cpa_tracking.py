@@ -1,4 +1,4 @@
-"""Issue 6 acceptance, load tracking: the compensated, friction-fed-forward CPA run on ``as-built``.
+"""Acceptance, load tracking: the compensated, friction-fed-forward CPA run on ``as-built``.
 
 Everything the controller uses is identified here from short simulated datasets, encoder data
 only (``truth_`` columns dropped by the fitting functions): the hysteresis compensator (modified
@@ -6,7 +6,7 @@ Prandtl–Ishlinskii, motor angle → sphere angle) from a ``minor-loops`` and a
 input and output friction from ``spin-down`` runs at two ratios. The CPA run is then scored by
 the lead's :func:`ident.validation_metrics.cpa_metrics` on its dataset.
 
-Bounds (issue 6): controllable motion ≥ 20 s, tracking RMS ≤ 2 mrad, max well under the
+Bounds (validation acceptance): controllable motion ≥ 20 s, tracking RMS ≤ 2 mrad, max well under the
 20 mrad limit; the values this pipeline measured are in the assertion comments.
 """
 
@@ -50,12 +50,12 @@ def test_compensated_cpa_tracks_within_2_mrad_as_built(tmp_path):
     run_plan(SimRig(load_rig_params("as-built"), seed=0),
              make_plan("cpa", compensator=str(tmp_path / "comp.json"), **options), run)
     m = cpa_metrics(read_dataset(run))
-    # Zero phase with the compensator: near the commanded 0 (issue 6: |effective ratio| ≤ 0.03).
+    # Zero phase with the compensator: near the commanded 0 (acceptance: |effective ratio| ≤ 0.03).
     assert abs(m["zero_phase_effective_ratio"]) <= 0.03
     # The whole 20 s motion phase stays controllable (|e| ≤ 20 mrad, flywheel above 2 rad/s).
     assert m["motion_end_cause"] == "run-end"
     assert m["controllable_motion_s"] >= 19.9
-    # Issue 6: RMS ≤ 2 mrad (measured 1.78 mrad; the load encoder's 3.14 mrad count alone gives
+    # Acceptance: RMS ≤ 2 mrad (measured 1.78 mrad; the load encoder's 3.14 mrad count alone gives
     # ≈0.9 mrad RMS, and its ±1-count hunting ≈1.5 mrad).
     assert m["tracking_rms_rad"] <= 2.0e-3
     # Max well under the 20 mrad limit (measured 10.7 mrad, the start transient and reversals).

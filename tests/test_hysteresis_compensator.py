@@ -20,7 +20,7 @@ def excitation(n: int) -> np.ndarray:
 
 @pytest.mark.parametrize("kind", ["analytic", "bracketing"])
 def test_forward_of_compensator_gives_target_back(kind, rng):
-    """Forward ∘ inverse = identity: 1e-9 for the analytic inverse (issue 3), the stated
+    """Forward ∘ inverse = identity: 1e-9 for the analytic inverse, the stated
     tolerance for the bracketing one."""
     cls = H.InversePrandtlIshlinskii if kind == "analytic" else H.BracketingInverse
     inv = cls.from_forward(PI, (-5.0, 5.0))

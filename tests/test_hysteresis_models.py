@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from dhcvt import hysteresis as H
 from dhcvt.hysteresis.parameters import PIParameters
 
-# Worked example (STYLE.md, "Reference values"; inverse formulas of issue 3, after Kuhnen 2003):
+# Worked example (STYLE.md, "Reference values"; inverse formulas after Kuhnen 2003):
 # thresholds (0, 1), weights (1, 1), input 0 -> 3 -> 0 in steps of 1.
 WORKED_U = [0.0, 1.0, 2.0, 3.0, 2.0, 1.0, 0.0]
 WORKED_Y = [0.0, 1.0, 3.0, 5.0, 4.0, 3.0, 1.0]

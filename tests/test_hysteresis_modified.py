@@ -13,7 +13,7 @@ from dhcvt import hysteresis as H
 from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.parameters import ModifiedPIParameters
 
-# Rig scale (issue 3 / DESIGN §3): motor angle -120..55 rad -> sphere angle ≈ motor / 201.6,
+# Rig scale (DESIGN §3): motor angle -120..55 rad -> sphere angle ≈ motor / 201.6,
 # loop half-width ≈ 0.03 rad, wider at one end, asymmetric up/down.
 U_LO, U_HI = -120.0, 55.0
 
@@ -75,7 +75,7 @@ def test_bouc_wen_plant_is_a_valid_test_case(rig_data):
 
 
 def test_compensates_non_pi_hysteresis_10x_rms_5x_max(rig_data, rng):
-    """Issue 3 acceptance: on a trajectory not used for fitting, the compensator cuts the
+    """Acceptance: on a trajectory not used for fitting, the compensator cuts the
     tracking error against the best affine (hysteresis-free) inverse by >= 10x RMS, >= 5x max."""
     u, y = rig_data
     model = H.ModifiedPrandtlIshlinskii(n_operators=8, n_knots=5, n_segments=8, max_threshold=40.0).fit(u, y)

@@ -1,4 +1,4 @@
-"""Friction from datasets (ident.friction, issue 5 friction part).
+"""Friction from datasets (ident.friction).
 
 The synthetic datasets here are this file's own truth: coast-downs integrated with scipy's
 ``solve_ivp`` from (J_in + r²·J_load)·ω̇ = −T_in(ω) − r·T_out(r·ω), with smooth Coulomb
@@ -383,7 +383,7 @@ def test_narrow_speed_span_warns(tmp_path, rng):
 
 
 def test_inertia_identified_from_drill_spin_ups(tmp_path, rng):
-    """Issue 8 on the rig: J_in and J_load from the spin-ups, not from the rig file."""
+    """Inverse dynamics on the rig: J_in and J_load from the spin-ups, not from the rig file."""
     ds = write(tmp_path, "sdj", spin_down_frame(rng, ratios=(0.0, 1.0, -1.5), speeds=(30.0, 15.0), drill_torque_Nm=3.0))
     res = fit_friction([ds])
     assert res.inertia is not None and res.inertia.n_spin_ups >= 4  # of 6; the shortest are too short

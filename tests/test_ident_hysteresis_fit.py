@@ -1,4 +1,4 @@
-"""Hysteresis identification from simulator datasets (issue 5, hysteresis part).
+"""Hysteresis identification from simulator datasets (hysteresis part of identification).
 
 Data come through the encoders of the simulated `as-built` rig (minor-loops and sweep plans);
 the fit never sees a ``truth_`` column. The tests compare the fitted model against the
@@ -61,7 +61,7 @@ def test_fit_matches_the_true_sphere_angle_on_a_held_out_sweep(records, tmp_path
     assert np.degrees(half_width) == pytest.approx(1.8, abs=0.3)
     err = doc.predict(motor) - truth
     rms = float(np.sqrt(np.mean(err**2)))
-    # issue 5: RMS error on a held-out sweep ≤ 5 % of the uncompensated loop half-width.
+    # requirement: RMS error on a held-out sweep ≤ 5 % of the uncompensated loop half-width.
     assert rms <= 0.05 * half_width, (np.degrees(rms), np.degrees(half_width))
     # the document records where its data came from, with checksums
     sources = doc.provenance["sources"]
@@ -82,7 +82,7 @@ def test_record_uses_encoders_only(records):
     np.testing.assert_allclose(ds.data["t_s"].to_numpy()[i], rec.t_s)
     err = rec.sphere_angle_rad - ds.data["truth_sphere_angle_rad"].to_numpy()[i]
     assert rec.n_pairs > 1000
-    # 0.05° RMS is issue 5's bound for static points; moving samples at 10 ms spacing get 0.1°.
+    # 0.05° RMS is the identification bound for static points; moving samples at 10 ms spacing get 0.1°.
     assert np.degrees(np.sqrt(np.mean(err**2))) < 0.1
 
 

@@ -1,4 +1,4 @@
-"""IDIM-LS identification of a 1-DOF axis (ident.idim, issue 8).
+"""IDIM-LS identification of a 1-DOF axis (ident.idim; Gautier & Janot's inverse-dynamics identification).
 
 Every log here is this file's own synthetic truth: a mass/inertia with viscous and Coulomb
 friction and a constant torque offset, under a discrete PD position controller at 1 kHz (a
@@ -93,7 +93,7 @@ def test_forward_model_matches_simulated_torque(logs):
 
 
 def test_recovers_parameters_within_one_percent(logs):
-    """Stage 2 (issue 8): J, F_v, F_c and the offset within 1% from a quantised closed-loop log."""
+    """Stage 2: J, F_v, F_c and the offset within 1% from a quantised closed-loop log."""
     t, q, tau = logs[0]
     with warnings.catch_warnings():
         warnings.simplefilter("error", IllConditionedWarning)

@@ -1,4 +1,4 @@
-"""Identification on simulator datasets (issue 5 acceptance, friction and ratio parts).
+"""Identification on simulator datasets (acceptance of the friction and ratio parts).
 
 Datasets come from the simulator (``acquisition``: ``SimRig`` with the shipped ``as-built``
 parameters, the ``spin-down``, ``friction-sweep`` and ``staircase`` plans, the in-memory driver)
@@ -45,12 +45,12 @@ def test_input_and_output_friction_from_simulated_spin_downs(spin_down):
     ds, params = spin_down
     res = fit_friction([ds.without_truth()])
     fi, fo = params["input_friction"], params["output_friction"]
-    # issue 5: input within 5% (goal 2%); output Coulomb within 15%. Measured: < 0.1% and < 0.5%.
+    # requirement: input within 5% (goal 2%); output Coulomb within 15%. Measured: < 0.1% and < 0.5%.
     assert res.input.coulomb_torque_Nm == pytest.approx(fi["coulomb_torque_Nm"], rel=0.02)
     assert res.input.viscous_Nm_s_per_rad == pytest.approx(fi["viscous_Nm_s_per_rad"], rel=0.02)
     assert res.output.coulomb_torque_Nm == pytest.approx(fo["coulomb_torque_Nm"], rel=0.15)
     assert res.output.viscous_Nm_s_per_rad == pytest.approx(fo["viscous_Nm_s_per_rad"], rel=0.3)
-    # issue 8 on the rig: inertias from the drill spin-ups (measured: −0.1% and +1%)
+    # inverse dynamics on the rig: inertias from the drill spin-ups (measured: −0.1% and +1%)
     dt = params["drive_train"]
     assert res.inertia.input_inertia_kg_m2 == pytest.approx(dt["flywheel_inertia_kg_m2"], rel=0.01)
     j_load = dt["load_inertia_kg_m2"] + dt["fixed_hemisphere_inertia_kg_m2"]
@@ -77,7 +77,7 @@ def test_reconfiguration_friction_from_simulated_sweeps(tmp_path):
     moving = np.abs(ds.data["motor_velocity_cmd_rad_per_s"].to_numpy()) > 0
     scale = 1.0 + rc["contact_force_angle_gain"] * np.mean(np.sin(phi0 + cmd[moving] / n))
     nominal = rc["lugre_coulomb_torque_Nm"] * scale / n + rc["motor_coulomb_torque_Nm"]
-    # issue 5: within 10% (measured: 0.2%). Skipping the wind-up after each reversal matters:
+    # requirement: within 10% (measured: 0.2%). Skipping the wind-up after each reversal matters:
     # with a fixed 5 rad skip the estimate was 14% low.
     assert res.reconfiguration.coulomb_torque_Nm == pytest.approx(nominal, rel=0.10)
     # viscous: LuGre σ2/N² + the motor's viscous term (measured within 5%)
@@ -93,5 +93,5 @@ def test_sphere_angle_from_simulated_staircase(tmp_path):
     t = ds.data["t_s"].to_numpy()
     phi = ds.data["truth_sphere_angle_rad"].to_numpy()
     err = [row.sphere_angle_rad - phi[(t >= row.t_start_s) & (t <= row.t_end_s)].mean() for row in tab.itertuples()]
-    # issue 5: 0.05° RMS on the staircase steady states (measured ≈ 0.0005°)
+    # requirement: 0.05° RMS on the staircase steady states (measured ≈ 0.0005°)
     assert math.degrees(math.sqrt(float(np.mean(np.square(err))))) < 0.05

@@ -1,4 +1,4 @@
-"""CPA plan: the issue-6 options (servo integral, motion-phase ratio bandwidth, ratio limit) and
+"""CPA plan: the tracking options (servo integral, motion-phase ratio bandwidth, ratio limit) and
 the frame of the logged load reference (measured from the first sample, as
 ``ident.validation_metrics.cpa_metrics`` measures the load)."""
 

@@ -1,4 +1,4 @@
-"""Plan registry and the Plan protocol contract, for every plan of issue 4."""
+"""Plan registry and the Plan protocol contract, for every plan."""
 
 from __future__ import annotations
 

@@ -31,7 +31,7 @@ def test_input_friction_from_the_reference_spin_down_matches_its_rig_file():
     ds = read_dataset(REFERENCE / "spin-down-as-built")
     rig = ds.rig_parameters["input_friction"]
     res = fit_friction([ds])
-    # issue 5: within 5 % from spin-downs (the rig parameters in meta.json are the simulator's)
+    # requirement: within 5 % from spin-downs (the rig parameters in meta.json are the simulator's)
     assert res.input.coulomb_torque_Nm == pytest.approx(rig["coulomb_torque_Nm"], rel=0.05)
     assert res.input.viscous_Nm_s_per_rad == pytest.approx(rig["viscous_Nm_s_per_rad"], rel=0.05)
 

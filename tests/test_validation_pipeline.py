@@ -1,8 +1,8 @@
-"""The whole pipeline on the simulated as-built rig (issue 6 acceptance), shortened.
+"""The whole pipeline on the simulated as-built rig (the validation's acceptance checks), shortened.
 
 ``run_demo(profile="quick")`` acquires identification runs through the encoders, fits friction
 and hysteresis on them (no truth), exports, and validates with compensation off and on. The
-assertions are issue 6's inequalities on the numbers this run computed.
+assertions are the acceptance inequalities on the numbers this run computed.
 """
 
 from __future__ import annotations

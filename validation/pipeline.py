@@ -36,7 +36,7 @@ DEMO_OUTPUTS = ("datasets", "fit", "export", "validation", "report.html")
 
 #: Plan options of the identification and validation runs. ``full`` is the default demo;
 #: ``quick`` is a shortened variant (tests): fewer minor loops and staircase levels, a
-#: shorter CPA motion phase that still exceeds issue 6's 20 s.
+#: shorter CPA motion phase that still exceeds the 20 s of controllable motion the acceptance checks ask for.
 #:
 #: The validation staircase stays inside ±2.5: the identification sweep is bounded by the
 #: interlocks' nominal end stops (15°/65° of *nominal* sphere angle), and with the as-built lag

@@ -1,4 +1,4 @@
-"""Closed-loop validation: the report's experiments with and without compensation (issue 6).
+"""Closed-loop validation: the report's experiments with and without compensation (report §5.3–5.4, §6.2).
 
 Runs, on one backend and with one seed, so that only the compensation differs:
 
@@ -15,7 +15,7 @@ label                       plan and plug-ins
 
 Each run is a dataset under ``OUT/datasets/<label>``; the figures of merit
 (:mod:`ident.validation_metrics`, encoder data only) go to ``OUT/metrics.json`` together with
-the acceptance checks of issue 6 (:func:`acceptance_checks`), each with its measured value and
+the acceptance checks of the failed experiment's remedy (:func:`acceptance_checks`), each with its measured value and
 threshold. The friction feed-forward is the input motor of report §6.2 rec. 3, driven from the
 *identified* friction (``dhcvt fit friction``), never from the simulator's parameters.
 """
@@ -80,7 +80,7 @@ def default_runs(
 
 @dataclass(frozen=True)
 class AcceptanceCheck:
-    """One inequality of issue 6, evaluated on this validation's own numbers."""
+    """One acceptance inequality, evaluated on this validation's own numbers."""
 
     name: str
     value: float
@@ -123,7 +123,7 @@ def _check(name: str, value: float, ok: Callable[[float], bool], threshold: str)
 
 
 def acceptance_checks(metrics: Mapping[str, Mapping[str, Any]]) -> tuple[AcceptanceCheck, ...]:
-    """The acceptance inequalities of issue 6 on whichever runs are present.
+    """The acceptance inequalities on whichever runs are present.
 
     * ``cpa-off``: zero-phase effective ratio in [0.2, 0.4] (report eq. 5.2: 0.3), motion dies
       within ≈2 s without friction compensation (flywheel below the ratio threshold ≤ 3 s after

@@ -1,4 +1,4 @@
-"""Experiment plans (issue 4; report §5.2–5.4), each an :class:`acquisition.plan.Plan`.
+"""Experiment plans (report §5.2–5.4), each an :class:`acquisition.plan.Plan`.
 
 =================  ==========================================================================
 name               experiment
@@ -61,7 +61,7 @@ PLAN_CLASSES: dict[str, type[ControlledPlan]] = {
     )
 }
 
-#: Plan names, in the order of issue 4.
+#: Plan names: identification runs first, then the report's closed-loop experiment.
 PLAN_NAMES: tuple[str, ...] = tuple(PLAN_CLASSES)
 
 

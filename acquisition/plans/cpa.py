@@ -22,7 +22,7 @@ above the ratio loop, and on the simulator (hysteresis removed) the load limit-c
 the PD by the same rules of thumb on the rig's load-side inertia, with an acceleration
 feed-forward; ``servo_tuning="modified"`` reproduces the report's gains.
 
-Issue 6 (tracking ≤ 2 mrad RMS with compensation and friction feed-forward, as built)
+The validation target (tracking ≤ 2 mrad RMS with compensation and friction feed-forward, as built)
 ------------------------------------------------------------------------------------
 Measured on ``as-built``, seed 0, with a compensator and friction fitted from encoder data of
 minor-loops/sweep and spin-down runs (as ``dhcvt demo`` does) (``dhcvt acquire cpa --backend sim --option input_friction=F.json --option compensator=C.json``,
@@ -284,7 +284,7 @@ class CPAOptions(PlanOptions):
         ``"manual"``: ``servo_proportional_gain_Nm_per_rad``, ``servo_zero_time_constant_s``,
         ``servo_beta`` as given.
     servo_crossover_rad_per_s : float
-        Servo crossover for ``"rig"`` tuning, rad/s (default 80; 40 before issue 6, see the
+        Servo crossover for ``"rig"`` tuning, rad/s (default 80; 40 in the first tuning, see the
         module notes for the measurements).
     servo_integral_time_s : float or None
         Integral action on the load error, τ_I in s: τ_ad gains K_p/τ_I·∫e dt (K_p of the

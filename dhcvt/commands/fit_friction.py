@@ -28,7 +28,7 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="spin-down and friction-sweep dataset directories")
     parser.add_argument("--out", required=True, metavar="F.json", help="output JSON document")
     parser.add_argument("--no-figures", action="store_true", help="do not save figures next to --out")
-    csv = parser.add_argument_group("position/torque log (IDIM-LS, issue 8)")
+    csv = parser.add_argument_group("position/torque log (IDIM-LS, inverse-dynamics identification after Gautier & Janot)")
     csv.add_argument("--csv", metavar="FILE", help="CSV log with a time, a position and a torque/force column")
     csv.add_argument("--position-col", metavar="Q", help="position column (rad or m; counts with --counts-per-rev)")
     csv.add_argument("--torque-col", metavar="T", help="applied torque/force column (N·m or N)")
@@ -46,7 +46,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     csv.add_argument("--counts-per-rev", type=float, default=None,
                      help="the position column holds encoder counts with this many per revolution")
     csv.add_argument("--counter-bits", type=int, default=None, help="counter width for unwrapping counts")
-    ds = parser.add_argument_group("datasets (issue 5)")
+    ds = parser.add_argument_group("datasets (spin-downs, friction sweeps)")
     ds.add_argument("--min-speed-rad-per-s", type=float, default=None,
                     help="lowest flywheel speed used in coast-down fits (library default 2 rad/s)")
     ds.add_argument("--reconfiguration-stribeck", action="store_true",
