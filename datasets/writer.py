@@ -32,8 +32,11 @@ from __future__ import annotations
 
 import hashlib
 import os
+import signal
+import threading
+from contextlib import contextmanager
 from itertools import chain
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -54,6 +57,28 @@ from dhcvt.datasets.dataset import (
 
 #: Default flush interval in s of run time (the task requires at most 0.5 s).
 FLUSH_INTERVAL_DEFAULT_S = 0.25
+
+#: Signals whose (Python-level) handlers may interrupt a run: Ctrl-C and the run loop's SIGTERM.
+_DEFERRED_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
+
+
+@contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM back (they stay pending, nothing is lost) for a few lines of code.
+
+    Python runs signal handlers between bytecodes of the main thread, so a ``KeyboardInterrupt``
+    can land between two statements that must happen together. Blocking the signals at the
+    OS level (``pthread_sigmask``) delays them until the block ends. Other threads never run
+    Python signal handlers; there this is a no-op.
+    """
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 class DatasetWriter:
@@ -133,16 +158,30 @@ class DatasetWriter:
             columns=self.columns, experiment=self.experiment, parameters=self.parameters,
             encoders=self.encoders, **options,
         )
-        # Metadata first: a directory with data.csv always has a meta.json saying 'running'.
-        write_json_atomic(self.out_dir / META_FILE, self.meta)
-        self._fh = open(self.out_dir / DATA_FILE, "ab", buffering=0)
-        self._write_bytes(header_line(self.columns).encode("utf-8"))
-        # Load (and run once) the compiled formatter now, not at the first flush: on hardware
-        # the loop runs in real time and must not stall for an import or a compilation.
-        if self._use_kernel:
-            self._load_kernel()
-            if self._kinds is not None:
-                self._format_rows([(0.0,) * len(self.columns)], self._kinds)
+        # Loading the compiled formatter takes a noticeable time; a Ctrl-C/SIGTERM (or any error)
+        # meanwhile closes the dataset that already exists on disk as 'aborted' rather than
+        # leaving it 'running'. Creating the two files is one step for a signal.
+        try:
+            with _signals_deferred():
+                # Metadata first: a directory with data.csv always has a meta.json saying 'running'.
+                write_json_atomic(self.out_dir / META_FILE, self.meta)
+                self._fh = open(self.out_dir / DATA_FILE, "ab", buffering=0)
+                self._write_bytes(header_line(self.columns).encode("utf-8"))
+            # Load (and run once) the compiled formatter now, not at the first flush: on hardware
+            # the loop runs in real time and must not stall for an import or a compilation.
+            if self._use_kernel:
+                self._load_kernel()
+                if self._kinds is not None:
+                    self._format_rows([(0.0,) * len(self.columns)], self._kinds)
+        except BaseException as exc:
+            if self._fh is not None:
+                with _signals_deferred():
+                    if isinstance(exc, KeyboardInterrupt):
+                        reason = f"interrupted: {str(exc) or 'Ctrl-C (KeyboardInterrupt)'} (while opening the dataset)"
+                    else:
+                        reason = f"error while opening the dataset: {type(exc).__name__}: {exc}"
+                    self.close(STATUS_ABORTED, reason)
+            raise
         return self
 
     def __enter__(self) -> "DatasetWriter":
@@ -167,7 +206,7 @@ class DatasetWriter:
         """Add one row (values in column order; ``row[0]`` is ``t_s``).
 
         The row is kept as given (a tuple) and formatted with the rest of its block at the
-        next flush (one ``%`` operation per block, :func:`ident.dataset.row_template`), so a
+        next flush (one ``%`` operation per block, :func:`dhcvt.datasets.dataset.row_template`), so a
         value that cannot be formatted is reported by that flush (see :meth:`flush`).
         """
         if self._fh is None:
@@ -236,8 +275,11 @@ class DatasetWriter:
                     f"the row format for columns {list(self.columns)} ({error}); expected numbers (ints for "
                     f"*_counts); it and the {len(rows) - bad - 1} rows after it were dropped"
                 ) from None
-        self._rows = []
-        self._write_bytes(chunk)
+        # Dropping the rows from the buffer and writing them is one step for a signal: an
+        # interrupt between the two would lose a whole block that meta.json still counts.
+        with _signals_deferred():
+            self._rows = []
+            self._write_bytes(chunk)
 
     def _format_until_bad(self, rows: Sequence[tuple[Any, ...]]) -> tuple[str, int, str]:
         """Text of the rows before the first unformattable one, its index and the error text."""

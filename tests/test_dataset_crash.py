@@ -67,6 +67,17 @@ def _wait_until_running(proc: subprocess.Popen, out: Path, timeout_s: float = 30
         time.sleep(0.01)
 
 
+def _wait_until_rows_on_disk(proc: subprocess.Popen, out: Path, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while (out / "data.csv").read_bytes().count(b"\n") < 2:
+        if proc.poll() is not None:
+            raise AssertionError(f"child exited early: {proc.stderr.read().decode()}")
+        if time.monotonic() > deadline:
+            proc.kill()
+            raise AssertionError(f"child wrote no data row within {timeout_s} s")
+        time.sleep(0.01)
+
+
 def _last_reported_t_s(stdout: bytes) -> float | None:
     times = [float(line[2:]) for line in stdout.decode().splitlines() if line.startswith("t=")]
     return times[-1] if times else None
@@ -107,6 +118,7 @@ def test_sigterm_and_sigint_close_the_dataset_aborted(tmp_path, sig, words):
     out = tmp_path / "run"
     proc = _spawn(out)
     _wait_until_running(proc, out)
+    _wait_until_rows_on_disk(proc, out)  # past open(): a signal during open() is its own test
     time.sleep(0.3)
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=30)
@@ -115,3 +127,33 @@ def test_sigterm_and_sigint_close_the_dataset_aborted(tmp_path, sig, words):
     assert ds.status == "aborted"
     assert ds.reason.startswith("interrupted: ") and words in ds.reason
     assert len(ds.data) > 0
+
+
+@pytest.mark.parametrize("sig, words", [(signal.SIGTERM, "signal SIGTERM"), (signal.SIGINT, "Ctrl-C")])
+def test_a_signal_while_the_writer_opens_closes_the_dataset_aborted(tmp_path, sig, words):
+    """The writer loads its compiled formatter in open() (hundreds of ms on a cold cache): an
+    interrupt then leaves a readable 'aborted' dataset, not one that says 'running'."""
+    out = tmp_path / "run"
+    child = CHILD.replace(
+        "out = sys.argv[1]",
+        "import dhcvt.datasets.writer as W\n"
+        "import time as _time\n"
+        "_load = W.DatasetWriter._load_kernel\n"
+        "def _slow_load(self):\n"
+        "    sys.stdout.write('opening\\n'); sys.stdout.flush(); _time.sleep(30.0); _load(self)\n"
+        "W.DatasetWriter._load_kernel = _slow_load\n"
+        "out = sys.argv[1]",
+    )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS_DIR), env.get("PYTHONPATH", "")])
+    proc = subprocess.Popen([sys.executable, "-c", child, str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env, cwd=str(out.parent))
+    assert proc.stdout.readline() == b"ready\n"
+    assert proc.stdout.readline() == b"opening\n"
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr.decode()
+    ds = read_dataset(out)
+    assert ds.status == "aborted"
+    assert ds.reason.startswith("interrupted: ") and words in ds.reason and "opening" in ds.reason
+    assert len(ds.data) == 0
