@@ -3,7 +3,9 @@
 Every plan is a :class:`acquisition.plan.Plan`. Its parameters are a frozen dataclass
 (:class:`PlanOptions` subclass) with documented defaults and units, so the command line can list
 and set them (``dhcvt acquire PLAN --option KEY=VALUE``; string values are converted by
-:meth:`PlanOptions.from_options`).
+:meth:`PlanOptions.from_options`). Options that several plans have (``init_time_s``,
+``flywheel_speed_rad_per_s``, ``ratio_min``/``ratio_max``, ``rate_per_s``, ``settle_s``,
+``dwell_s``, ``compensator``) are documented once, in :data:`SHARED_OPTIONS`.
 
 :class:`ControlledPlan` does what every plan needs each control period:
 
@@ -26,7 +28,9 @@ must be finite). ``phase_index`` numbers the plan's phases (documented per plan)
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
+import textwrap
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -92,8 +96,109 @@ def _convert(name: str, text: str, annotation: Any) -> Any:
 
 
 @dataclass(frozen=True)
+class OptionDoc:
+    """How one plan option is documented: its numpydoc type and its description (with unit)."""
+
+    type: str
+    text: str
+
+
+#: The options that several plans have, documented here once (name → type and description).
+#: A plan's options class documents only its own options; :class:`PlanOptions` appends these
+#: entries (with that plan's default) to the ``Parameters`` section of the class docstring, so
+#: ``help()`` and the generated documentation show every option of a plan in one place. Names
+#: and defaults stay those of the plan's dataclass (``--option KEY=VALUE``).
+SHARED_OPTIONS: dict[str, OptionDoc] = {
+    "init_time_s": OptionDoc(
+        "float",
+        "Soft initialisation (report §5.3): a smoothstep from where the rig starts to the plan's "
+        "first set-point (a ratio; friction-sweep: a motor angle), s; a driven flywheel spins up "
+        "meanwhile.",
+    ),
+    "flywheel_speed_rad_per_s": OptionDoc(
+        "float",
+        "Target speed of the flywheel drive (the drill, push only) while the plan runs, rad/s "
+        "(0: drive off).",
+    ),
+    "ratio_min": OptionDoc(
+        "float",
+        "Lower end of the ratio range the plan covers (dimensionless; report: −3.5).",
+    ),
+    "ratio_max": OptionDoc(
+        "float",
+        "Upper end of the ratio range the plan covers (dimensionless; report: 3.5).",
+    ),
+    "rate_per_s": OptionDoc(
+        "float",
+        "Ramp rate of the desired ratio, ratio per second (slow: quasi-static).",
+    ),
+    "settle_s": OptionDoc(
+        "float",
+        "Hold of the last ratio at the end of the schedule, s.",
+    ),
+    "dwell_s": OptionDoc(
+        "float",
+        "Rest at each end of a stroke (a motor sweep, a load stroke), s.",
+    ),
+    "compensator": OptionDoc(
+        "object or str or None",
+        "Hysteresis compensator in the ratio controller: an object with "
+        "``step(desired_sphere_angle_rad)`` and ``reset()``, or a compensator JSON path "
+        "(``dhcvt fit hysteresis``); None: the nominal motor → sphere relation.",
+    ),
+}
+
+
+def _format_default(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, tuple):
+        return "(" + ", ".join(_format_default(v) for v in value) + ("," if len(value) == 1 else "") + ")"
+    return repr(value)
+
+
+def _with_shared_options(doc: str | None, names: list[str], defaults: dict[str, Any]) -> str:
+    """``doc`` with the :data:`SHARED_OPTIONS` entries of ``names`` added to its Parameters section."""
+    lines = inspect.cleandoc(doc or "").splitlines()
+    entries: list[str] = []
+    for name in names:
+        entry = SHARED_OPTIONS[name]
+        default = f" Default: {_format_default(defaults[name])}." if name in defaults else ""
+        entries.append(f"{name} : {entry.type}")
+        entries += textwrap.wrap(entry.text + default, width=92, initial_indent="    ", subsequent_indent="    ")
+    if not entries:
+        return "\n".join(lines)
+    try:
+        start = next(i for i, line in enumerate(lines[:-1])
+                     if line.strip() == "Parameters" and set(lines[i + 1].strip()) == {"-"})
+    except StopIteration:
+        lines += ["", "Parameters", "----------"]
+        start = len(lines) - 2
+    # the section ends before the next numpydoc header (a line underlined with dashes) or at the end
+    end = len(lines)
+    for i in range(start + 2, len(lines) - 1):
+        if lines[i].strip() and set(lines[i + 1].strip()) == {"-"}:
+            end = i
+            break
+    while end > start + 2 and not lines[end - 1].strip():
+        end -= 1
+    return "\n".join(lines[:end] + entries + lines[end:])
+
+
+@dataclass(frozen=True)
 class PlanOptions:
-    """Base of the plans' parameter dataclasses (frozen; tuples, not lists)."""
+    """Base of the plans' parameter dataclasses (frozen; tuples, not lists).
+
+    Options listed in :data:`SHARED_OPTIONS` are documented there, not in the subclass: their
+    entries are appended to the subclass docstring when the class is defined.
+    """
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # Runs before @dataclass: the fields are the annotations, the defaults class attributes.
+        names = [n for n in cls.__dict__.get("__annotations__", {}) if n in SHARED_OPTIONS]
+        defaults = {n: cls.__dict__[n] for n in names if n in cls.__dict__}
+        cls.__doc__ = _with_shared_options(cls.__doc__, names, defaults)
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}

@@ -262,8 +262,6 @@ class CPAOptions(PlanOptions):
 
     Parameters
     ----------
-    init_time_s : float
-        End of the ratio initialisation (table 5.1: 2).
     init_peak_ratio : float
         Highest ratio of the initialisation before coming down to 0 (dimensionless; 0: ramp
         straight to 0).
@@ -273,10 +271,9 @@ class CPAOptions(PlanOptions):
         Drill removed, motion phase starts (table 5.1: 10).
     motion_time_s : float
         Length of the motion phase, s.
-    flywheel_speed_rad_per_s : float
-        Spin-up target, rad/s (350 rpm = 36.65).
-    stroke_rad, stroke_time_s, dwell_s : float
-        Load profile: stroke h_m (rad), stroke time t_m (s), rest between strokes (s).
+    stroke_rad, stroke_time_s : float
+        Load profile (fig. 4.5): stroke h_m (rad) and stroke time t_m (s); ``dwell_s`` rests
+        between strokes.
     servo_tuning : {"rig", "modified", "manual"}
         ``"rig"`` (default): rules of thumb (eq. 2.6–2.8) at ``servo_crossover_rad_per_s`` with
         ``servo_beta`` on the rig's load-side inertia (load disc + fixed hemisphere).
@@ -301,8 +298,6 @@ class CPAOptions(PlanOptions):
         Rate limit of the torque abstraction, 1/s.
     min_flywheel_speed_rad_per_s : float
         Below this the abstraction does not actuate, rad/s.
-    compensator : object or str or None
-        Hysteresis compensator (object with step/reset, or a compensator JSON path).
     input_friction : object or str or None
         Input-friction feed-forward (object with torque_Nm, or a friction JSON path).
     input_friction_fraction : float

@@ -49,12 +49,6 @@ class FrictionSweepOptions(PlanOptions):
         Motor-shaft sweep speeds, rad/s (each run up and down).
     ratio_low, ratio_high : float
         Range ends as nominal ratios (dimensionless); the motor angles come from the nominal map.
-    init_time_s : float
-        Soft move to the low end, s.
-    dwell_s : float
-        Rest at each end, s.
-    flywheel_speed_rad_per_s : float
-        Drill target speed, rad/s (0: drive off).
     gravity_feedforward : bool
         Keep the gravity-residual feed-forward in the logged torque.
     """

@@ -43,23 +43,13 @@ class MinorLoopsOptions(PlanOptions):
 
     Parameters
     ----------
-    init_time_s : float
-        Soft initialisation and flywheel spin-up, s.
     centres : tuple of float
         Centres of the loops (dimensionless ratios).
     amplitudes : tuple of float
         Triangle half-amplitudes in ratio, run in the order given (decreasing is the classic
         identification input); the first also sets the FORC span.
-    rate_per_s : float
-        Ramp rate, ratio per second.
     forc_count : int
         Number of first-order reversal curves per centre (0: none).
-    ratio_min, ratio_max : float
-        Clip range (dimensionless).
-    flywheel_speed_rad_per_s : float
-        Drill target speed, rad/s.
-    settle_s : float
-        Hold at the end, s.
     """
 
     init_time_s: float = 5.0

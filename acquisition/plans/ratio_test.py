@@ -37,8 +37,6 @@ class RatioTestOptions(PlanOptions):
 
     Parameters
     ----------
-    init_time_s : float
-        Soft initialisation time, s (report: the first 2 s).
     step_ratios : tuple of float
         Ratios stepped to in turn, each held ``hold_s`` (dimensionless, within ±3.5).
     hold_s : float
@@ -47,8 +45,6 @@ class RatioTestOptions(PlanOptions):
         Ramp rates of the range sweeps, 1/s (ratio per second).
     ramp_ratio_min, ramp_ratio_max : float
         Ends of the ramps (dimensionless).
-    flywheel_speed_rad_per_s : float
-        Drill target speed, rad/s (0: drive off).
     """
 
     init_time_s: float = 2.0

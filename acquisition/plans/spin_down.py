@@ -44,8 +44,6 @@ class SpinDownOptions(PlanOptions):
         Start speeds of the coast-downs, rad/s (default: 350 rpm = 36.65, 25, 15).
     ratios : tuple of float
         Fixed desired ratios, one block of spin-downs each (default: (0.0,)).
-    init_time_s : float
-        Soft initialisation to the first ratio, s.
     ratio_rate_per_s : float
         Ramp rate between the ratios, ratio per second.
     ratio_settle_s : float

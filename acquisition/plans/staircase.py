@@ -44,12 +44,8 @@ class StaircaseOptions(PlanOptions):
 
     Parameters
     ----------
-    ratio_min, ratio_max : float
-        Ends of the staircase (dimensionless; report: −3.5, 3.5).
     step : float
         Level spacing in ratio (report: 0.5).
-    init_time_s : float
-        Soft initialisation to ``ratio_min`` (flywheel spin-up meanwhile), s.
     transition_rate_per_s : float
         Ramp rate between levels, ratio per second.
     min_hold_s, max_hold_s : float
@@ -59,11 +55,6 @@ class StaircaseOptions(PlanOptions):
     settle_tolerance : float
         Allowed change of the measured ratio's mean between the window's two halves
         (dimensionless).
-    flywheel_speed_rad_per_s : float
-        Drill target speed, rad/s.
-    compensator : object or str or None
-        Hysteresis compensator in the ratio controller (object with step/reset, or a compensator
-        JSON path), as in ``cpa``; None: the nominal motor → sphere relation.
     """
 
     ratio_min: float = -3.5

@@ -35,18 +35,8 @@ class SweepOptions(PlanOptions):
 
     Parameters
     ----------
-    init_time_s : float
-        Soft initialisation and flywheel spin-up before the sweep, s.
-    ratio_min, ratio_max : float
-        Sweep ends (dimensionless; report: −3.5…3.5).
-    rate_per_s : float
-        Sweep rate, ratio per second (slow: quasi-static).
     n_cycles : int
         Number of full cycles.
-    flywheel_speed_rad_per_s : float
-        Drill target speed during the sweep, rad/s.
-    settle_s : float
-        Hold at 0 at the end, s.
     """
 
     init_time_s: float = 5.0
