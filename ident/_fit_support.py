@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -20,20 +19,6 @@ def _column(ds: Any, name: str) -> np.ndarray:
             f"(columns: {list(ds.data.columns)[:12]}...)"
         )
     return ds.data[name].to_numpy()
-
-
-def _rig_value(ds: Any, section: str, key: str) -> float:
-    params = ds.meta.get("rig", {}).get("parameters")
-    where = f"{ds.path}/meta.json"
-    if not isinstance(params, Mapping):
-        raise DatasetError(f"{where}: key 'rig.parameters' missing; expected the rig parameters (for '{section}.{key}')")
-    sec = params.get(section)
-    if not isinstance(sec, Mapping) or key not in sec:
-        raise DatasetError(f"{where}: key 'rig.parameters.{section}.{key}' missing; expected a number")
-    value = sec[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise DatasetError(f"{where}: key 'rig.parameters.{section}.{key}' is {value!r}; expected a finite number")
-    return float(value)
 
 
 def _angle(ds: Any, encoder: str) -> np.ndarray:

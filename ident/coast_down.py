@@ -42,8 +42,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dhcvt.ident.errors import IdentificationError, InvalidParameterError
-from dhcvt.ident._fit_support import _angle, _column, _contiguous, _rig_value, _t95, _window_speed, _wls
+from dhcvt.datasets.rig_description import require_rig_value
+from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
+from dhcvt.ident._fit_support import _angle, _column, _t95, _window_speed, _wls
 from dhcvt.ident.coast_down_model import _e1_e2, coast_down_angle_rad
 from dhcvt.ident.friction_result import CoastDownFit, FrictionEstimate, FrictionFitWarning
 
@@ -204,13 +205,19 @@ def coast_downs_of_dataset(
     min_speed_rad_per_s: float = MIN_SPEED_DEFAULT_RAD_PER_S,
     settle_s: float = 0.02,
 ) -> list[CoastDownFit]:
-    """Fit every coast of a ``spin-down`` dataset (rows with ``phase_index`` = 3).
+    """Fit every coast of a ``spin-down`` dataset.
+
+    The coasts are the plan's (rows with ``phase_index`` = 3) or, in a log without plan markers,
+    those found from the signals (drive torque off, flywheel decelerating:
+    :func:`dhcvt.ident.segments.find_coasts`).
 
     Parameters
     ----------
-    ds : ident.dataset.Dataset
-        A spin-down dataset (columns ``t_s``, ``flywheel_counts``, ``load_counts``,
-        ``phase_index``; ``run_index`` if present; rig parameters in ``meta.json``).
+    ds : dhcvt.datasets.dataset.Dataset
+        A spin-down dataset (columns ``t_s``, ``flywheel_counts``, ``load_counts``; ``phase_index``
+        or ``drive_torque_Nm``; ``run_index`` if present). Rig keys
+        ``drive_train.flywheel_inertia_kg_m2`` (and ``load_inertia_kg_m2`` for coasts at r ≠ 0)
+        from ``meta.json`` or :func:`dhcvt.datasets.rig_description.apply_rig_description`.
     min_speed_rad_per_s : float
         Only the part of a coast above this flywheel speed is fitted, rad/s.
     settle_s : float
@@ -221,19 +228,19 @@ def coast_downs_of_dataset(
     list of CoastDownFit
         With the measured ratio and effective inertia J_in + r²·J_load.
     """
+    from dhcvt.ident.segments import find_coasts
+
     t = _column(ds, "t_s").astype(float)
-    phase = _column(ds, "phase_index")
     runs = ds.data["run_index"].to_numpy() if "run_index" in ds.data.columns else np.full(t.size, -1)
     th_f = _angle(ds, "flywheel")
     th_l = _angle(ds, "load")
-    j_in = _rig_value(ds, "drive_train", "flywheel_inertia_kg_m2")
-    j_load = _rig_value(ds, "drive_train", "load_inertia_kg_m2")
-    params = ds.meta["rig"]["parameters"]
-    j_load += float(params["drive_train"].get("fixed_hemisphere_inertia_kg_m2", 0.0))
     dt = float(np.median(np.diff(t)))
     speed = _window_speed(t, th_f, max(1, int(round(0.01 / dt))))
+    segments = find_coasts(ds, min_speed_rad_per_s=min_speed_rad_per_s)
     fits: list[CoastDownFit] = []
-    for start, stop in _contiguous(phase == SPIN_DOWN_COAST_PHASE):
+    windows = []
+    for seg in segments:
+        start, stop = seg.start, seg.stop
         start += int(math.ceil(settle_s / dt))
         if stop - start < 20:
             continue
@@ -249,10 +256,27 @@ def coast_downs_of_dataset(
         x = th_f[sl] - th_f[sl].mean()
         sxx = float(x @ x)
         ratio = float(x @ (th_l[sl] - th_l[sl].mean()) / sxx) if sxx > 0 else float("nan")
+        windows.append((sl, ratio))
+    if not windows:
+        return []
+    # The inertias are needed only now, and J_load only for coasts away from ratio zero.
+    j_in = require_rig_value(ds, "drive_train.flywheel_inertia_kg_m2", "coast-down rates → input friction torques")
+    try:
+        j_load = require_rig_value(ds, "drive_train.load_inertia_kg_m2")
+    except DatasetError:
+        if any(abs(r) >= ZERO_RATIO_TOLERANCE for _, r in windows):
+            raise
+        j_load = 0.0  # every coast at r ≈ 0: r²·J_load is negligible
+    try:
+        j_load += require_rig_value(ds, "drive_train.fixed_hemisphere_inertia_kg_m2")
+    except DatasetError:
+        pass
+    fits: list[CoastDownFit] = []
+    for sl, ratio in windows:
         j_eff = j_in + ratio * ratio * j_load
         fits.append(
             fit_coast_down(
-                t[sl], th_f[sl], inertia_kg_m2=j_eff, ratio=ratio, run_index=int(runs[start]),
+                t[sl], th_f[sl], inertia_kg_m2=j_eff, ratio=ratio, run_index=int(runs[sl.start]),
                 source=str(ds.path),
             )
         )

@@ -175,7 +175,8 @@ def fit_friction(
         if not coasts:
             raise IdentificationError(
                 f"no coast-down above {min_speed_rad_per_s} rad/s found in the spin-down datasets "
-                "(phase_index 3 rows)"
+                "(the plan's phase_index 3 rows, or, without plan markers, stretches with the drive "
+                "torque off and the flywheel decelerating)"
             )
         inp, out = fit_spin_downs(coasts)
         inertia = fit_spin_up_inertia([ds for ds in datasets if ds.experiment == "spin-down"], coasts)
@@ -199,18 +200,24 @@ def fit_friction_datasets(
     out: str | os.PathLike[str],
     *,
     figures: bool = True,
+    rig: str | os.PathLike[str] | None = None,
     **options: Any,
 ) -> tuple[FrictionResult, dict[str, Any]]:
     """Read datasets (without their ``truth_`` columns), fit them, write the friction JSON.
 
     The document is :meth:`FrictionResult.to_json_dict` plus ``warnings`` (the fit's warnings,
-    which are also re-issued) and, with ``figures``, ``figures`` (paths saved next to ``out``
-    by :func:`ident.friction_figures.save_friction_figures`).
+    which are also re-issued), ``rig`` (the ``--rig`` file and, per dataset, which source gave
+    each rig key: :func:`dhcvt.datasets.rig_description.apply_rig_description`), ``segments``
+    (the coasts and spin-ups found, :mod:`dhcvt.ident.segments`) and, with ``figures``,
+    ``figures`` (paths saved next to ``out`` by
+    :func:`ident.friction_figures.save_friction_figures`).
 
     Parameters
     ----------
     paths : iterable of path-like
         ``spin-down`` and ``friction-sweep`` dataset directories.
+    rig : path-like, optional
+        Partial rig file (inertias, encoders); its keys win over the datasets' own.
     out : path-like
         JSON document to write (atomically: temporary file, then rename).
     figures : bool
@@ -226,8 +233,11 @@ def fit_friction_datasets(
     import json
 
     from dhcvt.datasets.dataset import read_dataset
+    from dhcvt.datasets.rig_description import apply_rig_description, load_rig_description
+    from dhcvt.ident.segments import segments_of_dataset
 
-    datasets = [read_dataset(p).without_truth() for p in paths]
+    description = load_rig_description(rig) if rig is not None else None
+    datasets = [apply_rig_description(read_dataset(p).without_truth(), description) for p in paths]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = fit_friction(datasets, **options)
@@ -235,6 +245,15 @@ def fit_friction_datasets(
         warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     doc = result.to_json_dict()
     doc["warnings"] = [str(w.message) for w in caught]
+    doc["rig"] = {
+        "file": None if rig is None else os.fspath(rig),
+        "sources": {str(ds.path): ds.meta["rig"]["parameter_sources"] for ds in datasets},
+    }
+    doc["segments"] = {
+        str(ds.path): [s.to_dict() for s in segments_of_dataset(ds, **(
+            {"min_speed_rad_per_s": options["min_speed_rad_per_s"]} if "min_speed_rad_per_s" in options else {}))]
+        for ds in datasets
+    }
     target = Path(out)
     target.parent.mkdir(parents=True, exist_ok=True)
     if figures:

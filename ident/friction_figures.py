@@ -3,7 +3,8 @@
 matplotlib is imported lazily with the non-interactive Agg backend, so importing this module
 costs nothing and works without a display. Figures are PNG files saved next to the fit's JSON:
 ``F.json`` → ``F_torque.png``, ``F_friction.png`` (IDIM) or ``F_friction_curves.png``,
-``F_spin_downs.png``, ``F_residuals.png`` (datasets).
+``F_spin_downs.png``, ``F_residuals.png``, ``F_segments.png`` (datasets: the coasts and
+spin-ups used, :mod:`dhcvt.ident.segment_figures`).
 """
 
 from __future__ import annotations
@@ -214,4 +215,8 @@ def save_friction_figures(result: Any, out_path: str | Path, datasets: Sequence[
         fig_r.savefig(p_resid, dpi=120)
         plt.close(fig_r)
         written.append(str(p_resid))
+    if datasets:
+        from dhcvt.ident.segment_figures import plot_segments
+
+        written.append(plot_segments(datasets, figure_paths(out_path, ("segments",))[0]))
     return written

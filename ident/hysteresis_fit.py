@@ -15,7 +15,14 @@ decimated to ``decimate_s``; ``staircase`` records give one static pair per sett
 state (``record_starts``), as each run starts with the mechanism at rest where the plan's soft
 initialisation begins, and the ratio controller resets its compensator there too. The type and
 order of the model are chosen by :func:`hysteresis.select_model` on a held-out record: the last
-dataset given, unless ``holdout`` names one.
+dataset given, unless ``holdout`` names one. Given a single dataset, the tail of its record
+(:data:`SINGLE_LOG_HOLDOUT_FRACTION` of the pairs, contiguous, predicted from the model state the
+fitted part left) is held out instead.
+
+Logs without the plan's markers (imported ones) work the same way: the staircase levels are the
+steps of the motor reference found from the signal (:mod:`dhcvt.ident.segments`), and the ratio
+map comes from the dataset's rig parameters or a ``--rig`` file
+(:func:`dhcvt.datasets.rig_description.apply_rig_description`).
 
 Examples
 --------
@@ -43,6 +50,7 @@ from dhcvt.ident.ratio import experimental_ratio, measured_sphere_angle_rad, rat
 
 __all__ = [
     "CONTINUOUS_EXPERIMENTS",
+    "SINGLE_LOG_HOLDOUT_FRACTION",
     "HysteresisFitResult",
     "HysteresisRecord",
     "fit_hysteresis_datasets",
@@ -53,6 +61,8 @@ __all__ = [
 CONTINUOUS_EXPERIMENTS = ("sweep", "minor-loops", "ratio-test")
 #: Experiments reduced to one static point per settled level.
 STEADY_EXPERIMENTS = ("staircase",)
+#: Fraction of a single dataset's pairs held out (its tail) for the model choice.
+SINGLE_LOG_HOLDOUT_FRACTION = 0.3
 
 
 @dataclass(frozen=True)
@@ -218,13 +228,15 @@ def fit_hysteresis_datasets(
     holdout: str | os.PathLike[str] | None = None,
     check: str = "warn",
     figures: bool = True,
+    rig: str | os.PathLike[str] | None = None,
+    holdout_fraction: float = SINGLE_LOG_HOLDOUT_FRACTION,
 ) -> HysteresisFitResult:
     """Fit motor angle ↦ sphere angle on rig datasets, choose the model on held-out data, save it.
 
     Parameters
     ----------
     paths : sequence of path-like
-        Dataset directories (at least two: one is held out).
+        Dataset directories: two or more (one is held out), or one (its tail is held out).
     out : path-like
         Compensator document to write (:func:`hysteresis.save_compensator`); figures go next
         to it (``<stem>-loop.png``, ``<stem>-residuals.png``) unless ``figures`` is False.
@@ -236,36 +248,62 @@ def fit_hysteresis_datasets(
         The held-out dataset (one of ``paths``); default the last one.
     check : {'raise', 'warn', 'ignore'}
         What to do when the data look unrepresentable by a rate-independent monotone model.
+    rig : path-like, optional
+        Partial rig file (ratio map, encoders); its keys win over the datasets' own.
+    holdout_fraction : float
+        Single dataset: the held-out tail fraction (default :data:`SINGLE_LOG_HOLDOUT_FRACTION`).
 
     Returns
     -------
     HysteresisFitResult
     """
-    if len(paths) < 2:
-        raise InvalidParameterError(
-            f"paths: need at least two datasets (one is held out to choose the model), got {len(paths)}"
-        )
-    datasets = [read_dataset(p) for p in paths]
+    if len(paths) < 1:
+        raise InvalidParameterError("paths: no dataset given")
+    from dhcvt.datasets.rig_description import apply_rig_description, load_rig_description
+
+    description = load_rig_description(rig) if rig is not None else None
+    datasets = [apply_rig_description(read_dataset(p), description) for p in paths]
     records = [hysteresis_record(ds) for ds in datasets]
-    if holdout is None:
-        k = len(records) - 1
+    cands = _candidates(model, n_operators)
+    if len(records) == 1:
+        if holdout is not None:
+            raise InvalidParameterError("holdout: with a single dataset its tail is held out; give two or more datasets to name one")
+        if not 0.0 < holdout_fraction < 1.0:
+            raise InvalidParameterError(f"holdout_fraction: expected a value in (0, 1), got {holdout_fraction!r}")
+        rec = records[0]
+        n_hold = int(round(rec.n_pairs * holdout_fraction))
+        if rec.n_pairs - n_hold < 10 or n_hold < 10:
+            raise IdentificationError(
+                f"{rec.source}: {rec.n_pairs} pairs ({rec.experiment}); a single-log fit holds out the last "
+                f"{holdout_fraction:g} of them and needs at least 10 on each side (more levels, or a second dataset)"
+            )
+        k = 0
+        order = [0]
+        u, y = rec.motor_angle_rad, rec.sphere_angle_rad
+        starts: list[int] = []
+        selection = hysteresis.select_model(u, y, candidates=cands, n_holdout=n_hold, check=check)
+        holdout_desc = f"{rec.source} (last {holdout_fraction:g} of its {rec.n_pairs} pairs)"
     else:
-        wanted = Path(holdout).resolve()
-        matches = [i for i, ds in enumerate(datasets) if Path(ds.path).resolve() == wanted]
-        if not matches:
-            raise InvalidParameterError(f"holdout: {os.fspath(holdout)} is not one of the datasets given")
-        k = matches[0]
-    order = [i for i in range(len(records)) if i != k] + [k]
-    u = np.concatenate([records[i].motor_angle_rad for i in order])
-    y = np.concatenate([records[i].sphere_angle_rad for i in order])
-    lengths = [records[i].n_pairs for i in order]
-    starts = list(np.cumsum(lengths)[:-1])
-    selection = hysteresis.select_model(
-        u, y, candidates=_candidates(model, n_operators), n_holdout=records[k].n_pairs,
-        record_starts=starts, check=check,
-    )
+        if holdout is None:
+            k = len(records) - 1
+        else:
+            wanted = Path(holdout).resolve()
+            matches = [i for i, ds in enumerate(datasets) if Path(ds.path).resolve() == wanted]
+            if not matches:
+                raise InvalidParameterError(f"holdout: {os.fspath(holdout)} is not one of the datasets given")
+            k = matches[0]
+        order = [i for i in range(len(records)) if i != k] + [k]
+        u = np.concatenate([records[i].motor_angle_rad for i in order])
+        y = np.concatenate([records[i].sphere_angle_rad for i in order])
+        lengths = [records[i].n_pairs for i in order]
+        starts = list(np.cumsum(lengths)[:-1])
+        n_hold = records[k].n_pairs
+        selection = hysteresis.select_model(
+            u, y, candidates=cands, n_holdout=n_hold, record_starts=starts, check=check,
+        )
+        holdout_desc = records[k].source
     est = selection.model
-    n_fit = u.size - records[k].n_pairs
+    n_fit = u.size - n_hold
     # Held-out score of the chosen candidate as fitted *without* the held-out record (the final
     # model is refitted on everything, so its own error there would flatter it).
     chosen = selection.results[selection.chosen]
@@ -273,7 +311,7 @@ def fit_hysteresis_datasets(
         "rmse_rad": chosen.holdout_rmse,
         "max_abs_error_rad": chosen.holdout_max_abs_error,
         "fit_percent": chosen.holdout_fit_percent,
-        "n_pairs": records[k].n_pairs,
+        "n_pairs": n_hold,
     }
     y_hat = est.predict(u, record_starts=starts)
     selection_dict = {
@@ -283,8 +321,10 @@ def fit_hysteresis_datasets(
     }
     provenance = {
         "sources": [{"path": r.source, "sha256": r.data_sha256, "experiment": r.experiment} for r in records],
-        "holdout": records[k].source,
+        "holdout": holdout_desc,
         "selection": selection_dict,
+        "rig": {"file": None if rig is None else os.fspath(rig),
+                "sources": {str(ds.path): ds.meta["rig"]["parameter_sources"] for ds in datasets}},
         "method": "motor encoder angle -> sphere angle from Δθ_load/Δθ_flywheel and inverse eq. 5.1",
     }
     doc = hysteresis.save_compensator(
@@ -298,4 +338,7 @@ def fit_hysteresis_datasets(
 
         stem = Path(out).with_suffix("")
         plot_hysteresis_fit(u, y, y_hat, n_fit, f"{stem}-loop.png", f"{stem}-residuals.png")
-    return HysteresisFitResult(doc, selection, tuple(records), records[k].source, holdout_metrics, os.fspath(out))
+        from dhcvt.ident.segment_figures import plot_segments
+
+        plot_segments(datasets, f"{stem}-segments.png")
+    return HysteresisFitResult(doc, selection, tuple(records), holdout_desc, holdout_metrics, os.fspath(out))

@@ -158,19 +158,24 @@ def detect_steady(
 
 
 def ratio_map_of_dataset(ds: Any) -> RatioMap:
-    """The eq. 5.1 map of the rig parameters in a dataset's ``meta.json`` (default if absent)."""
+    """The eq. 5.1 map of a dataset's rig parameters (``ratio_map`` keys of ``meta.json``).
+
+    A dataset from dhcvt's own plans carries the map; a test table without any rig parameters
+    falls back to the report's defaults (:class:`RatioMap`). An *imported* log (``meta.json`` key
+    ``import``) never falls back: its ratio map must come from the import's or the fit's
+    ``--rig`` file, and a missing key is named.
+    """
+    from dhcvt.datasets.rig_description import require_rig_value
+
     params = ds.meta.get("rig", {}).get("parameters")
     section = params.get("ratio_map") if isinstance(params, Mapping) else None
-    if not isinstance(section, Mapping):
+    if section is None and "import" not in ds.meta:
         return RatioMap()
-    try:
-        return RatioMap(planetary_constant=float(section["planetary_constant"]),
-                        fixed_ratio=float(section["fixed_ratio"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DatasetError(
-            f"{ds.path}/meta.json: key 'rig.parameters.ratio_map' is malformed ({exc}); expected "
-            "'planetary_constant' and 'fixed_ratio' numbers"
-        ) from None
+    if section is not None and not isinstance(section, Mapping):
+        raise DatasetError(f"{ds.path}/meta.json: key 'rig.parameters.ratio_map' is malformed; expected a table")
+    need = "measured ratio → sphere angle (report eq. 5.1)"
+    return RatioMap(planetary_constant=require_rig_value(ds, "ratio_map.planetary_constant", need),
+                    fixed_ratio=require_rig_value(ds, "ratio_map.fixed_ratio", need))
 
 
 def staircase_steady_states(
@@ -185,14 +190,17 @@ def staircase_steady_states(
     """One static point per level of a staircase dataset (report exp. 3).
 
     Levels are the runs of ``level_index`` (or, without it, of constant ``ratio_desired``) in the
-    hold phase (``phase_index`` = ``hold_phase``). Within a level the steady samples are those of
+    hold phase (``phase_index`` = ``hold_phase``); in a log without plan markers, the steps of
+    the motor reference found from the signal (:func:`dhcvt.ident.segments.find_reference_segments`;
+    ``ratio_desired`` is NaN when not logged). Within a level the steady samples are those of
     :func:`detect_steady` on the experimental ratio; the static point uses the longest steady
     stretch (at least ``min_steady_s``) and takes r = Δθ_load/Δθ_flywheel over the whole stretch.
 
     Parameters
     ----------
     ds : ident.dataset.Dataset
-        Columns ``t_s``, the counters, ``phase_index``, ``ratio_desired``; ``level_index`` and
+        Columns ``t_s``, the counters, and ``phase_index`` + ``ratio_desired`` (plan markers) or
+        ``ratio_desired`` / ``motor_angle_cmd_rad`` alone; ``level_index`` and
         ``motor_angle_cmd_rad`` if present.
     window_s, tolerance : float
         Steadiness test of :func:`detect_steady` (s, ratio); the defaults are those of the
@@ -215,10 +223,11 @@ def staircase_steady_states(
     """
     import pandas as pd
 
+    from dhcvt.ident.segments import find_reference_segments
+
     data = ds.data
-    for col in ("t_s", "phase_index", "ratio_desired"):
-        if col not in data.columns:
-            raise DatasetError(f"{ds.path}: column {col!r} missing; expected it in a staircase dataset")
+    if "t_s" not in data.columns:
+        raise DatasetError(f"{ds.path}: column 't_s' missing")
     t = data["t_s"].to_numpy(dtype=float)
     th = {
         name: counts_to_angle_rad(data[f"{name}_counts"].to_numpy(), ds.counts_per_rev(name), ds.counter_bits(name))
@@ -226,13 +235,25 @@ def staircase_steady_states(
     }
     r_inst = experimental_ratio(t, th["flywheel"], th["load"], window_s=ratio_window_s)
     steady = detect_steady(t, r_inst, window_s=window_s, tolerance=tolerance)
-    hold = data["phase_index"].to_numpy() == hold_phase
-    desired = data["ratio_desired"].to_numpy(dtype=float)
-    if "level_index" in data.columns:
-        level = data["level_index"].to_numpy()
+    desired = data["ratio_desired"].to_numpy(dtype=float) if "ratio_desired" in data.columns else np.full(t.size, np.nan)
+    if "phase_index" in data.columns and "ratio_desired" in data.columns:
+        hold = data["phase_index"].to_numpy() == hold_phase
+        if "level_index" in data.columns:
+            level = data["level_index"].to_numpy()
+        else:
+            level = np.concatenate(([0], np.cumsum(np.abs(np.diff(desired)) > 1e-12)))
+        reference = desired
     else:
-        change = np.concatenate(([0], np.cumsum(np.abs(np.diff(desired)) > 1e-12)))
-        level = change
+        # No plan markers: the levels are the steps of the motor reference (ratio_desired if
+        # logged, else motor_angle_cmd_rad), found from the signal itself.
+        steps = [s for s in find_reference_segments(ds, min_hold_s=min_steady_s) if s.kind == "step"]
+        hold = np.zeros(t.size, dtype=bool)
+        level = np.full(t.size, -1)
+        for k, s in enumerate(steps):
+            hold[s.start:s.stop] = True
+            level[s.start:s.stop] = k
+        col = "ratio_desired" if "ratio_desired" in data.columns else "motor_angle_cmd_rad"
+        reference = data[col].to_numpy(dtype=float)
     rmap = ratio_map_of_dataset(ds)
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     rows = []
@@ -241,8 +262,9 @@ def staircase_steady_states(
         m = hold & (level == lv)
         idx = np.nonzero(m & steady)[0]
         target = float(np.median(desired[m]))
-        direction = 0 if prev_desired is None else int(np.sign(target - prev_desired))
-        prev_desired = target
+        ref_level = float(np.median(reference[m]))
+        direction = 0 if prev_desired is None else int(np.sign(ref_level - prev_desired))
+        prev_desired = ref_level
         if idx.size == 0:
             continue
         # longest contiguous steady stretch

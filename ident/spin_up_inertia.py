@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from dhcvt.ident._fit_support import _angle, _column, _contiguous, _t95, _wls
+from dhcvt.ident._fit_support import _angle, _column, _t95, _wls
+from dhcvt.ident.segments import find_spin_ups
 from dhcvt.ident.friction_result import CoastDownFit, InertiaEstimate
 
 
@@ -41,7 +42,8 @@ def fit_spin_up_inertia(
     Parameters
     ----------
     datasets : sequence of ident.dataset.Dataset
-        Spin-down datasets (``phase_index`` 2 rows with ``drive_torque_Nm`` > 0).
+        Spin-down datasets (``phase_index`` 2 rows with ``drive_torque_Nm`` > 0, or, without plan
+        markers, the drive-on stretches of :func:`dhcvt.ident.segments.find_spin_ups`).
     coasts : sequence of CoastDownFit
         Their coast-down fits (rates α, β per ratio).
     trim_s : float
@@ -69,14 +71,14 @@ def fit_spin_up_inertia(
         if "drive_torque_Nm" not in ds.data.columns:
             continue
         t = _column(ds, "t_s").astype(float)
-        phase = _column(ds, "phase_index")
         cmd = ds.data["drive_torque_Nm"].to_numpy(dtype=float)
         th_f = _angle(ds, "flywheel")
         th_l = _angle(ds, "load")
         dt = float(np.median(np.diff(t)))
         trim = int(math.ceil(trim_s / dt))
         mine = [c for c in coasts if c.source == str(ds.path)]
-        for start, stop in _contiguous((phase == SPIN_DOWN_SPIN_UP_PHASE) & (cmd > 0)):
+        for seg in find_spin_ups(ds):
+            start, stop = seg.start, seg.stop
             a, b = start + trim, stop - trim
             if b - a < 30:
                 continue

@@ -227,9 +227,14 @@ def test_one_nonzero_ratio_cannot_separate(tmp_path, rng):
 
 
 def test_missing_rig_parameter_is_named(tmp_path, rng):
-    ds = write(tmp_path, "sdr", spin_down_frame(rng, speeds=(20.0,)), rig={"drive_train": {"flywheel_inertia_kg_m2": J_IN}})
-    with pytest.raises(DatasetError, match="rig.parameters.drive_train.load_inertia_kg_m2"):
+    # J_load is needed only for coasts away from ratio zero (J_in + r²·J_load)
+    frame = spin_down_frame(rng, ratios=(0.0, 1.0), speeds=(20.0,))
+    ds = write(tmp_path, "sdr", frame, rig={"drive_train": {"flywheel_inertia_kg_m2": J_IN}})
+    with pytest.raises(DatasetError, match="rig key 'drive_train.load_inertia_kg_m2' missing.*--rig"):
         fit_friction([ds])
+    ds0 = write(tmp_path, "sdr0", spin_down_frame(rng, speeds=(20.0,)), rig={"drive_train": {}})
+    with pytest.raises(DatasetError, match="rig key 'drive_train.flywheel_inertia_kg_m2' missing"):
+        fit_friction([ds0])
 
 
 def test_wrong_experiment_is_named(tmp_path, rng):

@@ -88,8 +88,10 @@ def test_record_uses_encoders_only(records):
 
 def test_bad_inputs_are_named(records, sim_dataset, tmp_path):
     ml, sweep = records
-    with pytest.raises(InvalidParameterError, match="at least two datasets"):
-        fit_hysteresis_datasets([ml], tmp_path / "c.json")
+    with pytest.raises(InvalidParameterError, match="no dataset"):
+        fit_hysteresis_datasets([], tmp_path / "c.json")
+    with pytest.raises(InvalidParameterError, match="single dataset its tail is held out"):
+        fit_hysteresis_datasets([ml], tmp_path / "c.json", holdout=ml)
     with pytest.raises(InvalidParameterError, match="holdout"):
         fit_hysteresis_datasets([ml, sweep], tmp_path / "c.json", holdout=tmp_path)
     spin = sim_dataset("spin-down", truth=(), speeds_rad_per_s=(20.0,))
