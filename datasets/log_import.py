@@ -29,6 +29,11 @@ The column map is a TOML file (full description in ``datasets/FORMAT.md``, examp
     scale = 1.0               # dataset value = scale · source value + offset
     offset = 0.0
 
+A map may start from a *preset* (top-level key ``preset = "20sim-4c"``, files in
+``datasets/presets/``): the preset's tables are the defaults, the map's own keys win. A
+``source`` names a log column exactly, or by the last part of its backslash-separated model path
+(``'ENC_FLY'`` for ``"DHCVT\\Sensors\\ENC_FLY"``) when that part is unique in the log.
+
 Conversion: an encoder value x (after ``scale``) becomes counts ``round(x·cpr/(2π))`` for
 ``rad``, ``round(x·cpr/360)`` for ``deg``, ``round(x·cpr)`` for ``rev`` and ``round(x)`` for
 ``counts``, then wraps to ``[0, 2**counter_bits)`` as a hardware counter would.
@@ -75,10 +80,10 @@ class EncoderMap:
     """How one encoder column is read from the log."""
 
     source: str
-    counts_per_rev: int
+    counts_per_rev: int | None
     unit: str = "counts"
     scale: float = 1.0
-    counter_bits: int = 32
+    counter_bits: int | None = None
 
 
 @dataclass(frozen=True)
@@ -141,6 +146,29 @@ def _get(table: Mapping[str, Any], key: str, kind: type | tuple[type, ...], wher
     return value
 
 
+#: Column-map presets shipped with the package (``datasets/presets/NAME.toml``).
+PRESETS_DIR = Path(__file__).resolve().parent / "presets"
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped column-map presets."""
+    return sorted(p.stem for p in PRESETS_DIR.glob("*.toml"))
+
+
+def _with_preset(doc: dict[str, Any], path: Path) -> dict[str, Any]:
+    name = doc["preset"]
+    if not isinstance(name, str) or not (PRESETS_DIR / f"{name}.toml").is_file():
+        raise DatasetError(f"{path}: [top level] key 'preset' is {name!r}; expected one of {preset_names()}")
+    base = tomllib.loads((PRESETS_DIR / f"{name}.toml").read_text(encoding="utf-8"))
+    merged: dict[str, Any] = {}
+    for key in set(base) | set(doc):
+        if key == "preset":
+            continue
+        b, d = base.get(key), doc.get(key)
+        merged[key] = {**b, **d} if isinstance(b, dict) and isinstance(d, dict) else (d if d is not None else b)
+    return merged
+
+
 def load_log_map(path: str | os.PathLike[str]) -> LogMap:
     """Read and validate a column-map TOML file.
 
@@ -157,7 +185,9 @@ def load_log_map(path: str | os.PathLike[str]) -> LogMap:
         raise DatasetError(f"{path}: column map file missing") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise DatasetError(f"{path}: not valid TOML ({exc})") from None
-    _check_keys(doc, {"source", "experiment", "encoders", "columns"}, "top level", path)
+    _check_keys(doc, {"preset", "source", "experiment", "encoders", "columns"}, "top level", path)
+    if "preset" in doc:
+        doc = _with_preset(doc, path)
     source = _check_keys(doc.get("source", {}), _SOURCE_KEYS, "source", path)
     experiment = _check_keys(doc.get("experiment", {}), _EXPERIMENT_KEYS, "experiment", path)
     encoders_doc = _check_keys(doc.get("encoders", {}), set(ENCODER_NAMES), "encoders", path)
@@ -176,11 +206,11 @@ def load_log_map(path: str | os.PathLike[str]) -> LogMap:
         unit = _get(t, "unit", str, where, path, "counts")
         if unit not in ENCODER_UNITS:
             raise DatasetError(f"{path}: [{where}] key 'unit' is {unit!r}; expected one of {list(ENCODER_UNITS)}")
-        cpr = _get(t, "counts_per_rev", int, where, path)
-        bits = _get(t, "counter_bits", int, where, path, 32)
-        if cpr <= 0:
+        cpr = _get(t, "counts_per_rev", int, where, path, None)
+        bits = _get(t, "counter_bits", int, where, path, None)
+        if cpr is not None and cpr <= 0:
             raise DatasetError(f"{path}: [{where}] key 'counts_per_rev' is {cpr}; expected a positive integer")
-        if not 8 <= bits <= 62:
+        if bits is not None and not 8 <= bits <= 62:
             raise DatasetError(f"{path}: [{where}] key 'counter_bits' is {bits}; expected an integer in [8, 62]")
         encoders.append((name, EncoderMap(
             source=_get(t, "source", str, where, path), counts_per_rev=cpr, unit=unit,
@@ -230,11 +260,24 @@ def load_log_map(path: str | os.PathLike[str]) -> LogMap:
     )
 
 
-def _column(frame: pd.DataFrame, source: str, log_path: Path, key: str) -> np.ndarray:
-    if source not in frame.columns:
+def _resolve_source(frame: pd.DataFrame, source: str, log_path: Path, key: str) -> str:
+    """The log column ``source`` names: exactly, or by the last part of a backslash path."""
+    if source in frame.columns:
+        return source
+    tails = [c for c in frame.columns if str(c).rsplit("\\", 1)[-1] == source]
+    if len(tails) == 1:
+        return tails[0]
+    if len(tails) > 1:
         raise DatasetError(
-            f"{log_path}: column {source!r} (from map key {key}) missing; the log has columns {list(frame.columns)}"
+            f"{log_path}: column {source!r} (from map key {key}) is ambiguous: it ends {tails}; give the whole path"
         )
+    raise DatasetError(
+        f"{log_path}: column {source!r} (from map key {key}) missing; the log has columns {list(frame.columns)}"
+    )
+
+
+def _column(frame: pd.DataFrame, source: str, log_path: Path, key: str) -> np.ndarray:
+    source = _resolve_source(frame, source, log_path, key)
     values = pd.to_numeric(frame[source], errors="coerce").to_numpy(dtype=float)
     bad = ~np.isfinite(values)
     if bad.any():
@@ -249,6 +292,8 @@ def import_log(
     log_path: str | os.PathLike[str],
     map_path: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
+    *,
+    rig: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
     """Convert a foreign CSV log into a dataset directory.
 
@@ -260,6 +305,11 @@ def import_log(
         The column-map TOML file (:func:`load_log_map`).
     out_dir : path-like
         New dataset directory.
+    rig : path-like, optional
+        Partial rig file (:mod:`dhcvt.datasets.rig_description`): recorded as the dataset's rig
+        parameters (``meta['rig']['parameters']``, ``parameters_file``); its encoder
+        resolutions win over the map's. An encoder's ``counts_per_rev`` must come from one of
+        them; ``counter_bits`` defaults to 32.
 
     Returns
     -------
@@ -272,8 +322,22 @@ def import_log(
     DatasetError
         Missing or non-numeric source column, time not strictly increasing, bad map.
     """
+    from dhcvt.datasets.rig_description import load_rig_description
+
     log_path, map_path = Path(log_path), Path(map_path)
     spec = load_log_map(map_path)
+    description = load_rig_description(rig) if rig is not None else None
+    resolution: dict[str, tuple[int, int]] = {}
+    for name, enc in spec.encoders:
+        given = dict(description.encoders.get(name, {})) if description is not None else {}
+        cpr = given.get("counts_per_rev", enc.counts_per_rev)
+        bits = given.get("counter_bits", enc.counter_bits if enc.counter_bits is not None else 32)
+        if cpr is None:
+            raise DatasetError(
+                f"{map_path}: [encoders.{name}] key 'counts_per_rev' missing; expected it in the map or as "
+                f"encoders.{name}.counts_per_rev in a --rig file"
+            )
+        resolution[name] = (int(cpr), int(bits))
     try:
         raw = log_path.read_bytes()
     except FileNotFoundError:
@@ -294,8 +358,9 @@ def import_log(
     for name, enc in spec.encoders:
         x = _column(frame, enc.source, log_path, f"[encoders.{name}] source") * enc.scale
         per_rev = ENCODER_UNITS[enc.unit]
-        counts = np.rint(x if per_rev == 0.0 else x * enc.counts_per_rev / per_rev).astype(np.int64)
-        data[f"{name}_counts"] = np.mod(counts, np.int64(1) << enc.counter_bits)
+        cpr, bits = resolution[name]
+        counts = np.rint(x if per_rev == 0.0 else x * cpr / per_rev).astype(np.int64)
+        data[f"{name}_counts"] = np.mod(counts, np.int64(1) << bits)
     for col in spec.columns:
         data[col.name] = _column(frame, col.source, log_path, f"[columns.{col.name}] source") * col.scale + col.offset
     out = pd.DataFrame(data)
@@ -319,9 +384,11 @@ def import_log(
         out,
         experiment=spec.experiment,
         parameters=dict(spec.parameters),
-        encoders={name: (enc.counts_per_rev, enc.counter_bits) for name, enc in spec.encoders},
+        encoders=resolution,
         backend=spec.backend,
         control_period_s=period,
+        rig_parameters=None if description is None else description.to_parameters(),
+        rig_description={} if description is None else {"parameters_file": str(rig), "partial": True},
         extra={
             "import": {
                 "source_file": str(log_path),
@@ -333,4 +400,4 @@ def import_log(
     )
 
 
-__all__ = ["ColumnMap", "EncoderMap", "LogMap", "import_log", "load_log_map"]
+__all__ = ["ColumnMap", "EncoderMap", "LogMap", "PRESETS_DIR", "import_log", "load_log_map", "preset_names"]

@@ -21,7 +21,7 @@ EXIT_FAILURE = 1
 
 #: Help of the command words that only group subcommands.
 GROUP_HELP = {
-    ("datasets",): "list, show, recover and import datasets (ls, show, recover, import)",
+    ("datasets",): "list, show, recover, import datasets and export their signals (ls, show, recover, import, signals)",
     ("fit",): "fit models from datasets or tables (friction, hysteresis)",
 }
 

@@ -1,4 +1,9 @@
-"""``dhcvt datasets show DATASET``: metadata and columns of one dataset."""
+"""``dhcvt datasets show DATASET``: metadata, columns, rig keys and segments of one dataset.
+
+The segments are the plan's phases or, in a log without plan markers, those found from the
+signals (coasts, spin-ups, steps and sweeps of the motor reference, CPA phases;
+:mod:`dhcvt.ident.segments`).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,7 @@ import argparse
 import json
 
 COMMAND = ("datasets", "show")
-HELP = "show a dataset's metadata, columns and validation result"
+HELP = "show a dataset's metadata, columns, rig keys, segments (coasts, steps, ...) and validation result"
 
 
 def register(parser: argparse.ArgumentParser) -> None:
@@ -43,5 +48,19 @@ def run(args: argparse.Namespace) -> int:
     ]
     for name in ds.data.columns:
         lines.append(f"  {name:<40} {column_unit(name)}")
+    params = meta["rig"].get("parameters")
+    if isinstance(params, dict):
+        from dhcvt.datasets.rig_description import apply_rig_description
+
+        sources = apply_rig_description(ds, None).meta["rig"]["parameter_sources"]
+        given = [k for k in sources if not k.startswith("encoders.")]
+        lines.append("rig keys     " + (", ".join(given) if given else "none of those identification reads"))
+    else:
+        lines.append("rig keys     none recorded (give a partial rig file with --rig FILE.toml)")
+    from dhcvt.ident.segments import describe_segments, segments_of_dataset
+
+    segments = segments_of_dataset(ds.without_truth())
+    lines.append(f"segments     {len(segments)}" + ("" if segments else " (none found)"))
+    lines += [f"  {line}" for line in describe_segments(segments)]
     print("\n".join(lines))
     return 0

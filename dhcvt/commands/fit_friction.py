@@ -47,6 +47,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                      help="the position column holds encoder counts with this many per revolution")
     csv.add_argument("--counter-bits", type=int, default=None, help="counter width for unwrapping counts")
     ds = parser.add_argument_group("datasets (spin-downs, friction sweeps)")
+    ds.add_argument("--rig", metavar="FILE.toml",
+                    help="partial rig file (inertias, encoders); its keys win over the datasets'")
     ds.add_argument("--min-speed-rad-per-s", type=float, default=None,
                     help="lowest flywheel speed used in coast-down fits (library default 2 rad/s)")
     ds.add_argument("--reconfiguration-stribeck", action="store_true",
@@ -144,7 +146,8 @@ def _run_datasets(args: argparse.Namespace) -> int:
         options["min_speed_rad_per_s"] = args.min_speed_rad_per_s
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result, _ = fit_friction_datasets(args.datasets, args.out, figures=not args.no_figures, **options)
+        result, _ = fit_friction_datasets(args.datasets, args.out, figures=not args.no_figures, rig=args.rig,
+                                          **options)
     _print_warnings(caught)
     if result.inertia is not None:
         j = result.inertia

@@ -6,7 +6,8 @@ Two modes:
   output column;
 * ``DATASET... --out COMP.json``: rig datasets (motor angle ↦ sphere angle), handed to
   :func:`ident.hysteresis_fit.fit_hysteresis_datasets` with ``model``, and when given
-  ``n_operators`` (as a one-element list), ``check`` and ``holdout``.
+  ``n_operators`` (as a one-element list), ``check``, ``holdout`` and ``rig``; a single
+  dataset holds out its tail (``--holdout-fraction``).
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def register(parser: argparse.ArgumentParser) -> None:
         "--max-threshold", type=float, default=None, help="largest play/stop threshold, input units (default: the model's own)"
     )
     parser.add_argument(
-        "--holdout-fraction", type=float, default=0.3, help="--csv with --model auto: held-out tail fraction (default: 0.3)"
+        "--holdout-fraction", type=float, default=0.3,
+        help="held-out tail fraction: --csv with --model auto, or a single DATASET (default: 0.3)"
     )
     parser.add_argument(
         "--check",
@@ -50,6 +52,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--holdout", metavar="DATASET", default=None, help="datasets mode: the dataset held out for model choice (default: the last)"
     )
+    parser.add_argument("--rig", metavar="FILE.toml",
+                        help="datasets mode: partial rig file (ratio map, encoders); its keys win over the datasets'")
     parser.add_argument("--input-unit", default=None, help="unit of the input (default: from the column name suffix)")
     parser.add_argument("--output-unit", default=None, help="unit of the output (default: from the column name suffix)")
 
@@ -122,6 +126,9 @@ def run(args: argparse.Namespace) -> int:
             kwargs["check"] = args.check
         if args.holdout is not None:
             kwargs["holdout"] = args.holdout
+        if args.rig is not None:
+            kwargs["rig"] = args.rig
+        kwargs["holdout_fraction"] = args.holdout_fraction
         result = fit_hysteresis_datasets(list(args.datasets), args.out, **kwargs)
         reason = getattr(getattr(result, "selection", None), "reason", None)
         if reason:
