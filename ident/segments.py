@@ -236,19 +236,19 @@ def find_reference_segments(
     dt = _dt(t)
     x = ds.data[column].to_numpy(dtype=float)
     span = float(np.ptp(x)) if x.size else 0.0
-    still = np.concatenate(([True], np.abs(np.diff(x)) <= REFERENCE_STILL_FRACTION * max(span, 1e-300)))
-    # a sample belongs to a hold if it equals its predecessor; the first sample of a hold too
-    hold = still.copy()
-    hold[:-1] |= still[1:]
+    moving = np.abs(np.diff(x)) > REFERENCE_STILL_FRACTION * max(span, 1e-300)
+    bounds = np.concatenate(([0], np.nonzero(moving)[0] + 1, [x.size]))
     out = []
     prev_level: float | None = None
-    for a, b in _contiguous(hold):
-        if (b - a) * dt >= min_hold_s:
-            level = float(x[a + (b - a) // 2])
+    in_step = np.zeros(x.size, dtype=bool)
+    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        if b > a and (b - a) * dt >= min_hold_s:
+            level = float(x[a])
             direction = 0.0 if prev_level is None else float(np.sign(level - prev_level))
             prev_level = level
+            in_step[a:b] = True
             out.append(_seg("step", t, a, b, "signals", level=level, direction=direction))
-    for a, b in _contiguous(~hold):
+    for a, b in _contiguous(~in_step):
         if (b - a) * dt >= min_hold_s:
             out.append(_seg("sweep", t, a, b, "signals", low=float(x[a:b].min()), high=float(x[a:b].max())))
     return sorted(out, key=lambda s: s.start)

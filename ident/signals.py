@@ -45,7 +45,7 @@ SIGNAL_COLUMNS = (
 )
 
 
-def dataset_signals(ds: Any, *, ratio_window_s: float = 0.05, velocities: bool = True) -> pd.DataFrame:
+def dataset_signals(ds: Any, *, ratio_window_s: float = 0.1, velocities: bool = True) -> pd.DataFrame:
     """The table of the module docstring for one dataset.
 
     Parameters
@@ -53,7 +53,8 @@ def dataset_signals(ds: Any, *, ratio_window_s: float = 0.05, velocities: bool =
     ds : dhcvt.datasets.dataset.Dataset
         Any dataset (its ``truth_`` columns are ignored).
     ratio_window_s : float
-        Window of the measured ratio, s.
+        Window of the measured ratio, s (0.1 s: at 30 rad/s and 2500 counts/rev one count is
+        6e-4 in ratio, ≈0.005° of sphere angle).
     velocities : bool
         Include the Kalman/RTS velocities (the slow part on long logs).
 

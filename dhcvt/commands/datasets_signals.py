@@ -19,7 +19,7 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="partial rig file (ratio map, encoders); its keys win over the dataset's")
     parser.add_argument("--out", required=True, metavar="FILE.csv", help="CSV table to write")
     parser.add_argument("--ratio-window-s", type=float, default=None,
-                        help="window of the measured ratio, s (library default 0.05)")
+                        help="window of the measured ratio, s (library default 0.1)")
 
 
 def run(args: argparse.Namespace) -> int:
