@@ -20,6 +20,7 @@ from dhcvt.hysteresis.checks import (
     check_representable,
 )
 from dhcvt.hysteresis.codegen import generate_c, write_c
+from dhcvt.hysteresis.codegen_20sim import FrictionFeedForwardTerms, generate_20sim_dll
 from dhcvt.hysteresis.errors import (
     CompensatorFormatError,
     InvalidParameterError,
@@ -76,6 +77,8 @@ __all__ = [
     "document_from_dict",
     "fit_metrics",
     "generate_c",
+    "generate_20sim_dll",
+    "FrictionFeedForwardTerms",
     "load_compensator",
     "parameters_from_dict",
     "play_operator",

@@ -39,20 +39,38 @@ def _pyplot():
 def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
     plt = _pyplot()
     fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True)
+    from dhcvt.ident.ratio import experimental_ratio
+    from dhcvt.ident.segments import cpa_phases, flywheel_speed_rad_per_s
+
+    boundaries: set[float] = set()
     for label, ds in runs.items():
         d = ds.data
         t = d["t_s"].to_numpy()
         c = _COLOURS.get(label)
         load = encoder_angle_from_start_rad(ds, "load")
-        axes[0].plot(t, d["flywheel_velocity_est_rad_per_s"], color=c, lw=0.8, label=label)
-        axes[1].plot(t, d["ratio_measured"], color=c, lw=0.6, label=f"{label} measured")
-        axes[1].plot(t, d["ratio_desired"], color=c, lw=0.6, ls="--")
+        fly = encoder_angle_from_start_rad(ds, "flywheel")
+        phases = cpa_phases(ds)
+        for seg in phases.values():
+            boundaries.update((seg.t_start_s, seg.t_end_s))
+        w_f = d["flywheel_velocity_est_rad_per_s"] if "flywheel_velocity_est_rad_per_s" in d else flywheel_speed_rad_per_s(ds)
+        ratio = d["ratio_measured"] if "ratio_measured" in d else experimental_ratio(t, fly, load)
+        axes[0].plot(t, w_f, color=c, lw=0.8, label=label)
+        axes[1].plot(t, ratio, color=c, lw=0.6, label=f"{label} measured")
+        if "ratio_desired" in d:
+            axes[1].plot(t, d["ratio_desired"], color=c, lw=0.6, ls="--")
         axes[2].plot(t, load, color=c, lw=0.8, label=label)
-        axes[2].plot(t, d["load_angle_ref_rad"], color=c, lw=0.6, ls=":")
-        axes[3].plot(t, d["load_velocity_est_rad_per_s"], color=c, lw=0.6, label=label)
-        motion = d["phase_index"].to_numpy() == 3
-        err = np.where(motion, d["load_angle_ref_rad"].to_numpy() - load, np.nan)
-        axes[4].plot(t, 1e3 * err, color=c, lw=0.6, label=label)
+        if "load_angle_ref_rad" in d:
+            axes[2].plot(t, d["load_angle_ref_rad"], color=c, lw=0.6, ls=":")
+        if "load_velocity_est_rad_per_s" in d:
+            axes[3].plot(t, d["load_velocity_est_rad_per_s"], color=c, lw=0.6, label=label)
+        else:
+            axes[3].plot(t, ratio * np.asarray(w_f), color=c, lw=0.6, label=label)
+        seg = phases.get("cpa-motion")
+        if "load_angle_ref_rad" in d and seg is not None:
+            motion = np.zeros(t.size, dtype=bool)
+            motion[seg.start:seg.stop] = True
+            err = np.where(motion, d["load_angle_ref_rad"].to_numpy() - load, np.nan)
+            axes[4].plot(t, 1e3 * err, color=c, lw=0.6, label=label)
     axes[0].set_ylabel("flywheel velocity\n[rad/s] (fig. 5.5)")
     axes[1].set_ylabel("ratio: measured (solid)\ndesired (dashed) (fig. 5.6)")
     axes[2].set_ylabel("load position (solid)\nreference (dotted) [rad]\n(fig. 5.7)")
@@ -62,12 +80,12 @@ def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
     axes[4].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        for x in (2.0, 4.0, 10.0):
+        for x in sorted(boundaries):
             ax.axvline(x, color="0.7", lw=0.5)
     axes[0].legend(loc="upper right", fontsize=8)
     axes[2].legend(loc="upper left", fontsize=8)
     axes[1].set_ylim(-1.0, 1.5)
-    fig.suptitle("Inertia-driven CPA (table 5.1): phases 0–2 s init, 2–10 s zero ratio (spin-up 4–10 s), motion from 10 s")
+    fig.suptitle("Inertia-driven CPA (table 5.1): zero ratio, spin-up, motion (phase boundaries: grey lines)")
     fig.tight_layout()
     path = out / "cpa.png"
     fig.savefig(path, dpi=110)
@@ -82,7 +100,8 @@ def _staircase_figures(runs: Mapping[str, Any], out: Path) -> list[str]:
     for label, ds in runs.items():
         c = _COLOURS.get(label)
         steady = staircase_steady_states(ds.without_truth())
-        ax1.plot(steady["ratio_desired"], steady["ratio_measured"], "o-", ms=3, lw=0.8, color=c, label=label)
+        if steady["ratio_desired"].notna().any():
+            ax1.plot(steady["ratio_desired"], steady["ratio_measured"], "o-", ms=3, lw=0.8, color=c, label=label)
         ax2.plot(steady["motor_angle_rad"], np.degrees(steady["sphere_angle_rad"]), "o-", ms=3, lw=0.8, color=c,
                  label=label)
     lim = [-3.7, 3.7]

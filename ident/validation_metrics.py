@@ -51,7 +51,7 @@ def _column(ds: Any, name: str) -> np.ndarray:
 
 def _flywheel_inertia_kg_m2(ds: Any) -> float | None:
     params = ds.rig_parameters or {}
-    value = params.get("drive_train", {}).get("flywheel_inertia_kg_m2")
+    value = (params.get("drive_train") or {}).get("flywheel_inertia_kg_m2")
     return float(value) if isinstance(value, (int, float)) else None
 
 
@@ -62,7 +62,11 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
     ----------
     ds : ident.dataset.Dataset
         A ``cpa`` dataset (columns ``t_s``, the counters, ``phase_index``,
-        ``load_angle_ref_rad``, ``drive_torque_Nm``, ``flywheel_velocity_est_rad_per_s``).
+        ``load_angle_ref_rad``, ``drive_torque_Nm``, ``flywheel_velocity_est_rad_per_s``), or a
+        log of a CPA run without the plan's markers: the phases are then found from the signals
+        (:func:`dhcvt.ident.segments.cpa_phases`, needs ``drive_torque_Nm``), the flywheel speed
+        is the offline Kalman/RTS estimate, and what a missing column prevents (tracking without
+        ``load_angle_ref_rad``) is NaN and named under ``not_measured``.
     error_limit_rad : float
         Tracking error beyond which the motion no longer counts as controlled, rad.
 
@@ -74,20 +78,35 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
         ``flywheel_run_down_s`` (motion start until the flywheel is below the ratio threshold,
         or the whole motion phase),
         ``motion_phase_s``, ``tracking_rms_rad``, ``tracking_max_rad``,
-        ``flywheel_energy_at_motion_start_J``, ``drive_work_motion_J``, and
-        ``motion_end_cause`` (``'tracking-error'``, ``'flywheel-stopped'`` or ``'run-end'``).
+        ``flywheel_energy_at_motion_start_J``, ``drive_work_motion_J``,
+        ``motion_end_cause`` (``'tracking-error'``, ``'flywheel-stopped'`` or ``'run-end'``),
+        ``phases`` (start, end, found by) and, when something could not be measured,
+        ``not_measured`` (metric → why).
     """
+    from dhcvt.ident.segments import cpa_phases
+
     ds = ds.without_truth()
+    data = ds.data
     t = _column(ds, "t_s")
-    phase = _column(ds, "phase_index").astype(int)
     th_f = encoder_angle_from_start_rad(ds, "flywheel")
     th_l = encoder_angle_from_start_rad(ds, "load")
-    ref = _column(ds, "load_angle_ref_rad")
-    drive = _column(ds, "drive_torque_Nm")
-    w_f = _column(ds, "flywheel_velocity_est_rad_per_s")
-    spin = np.nonzero(phase == CPA_PHASES["spin_up"])[0]
-    zero = np.nonzero((phase == CPA_PHASES["zero"]) | (phase == CPA_PHASES["spin_up"]))[0]
-    motion = np.nonzero(phase == CPA_PHASES["motion"])[0]
+    phases = cpa_phases(ds)
+    not_measured: dict[str, str] = {}
+    if "drive_torque_Nm" in data.columns:
+        drive = _column(ds, "drive_torque_Nm")
+    else:
+        drive = None
+        not_measured["drive_work_motion_J"] = "column 'drive_torque_Nm' missing"
+    if "flywheel_velocity_est_rad_per_s" in data.columns:
+        w_f = _column(ds, "flywheel_velocity_est_rad_per_s")
+    else:  # a log without the plan's online estimate: the offline Kalman/RTS estimate
+        from dhcvt.ident.velocity import smooth_velocity
+
+        w_f = smooth_velocity(t, th_f, ds.counts_per_rev("flywheel"))[1]
+    spin_seg, zero_seg, motion_seg = (phases.get(k) for k in ("cpa-spin-up", "cpa-zero", "cpa-motion"))
+    spin = np.arange(spin_seg.start, spin_seg.stop) if spin_seg else np.zeros(0, int)
+    zero = np.arange(zero_seg.start, zero_seg.stop) if zero_seg else np.zeros(0, int)
+    motion = np.arange(motion_seg.start, motion_seg.stop) if motion_seg else np.zeros(0, int)
     if spin.size < 2 or motion.size < 2:
         raise DatasetError(
             f"{ds.path}: CPA phases incomplete (spin-up {spin.size} samples, motion {motion.size}); "
@@ -96,31 +115,47 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
     d_f = th_f[spin[-1]] - th_f[spin[0]]
     eff = float((th_l[spin[-1]] - th_l[spin[0]]) / d_f) if abs(d_f) > 1e-9 else float("nan")
     i0 = int(motion[0])
-    err = ref[motion] - th_l[motion]
-    too_far = np.nonzero(np.abs(err) > error_limit_rad)[0]
     too_slow = np.nonzero(np.abs(w_f[motion]) < MIN_FLYWHEEL_SPEED_RAD_PER_S)[0]
-    n_err = int(too_far[0]) if too_far.size else motion.size
     n_slow = int(too_slow[0]) if too_slow.size else motion.size
+    if "load_angle_ref_rad" in data.columns:
+        ref = _column(ds, "load_angle_ref_rad")
+        err = ref[motion] - th_l[motion]
+        too_far = np.nonzero(np.abs(err) > error_limit_rad)[0]
+        n_err = int(too_far[0]) if too_far.size else motion.size
+    else:
+        err = None
+        n_err = motion.size
+        for key in ("controllable_motion_s", "tracking_rms_rad", "tracking_max_rad"):
+            not_measured[key] = "column 'load_angle_ref_rad' missing (the load position reference)"
     n_ok = min(n_err, n_slow)
     run_down_s = float(t[motion[n_slow]] - t[i0]) if n_slow < motion.size else float(t[motion[-1]] - t[i0])
-    cause = "run-end" if n_ok == motion.size else ("tracking-error" if n_err <= n_slow else "flywheel-stopped")
-    ok = err[:n_ok]
+    if err is None:
+        cause = "run-end" if n_slow == motion.size else "flywheel-stopped"
+    else:
+        cause = "run-end" if n_ok == motion.size else ("tracking-error" if n_err <= n_slow else "flywheel-stopped")
+    ok = err[:n_ok] if err is not None else np.zeros(0)
     dt = np.diff(t[motion], append=t[motion][-1])
     inertia = _flywheel_inertia_kg_m2(ds)
-    return {
+    if inertia is None:
+        not_measured["flywheel_energy_at_motion_start_J"] = "rig key 'drive_train.flywheel_inertia_kg_m2' missing"
+    out = {
         "zero_phase_effective_ratio": eff,
         "zero_phase_load_travel_rad": float(th_l[zero[-1]] - th_l[zero[0]]),
         "flywheel_speed_at_motion_start_rad_per_s": float(w_f[i0]),
-        "controllable_motion_s": float(t[motion[n_ok - 1]] - t[i0]) if n_ok else 0.0,
+        "controllable_motion_s": (float(t[motion[n_ok - 1]] - t[i0]) if n_ok else 0.0) if err is not None else float("nan"),
         "motion_phase_s": float(t[motion[-1]] - t[i0]),
         "motion_end_cause": cause,
         "flywheel_run_down_s": run_down_s,
-        "tracking_rms_rad": float(np.sqrt(np.mean(ok**2))) if n_ok else float("nan"),
-        "tracking_max_rad": float(np.max(np.abs(ok))) if n_ok else float("nan"),
+        "tracking_rms_rad": float(np.sqrt(np.mean(ok**2))) if ok.size else float("nan"),
+        "tracking_max_rad": float(np.max(np.abs(ok))) if ok.size else float("nan"),
         "error_limit_rad": float(error_limit_rad),
         "flywheel_energy_at_motion_start_J": (0.5 * inertia * float(w_f[i0]) ** 2) if inertia else float("nan"),
-        "drive_work_motion_J": float(np.sum(drive[motion] * w_f[motion] * dt)),
+        "drive_work_motion_J": float(np.sum(drive[motion] * w_f[motion] * dt)) if drive is not None else float("nan"),
+        "phases": {k: [v.t_start_s, v.t_end_s, v.found_by] for k, v in phases.items()},
     }
+    if not_measured:
+        out["not_measured"] = not_measured
+    return out
 
 
 def staircase_metrics(ds: Any, **steady_options: Any) -> dict[str, Any]:

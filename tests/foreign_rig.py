@@ -15,8 +15,8 @@ What it is, in its own equations:
   Bouc-Wen variable (Bouc 1967, Wen 1976, n = 1, β = γ): dz = dx − (β|dx|·z + γ·dx·|z|),
   φ = φ0 + x − z, so |z| ≤ 1/(β + γ) = Z_MAX_RAD (a loop 2·Z_MAX_RAD wide) — not a play
   operator, not the simulator's LuGre mechanism;
-* **sensors**: quadrature counts, floor(θ·cpr/2π) from a random start, a **16-bit** motor
-  counter that wraps, 32-bit flywheel and load counters; columns named as a 20-sim 4C export
+* **sensors**: quadrature counts, floor(θ·cpr/2π), flywheel and load counters (32 bit) from a
+  random start, a **16-bit** motor counter zeroed at homing that wraps (negative angles at once); columns named as a 20-sim 4C export
   would name them (``"time"``, ``"DHCVT\\ENC_FLY"``, ...), no plan columns, no rig parameters.
 
 :func:`write_log` writes the CSV; the truth (true angles, ratio, sphere angle) comes back as a
@@ -107,7 +107,8 @@ def simulate(t_s, motor_ref_rad, drive=None, *, speed_target=None):
 
 
 def _counts(theta, name, rng):
-    start = int(rng.integers(0, 2 ** BITS[name]))
+    # flywheel and load counters start anywhere; the motor counter is zeroed at homing
+    start = 0 if name == "motor" else int(rng.integers(0, 2 ** BITS[name]))
     raw = np.floor(theta * CPR[name] / (2 * math.pi)).astype(np.int64) + start
     return np.mod(raw, 2 ** BITS[name])
 
@@ -202,6 +203,6 @@ def cpa_like():
     ref = motor_ref_for_ratio(r_des)
 
     def drive(tk, w):
-        return 1.2 if 4.0 <= tk < 10.0 else 0.0
+        return 0.5 if 4.0 <= tk < 10.0 else 0.0
 
     return t, ref, simulate(t, ref, drive)

@@ -13,8 +13,10 @@ label                       plan and plug-ins
 ``cpa-both``                ``cpa`` with both
 ==========================  ===========================================================
 
-Each run is a dataset under ``OUT/datasets/<label>``; the figures of merit
-(:mod:`ident.validation_metrics`, encoder data only) go to ``OUT/metrics.json`` together with
+Each run is a dataset under ``OUT/datasets/<label>``; they are then evaluated as any existing
+logs would be (:func:`dhcvt.validation.evaluate.evaluate_datasets`, ``dhcvt evaluate``): the figures
+of merit (:mod:`ident.validation_metrics`, encoder data only) go to ``OUT/metrics.json`` (and
+``OUT/report.html``) together with
 the acceptance checks of the failed experiment's remedy (:func:`acceptance_checks`), each with its measured value and
 threshold. The friction feed-forward is the input motor of report §6.2 rec. 3, driven from the
 *identified* friction (``dhcvt fit friction``), never from the simulator's parameters.
@@ -101,6 +103,8 @@ class ValidationResult:
     datasets: Mapping[str, str]
     statuses: Mapping[str, str]
     figures: tuple[str, ...] = field(default=())
+    report: str | None = None
+    rig: Mapping[str, Any] | None = None
 
     @property
     def passed(self) -> bool:
@@ -114,6 +118,8 @@ class ValidationResult:
             "datasets": dict(self.datasets),
             "statuses": dict(self.statuses),
             "figures": list(self.figures),
+            "report": self.report,
+            "rig": None if self.rig is None else dict(self.rig),
         }
 
 
@@ -255,7 +261,6 @@ def run_validation(
     from dhcvt.acquisition.backends import make_rig
     from dhcvt.acquisition.plans import make_plan
     from dhcvt.acquisition.run_loop import run_plan
-    from dhcvt.datasets.dataset import read_dataset
 
     for path, what in ((compensator, "compensator"), (friction, "friction")):
         if path is not None and not Path(path).is_file():
@@ -266,7 +271,6 @@ def run_validation(
     chosen = tuple(runs) if runs is not None else default_runs(
         compensator, friction, staircase_options=staircase_options, cpa_options=cpa_options
     )
-    metrics: dict[str, dict[str, Any]] = {}
     datasets: dict[str, str] = {}
     statuses: dict[str, str] = {}
     for run in chosen:
@@ -284,22 +288,11 @@ def run_validation(
             rig_obj.close()
         datasets[run.label] = str(path)
         statuses[run.label] = result.status if result.reason is None else f"{result.status}: {result.reason}"
-        ds = read_dataset(path, allow_incomplete=True)
-        m = _metrics_of(ds)
-        if ds.experiment == "cpa":
-            m.update(friction_energy_check(ds))
-        m["hysteresis_compensation"] = run.hysteresis_compensation
-        m["friction_compensation"] = run.friction_compensation
-        metrics[run.label] = m
-    checks = acceptance_checks(metrics)
-    figure_paths: tuple[str, ...] = ()
-    if figures:
-        from dhcvt.ident.validation_figures import plot_validation
+    from dhcvt.validation.evaluate import evaluate_datasets
 
-        figure_paths = tuple(plot_validation({k: read_dataset(v, allow_incomplete=True) for k, v in datasets.items()}, out))
-    result = ValidationResult(str(out), metrics, checks, datasets, statuses, figure_paths)
-    text = json.dumps(result.to_dict(), indent=2, allow_nan=True)
-    tmp = out / "metrics.json.tmp"
-    tmp.write_text(text + "\n", encoding="utf-8")
-    os.replace(tmp, out / "metrics.json")
+    result = evaluate_datasets(
+        datasets, out, figures=figures, statuses=statuses,
+        compensation={r.label: (r.hysteresis_compensation, r.friction_compensation) for r in chosen},
+        title="dhcvt validate: staircase and CPA runs, compensation off and on",
+    )
     return result
