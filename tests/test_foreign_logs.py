@@ -130,7 +130,9 @@ def test_hysteresis_fit_from_one_staircase_log(staircase, tmp_path):
     fwd = doc.inverse.forward
     pred = fwd.evaluate(motor, fwd.virgin_state(motor[0]))
     err = np.degrees(pred - sim["phi"][ends])
-    assert np.sqrt(np.mean(err**2)) < 0.15
+    # the model starts virgin at the first level (as the fit did), the foreign mechanism came
+    # there from ratio 0: compare once the rise has wiped that memory out (Mayergoyz 1991)
+    assert np.sqrt(np.mean(err[5:] ** 2)) < 0.05, err
     assert (tmp_path / "comp-segments.png").exists()
 
 
