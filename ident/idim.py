@@ -28,8 +28,13 @@ Pipeline (Gautier 1997, "Dynamic identification of robots with power model", ICR
    percentile of |q̇| and 3× the velocity noise left after the filter (from the position noise
    floor). Samples within ``crossing_guard_periods`` cut-off periods of a velocity reversal are
    left out too: the filtered torque there still carries the reversal's sticking friction.
-4. Ordinary LS, then weighted LS with each of ``n_blocks`` contiguous blocks weighted by the
-   inverse of its OLS residual standard deviation (Gautier & Janot's WLS). Standard deviations
+4. Ordinary LS, then (``method="wls"``, the default) weighted LS with each of ``n_blocks``
+   contiguous blocks weighted by the inverse of its OLS residual standard deviation (Gautier &
+   Janot's WLS); ``method="ols"`` stops after the ordinary LS, the classical IDIM-LS (Butterworth
+   low-pass, decimation, OLS). ``offset=VALUE`` fixes τ_off (0 for a rotary axis without gravity):
+   its column leaves the regressor and VALUE is subtracted from the torque, so a log that moves
+   in one direction only — where sign(q̇) is a constant and F_c cannot be told from τ_off —
+   gives F_c directly. Standard deviations
    σ_θ = sqrt(diag(σ²·(ΦᵀΦ)⁻¹)) with σ² = ‖Y − Φθ‖²/(r − p) on the weighted system; 95%
    intervals from Student's t; relative error ‖τ − Φθ‖/‖τ‖.
 5. Excitation check: the condition number of Φ with unit-norm columns; above
@@ -147,6 +152,10 @@ class IDIMResult:
         Delay applied to the torque before the fit (s).
     validation_relative_error : float or None
         Relative error on a second log (:meth:`InverseDynamicsIdentifier.relative_error`).
+    method : str
+        ``"ols"`` or ``"wls"`` (module docstring, step 4).
+    offset_fixed : bool
+        The offset was given, not fitted (its std and interval are 0).
     """
 
     parameter_names: tuple[str, ...]
@@ -168,6 +177,8 @@ class IDIMResult:
     stribeck_velocity: float | None = None
     torque_delay_s: float = 0.0
     validation_relative_error: float | None = None
+    method: str = "wls"
+    offset_fixed: bool = False
 
     def __post_init__(self) -> None:
         p = len(self.parameter_names)
@@ -262,6 +273,8 @@ class IDIMResult:
             doc["viscous"] = self._entry("viscous")
             doc["coulomb"] = self._entry("coulomb")
             doc["offset"] = self._entry("offset")
+            if self.offset_fixed:
+                doc["offset"]["fixed"] = True
         if self.stribeck_velocity is not None:
             doc["static"] = self._entry("static")
             doc["stribeck_velocity"] = {"value": self.stribeck_velocity}
@@ -269,7 +282,8 @@ class IDIMResult:
         doc["relative_error"] = self.relative_error
         doc["validation"] = {"relative_error": self.validation_relative_error}
         doc["fit"] = {
-            "method": "wls",
+            "method": self.method,
+            "offset_fixed": self.offset_fixed,
             "ols_relative_error": self.ols_relative_error,
             "condition_number": self.condition_number,
             "cutoff_hz": self.cutoff_hz,
@@ -456,8 +470,12 @@ class InverseDynamicsIdentifier:
         95th percentile of |q̇| and 3× the filtered velocity noise.
     n_blocks : int
         Contiguous blocks for the WLS weights.
-    weighted : bool
-        Run the WLS step after OLS (otherwise the OLS solution is the result).
+    method : {"wls", "ols"}
+        ``"wls"``: the WLS step after OLS (default); ``"ols"``: the OLS solution is the result
+        (classical IDIM-LS).
+    offset : float or None
+        Fix the torque offset τ_off to this value (N·m or N) instead of fitting it (0 for a rotary
+        axis without gravity); with ``asymmetric`` it is subtracted from the torque.
     condition_threshold : float
         Condition number of the column-normalised regressor above which
         :class:`IllConditionedWarning` is issued.
@@ -486,7 +504,8 @@ class InverseDynamicsIdentifier:
         decimation: int | None = None,
         velocity_threshold: float | None = None,
         n_blocks: int = 8,
-        weighted: bool = True,
+        method: str = "wls",
+        offset: float | None = None,
         condition_threshold: float = 100.0,
         relative_std_threshold: float = 0.1,
         torque_delay_s: float = 0.0,
@@ -501,7 +520,8 @@ class InverseDynamicsIdentifier:
         self.decimation = decimation
         self.velocity_threshold = velocity_threshold
         self.n_blocks = n_blocks
-        self.weighted = weighted
+        self.method = method
+        self.offset = offset
         self.condition_threshold = condition_threshold
         self.relative_std_threshold = relative_std_threshold
         self.torque_delay_s = torque_delay_s
@@ -511,6 +531,10 @@ class InverseDynamicsIdentifier:
 
     # -- hyperparameter checks (at fit time, scikit-learn style) -----------------------------
     def _check_params(self) -> None:
+        if self.method not in ("ols", "wls"):
+            raise InvalidParameterError(f"method must be 'ols' or 'wls', got {self.method!r}")
+        if self.offset is not None and not (isinstance(self.offset, (int, float)) and math.isfinite(self.offset)):
+            raise InvalidParameterError(f"offset must be None or a finite number, got {self.offset!r}")
         if self.axis not in UNITS:
             raise InvalidParameterError(f"axis must be one of {sorted(UNITS)}, got {self.axis!r}")
         for name in ("cutoff_hz", "velocity_threshold", "stribeck_velocity"):
@@ -647,15 +671,23 @@ class InverseDynamicsIdentifier:
         cov = sigma2 * np.linalg.pinv(phi_w.T @ phi_w)
         return theta, cov, sigma2
 
+    def _fixed_offset(self) -> float | None:
+        return None if self.offset is None else float(self.offset)
+
     def _fit_linear(self, prep: _Prepared, rows: np.ndarray, v_s: float | None):
         phi = self._regressor(prep, v_s)[rows]
         y = prep.tau[rows]
+        off = self._fixed_offset()
+        if off is not None:
+            y = y - off
+            if not self.asymmetric:
+                phi = phi[:, :-1]  # the offset column leaves the regressor
         ones = np.ones(y.size)
         theta_ols, cov, _ = self._solve(phi, y, ones)
         ols_rel = float(np.linalg.norm(y - phi @ theta_ols) / np.linalg.norm(y))
         theta = theta_ols
         w = ones
-        if self.weighted:
+        if self.method == "wls":
             resid = y - phi @ theta_ols
             blocks = prep.block[rows]
             w = np.ones(y.size)
@@ -738,6 +770,8 @@ class InverseDynamicsIdentifier:
                 res = minimize_scalar(cost, bounds=(a, b), method="bounded", options={"xatol": 1e-4})
                 v_s = math.exp(float(res.x)) if res.fun <= costs[k] else math.exp(float(grid[k]))
         theta, cov, rel, ols_rel, phi, _w = self._fit_linear(prep, rows, v_s)
+        off = self._fixed_offset()
+        fit_names = names[:-1] if (off is not None and not self.asymmetric) else names
         # Column-normalised condition number and the direction the data cannot see.
         norms = np.linalg.norm(phi, axis=0)
         norms[norms == 0] = 1.0
@@ -749,7 +783,7 @@ class InverseDynamicsIdentifier:
         if cond > self.condition_threshold:
             v = np.abs(vt[-1])
             order = np.argsort(v)[::-1]
-            weak = [names[i] for i in order if v[i] >= 0.3] or [names[order[0]]]
+            weak = [fit_names[i] for i in order if v[i] >= 0.3] or [fit_names[order[0]]]
             warnings.warn(
                 f"IDIM regressor is ill-conditioned (condition number {cond:.3g} > "
                 f"{self.condition_threshold:g}): the excitation is poor and "
@@ -762,7 +796,7 @@ class InverseDynamicsIdentifier:
             # deviation exceeds the threshold: the data barely see them.
             weak = [
                 f"{n!r} (relative std {100 * rel_std[i]:.0f}%)"
-                for i, n in enumerate(names)
+                for i, n in enumerate(fit_names)
                 if n != "offset" and rel_std[i] > self.relative_std_threshold
             ]
             if weak:
@@ -775,6 +809,11 @@ class InverseDynamicsIdentifier:
                 )
         dof = max(phi.shape[0] - phi.shape[1], _T_CRITICAL_MIN_DOF)
         tq = float(student_t.ppf(0.975, dof))
+        if off is not None and not self.asymmetric:
+            # the fixed offset rejoins the parameter vector with zero variance
+            theta = np.append(theta, off)
+            std = np.append(std, 0.0)
+            cov = np.pad(cov, ((0, 1), (0, 1)))
         values = theta.copy()
         self.result_ = IDIMResult(
             parameter_names=names,
@@ -795,6 +834,8 @@ class InverseDynamicsIdentifier:
             axis=self.axis,
             stribeck_velocity=v_s,
             torque_delay_s=float(self.torque_delay_s),
+            method=self.method,
+            offset_fixed=off is not None,
         )
         self.theta_ = values
         self._cutoff = (prep.cutoff_hz, prep.dyn_hz, prep.noise_hz)
@@ -850,13 +891,17 @@ class InverseDynamicsIdentifier:
             noise_hz=result.noise_corner_hz,
             decimation=1,
         )
-        return self._regressor(prep, result.stribeck_velocity) @ self.theta_
+        return self._regressor(prep, result.stribeck_velocity) @ self.theta_ + self._asymmetric_offset()
+
+    def _asymmetric_offset(self) -> float:
+        """A fixed offset of the asymmetric model (not in θ: it was subtracted from the torque)."""
+        return float(self.offset) if (self.offset is not None and self.asymmetric) else 0.0
 
     def relative_error(self, t_s: ArrayLike, position: ArrayLike, torque: ArrayLike) -> float:
         """‖τ − Φθ‖/‖τ‖ on another log, prepared exactly like the fit data (cross-validation)."""
         prep, rows, phi = self._prepared_rows(t_s, position, torque)
         y = prep.tau[rows]
-        return float(np.linalg.norm(y - phi[rows] @ self.theta_) / np.linalg.norm(y))
+        return float(np.linalg.norm(y - phi[rows] @ self.theta_ - self._asymmetric_offset()) / np.linalg.norm(y))
 
     def validate(self, t_s: ArrayLike, position: ArrayLike, torque: ArrayLike) -> IDIMResult:
         """Cross-validate on a second log; returns (and stores) the result with
@@ -884,14 +929,14 @@ class InverseDynamicsIdentifier:
         prep, rows, phi = self._prepared_rows(t_s, position, torque)
         names = result.parameter_names
         theta = dict(zip(names, self.theta_))
-        friction = prep.tau - theta["inertia"] * prep.qdd - theta.get("offset", 0.0)
+        friction = prep.tau - theta["inertia"] * prep.qdd - theta.get("offset", self._asymmetric_offset())
         return pd.DataFrame(
             {
                 "t_s": prep.t_s,
                 "velocity": prep.qd,
                 "acceleration": prep.qdd,
                 "torque_filtered": prep.tau,
-                "torque_predicted": phi @ self.theta_,
+                "torque_predicted": phi @ self.theta_ + self._asymmetric_offset(),
                 "friction_measured": friction,
                 "used": rows,
             }
@@ -903,7 +948,7 @@ class InverseDynamicsIdentifier:
 
     def get_params(self) -> dict[str, Any]:
         keys = (
-            "asymmetric stribeck cutoff_hz filter_order decimation velocity_threshold n_blocks weighted "
+            "asymmetric stribeck cutoff_hz filter_order decimation velocity_threshold n_blocks method offset "
             "condition_threshold relative_std_threshold torque_delay_s stribeck_velocity crossing_guard_periods axis"
         ).split()
         return {k: getattr(self, k) for k in keys}

@@ -249,3 +249,26 @@ def test_errors_name_the_missing_column_or_rig_key(spin_down, staircase, cpa, tm
     assert main(["datasets", "import", str(tmp_path / "bare.csv"), "--map", str(tmp_path / "nocpr.toml"),
                  "--rig", str(tmp_path / "enc.toml"), "--out", str(tmp_path / "z")]) == 0
     assert read_dataset(tmp_path / "z").counts_per_rev("flywheel") == F.CPR["flywheel"]
+
+
+def test_idim_ols_with_fixed_offset_separates_coulomb_on_one_direction_log(tmp_path, capsys):
+    """A spin-down turns one way only: sign(q̇) is constant, so F_c and τ_off are one column
+    (Gautier & Janot's IDIM-LS cannot split them); fixing the offset at 0 gives F_c directly."""
+    t, ref, sim = F.spin_down()
+    log = F.write_log(tmp_path / "log.csv", t, ref, sim, np.random.default_rng(7))
+    base = ["fit", "friction", "--csv", str(log), "--time-col", "time", "--position-col", F.COLUMNS["flywheel"],
+            "--torque-col", F.COLUMNS["drive"], "--counts-per-rev", str(F.CPR["flywheel"]), "--counter-bits", "32",
+            "--torque-delay-s", str(F.DT_S / 2), "--no-figures"]
+    assert main(base + ["--out", str(tmp_path / "free.json")]) == 0
+    free = json.loads((tmp_path / "free.json").read_text())
+    assert "cannot be identified" in capsys.readouterr().err  # the tool says the split is unreliable
+    total = free["coulomb"]["value"] + free["offset"]["value"]
+    assert abs(total / F.FC_IN - 1) < 0.05  # only the sum is seen
+    for method in ("ols", "wls"):
+        out = tmp_path / f"{method}.json"
+        assert main(base + ["--method", method, "--offset", "0", "--out", str(out)]) == 0
+        doc = json.loads(out.read_text())
+        assert doc["fit"]["method"] == method and doc["offset"]["fixed"] and doc["offset"]["value"] == 0.0
+        assert abs(doc["coulomb"]["value"] / F.FC_IN - 1) < 0.05, doc["coulomb"]
+        assert abs(doc["viscous"]["value"] / F.FV_IN - 1) < 0.05, doc["viscous"]
+        assert abs(doc["inertia"]["value"] / F.J_F - 1) < 0.02, doc["inertia"]

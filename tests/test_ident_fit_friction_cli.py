@@ -86,7 +86,7 @@ def test_dataset_mode_writes_friction_document(tmp_path, capsys):
     assert len(doc["input"]["ci95"]["coulomb_torque_Nm"]) == 2
     assert doc["output"]["coulomb_torque_Nm"] == pytest.approx(0.2, rel=0.05)
     assert doc["reconfiguration"] is None
-    assert len(doc["figures"]) == 3
+    assert len(doc["figures"]) == 4 and doc["figures"][-1].endswith("_segments.png")  # curves, spin-downs, residuals, segments
     assert "input: coulomb" in capsys.readouterr().out
 
 

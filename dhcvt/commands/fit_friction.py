@@ -4,7 +4,8 @@ Two modes (library: :mod:`ident.friction` and :mod:`ident.idim`)::
 
     dhcvt fit friction DATASET... --out FRICTION.json
     dhcvt fit friction --csv FILE --position-col Q --torque-col T [--time-col t_s]
-                       [--asymmetric] [--stribeck] [--validate-csv FILE2] --out F.json
+                       [--asymmetric] [--stribeck] [--method ols|wls] [--offset VALUE]
+                       [--validate-csv FILE2] --out F.json
 
 Figures are saved next to the JSON (``--no-figures`` to skip them). Warnings of the fit (poor
 excitation, output friction not identified) are printed as ``dhcvt: warning: ...`` lines.
@@ -35,6 +36,12 @@ def register(parser: argparse.ArgumentParser) -> None:
     csv.add_argument("--time-col", default="t_s", metavar="COL", help="time column in s (default: t_s)")
     csv.add_argument("--validate-csv", metavar="FILE2", help="second log for cross-validation (same columns)")
     csv.add_argument("--asymmetric", action="store_true", help="separate ± viscous and Coulomb values")
+    csv.add_argument("--method", choices=("ols", "wls"), default=None,
+                     help="ols: classical IDIM-LS (Butterworth low-pass, decimation, ordinary LS); "
+                     "wls: then block-weighted LS (library default: wls)")
+    csv.add_argument("--offset", type=float, default=None, metavar="VALUE",
+                     help="fix the torque offset to VALUE (0 for a rotary axis without gravity) instead of "
+                     "fitting it: a log that moves in one direction then gives Coulomb directly")
     csv.add_argument("--stribeck", action="store_true", help="add a Stribeck term")
     csv.add_argument("--axis", choices=("rotary", "linear"), default=None,
                      help="units of the output (library default: rotary)")
@@ -63,7 +70,14 @@ def _read_log(path: str, time_col: str, position_col: str, torque_col: str, args
     from dhcvt.ident.errors import DatasetError
 
     try:
-        frame = pd.read_csv(path)
+        # leading comment lines (a 20-sim 4C export starts with one) are skipped
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            skip = 0
+            for line in fh:
+                if not line.startswith("#"):
+                    break
+                skip += 1
+        frame = pd.read_csv(path, skiprows=skip)
     except FileNotFoundError:
         raise DatasetError(f"{path}: file not found; expected a CSV log") from None
     except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
@@ -105,7 +119,7 @@ def _run_csv(args: argparse.Namespace) -> int:
         raise InvalidParameterError("--csv needs --position-col and --torque-col")
     t, q, tau = _read_log(args.csv, args.time_col, args.position_col, args.torque_col, args)
     options: dict[str, Any] = {"asymmetric": args.asymmetric, "stribeck": args.stribeck}
-    for key in ("axis", "cutoff_hz", "velocity_threshold", "torque_delay_s"):
+    for key in ("axis", "cutoff_hz", "velocity_threshold", "torque_delay_s", "method", "offset"):
         if getattr(args, key) is not None:
             options[key] = getattr(args, key)
     with warnings.catch_warnings(record=True) as caught:
