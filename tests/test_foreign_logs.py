@@ -272,3 +272,16 @@ def test_idim_ols_with_fixed_offset_separates_coulomb_on_one_direction_log(tmp_p
         assert abs(doc["coulomb"]["value"] / F.FC_IN - 1) < 0.05, doc["coulomb"]
         assert abs(doc["viscous"]["value"] / F.FV_IN - 1) < 0.05, doc["viscous"]
         assert abs(doc["inertia"]["value"] / F.J_F - 1) < 0.02, doc["inertia"]
+
+
+def test_spin_down_without_drive_torque_column_finds_coasts_by_deceleration(tmp_path, capsys):
+    """A hand drill is not logged: coasts are then the decelerating stretches of the flywheel."""
+    t, ref, sim = F.spin_down()
+    no_drive = F.map_text("spin-down").replace("[columns.drive_torque_Nm]\nsource = 'TQ_DRIVE'\n", "")
+    path = _import(tmp_path, "sd", "spin-down", t, ref, sim, 8, map_text=no_drive)
+    out = tmp_path / "f.json"
+    assert main(["fit", "friction", str(path), "--out", str(out), "--no-figures"]) == 0
+    doc = json.loads(out.read_text())
+    assert [s["kind"] for s in doc["segments"][str(path)]] == ["spin-up", "coast", "spin-up", "coast"]
+    assert abs(doc["input"]["coulomb_torque_Nm"] / F.FC_IN - 1) < 0.02
+    assert abs(doc["input"]["viscous_Nm_s_per_rad"] / F.FV_IN - 1) < 0.02
