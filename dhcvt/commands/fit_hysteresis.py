@@ -39,8 +39,8 @@ def register(parser: argparse.ArgumentParser) -> None:
         "--max-threshold", type=float, default=None, help="largest play/stop threshold, input units (default: the model's own)"
     )
     parser.add_argument(
-        "--holdout-fraction", type=float, default=0.3,
-        help="held-out tail fraction: --csv with --model auto, or a single DATASET (default: 0.3)"
+        "--holdout-fraction", type=float, default=None,
+        help="held-out tail fraction: --csv with --model auto, or a single DATASET (library default: 0.3)"
     )
     parser.add_argument(
         "--check",
@@ -128,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
             kwargs["holdout"] = args.holdout
         if args.rig is not None:
             kwargs["rig"] = args.rig
-        kwargs["holdout_fraction"] = args.holdout_fraction
+        if args.holdout_fraction is not None:
+            kwargs["holdout_fraction"] = args.holdout_fraction
         result = fit_hysteresis_datasets(list(args.datasets), args.out, **kwargs)
         reason = getattr(getattr(result, "selection", None), "reason", None)
         if reason:
@@ -149,7 +150,9 @@ def run(args: argparse.Namespace) -> int:
         if fixed:
             cands = [hysteresis.Candidate("pi", tuple(fixed.items())), hysteresis.Candidate("modified-pi", tuple(fixed.items()))]
         check = {} if args.check is None else {"check": args.check}
-        selection = hysteresis.select_model(u, y, candidates=cands, holdout_fraction=args.holdout_fraction, **check)
+        if args.holdout_fraction is not None:
+            check["holdout_fraction"] = args.holdout_fraction
+        selection = hysteresis.select_model(u, y, candidates=cands, **check)
         model = selection.model
         reason = selection.reason
     else:
