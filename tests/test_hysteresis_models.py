@@ -141,8 +141,12 @@ def test_bracketing_inverse_agrees_with_analytic(spec, u):
     y, _ = run(p, u)
     z0 = p.virgin_state(u[0])
     analytic = H.InversePrandtlIshlinskii.from_forward(p, (-20.0, 20.0)).predict(y, initial_state=z0)
-    numeric = H.BracketingInverse.from_forward(p, (-20.0, 20.0)).predict(y, initial_state=z0)
-    np.testing.assert_allclose(numeric, analytic, rtol=0, atol=1e-8)
+    bracketing = H.BracketingInverse.from_forward(p, (-20.0, 20.0))
+    numeric = bracketing.predict(y, initial_state=z0)
+    # The bracketing stops within its output tolerance; with non-negative weights every branch
+    # rises at least with the first weight w_0, so the input is then within tolerance / w_0.
+    input_tolerance = bracketing.tolerance / min(p.weights[0], sum(p.weights))
+    np.testing.assert_allclose(numeric, analytic, rtol=0, atol=max(1e-9, 1.01 * input_tolerance))
 
 
 def test_not_invertible_names_the_weight_sum():
