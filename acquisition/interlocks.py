@@ -487,3 +487,61 @@ class Interlocks:
 
 
 __all__ = ["INTERLOCK_NAMES", "InterlockLimits", "Interlocks"]
+
+
+def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_period: int,
+                       logged: Sequence[Any] = (), logged_names: Sequence[str] = ()) -> None:
+    """The host's interlocks on one sample block from a target (block rate).
+
+    The target trips end stop, overspeed and non-finite commands itself, within the period
+    (:mod:`acquisition.target.reference`); the host checks what it receives:
+
+    * ``watchdog`` — the block does not continue the target's period counter (a missing
+      sample: the counter is the only time base, not the host's receive time);
+    * ``torque_limit`` — a motor (or drive) torque the target applied above the limit;
+    * ``non_finite`` — a non-finite value in the samples or in the logged columns.
+
+    Raises
+    ------
+    InterlockTripped
+    """
+    import numpy as np
+
+    n = samples.shape[0]
+    if n == 0:
+        return
+    periods = samples["period"]
+    if int(periods[0]) != int(expected_first_period) or (n > 1 and not np.all(np.diff(periods) == 1)):
+        gaps = np.nonzero(np.diff(np.concatenate([[expected_first_period - 1], periods])) != 1)[0]
+        k = int(gaps[0])
+        before = int(expected_first_period - 1) if k == 0 else int(periods[k - 1])
+        raise InterlockTripped(
+            f"interlock watchdog: sample missing: target period jumped from {before} to {int(periods[k])}"
+        )
+    motor = samples["motor_torque_Nm"]
+    bad = np.nonzero(~(np.abs(motor) <= limits.motor_torque_limit_Nm * (1.0 + 1e-9)))[0]
+    if bad.size and np.isfinite(motor[bad[0]]):
+        k = int(bad[0])
+        raise InterlockTripped(
+            f"interlock torque_limit: motor torque {motor[k]:.6g} N·m above {limits.motor_torque_limit_Nm:.6g} N·m "
+            f"at period {int(periods[k])}"
+        )
+    if limits.drive_torque_limit_Nm is not None:
+        drive = samples["drive_torque_Nm"]
+        bad = np.nonzero(np.abs(drive) > limits.drive_torque_limit_Nm * (1.0 + 1e-9))[0]
+        if bad.size:
+            k = int(bad[0])
+            raise InterlockTripped(
+                f"interlock torque_limit: drive torque {drive[k]:.6g} N·m above {limits.drive_torque_limit_Nm:.6g} "
+                f"N·m at period {int(periods[k])}"
+            )
+    for name in samples.dtype.names:
+        column = samples[name]
+        if column.dtype.kind == "f" and not name.startswith("truth_") and not np.all(np.isfinite(column)):
+            k = int(np.nonzero(~np.isfinite(column))[0][0])
+            raise InterlockTripped(f"interlock non_finite: {name} = {column[k]!r} at period {int(periods[k])}")
+    for name, column in zip(logged_names, logged):
+        column = np.asarray(column, dtype=float)
+        if not np.all(np.isfinite(column)):
+            k = int(np.nonzero(~np.isfinite(column))[0][0])
+            raise InterlockTripped(f"interlock non_finite: {name} = {column[k]!r} at period {int(periods[k])}")

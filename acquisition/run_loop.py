@@ -32,6 +32,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+import numpy as np
+
 from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 from dhcvt.acquisition.errors import InterlockTripped
 from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
@@ -225,6 +227,11 @@ def run_plan(
     Exception
         Any error of the rig or the plan, re-raised likewise.
     """
+    make_target = getattr(rig, "target", None)
+    if callable(make_target) and callable(getattr(plan, "begin", None)):
+        return _run_stream(rig, make_target(), plan, out_dir, progress=progress, limits=limits,
+                           flush_interval_s=flush_interval_s, max_duration_s=max_duration_s,
+                           progress_stream=progress_stream, extra_meta=extra_meta, truth_channels=truth_channels)
     wall_start_s = time.monotonic()
     period_s = float(rig.control_period_s)
     duration_s = float(plan.duration_s()) if max_duration_s is None else float(max_duration_s)
@@ -374,6 +381,195 @@ def run_plan(
                 )
             if bar is not None:
                 _record_last(bar, first_t_s, last_t_s, interlocks)
+                bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
+            raise
+    if bar is not None:
+        bar.close(f"{plan.name}: {status}" + (f": {meta['reason']}" if status != STATUS_COMPLETE else ""),
+                  finished=status == STATUS_COMPLETE)
+    run_time_s = (last_t_s - first_t_s) if math.isfinite(last_t_s) and math.isfinite(first_t_s) else 0.0
+    return RunResult(
+        path=Path(out_dir),
+        status=status,
+        reason=meta.get("reason"),
+        n_rows=int(meta["n_rows"]),
+        run_time_s=float(run_time_s),
+        wall_time_s=time.monotonic() - wall_start_s,
+        interlock=interlock,
+    )
+
+
+def _target_safe_state(target: Any, rig: Rig, reason: str) -> str | None:
+    """The target's safe state, then the rig's; never raises (returns an error text)."""
+    errors = []
+    try:
+        target.enter_safe_state(reason)
+    except BaseException as exc:  # noqa: BLE001 - the safe state must be attempted regardless
+        errors.append(f"target.enter_safe_state() failed: {type(exc).__name__}: {exc}")
+    other = _enter_safe_state(rig)
+    if other:
+        errors.append(other)
+    return "; ".join(errors) or None
+
+
+def _run_stream(
+    rig: Rig,
+    target: Any,
+    plan: Plan,
+    out_dir: str | Path,
+    *,
+    progress: bool,
+    limits: InterlockLimits | None,
+    flush_interval_s: float,
+    max_duration_s: float | None,
+    progress_stream: TextIO | None,
+    extra_meta: Mapping[str, Any] | None,
+    truth_channels: Sequence[str] | None,
+) -> RunResult:
+    """:func:`run_plan` on the target path: set-point blocks out, sample blocks in, block rate.
+
+    The control layers run in ``target`` (:mod:`acquisition.target`) every period; here, per
+    block: the plan makes the set-points and reacts to the samples (:func:`acquisition.target.host.stream_plan`),
+    the host interlocks check the block (:func:`acquisition.interlocks.check_sample_block`),
+    the block goes to the crash-safe writer in one piece, and the progress bar is updated. The
+    target trips its own interlocks within the period; the run then ends ``aborted`` with
+    every sample up to the tripping period in the dataset.
+    """
+    from dhcvt.acquisition.interlocks import check_sample_block
+    from dhcvt.acquisition.target.blocks import TRUTH_FIELDS
+    from dhcvt.acquisition.target.host import stream_plan
+
+    wall_start_s = time.monotonic()
+    period_s = float(rig.control_period_s)
+    duration_s = float(plan.duration_s()) if max_duration_s is None else float(max_duration_s)
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(
+            f"run_plan: run duration {duration_s!r} s (plan {plan.name!r} duration_s() or max_duration_s); "
+            "expected a finite positive number"
+        )
+    max_periods = int(math.ceil(duration_s / period_s - 1e-9)) + 1
+    writer: DatasetWriter | None = None
+    bar: ProgressBar | None = None
+    first_t_s = last_t_s = math.nan
+    live = {"ratio_est": 0.0, "flywheel_rad_per_s": 0.0}
+    with _SigtermAsInterrupt() as sigterm:
+        try:
+            if limits is None:
+                limits = InterlockLimits.from_rig_params(rig.parameters)
+            info = RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=rig.parameters)
+            command_columns = tuple(plan.command_columns())
+            description = dict(rig.describe())
+            available = TRUTH_FIELDS if getattr(rig, "backend", "") == "sim" else ()
+            if truth_channels is None:
+                truth_keys = tuple(available)
+            else:
+                truth_keys = tuple(truth_channels)
+                unknown = [k for k in truth_keys if k not in available]
+                if unknown:
+                    raise ValueError(
+                        f"run_plan: truth channel {unknown[0]!r} not reported by the rig; expected names from "
+                        f"{list(available)}"
+                    )
+            columns = (TIME_COLUMN, *COUNT_COLUMNS, *command_columns, *(TRUTH_PREFIX + k for k in truth_keys))
+            if len(set(columns)) != len(columns):
+                raise ValueError(
+                    f"run_plan: plan {plan.name!r} command columns {list(command_columns)} collide with the "
+                    f"dataset's own columns {[TIME_COLUMN, *COUNT_COLUMNS]} or the truth channels"
+                )
+            meta_extra = {"interlock_limits": limits.to_dict(), "planned_duration_s": duration_s,
+                          "control": "target"}
+            if extra_meta:
+                meta_extra.update(extra_meta)
+            new_writer = DatasetWriter(
+                out_dir,
+                columns,
+                experiment=plan.name,
+                parameters=plan.parameters(),
+                encoders=rig.encoders,
+                flush_interval_s=flush_interval_s,
+                backend=str(description.get("backend", type(rig).__name__)),
+                rig_description={k: v for k, v in description.items() if k != "parameters"},
+                rig_parameters=_rig_parameters_dict(rig, description),
+                rig_parameter_hash=_rig_parameter_hash(rig),
+                seed=description.get("seed"),
+                control_period_s=period_s,
+                extra=meta_extra,
+            )
+            writer = new_writer.open()
+            if progress:
+                bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)
+            reason: str | None = None
+            n_cols = len(columns)
+            expected = 0
+            logged_periods = 0
+            for setpoints, samples in stream_plan(target, plan, info, max_periods=max_periods, interlock_limits=limits):
+                n = samples.shape[0]
+                if n == 0:
+                    continue
+                logged = plan.logged(setpoints, samples)
+                if len(logged) != len(command_columns):
+                    raise ValueError(
+                        f"plan {plan.name!r} returned {len(logged)} logged columns; expected "
+                        f"{len(command_columns)} for command_columns {list(command_columns)}"
+                    )
+                check_sample_block(samples, limits, expected, logged, command_columns)
+                expected = int(samples["period"][-1]) + 1
+                values = np.empty((n, n_cols))
+                values[:, 0] = (target.period_origin + samples["period"]) * period_s
+                values[:, 1] = samples["flywheel_counts"]
+                values[:, 2] = samples["load_counts"]
+                values[:, 3] = samples["motor_counts"]
+                for j, column in enumerate(logged):
+                    values[:, 4 + j] = column
+                base = 4 + len(logged)
+                for j, key in enumerate(truth_keys):
+                    values[:, base + j] = samples["truth_" + key]
+                writer.append_block(values)
+                if not math.isfinite(first_t_s):
+                    first_t_s = float(values[0, 0])
+                last_t_s = float(values[-1, 0])
+                logged_periods += n
+                last = samples[-1]
+                live = {"ratio_est": float(last["ratio_measured"]),
+                        "flywheel_rad_per_s": float(last["flywheel_velocity_est_rad_per_s"])}
+                if bar is not None and bar.due():
+                    bar.update(last_t_s - first_t_s, live)
+            if logged_periods >= max_periods and int(plan.end_period) > max_periods - 1:
+                reason = f"planned duration {duration_s} s reached (plan did not signal done)"
+            if bar is not None and math.isfinite(last_t_s):
+                bar.record(last_t_s - first_t_s, live)
+            sigterm.closing = True
+            safe_error = _target_safe_state(target, rig, "run complete")
+            meta = writer.close(STATUS_COMPLETE, reason if safe_error is None else f"{reason or 'complete'}; {safe_error}")
+            status, interlock = STATUS_COMPLETE, None
+        except InterlockTripped as exc:
+            sigterm.closing = True
+            safe_error = _target_safe_state(target, rig, exc.reason)
+            reason = exc.reason + (f"; {safe_error}" if safe_error else "")
+            interlock = exc.reason.split(":", 1)[0].removeprefix("interlock ").strip() if exc.reason.startswith("interlock ") else None
+            if writer is None:
+                raise
+            meta = writer.close(STATUS_ABORTED, reason)
+            status = STATUS_ABORTED
+            if bar is not None and math.isfinite(last_t_s):
+                bar.record(last_t_s - first_t_s, live)
+        except KeyboardInterrupt as exc:
+            sigterm.closing = True
+            safe_error = _target_safe_state(target, rig, "interrupted")
+            what = f"signal {signal.Signals(sigterm.received).name}" if sigterm.received else "Ctrl-C (KeyboardInterrupt)"
+            if writer is not None:
+                writer.close(STATUS_ABORTED, f"interrupted: {what}" + (f"; {safe_error}" if safe_error else ""))
+            if bar is not None:
+                bar.close(f"{plan.name}: aborted: interrupted")
+            raise exc
+        except BaseException as exc:
+            sigterm.closing = True
+            safe_error = _target_safe_state(target, rig, f"error: {type(exc).__name__}")
+            if writer is not None:
+                writer.close(
+                    STATUS_ABORTED,
+                    f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
+                )
+            if bar is not None:
                 bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
             raise
     if bar is not None:

@@ -125,6 +125,7 @@ class DatasetWriter:
         self.n_rows = 0
         self._fh: Any = None
         self._rows: list[tuple[Any, ...]] = []  # rows since the last flush, formatted at flush
+        self._chunks: list[bytes] = []  # blocks formatted by append_block, not yet written
         self._n_columns = len(self.columns)
         self._hash = hashlib.sha256()
         self._last_flush_t_s: float | None = None
@@ -225,6 +226,60 @@ class DatasetWriter:
             self.flush()
             self._last_flush_t_s = t_s
 
+    def append_block(self, values: Any) -> None:
+        """Add a block of rows at once: ``values`` is (n_rows, n_columns), column order, ``t_s`` first.
+
+        The block is formatted now by the compiled formatter (the same text as :meth:`append`
+        row by row) and handed to the OS with the next flush; a block the formatter declines
+        (non-finite or extreme values) goes through :meth:`append` row by row (counts as ints).
+        """
+        if self._fh is None:
+            raise RuntimeError(f"DatasetWriter({self.out_dir}): append_block() before open() or after close()")
+        import numpy as np
+
+        values = np.ascontiguousarray(values, dtype=np.float64)
+        if values.ndim != 2 or values.shape[1] != self._n_columns:
+            raise ValueError(
+                f"DatasetWriter({self.out_dir}): block has shape {values.shape}; expected (n_rows, "
+                f"{self._n_columns}) for columns {list(self.columns)}"
+            )
+        n = values.shape[0]
+        if n == 0:
+            return
+        if self._rows:
+            self.flush()
+        chunk = None
+        if self._kinds is not None:
+            from dhcvt.datasets import _csv_kernel
+
+            texts = list(map(str, values[:, 0].tolist()))
+            t_text = "".join(texts).encode("ascii")
+            lengths = np.fromiter(map(len, texts), dtype=np.int64, count=n)
+            offsets = np.zeros(n + 1, dtype=np.int64)
+            np.cumsum(lengths, out=offsets[1:])
+            out = np.empty(n * (self._n_columns * 21 + 1) + len(t_text), dtype=np.uint8)
+            kinds = self._kinds
+            if kinds[0] == _csv_kernel.KIND_TEXT:
+                size = _csv_kernel.format_block(values, kinds, np.frombuffer(t_text, dtype=np.uint8), offsets,
+                                                _csv_kernel.POW10_HI, _csv_kernel.POW10_LO, _csv_kernel.POW10_SCALE, out)
+                if size >= 0:
+                    chunk = out[:size].tobytes()
+        if chunk is None:
+            counts = [i for i, c in enumerate(self.columns) if c.endswith("_counts")]
+            for row in values.tolist():
+                for i in counts:
+                    row[i] = int(row[i])
+                self.append(tuple(row))
+            return
+        self._chunks.append(chunk)
+        self.n_rows += n
+        t_s = float(values[-1, 0])
+        if self._last_flush_t_s is None:
+            self._last_flush_t_s = float(values[0, 0])
+        if t_s - self._last_flush_t_s >= self.flush_interval_s:
+            self.flush()
+            self._last_flush_t_s = t_s
+
     def _load_kernel(self) -> None:
         """Import the compiled formatter (:mod:`dhcvt.datasets._csv_kernel`), once per writer."""
         self._use_kernel = False  # one attempt per writer
@@ -253,6 +308,11 @@ class DatasetWriter:
             non-integer count). The rows before it are written; it and the rows after it are
             dropped (and not counted in ``n_rows``), so the file stays a valid dataset.
         """
+        if self._fh is not None and self._chunks:
+            data = b"".join(self._chunks)
+            with _signals_deferred():  # as for the rows below: drop and write in one step
+                self._chunks = []
+                self._write_bytes(data)
         if self._fh is None or not self._rows:
             return
         # Format first, then drop the rows from the buffer and write: an interrupt

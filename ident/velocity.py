@@ -38,6 +38,7 @@ True
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -101,6 +102,20 @@ def _quantisation_variance_rad2(counts_per_rev: float) -> float:
     return step_rad * step_rad / 12.0
 
 
+@functools.lru_cache(maxsize=64)
+def _steady_state_gain(dt_s: float, counts_per_rev: float, jerk_psd: float, extra_noise_rad: float) -> tuple[float, float, float]:
+    """Steady-state Kalman gain (k_θ, k_ω, k_α) of the online estimator, solved once per tuning."""
+    from scipy.linalg import solve_discrete_are
+
+    F, Q = constant_acceleration_model(dt_s, jerk_psd)
+    H = np.array([[1.0, 0.0, 0.0]])
+    R = np.array([[_quantisation_variance_rad2(counts_per_rev) + extra_noise_rad**2]])
+    # Prior (predicted) covariance of the filter in steady state: DARE of the dual system.
+    P = solve_discrete_are(F.T, H.T, Q, R)
+    K = (P @ H.T) / float((H @ P @ H.T + R)[0, 0])
+    return tuple(float(k) for k in K.ravel())  # type: ignore[return-value]
+
+
 class OnlineVelocityEstimator:
     """Causal steady-state Kalman velocity estimator for the control loop (constant acceleration).
 
@@ -138,21 +153,15 @@ class OnlineVelocityEstimator:
         jerk_psd_rad2_per_s5: float = JERK_PSD_DEFAULT_RAD2_PER_S5,
         extra_noise_rad: float = 0.0,
     ) -> None:
-        from scipy.linalg import solve_discrete_are
-
         self.dt_s = _positive("dt_s", dt_s)
         self.counts_per_rev = _positive("counts_per_rev", counts_per_rev)
         self.jerk_psd_rad2_per_s5 = _positive("jerk_psd_rad2_per_s5", jerk_psd_rad2_per_s5)
         if not (math.isfinite(float(extra_noise_rad)) and float(extra_noise_rad) >= 0):
             raise InvalidParameterError(f"extra_noise_rad must be finite and >= 0, got {extra_noise_rad!r}")
         self.extra_noise_rad = float(extra_noise_rad)
-        F, Q = constant_acceleration_model(self.dt_s, self.jerk_psd_rad2_per_s5)
-        H = np.array([[1.0, 0.0, 0.0]])
-        R = np.array([[_quantisation_variance_rad2(self.counts_per_rev) + self.extra_noise_rad**2]])
-        # Prior (predicted) covariance of the filter in steady state: DARE of the dual system.
-        P = solve_discrete_are(F.T, H.T, Q, R)
-        K = (P @ H.T) / float((H @ P @ H.T + R)[0, 0])
-        self.gain: tuple[float, float, float] = tuple(float(k) for k in K.ravel())  # type: ignore[assignment]
+        self.gain: tuple[float, float, float] = _steady_state_gain(
+            self.dt_s, self.counts_per_rev, self.jerk_psd_rad2_per_s5, self.extra_noise_rad
+        )
         self._half_dt2 = 0.5 * self.dt_s * self.dt_s
         self.reset()
 

@@ -26,6 +26,8 @@ Examples
 from __future__ import annotations
 
 import math
+
+import numpy as np
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -105,6 +107,35 @@ class StrokeProfile:
         else:
             r = tm - tau
             s, v, acc = h - 0.5 * a * r * r, a * r, -a
+        return start + direction * s, direction * v, direction * acc
+
+    def sample_array(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample` for an array of times (same formulas, elementwise)."""
+        t = np.asarray(t_s, dtype=float)
+        k = np.floor_divide(t, self.period_s)
+        tau = t - k * self.period_s - self.dwell_s
+        resting = t <= 0.0
+        k = np.where(resting, 0.0, k)
+        if self.n_strokes is not None:
+            beyond = k >= self.n_strokes
+            k = np.where(beyond, float(self.n_strokes), k)
+            resting = resting | beyond
+        tau = np.where(resting, -1.0, tau)
+        h, tm = self.stroke_rad, self.stroke_time_s
+        even = (k % 2) == 0
+        start = np.where(even, 0.0, h)
+        direction = np.where(even, 1.0, -1.0)
+        a = self.max_acceleration_rad_per_s2 * math.copysign(1.0, h) if h != 0 else 0.0
+        half = 0.5 * tm
+        r = tm - tau
+        first = tau < half
+        s = np.where(first, 0.5 * a * tau * tau, h - 0.5 * a * r * r)
+        v = np.where(first, a * tau, a * r)
+        acc = np.where(first, a, -a)
+        dwelling = tau < 0.0
+        s = np.where(dwelling, 0.0, s)
+        v = np.where(dwelling, 0.0, v)
+        acc = np.where(dwelling, 0.0, acc)
         return start + direction * s, direction * v, direction * acc
 
     def sample(self, t_s: float) -> tuple[float, float, float]:

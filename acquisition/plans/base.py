@@ -34,6 +34,8 @@ import textwrap
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
+
 from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
 from dhcvt.acquisition.control.encoders import EncoderTriple
 from dhcvt.acquisition.plan import PlanStep, RigInfo
@@ -290,6 +292,14 @@ def smoothstep(x: float) -> float:
     return x * x * (3.0 - 2.0 * x)
 
 
+def smoothstep_array(x: np.ndarray) -> np.ndarray:
+    """:func:`smoothstep` elementwise (same formula)."""
+    x = np.asarray(x, dtype=float)
+    out = x * x * (3.0 - 2.0 * x)
+    out = np.where(x <= 0.0, 0.0, out)
+    return np.where(x >= 1.0, 1.0, out)
+
+
 @dataclass(slots=True)
 class ControlDecision:
     """What a plan's :meth:`ControlledPlan.control` decides for one period.
@@ -313,6 +323,9 @@ class ControlledPlan:
     """
 
     name: ClassVar[str] = ""
+    #: Whether the plan reacts to measurements at block rate (:meth:`observe`); a plan that does
+    #: not can be sent in long blocks.
+    reactive: ClassVar[bool] = False
     options_class: ClassVar[type[PlanOptions]] = PlanOptions
     extra_columns: ClassVar[tuple[str, ...]] = ()
 
@@ -465,6 +478,89 @@ class ControlledPlan:
             return 0.0
         return self.drill.torque_Nm(target_velocity_rad_per_s, self.flywheel_velocity_rad_per_s)
 
+    # -- set-point stream: the target-side path ------------------------------------------------
+    # The control layers run on the target (acquisition.target); the plan says what they should
+    # follow, block by block, keyed by target period (t_s = period·dt from the run's first
+    # period), and reacts to the sample blocks at block rate. See acquisition.target.executor.
+
+    def begin(self, rig: RigInfo, interlock_limits: Any = None) -> Any:
+        """Prepare a set-point stream; returns the :class:`~acquisition.target.executor.TargetDocuments`.
+
+        ``interlock_limits`` (an ``InterlockLimits``; default: the rig's) go into the control
+        document: the target trips them itself. Sets :attr:`end_period` (the last period to
+        log; a reactive plan may lower it later).
+        """
+        self.interlock_limits = interlock_limits
+        self.start(rig)
+        self.end_period = self._last_period(self._end_t_s)
+        self.on_begin()
+        return self.target_documents()
+
+    def _last_period(self, end_t_s: float) -> int:
+        """First period k with k·dt ≥ end_t_s (the old per-period end test, ``t >= end``)."""
+        dt = self.dt_s
+        k = max(int(math.ceil(end_t_s / dt)), 0)
+        while k > 0 and (k - 1) * dt >= end_t_s:
+            k -= 1
+        while k * dt < end_t_s:
+            k += 1
+        return k
+
+    def on_begin(self) -> None:
+        """Reset the subclass's stream state (called at the end of :meth:`begin`)."""
+
+    def plan_compensator(self) -> tuple[Any, Any]:
+        """(document dict or None, object or None) of the plan's hysteresis compensator."""
+        return None, None
+
+    def plan_friction(self) -> tuple[Any, dict[str, Any]]:
+        """(friction document or None, objects) for the input-motor feed-forward."""
+        return None, {}
+
+    def control_document(self) -> dict[str, Any]:
+        """The control parameter document for this plan (default: the plan's ratio controller)."""
+        from dhcvt.acquisition.target.documents import control_document
+
+        return control_document(self.rig_params, ratio_controller=self.controller.params,
+                                interlock_limits=getattr(self, "interlock_limits", None))
+
+    def target_documents(self) -> Any:
+        from dhcvt.acquisition.target.executor import TargetDocuments
+
+        comp_doc, comp_obj = self.plan_compensator()
+        friction_doc, objects = self.plan_friction()
+        objects = dict(objects)
+        if comp_obj is not None:
+            objects["compensator"] = comp_obj
+        return TargetDocuments(self.control_document(), compensator=comp_doc, friction=friction_doc, objects=objects)
+
+    def setpoints(self, first_period: int, n_periods: int) -> np.ndarray:
+        """The set-point block for periods ``first_period … first_period + n_periods − 1``."""
+        from dhcvt.acquisition.target.blocks import setpoint_block
+
+        block = setpoint_block(first_period, n_periods)
+        self.fill_setpoints(block, block["period"] * self.dt_s)
+        return block
+
+    def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def observe(self, samples: np.ndarray) -> None:
+        """React to a sample block (block rate; default: nothing)."""
+
+    def logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:
+        """The command columns (:meth:`command_columns` order) of a sample block and its set-points."""
+        base = [
+            samples["motor_angle_cmd_rad"], samples["ratio_desired"], samples["drive_torque_Nm"],
+            samples["motor_torque_Nm"], samples["phase_index"].astype(float), samples["ratio_measured"],
+            samples["flywheel_velocity_est_rad_per_s"], samples["load_velocity_est_rad_per_s"],
+        ]
+        return base + list(self.extra_logged(setpoints, samples))
+
+    def extra_logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:
+        """The plan's own columns (:attr:`extra_columns`) for a block (default: none)."""
+        return []
+
 
 class RatioSchedule:
     """Piecewise-linear desired ratio through knots (t_s, ratio); constant outside.
@@ -499,6 +595,41 @@ class RatioSchedule:
             if ts[i] <= t_s < ts[i + 1]:
                 return (vs[i + 1] - vs[i]) / (ts[i + 1] - ts[i])
         return 0.0
+
+    def values_at(self, t_s: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` for an array of times (same formula, elementwise)."""
+        ts = np.asarray(self.t_s)
+        vs = np.asarray(self.values)
+        t = np.asarray(t_s, dtype=float)
+        out = np.empty(t.shape)
+        if ts.size == 1:
+            out[:] = vs[0]
+            return out
+        i = np.clip(np.searchsorted(ts, t, side="left") - 1, 0, ts.size - 2)
+        t0, t1, v0, v1 = ts[i], ts[i + 1], vs[i], vs[i + 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mid = v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+        out[:] = np.where(t1 == t0, v1, mid)
+        out[t <= ts[0]] = vs[0]
+        out[t >= ts[-1]] = vs[-1]
+        return out
+
+    def slopes_at(self, t_s: np.ndarray) -> np.ndarray:
+        """:meth:`slope_per_s` for an array of times."""
+        ts = np.asarray(self.t_s)
+        vs = np.asarray(self.values)
+        t = np.asarray(t_s, dtype=float)
+        out = np.zeros(t.shape)
+        if ts.size < 2:
+            return out
+        j = np.searchsorted(ts, t, side="right") - 1
+        ok = (j >= 0) & (j < ts.size - 1)
+        jj = np.clip(j, 0, ts.size - 2)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            slope = (vs[jj + 1] - vs[jj]) / (ts[jj + 1] - ts[jj])
+        ok &= ts[jj + 1] > ts[jj]
+        out[ok] = slope[ok]
+        return out
 
     def __call__(self, t_s: float) -> float:
         ts, vs = self.t_s, self.values
@@ -586,3 +717,23 @@ class ScheduledRatioPlan(ControlledPlan):
             phase_index=phase,
             extra=(target_speed,),
         )
+
+    def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
+        """Soft initialisation then the schedule, in ratio mode; the drill on the target."""
+        from dhcvt.acquisition.target.blocks import DRIVE_SPEED, MODE_RATIO
+
+        o = self.options
+        init = float(o.init_time_s)
+        block["control_mode"] = MODE_RATIO
+        block["drive_mode"] = DRIVE_SPEED
+        block["flywheel_speed_ref_rad_per_s"] = float(o.flywheel_speed_rad_per_s)
+        in_init = t_s < init
+        block["phase_index"] = np.where(in_init, 0, 1)
+        ratio = self.schedule.values_at(t_s)
+        if init > 0.0:
+            ratio[in_init] = self.schedule(init)
+            block["ref_blend"] = np.where(in_init, smoothstep_array(t_s / init), 1.0)
+        block["ratio_ref"] = ratio
+
+    def extra_logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:
+        return [np.full(samples.shape[0], float(self.options.flywheel_speed_rad_per_s))]

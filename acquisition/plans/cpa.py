@@ -105,6 +105,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
+
 from dhcvt.acquisition.control import (
     CPA_FLYWHEEL_SPEED_RAD_PER_S,
     CoulombViscousFeedForward,
@@ -124,6 +126,7 @@ from dhcvt.acquisition.plans.base import (
     check_nonnegative,
     check_positive,
     smoothstep,
+    smoothstep_array,
 )
 from dhcvt.hysteresis.errors import InvalidParameterError
 
@@ -528,6 +531,93 @@ class CPAPlan(ControlledPlan):
             w_l = self.load_velocity_rad_per_s
             drive += float(self.output_friction.torque_Nm(w_l)) * w_l / w_f
         return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=3, extra=(ref, tau, 0.0, flag))
+
+
+    # -- set-point stream --------------------------------------------------------------------
+    def plan_compensator(self) -> tuple[Any, Any]:
+        return _compensator_document(self.options.compensator), self.compensator
+
+    def plan_friction(self) -> tuple[Any, dict[str, Any]]:
+        objects = {"input_friction": self.input_friction, "output_friction": self.output_friction}
+        return _friction_document(self.input_friction, self.output_friction), objects
+
+    def control_document(self) -> dict[str, Any]:
+        from dhcvt.acquisition.target.documents import control_document
+
+        o = self.options
+        return control_document(
+            self.rig_params,
+            ratio_controller=self.controller.params,
+            ratio_controller_motion=self._ratio_params(o.motion_ratio_bandwidth_rad_per_s),
+            servo=self.servo_params,
+            servo_integral_time_s=o.servo_integral_time_s,
+            servo_acceleration_feedforward=o.servo_acceleration_feedforward,
+            servo_inertia_kg_m2=self.servo_inertia_kg_m2,
+            servo_torque_limit_Nm=o.servo_torque_limit_Nm,
+            torque_abstraction=self.abstraction.params,
+            input_friction_fraction=o.input_friction_fraction,
+            min_flywheel_speed_rad_per_s=o.min_flywheel_speed_rad_per_s,
+            interlock_limits=getattr(self, "interlock_limits", None),
+        )
+
+    def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
+        """Table 5.1 as set-points: ratio initialisation, zero ratio, spin-up, load-angle motion."""
+        from dhcvt.acquisition.target.blocks import (
+            DRIVE_FRICTION_FF, DRIVE_SPEED, FLAG_COMPENSATION, FLAG_MOTION_GAINS, MODE_LOAD_ANGLE, MODE_RATIO,
+        )
+
+        o = self.options
+        half = 0.5 * o.init_time_s
+        peak = o.init_peak_ratio
+        init = t_s < o.init_time_s
+        first = init & (t_s < half)
+        second = init & ~first
+        spin = (t_s >= o.spin_up_start_s) & (t_s < o.motion_start_s)
+        motion = t_s >= o.motion_start_s
+        block["control_mode"] = np.where(motion, MODE_LOAD_ANGLE, MODE_RATIO)
+        block["phase_index"] = np.where(init, 0, np.where(t_s < o.spin_up_start_s, 1, np.where(spin, 2, 3)))
+        ratio = np.zeros(t_s.shape)
+        blend = np.ones(t_s.shape)
+        if half > 0:
+            ratio[first] = peak
+            blend[first] = smoothstep_array(t_s[first] / half)
+            ratio[second] = (1.0 - smoothstep_array((t_s[second] - half) / half)) * peak
+        block["ratio_ref"] = ratio
+        block["ref_blend"] = blend
+        block["drive_mode"] = np.where(spin, DRIVE_SPEED, np.where(motion, DRIVE_FRICTION_FF, 0))
+        block["flywheel_speed_ref_rad_per_s"] = np.where(spin, o.flywheel_speed_rad_per_s, 0.0)
+        if motion.any():
+            position, _, acceleration = self.profile.sample_array(t_s[motion] - o.motion_start_s)
+            block["load_angle_ref_rad"][motion] = position
+            block["load_accel_ref_rad_per_s2"][motion] = acceleration
+        flags = np.where(motion, FLAG_MOTION_GAINS, 0)
+        if self.compensator is not None:
+            flags = flags | FLAG_COMPENSATION
+        block["flags"] = flags
+
+    def extra_logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:
+        flag = 0.0 if self.compensator is None else 1.0
+        return [samples["load_angle_ref_rad"], samples["servo_torque_Nm"],
+                setpoints["flywheel_speed_ref_rad_per_s"], np.full(samples.shape[0], flag)]
+
+
+def _compensator_document(spec: Any) -> dict[str, Any] | None:
+    """The compensator JSON as a document when the option is a path (what UPLOAD sends)."""
+    if isinstance(spec, (str, Path)):
+        try:
+            return json.loads(Path(spec).read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise InvalidParameterError(f"{spec}: cannot read compensator JSON ({exc})") from exc
+    return None
+
+
+def _friction_document(input_ff: Any, output_ff: Any) -> dict[str, Any] | None:
+    """A friction document of the Coulomb-viscous feed-forwards (None if there is none)."""
+    doc: dict[str, Any] = {}
+    for section, ff in (("input", input_ff), ("output", output_ff)):
+        if isinstance(ff, CoulombViscousFeedForward):
+            doc[section] = {"coulomb_torque_Nm": ff.coulomb_torque_Nm, "viscous_Nm_s_per_rad": ff.viscous_Nm_s_per_rad}
+    return doc or None
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from dhcvt.acquisition.plan import RigInfo
@@ -28,6 +29,9 @@ def drive_plan(rig: Any, plan: Any, *, max_duration_s: float | None = None) -> p
         Stop after this much run time, s (None: the plan's ``duration_s()`` plus one period).
     """
     dt = float(rig.control_period_s)
+    make_target = getattr(rig, "target", None)
+    if callable(make_target) and callable(getattr(plan, "begin", None)):
+        return _drive_stream(rig, make_target(), plan, max_duration_s)
     plan.start(RigInfo(control_period_s=dt, encoders=rig.encoders, parameters=rig.parameters))
     limit = plan.duration_s() + dt if max_duration_s is None else float(max_duration_s)
     n_max = int(round(limit / dt))
@@ -55,3 +59,36 @@ def drive_plan(rig: Any, plan: Any, *, max_duration_s: float | None = None) -> p
     names = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + columns
     names += tuple(f"truth_{k}" for k in (truth_keys or ()))
     return pd.DataFrame.from_records(rows, columns=list(names))
+
+
+def _drive_stream(rig: Any, target: Any, plan: Any, max_duration_s: float | None) -> pd.DataFrame:
+    """The set-point stream path: the control runs in the target, the plan at block rate."""
+    from dhcvt.acquisition.target.blocks import TRUTH_FIELDS
+    from dhcvt.acquisition.target.host import TargetFaultError, stream_plan
+
+    dt = float(rig.control_period_s)
+    info = RigInfo(control_period_s=dt, encoders=rig.encoders, parameters=rig.parameters)
+    max_periods = None
+    if max_duration_s is not None:
+        max_periods = int(round(float(max_duration_s) / dt))
+    parts: list[np.ndarray] = []
+    columns = tuple(plan.command_columns())
+    try:
+        try:
+            for setpoints, samples in stream_plan(target, plan, info, max_periods=max_periods):
+                t_s = (target.period_origin + samples["period"]) * dt
+                cols = [t_s, samples["flywheel_counts"], samples["load_counts"], samples["motor_counts"]]
+                cols += plan.logged(setpoints, samples)
+                cols += [samples["truth_" + k] for k in TRUTH_FIELDS]
+                parts.append(cols)
+        except TargetFaultError:
+            pass  # the target is in its safe state; the log ends at the tripping period
+    except BaseException:
+        target.enter_safe_state("driver error")
+        raise
+    target.enter_safe_state("plan done")
+    names = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + columns
+    names += tuple(f"truth_{k}" for k in TRUTH_FIELDS)
+    data = {name: np.concatenate([p[i] for p in parts]) if parts else np.zeros(0)
+            for i, name in enumerate(names)}
+    return pd.DataFrame(data, columns=list(names))

@@ -20,6 +20,8 @@ Examples
 
 from __future__ import annotations
 
+import numpy as np
+
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -35,6 +37,7 @@ from dhcvt.acquisition.plans.base import (
     check_positive,
     check_ratio,
     smoothstep,
+    smoothstep_array,
 )
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
@@ -112,3 +115,25 @@ class FrictionSweepPlan(ControlledPlan):
         cmd = self.schedule(t_s)
         velocity = self.schedule.slope_per_s(t_s)
         return ControlDecision(motor_angle_cmd_rad=cmd, drive_torque_Nm=drive, phase_index=1, extra=(velocity,))
+
+    def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
+        """Soft move from the resting motor angle to the low end, then the velocity schedule."""
+        from dhcvt.acquisition.target.blocks import DRIVE_SPEED, MODE_MOTOR_ANGLE
+
+        o = self.options
+        block["control_mode"] = MODE_MOTOR_ANGLE
+        block["drive_mode"] = DRIVE_SPEED
+        block["flywheel_speed_ref_rad_per_s"] = float(o.flywheel_speed_rad_per_s)
+        in_init = t_s < o.init_time_s
+        block["phase_index"] = np.where(in_init, 0, 1)
+        ref = self.schedule.values_at(t_s)
+        ref[in_init] = self.motor_low_rad
+        block["motor_angle_ref_rad"] = ref
+        if o.init_time_s > 0:
+            block["ref_blend"] = np.where(in_init, smoothstep_array(t_s / o.init_time_s), 1.0)
+
+    def extra_logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:
+        t_s = setpoints["period"] * self.dt_s
+        velocity = self.schedule.slopes_at(t_s)
+        velocity[t_s < self.options.init_time_s] = 0.0
+        return [velocity]

@@ -19,6 +19,8 @@ Examples
 from __future__ import annotations
 
 import math
+
+import numpy as np
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -31,6 +33,7 @@ from dhcvt.acquisition.plans.base import (
     check_nonnegative,
     check_positive,
     check_ratio,
+    smoothstep_array,
 )
 
 
@@ -93,6 +96,7 @@ class SpinDownPlan(ControlledPlan):
 
     name = "spin-down"
     options_class = SpinDownOptions
+    reactive = True
     extra_columns: ClassVar[tuple[str, ...]] = ("flywheel_speed_target_rad_per_s", "run_index")
 
     def duration_s(self) -> float:
@@ -161,3 +165,150 @@ class SpinDownPlan(ControlledPlan):
             else:
                 self._enter("spin-up", t_s)
         return ControlDecision(ratio_desired=ratio, phase_index=4, extra=(0.0, run))
+
+    # -- set-point stream ---------------------------------------------------------------------
+    # Ratio changes, rests and the timeouts are set-points made ahead; "speed reached" and
+    # "flywheel stopped" are found on the host at block rate in the sample blocks (the flywheel
+    # velocity estimate the target reports), and the next state starts at the first period not
+    # yet sent: a spin-up then holds its speed, and a stopped flywheel rests, up to one
+    # look-ahead longer than on a host-paced loop.
+
+    def on_begin(self) -> None:
+        n = self.end_period + 2
+        self._phase_of = np.zeros(n, dtype=np.int64)
+        self._run_of = np.zeros(n, dtype=np.int64)
+        self._speed_of = np.zeros(n)
+        self._next = 0
+        self._above_run = 0.0  # time the flywheel has been above the spin-up threshold, s
+        self._above_since_t: float | None = None
+
+    def _enter_stream(self, state: str, t_s: float) -> None:
+        self._state = state
+        self._t_state = t_s
+        self._above_since_t = None
+
+    def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
+        from dhcvt.acquisition.target.blocks import DRIVE_SPEED, MODE_RATIO
+
+        o = self.options
+        n = block.shape[0]
+        periods = block["period"]
+        block["control_mode"] = MODE_RATIO
+        ratio = np.empty(n)
+        phase = np.empty(n, dtype=np.int64)
+        speed_ref = np.zeros(n)
+        run_of = np.empty(n, dtype=np.int64)
+        i = 0
+        n_init = int((t_s < o.init_time_s).sum())
+        if n_init:
+            ratio[:n_init], phase[:n_init], run_of[:n_init] = o.ratios[0], 0, 0
+            if o.init_time_s > 0:
+                block["ref_blend"][:n_init] = smoothstep_array(t_s[:n_init] / o.init_time_s)
+            i = n_init
+        while i < n:
+            r, v = self._runs[self._run]
+            t = t_s[i:]
+            elapsed = t - self._t_state
+            run_of[i:] = self._run
+            if self._state == "done":
+                ratio[i:], phase[i:] = r, 4
+                break
+            if self._state == "settle":
+                travel = abs(r - self._ratio_from) / o.ratio_rate_per_s
+                over = np.nonzero(elapsed >= travel + o.ratio_settle_s)[0]
+                j = int(over[0]) + 1 if over.size else t.size
+                ramp = self._ratio_from + np.copysign(elapsed[:j] * o.ratio_rate_per_s, r - self._ratio_from)
+                ratio[i:i + j] = np.where(elapsed[:j] < travel, ramp, r)
+                phase[i:i + j] = 1
+                i += j
+                if over.size:
+                    self._enter_stream("spin-up", float(t_s[i - 1]))
+                continue
+            if self._state == "spin-up":
+                over = np.nonzero(elapsed >= o.spin_up_timeout_s)[0]
+                j = int(over[0]) if over.size else t.size
+                ratio[i:i + j], phase[i:i + j], speed_ref[i:i + j] = r, 2, v
+                i += j
+                if over.size:
+                    ratio[i], phase[i] = r, 3  # the timeout period: drill removed
+                    self._enter_stream("coast", float(t_s[i]))
+                    i += 1
+                continue
+            if self._state == "coast":
+                over = np.nonzero(elapsed >= o.coast_timeout_s)[0]
+                j = int(over[0]) + 1 if over.size else t.size
+                ratio[i:i + j], phase[i:i + j] = r, 3
+                i += j
+                if over.size:
+                    self._enter_stream("rest", float(t_s[i - 1]))
+                continue
+            # rest
+            over = np.nonzero(elapsed >= o.rest_s)[0]
+            j = int(over[0]) + 1 if over.size else t.size
+            ratio[i:i + j], phase[i:i + j] = r, 4
+            i += j
+            if over.size:
+                self._next_run(float(t_s[i - 1]), int(periods[i - 1]))
+        block["ratio_ref"] = ratio
+        block["phase_index"] = phase
+        block["drive_mode"] = np.where(phase == 2, DRIVE_SPEED, 0)
+        block["flywheel_speed_ref_rad_per_s"] = speed_ref
+        lo, hi = int(periods[0]), int(periods[-1]) + 1
+        if hi <= self._phase_of.shape[0]:
+            self._phase_of[lo:hi], self._run_of[lo:hi], self._speed_of[lo:hi] = phase, run_of, speed_ref
+        self._next = hi
+
+    def _next_run(self, t_s: float, period: int) -> None:
+        ratio = self._runs[self._run][0]
+        if self._run + 1 >= len(self._runs):
+            self._state = "done"
+            self.end_period = min(self.end_period, period)
+            return
+        self._run += 1
+        if self._runs[self._run][0] != ratio:
+            self._ratio_from = ratio
+            self._enter_stream("settle", t_s)
+        else:
+            self._enter_stream("spin-up", t_s)
+
+    def observe(self, samples: np.ndarray) -> None:
+        """Speed reached (spin-up) and flywheel stopped (coast), found at block rate."""
+        o = self.options
+        if samples.shape[0] == 0 or self._state not in ("spin-up", "coast"):
+            return
+        periods = samples["period"]
+        lo, hi = int(periods[0]), int(periods[-1]) + 1
+        if hi > self._phase_of.shape[0]:
+            return
+        phase, run = self._phase_of[lo:hi], self._run_of[lo:hi]
+        w = samples["flywheel_velocity_est_rad_per_s"]
+        t = periods * self.dt_s
+        nxt_t = self._next * self.dt_s
+        if self._state == "spin-up":
+            speed = self._runs[self._run][1]
+            sel = np.nonzero((phase == 2) & (run == self._run))[0]
+            if sel.size:
+                above = w[sel] >= (1.0 - o.speed_tolerance_fraction) * speed
+                since = self._above_since_t
+                ts = t[sel]
+                # when the flywheel last went above the threshold, for each sample
+                last_below = np.maximum.accumulate(np.where(~above, np.arange(sel.size), -1))
+                start_t = np.where(last_below >= 0, ts[np.minimum(last_below + 1, sel.size - 1)], np.nan)
+                if since is not None:
+                    start_t = np.where(last_below < 0, since, start_t)
+                else:
+                    start_t = np.where(last_below < 0, ts[0], start_t)
+                ok = above & (ts - start_t >= o.speed_hold_s)
+                hit = np.nonzero(ok)[0]
+                self._above_since_t = None if not above[-1] else float(start_t[-1])
+                if hit.size:
+                    self._enter_stream("coast", nxt_t)
+            return
+        sel = np.nonzero((phase == 3) & (run == self._run))[0]
+        if sel.size and np.any(np.abs(w[sel]) < o.stop_speed_rad_per_s):
+            self._enter_stream("rest", nxt_t)
+
+    def extra_logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:
+        periods = samples["period"]
+        lo, hi = int(periods[0]), int(periods[-1]) + 1
+        return [self._speed_of[lo:hi].copy(), self._run_of[lo:hi].astype(float)]

@@ -1,0 +1,78 @@
+"""The host side of a set-point stream: plan → set-point blocks → target → sample blocks.
+
+:func:`stream_plan` is the block-rate loop both the in-memory driver and the run loop use::
+
+    documents = plan.begin(rig_info)          # control, compensator and friction documents
+    target.configure(documents)
+    repeat:  setpoints = plan.setpoints(next_period, n)     # made ahead, keyed by target period
+             samples = target.run_block(setpoints)          # the target runs the control
+             plan.observe(samples)                          # reactive plans decide here
+             yield setpoints, samples                       # (trimmed to plan.end_period)
+
+Nothing in it runs per period in Python. With an in-process target the look-ahead is one block
+(:data:`DEFAULT_BLOCK_PERIODS` periods); a remote target is fed further ahead by its transport,
+with the same plan calls.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from dhcvt.acquisition.errors import InterlockTripped
+
+#: Periods per set-point block of an in-process run of a plan that reacts to measurements
+#: (``plan.reactive``; 50 ms at 1 kHz: its reactions lag by at most this) and of one that does not.
+DEFAULT_BLOCK_PERIODS = 50
+NON_REACTIVE_BLOCK_PERIODS = 1000
+
+
+class TargetFaultError(InterlockTripped):
+    """The target put the rig in its safe state (its reason, e.g. ``interlock end_stop: ...``)."""
+
+
+def stream_plan(
+    target: Any,
+    plan: Any,
+    rig_info: Any,
+    *,
+    block_periods: int | None = None,
+    max_periods: int | None = None,
+    interlock_limits: Any = None,
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Run ``plan`` on ``target`` block by block; yield (set-points, samples) of each block.
+
+    Stops after ``plan.end_period`` (or ``max_periods`` periods). A target fault raises
+    :class:`TargetFaultError` after the block holding the tripping period was yielded.
+    """
+    if block_periods is None:
+        block_periods = DEFAULT_BLOCK_PERIODS if getattr(plan, "reactive", True) else NON_REACTIVE_BLOCK_PERIODS
+    if block_periods < 1:
+        raise ValueError(f"stream_plan: block_periods must be >= 1, got {block_periods!r}")
+    documents = plan.begin(rig_info, interlock_limits)
+    target.configure(documents)
+    first = target.next_period
+    while True:
+        last = int(plan.end_period)
+        if max_periods is not None:
+            last = min(last, int(max_periods) - 1)
+        n = min(int(block_periods), last - first + 1)
+        if n <= 0:
+            return
+        setpoints = plan.setpoints(first, n)
+        samples = target.run_block(setpoints)
+        k = samples.shape[0]
+        setpoints = setpoints[:k]
+        plan.observe(samples)
+        end = int(plan.end_period)
+        if k and int(samples["period"][-1]) > end:
+            keep = samples["period"] <= end
+            samples, setpoints = samples[keep], setpoints[keep]
+        yield setpoints, samples
+        if target.fault is not None:
+            raise TargetFaultError(str(target.fault))
+        first += k
+        if k == 0 or first > end:
+            return
