@@ -8,7 +8,11 @@ Measured in the same run, best of ``--repeat``:
 2. SimRig under a simple controller (PD on the motor encoder, hand drill for the first 6 s),
    one Python ``read/write/advance`` per 1 kHz period, as the run loop drives it;
 3. the same Python loop against a stub rig that does no physics (the loop's own overhead);
-4. the CPA plan (``acquisition.plans``) through the in-memory driver, if it is importable.
+4. the CPA plan (``acquisition.plans``, 10 s of table 5.1 then the motion phase) through the
+   in-memory driver with the control on the target: plan set-point blocks, the compiled control
+   step and the physics in one call per block (``acquisition.target``);
+5. the same plan on the old host-paced path (a Python plan step per 1 kHz period);
+6. the same through the run loop into a crash-safe dataset (CSV writer, host interlocks).
 
 It prints each real-time factor and the ratios between them, so the numbers can be compared
 across machines (absolute times drift on a shared machine).
@@ -48,6 +52,18 @@ def command_profile(n: int) -> tuple[np.ndarray, np.ndarray]:
     motor_cmd_rad = 20.0 * np.sin(2 * math.pi * k / 8000.0)  # ±20 rad motor, 8 s period
     drive_Nm = np.where(k < 6000, 1.0, 0.0)  # hand drill for 6 s, then coast
     return motor_cmd_rad, drive_Nm
+
+
+class HostPacedRig:
+    """A SimRig seen without its target: the plans run on the old per-period host path."""
+
+    def __init__(self, rig: SimRig) -> None:
+        self._rig = rig
+        self.control_period_s = rig.control_period_s
+        self.encoders = rig.encoders
+        self.parameters = rig.parameters
+        self.read, self.write, self.advance = rig.read, rig.write, rig.advance
+        self.enter_safe_state, self.describe, self.close = rig.enter_safe_state, rig.describe, rig.close
 
 
 class StubRig:
@@ -125,20 +141,40 @@ def main(argv: list[str] | None = None) -> None:
     rows = [("physics alone (one kernel call)", t_phys), ("SimRig + PD (Python loop at 1 kHz)", t_rig),
             ("Python loop on a stub rig", t_stub)]
 
-    # 4. CPA plan, when the plans package is there
-    try:
-        from dhcvt.acquisition.plans import make_plan
-        from dhcvt.acquisition.plans.driver import drive_plan
-    except ImportError as exc:  # pragma: no cover - depends on the tree
-        print(f"(CPA skipped: {exc})")
-    else:
-        cpa_seconds = args.seconds
+    # 4./5. CPA plan through the in-memory driver: the control on the target (compiled, one call
+    # per block of set-points) against the old host-paced path (a Python plan step per period)
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.plans.driver import drive_plan
 
-        def cpa():
+    cpa_seconds = args.seconds
+
+    def cpa(rig_of):
+        def run():
             plan = make_plan("cpa", motion_time_s=max(1.0, cpa_seconds - 10.0))
-            drive_plan(SimRig(params, encoder_noise=True, seed=1), plan, max_duration_s=cpa_seconds)
+            drive_plan(rig_of(), plan, max_duration_s=cpa_seconds)
+        return run
 
-        rows.append(("CPA plan via drive_plan (controllers + logging)", best_of(1, cpa)))
+    new_rig = lambda: SimRig(params, encoder_noise=True, seed=1)  # noqa: E731
+    old_rig = lambda: HostPacedRig(SimRig(params, encoder_noise=True, seed=1))  # noqa: E731
+    cpa(new_rig)()  # compile / load the caches outside the timing
+    t_cpa = best_of(args.repeat, cpa(new_rig))
+    t_cpa_old = best_of(1, cpa(old_rig))
+    rows.append(("CPA via drive_plan, control on the target (blocks)", t_cpa))
+    rows.append(("CPA via drive_plan, old host-paced per-period path", t_cpa_old))
+
+    # 6. the same through the run loop into a crash-safe dataset (CSV writer, interlocks)
+    import tempfile
+    from pathlib import Path
+
+    from dhcvt.acquisition.run_loop import run_plan
+
+    def cpa_dataset():
+        with tempfile.TemporaryDirectory() as tmp:
+            plan = make_plan("cpa", motion_time_s=max(1.0, cpa_seconds - 10.0))
+            run_plan(new_rig(), plan, Path(tmp) / "cpa", progress=False, max_duration_s=cpa_seconds)
+
+    t_cpa_ds = best_of(args.repeat, cpa_dataset)
+    rows.append(("CPA via run_plan into a dataset (target path)", t_cpa_ds))
 
     for label, (wall, cpu) in rows:
         print(f"  {label:<50s} wall {wall:7.3f} s ({args.seconds / wall:7.1f}x)   "
@@ -148,6 +184,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  ratio physics-alone RTF / SimRig-loop RTF (cpu):   {c_rig / c_phys:6.1f}")
     print(f"  share of the SimRig loop spent outside the kernel: {1 - c_phys / c_rig:6.1%}")
     print(f"  stub-loop overhead / physics time (cpu):           {c_stub / c_phys:6.2f}")
+    print(f"  CPA target path RTF / old host-paced RTF (cpu):    {t_cpa_old[1] / t_cpa[1]:6.1f}")
+    print(f"  CPA target path RTF / old host-paced RTF (wall):   {t_cpa_old[0] / t_cpa[0]:6.1f}")
+    print(f"  CPA target path / physics alone (cpu):             {t_cpa[1] / c_phys:6.2f}")
 
 if __name__ == "__main__":
     main()

@@ -73,22 +73,28 @@ def _drive_stream(rig: Any, target: Any, plan: Any, max_duration_s: float | None
         max_periods = int(round(float(max_duration_s) / dt))
     parts: list[np.ndarray] = []
     columns = tuple(plan.command_columns())
+    names = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + columns
+    names += tuple(f"truth_{k}" for k in TRUTH_FIELDS)
     try:
         try:
             for setpoints, samples in stream_plan(target, plan, info, max_periods=max_periods):
-                t_s = (target.period_origin + samples["period"]) * dt
-                cols = [t_s, samples["flywheel_counts"], samples["load_counts"], samples["motor_counts"]]
-                cols += plan.logged(setpoints, samples)
-                cols += [samples["truth_" + k] for k in TRUTH_FIELDS]
-                parts.append(cols)
+                block = np.empty((samples.shape[0], len(names)))
+                block[:, 0] = (target.period_origin + samples["period"]) * dt
+                block[:, 1] = samples["flywheel_counts"]
+                block[:, 2] = samples["load_counts"]
+                block[:, 3] = samples["motor_counts"]
+                for j, column in enumerate(plan.logged(setpoints, samples)):
+                    block[:, 4 + j] = column
+                base = 4 + len(columns)
+                for j, key in enumerate(TRUTH_FIELDS):
+                    block[:, base + j] = samples["truth_" + key]
+                parts.append(block)
         except TargetFaultError:
             pass  # the target is in its safe state; the log ends at the tripping period
     except BaseException:
         target.enter_safe_state("driver error")
         raise
     target.enter_safe_state("plan done")
-    names = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + columns
-    names += tuple(f"truth_{k}" for k in TRUTH_FIELDS)
-    data = {name: np.concatenate([p[i] for p in parts]) if parts else np.zeros(0)
-            for i, name in enumerate(names)}
-    return pd.DataFrame(data, columns=list(names))
+    values = np.concatenate(parts) if parts else np.zeros((0, len(names)))
+    frame = pd.DataFrame(values, columns=list(names))
+    return frame.astype({name: np.int64 for name in names[1:4]})
