@@ -1,0 +1,57 @@
+/* dhcvt target-side control: one period of the control layers of the DH-CVT rig.
+ *
+ * Portable C99, no dynamic allocation, one state struct. The equations are those of
+ * dhcvt.acquisition.target.reference (servo PD eq. 2.5, torque abstraction eq. 4.2, ratio
+ * controller after Bonilla 2016 with the hysteresis compensator hook and the gravity and
+ * friction feed-forwards, the hand drill's push-only PI, the input motor's friction
+ * feed-forward, the target-side interlocks), in the order of dhcvt.acquisition.target.kernel.
+ * Constants use the flat layout of that kernel (dhcvt_target_layout.h, generated from it).
+ * The row structs have the byte layout of the numpy dtypes SETPOINT_DTYPE and SAMPLE_DTYPE.
+ * Compile with -ffp-contract=off and without -ffast-math to match the Python step.
+ */
+#ifndef DHCVT_TARGET_H
+#define DHCVT_TARGET_H
+
+#include <stdint.h>
+#include "dhcvt_target_layout.h"
+#include "dhcvt_comp.h"
+
+typedef struct {
+    int64_t period;
+    int32_t control_mode, drive_mode, flags, phase_index;
+    double motor_angle_ref_rad, ratio_ref, ref_blend, load_angle_ref_rad, load_accel_ref_rad_per_s2,
+        drive_torque_Nm, flywheel_speed_ref_rad_per_s;
+} dhcvt_setpoint;
+
+typedef struct {
+    int64_t period, flywheel_counts, load_counts, motor_counts;
+    int32_t control_mode, drive_mode, phase_index, status;
+    double motor_torque_Nm, drive_torque_Nm, motor_angle_cmd_rad, ratio_desired, load_angle_ref_rad,
+        servo_torque_Nm, flywheel_velocity_est_rad_per_s, load_velocity_est_rad_per_s,
+        motor_velocity_est_rad_per_s, motor_angle_rad, load_angle_from_start_rad, ratio_measured;
+    double truth[20]; /* NaN on hardware */
+} dhcvt_sample;
+
+typedef struct {
+    int64_t ki[DHCVT_N_KI];
+    double kf[DHCVT_N_KF];
+} dhcvt_target_constants;
+
+typedef struct {
+    int64_t ci[DHCVT_N_CI];
+    double cf[DHCVT_N_CF];
+    dhcvt_comp_state comp;
+} dhcvt_target_state;
+
+/* Before period 0 (the compensator is reset at the first period's motor angle). */
+void dhcvt_target_init(dhcvt_target_state *s);
+
+/* One period: raw counters at its start and its set-point -> the sample row (truth left as is).
+ * Writes the motor torque and the drive torque to apply over the period into out. */
+void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, const dhcvt_setpoint *sp,
+                       int64_t flywheel_counts, int64_t load_counts, int64_t motor_counts, dhcvt_sample *out);
+
+/* Safe state now: drive off, motor holds its angle with the safe torque bound. */
+void dhcvt_target_enter_safe_state(dhcvt_target_state *s, int64_t fault_code);
+
+#endif /* DHCVT_TARGET_H */
