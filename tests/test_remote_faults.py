@@ -19,6 +19,7 @@ from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
 from dhcvt.acquisition.remote.server import SimTargetServer
 from dhcvt.acquisition.rig import RigCommand
 from dhcvt.acquisition.run_loop import run_plan
+from dhcvt.acquisition.sim.testing import HostPaced
 
 SPIN_DOWN_SHORT = {"speeds_rad_per_s": "10", "init_time_s": "0.2", "ratio_settle_s": "0.1",
                    "coast_timeout_s": "1.0", "rest_s": "0.1", "spin_up_timeout_s": "2"}
@@ -30,7 +31,7 @@ COMMANDS = (P.MSG_COMMAND,)
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     path = tmp_path_factory.mktemp("inproc") / "ds"
-    rig = make_rig("sim", seed=SEED)
+    rig = HostPaced(make_rig("sim", seed=SEED))
     try:
         assert run_plan(rig, make_plan("spin-down", **SPIN_DOWN_SHORT), path, progress=False).complete
     finally:

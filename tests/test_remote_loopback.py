@@ -26,6 +26,7 @@ from dhcvt.acquisition.remote.server import SimTargetServer
 from dhcvt.acquisition.rig import RigCommand
 from dhcvt.acquisition.rig_params import RigParams, load_rig_params
 from dhcvt.acquisition.run_loop import run_plan
+from dhcvt.acquisition.sim.testing import HostPaced
 from dhcvt.cli import main
 from dhcvt.datasets.dataset import read_dataset
 
@@ -41,7 +42,7 @@ LOCKSTEP_WATCHDOG_S = 5.0
 def reference(tmp_path_factory):
     """The short spin-down in process on SimRig (the dataset every lock-step run must reproduce)."""
     path = tmp_path_factory.mktemp("inproc") / "ds"
-    rig = make_rig("sim", seed=SEED)
+    rig = HostPaced(make_rig("sim", seed=SEED))
     try:
         result = run_plan(rig, make_plan("spin-down", **SPIN_DOWN_SHORT), path, progress=False)
     finally:
@@ -329,7 +330,7 @@ def test_two_plans_on_one_remote_rig_continue_like_simrig(tmp_path):
                           max_duration_s=0.4)
         return first, second
 
-    sim = make_rig("sim", seed=SEED)
+    sim = HostPaced(make_rig("sim", seed=SEED))
     try:
         two_plans(sim, tmp_path / "sim")
     finally:
