@@ -539,9 +539,9 @@ def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_per
         column = samples[name]
         if column.dtype.kind == "f" and not name.startswith("truth_") and not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])
-            raise InterlockTripped(f"interlock non_finite: {name} = {column[k]!r} at period {int(periods[k])}")
+            raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")
     for name, column in zip(logged_names, logged):
         column = np.asarray(column, dtype=float)
         if not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])
-            raise InterlockTripped(f"interlock non_finite: {name} = {column[k]!r} at period {int(periods[k])}")
+            raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")

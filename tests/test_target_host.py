@@ -1,0 +1,92 @@
+"""The host side of the target path: block interlocks, block writes, block-rate plans."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dhcvt.acquisition.errors import InterlockTripped
+from dhcvt.acquisition.interlocks import InterlockLimits, check_sample_block
+from dhcvt.acquisition.plans import make_plan
+from dhcvt.acquisition.rig_params import load_rig_params
+from dhcvt.acquisition.run_loop import run_plan
+from dhcvt.acquisition.sim import SimRig
+from dhcvt.acquisition.target.blocks import sample_block
+from dhcvt.datasets.dataset import read_dataset
+from dhcvt.datasets.writer import DatasetWriter
+
+PARAMS = load_rig_params("as-built")
+LIMITS = InterlockLimits.from_rig_params(PARAMS)
+
+
+def _block(first: int, n: int) -> np.ndarray:
+    b = sample_block(n)
+    b["period"] = np.arange(first, first + n)
+    for name in b.dtype.names:
+        if not name.startswith("truth_") and b[name].dtype.kind == "f":
+            b[name] = 0.0
+    return b
+
+
+def test_block_interlocks_use_the_target_period_counter():
+    check_sample_block(_block(100, 50), LIMITS, 100)
+    gap = _block(100, 50)
+    gap["period"][20:] += 3  # three periods missing inside the block
+    with pytest.raises(InterlockTripped, match="interlock watchdog: sample missing: target period jumped from 119 to 123"):
+        check_sample_block(gap, LIMITS, 100)
+    with pytest.raises(InterlockTripped, match="jumped from 99 to 101"):
+        check_sample_block(_block(101, 5), LIMITS, 100)  # the first period of the block is missing
+    hot = _block(0, 10)
+    hot["motor_torque_Nm"][4] = 2.0 * LIMITS.motor_torque_limit_Nm
+    with pytest.raises(InterlockTripped, match="interlock torque_limit: motor torque .* at period 4"):
+        check_sample_block(hot, LIMITS, 0)
+    nan = _block(0, 10)
+    nan["ratio_measured"][7] = np.nan
+    with pytest.raises(InterlockTripped, match="interlock non_finite: ratio_measured = nan at period 7"):
+        check_sample_block(nan, LIMITS, 0)
+    with pytest.raises(InterlockTripped, match="interlock non_finite: servo_torque_Nm = inf at period 2"):
+        check_sample_block(_block(0, 5), LIMITS, 0, [np.array([0.0, 0.0, np.inf, 0.0, 0.0])], ["servo_torque_Nm"])
+
+
+def test_append_block_writes_the_same_bytes_as_rows(tmp_path, rng):
+    columns = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "motor_torque_Nm", "ratio_measured")
+    n = 700
+    values = np.empty((n, len(columns)))
+    values[:, 0] = np.arange(n) * 0.001
+    values[:, 1:4] = rng.integers(0, 2**32, size=(n, 3))
+    values[:, 4] = rng.normal(size=n) * 10.0 ** rng.integers(-8, 4, size=n)
+    values[:, 5] = rng.normal(size=n)
+    values[123, 5] = np.nan  # declined by the compiled formatter: that block goes row by row
+    encoders = {name: (2000, 32) for name in ("flywheel", "load", "motor")}
+    texts = []
+    for mode in ("rows", "blocks"):
+        w = DatasetWriter(tmp_path / mode, columns, experiment="x", parameters={}, encoders=encoders).open()
+        if mode == "rows":
+            for row in values.tolist():
+                w.append((row[0], int(row[1]), int(row[2]), int(row[3]), row[4], row[5]))
+        else:
+            for i in range(0, n, 100):
+                w.append_block(values[i:i + 100])
+        w.close()
+        texts.append((tmp_path / mode / "data.csv").read_bytes())
+    assert texts[0] == texts[1]
+    assert texts[1].count(b"\n") == n + 1  # header + every row
+
+
+def test_in_process_run_logs_every_period_with_the_plan_columns(tmp_path):
+    result = run_plan(SimRig(PARAMS, seed=4), make_plan("staircase", ratio_min=-0.5, ratio_max=0.5, step=0.5),
+                      tmp_path / "st", progress=False)
+    assert result.complete
+    ds = read_dataset(tmp_path / "st")
+    t = ds.data["t_s"].to_numpy()
+    assert np.allclose(np.diff(t), PARAMS.control_period_s)  # no gap: one row per target period
+    for column in ("motor_angle_cmd_rad", "ratio_desired", "drive_torque_Nm", "motor_torque_Nm", "phase_index",
+                   "ratio_measured", "flywheel_velocity_est_rad_per_s", "load_velocity_est_rad_per_s",
+                   "level_index", "level_settled_flag", "truth_sphere_angle_rad"):
+        assert column in ds.data.columns
+    # the levels were left when settled (block rate), each after at least min_hold_s of holding
+    hold = ds.data[ds.data["phase_index"] == 2]
+    levels = hold.groupby("level_index")["t_s"].agg(["min", "max"])
+    assert len(levels) == 5 and np.all(levels["max"] - levels["min"] >= 1.5 - 1e-9)
+    assert hold["level_settled_flag"].sum() > 0
+    assert ds.meta["control"] == "target"
