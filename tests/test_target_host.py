@@ -90,3 +90,37 @@ def test_in_process_run_logs_every_period_with_the_plan_columns(tmp_path):
     assert len(levels) == 5 and np.all(levels["max"] - levels["min"] >= 1.5 - 1e-9)
     assert hold["level_settled_flag"].sum() > 0
     assert ds.meta["control"] == "target"
+
+
+@pytest.mark.parametrize("lookahead", [0, 500])
+def test_reactive_spin_down_with_the_set_points_half_a_second_ahead(lookahead):
+    """The spin-down's "speed reached" and "stopped" decisions at block rate, also with 0.5 s of
+    set-points already made ahead (as for a remote target): every coast still runs to rest."""
+    from dhcvt.acquisition.plan import RigInfo
+    from dhcvt.acquisition.target.host import stream_plan
+
+    plan = make_plan("spin-down", speeds_rad_per_s=(20.0, 10.0))
+    rig = SimRig(PARAMS, seed=6)
+    info = RigInfo(PARAMS.control_period_s, PARAMS.encoders, PARAMS)
+    blocks = list(stream_plan(rig.target(), plan, info, lookahead_periods=lookahead))
+    samples = np.concatenate([b for _, b in blocks])
+    assert np.array_equal(samples["period"], np.arange(samples.shape[0]))
+    phase, run = samples["phase_index"], plan.logged(*map(np.concatenate, zip(*blocks)))[-1]
+    w = samples["flywheel_velocity_est_rad_per_s"]
+    for r in (0, 1):
+        spin = (phase == 2) & (run == r)
+        coast = np.nonzero((phase == 3) & (run == r))[0]
+        target = (20.0, 10.0)[r]
+        assert w[spin].max() >= 0.98 * target  # the speed was reached before the drill was removed
+        assert coast.size and abs(w[coast[-1]]) < 0.5 + 0.2  # and the coast ran until it stopped
+        # the coast started within one block + the look-ahead of the speed having been held for
+        # speed_hold_s (0.3 s above 98 % of the target, counted here from the samples)
+        idx = np.nonzero(spin)[0]
+        above = w[idx] >= 0.98 * target
+        held = np.zeros(idx.size, dtype=int)
+        for i in range(idx.size):
+            held[i] = held[i - 1] + 1 if above[i] and i else int(above[i])
+        k_held = idx[np.nonzero(held * PARAMS.control_period_s >= 0.3 - 1e-9)[0][0]]
+        delay_s = (coast[0] - k_held) * PARAMS.control_period_s
+        assert 0.0 <= delay_s <= 0.05 + lookahead * 1e-3 + 0.002, delay_s
+    assert int(samples["period"][-1]) == plan.end_period

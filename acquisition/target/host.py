@@ -41,27 +41,44 @@ def stream_plan(
     block_periods: int | None = None,
     max_periods: int | None = None,
     interlock_limits: Any = None,
+    lookahead_periods: int = 0,
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """Run ``plan`` on ``target`` block by block; yield (set-points, samples) of each block.
 
     Stops after ``plan.end_period`` (or ``max_periods`` periods). A target fault raises
     :class:`TargetFaultError` after the block holding the tripping period was yielded.
+
+    ``lookahead_periods`` makes the set-points that many periods ahead of the target before
+    it runs them, as a remote target's buffer is kept full (DESIGN §4: ≥ 0.5 s); the plan
+    then sees the samples of a period only after it has made the set-points of the following
+    look-ahead (its reactions lag by that much). 0: one block ahead (in process).
     """
     if block_periods is None:
         block_periods = DEFAULT_BLOCK_PERIODS if getattr(plan, "reactive", True) else NON_REACTIVE_BLOCK_PERIODS
     if block_periods < 1:
         raise ValueError(f"stream_plan: block_periods must be >= 1, got {block_periods!r}")
+    if lookahead_periods < 0:
+        raise ValueError(f"stream_plan: lookahead_periods must be >= 0, got {lookahead_periods!r}")
     documents = plan.begin(rig_info, interlock_limits)
     target.configure(documents)
     first = target.next_period
+    made = first  # first period not yet made
+    queue: list[np.ndarray] = []
     while True:
         last = int(plan.end_period)
         if max_periods is not None:
             last = min(last, int(max_periods) - 1)
-        n = min(int(block_periods), last - first + 1)
-        if n <= 0:
+        # make set-points up to the look-ahead (at least the next block)
+        while made <= last and (not queue or made - first < lookahead_periods + block_periods):
+            n = min(int(block_periods), last - made + 1)
+            queue.append(plan.setpoints(made, n))
+            made += n
+        if not queue:
             return
-        setpoints = plan.setpoints(first, n)
+        setpoints = queue.pop(0)
+        if int(setpoints["period"][0]) > last:
+            return
+        setpoints = setpoints[setpoints["period"] <= last]
         samples = target.run_block(setpoints)
         k = samples.shape[0]
         setpoints = setpoints[:k]
