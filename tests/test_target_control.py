@@ -235,3 +235,19 @@ def test_enter_safe_state_by_request_keeps_drive_off():
     hold = target.run_hold(100)
     assert np.all(hold["drive_torque_Nm"] == 0.0) and np.all(hold["status"] & STATUS_SAFE)
     assert hold["truth_drive_torque_applied_Nm"][-1] == 0.0
+
+
+@pytest.mark.parametrize("kind", ["analytic", "bracketing"])
+def test_the_documents_alone_reproduce_the_run(kind):
+    """What a remote target gets is the JSON documents, not the host's objects: a target
+    configured from ``to_dict()`` of them runs the same CPA, bit for bit."""
+    plan = _cpa_plan(_compensator(kind), motion_time_s=2.0)
+    docs, sp, out = _run_on_target(plan, SimRig(PARAMS, seed=8).target(), block=1000)
+    plain = TargetDocuments.from_dict(docs.to_dict())
+    assert plain.compensator is not None and plain.friction is not None and not plain.objects
+    target = SimRig(PARAMS, seed=8).target()
+    target.configure(plain)
+    assert target.compiled
+    again = target.run_block(sp)
+    for name in SAMPLE_DTYPE.names:
+        assert np.array_equal(again[name], out[name], equal_nan=True), name

@@ -602,12 +602,26 @@ class CPAPlan(ControlledPlan):
 
 
 def _compensator_document(spec: Any) -> dict[str, Any] | None:
-    """The compensator JSON as a document when the option is a path (what UPLOAD sends)."""
+    """The compensator as a document (what UPLOAD sends): the JSON of a path, or the document of
+    one of the hysteresis package's compensators; None for any other object (it can only run
+    in process, on the target's Python step)."""
     if isinstance(spec, (str, Path)):
         try:
             return json.loads(Path(spec).read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError) as exc:
             raise InvalidParameterError(f"{spec}: cannot read compensator JSON ({exc})") from exc
+    from dhcvt.hysteresis.inverse import Compensator
+    from dhcvt.hysteresis.io import CompensatorDocument, _software_version
+
+    if isinstance(spec, Compensator):
+        inverse = spec.inverse
+        doc = CompensatorDocument(
+            model=inverse.forward, inverse=inverse, input_name="motor_angle_rad", input_unit="rad",
+            output_name="sphere_angle_rad", output_unit="rad", valid_input_range=inverse.valid_input_range,
+            fit_metrics=None, provenance={"sources": [], "software": "dhcvt", "software_version": _software_version(),
+                                          "created_utc": "1970-01-01T00:00:00Z", "note": "in-memory compensator"},
+        )
+        return json.loads(json.dumps(doc.to_dict(), allow_nan=False))
     return None
 
 
@@ -616,7 +630,8 @@ def _friction_document(input_ff: Any, output_ff: Any) -> dict[str, Any] | None:
     doc: dict[str, Any] = {}
     for section, ff in (("input", input_ff), ("output", output_ff)):
         if isinstance(ff, CoulombViscousFeedForward):
-            doc[section] = {"coulomb_torque_Nm": ff.coulomb_torque_Nm, "viscous_Nm_s_per_rad": ff.viscous_Nm_s_per_rad}
+            doc[section] = {"coulomb_torque_Nm": ff.coulomb_torque_Nm, "viscous_Nm_s_per_rad": ff.viscous_Nm_s_per_rad,
+                            "smoothing_velocity_rad_per_s": ff.smoothing_velocity_rad_per_s, "fraction": ff.fraction}
     return doc or None
 
 

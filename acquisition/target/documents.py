@@ -143,7 +143,8 @@ def friction_section(doc: Any, section: str) -> tuple[float, float] | None:
 
 def friction_feedforwards(documents: Any, fraction: float) -> tuple[Any, Any]:
     """(input, output) friction feed-forwards: ``documents.objects`` entries (even None) override
-    the friction document's sections, which become Coulomb-viscous feed-forwards at ``fraction``."""
+    the friction document's sections, which become Coulomb-viscous feed-forwards at ``fraction``
+    (or at a section's own ``fraction`` and ``smoothing_velocity_rad_per_s`` when it has them)."""
     from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward
 
     objects = documents.objects
@@ -153,5 +154,12 @@ def friction_feedforwards(documents: Any, fraction: float) -> tuple[Any, Any]:
             out.append(objects[name])
             continue
         sec = friction_section(documents.friction, section)
-        out.append(None if sec is None else CoulombViscousFeedForward(sec[0], sec[1], fraction=fraction))
+        if sec is None:
+            out.append(None)
+            continue
+        part = documents.friction[section]
+        # optional keys of a feed-forward written by the host (a fit document has neither)
+        smoothing = float(part.get("smoothing_velocity_rad_per_s", 0.5))
+        share = float(part.get("fraction", fraction))
+        out.append(CoulombViscousFeedForward(sec[0], sec[1], smoothing, share))
     return out[0], out[1]
