@@ -90,6 +90,11 @@ class TargetDocuments:
     friction : Mapping | None
         The friction JSON document of ``dhcvt fit friction`` (sections ``input``, ``output``); None:
         no input-motor friction feed-forward.
+    objects : Mapping
+        In-process only, never sent: plugged-in objects (``compensator``, ``input_friction``,
+        ``output_friction``) that replace what the documents would build, e.g. a test's own
+        compensator model. A target given only the documents (:meth:`to_dict`) builds the same
+        layers from them whenever the objects are the package's own kinds.
     """
 
     control: Mapping[str, Any]

@@ -26,7 +26,7 @@ from dhcvt.acquisition.control.encoders import EncoderTriple
 from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward
 from dhcvt.acquisition.control.servo import ServoPDParams, tustin_lead_lag
 from dhcvt.acquisition.errors import RigError
-from dhcvt.acquisition.rig import EncoderSpec
+from dhcvt.acquisition.rig import EncoderSpec, RigCommand
 from dhcvt.acquisition.sim import physics as ph
 from dhcvt.acquisition.target import kernel as K
 from dhcvt.acquisition.target.blocks import (
@@ -356,7 +356,6 @@ class SimTarget:
         rig, ctl = self.rig, self._reference
         n = block.shape[0]
         out = np.empty(n, dtype=SAMPLE_DTYPE)
-        names = SAMPLE_DTYPE.names
         done = 0
         for k in range(n):
             sample = rig.read()
@@ -364,8 +363,6 @@ class SimTarget:
             row = ctl.step(block[k], sample.flywheel_counts, sample.load_counts, sample.motor_counts)
             values = row + tuple(sample.truth[key] for key in _TRUTH_KEYS)
             out[k] = values
-            from dhcvt.acquisition.rig import RigCommand
-
             rig.write(RigCommand(float(row[8]), float(row[9])))
             rig.advance()
             self._next += 1
@@ -374,7 +371,6 @@ class SimTarget:
                 if self._fault is None:
                     self._fault = ctl.fault
                 break
-        del names
         return out[:done]
 
     def describe(self) -> dict[str, Any]:
