@@ -61,3 +61,39 @@ class Plan(Protocol):
     def step(self, sample: RigSample) -> PlanStep:
         """Command for the period that starts at ``sample.t_s``."""
         ...
+
+
+@runtime_checkable
+class StreamPlan(Plan, Protocol):
+    """A plan as a set-point stream: what the target should follow, made ahead, block by block.
+
+    The control layers run on the target every period (``acquisition.target``); the host calls
+    these at block rate only (``acquisition.target.host.stream_plan``)::
+
+        documents = plan.begin(rig_info, interlock_limits)   # TargetDocuments for the target
+        setpoints = plan.setpoints(first_period, n)           # SETPOINT_DTYPE rows, in period order
+        plan.observe(samples)                                 # SAMPLE_DTYPE rows, in period order
+        columns = plan.logged(setpoints, samples)             # command_columns() for the dataset
+        plan.end_period                                       # last period to log (may decrease)
+
+    ``setpoints`` may run ahead of ``observe`` by any look-ahead: a plan that reacts to
+    measurements applies its decision from the first period it has not made yet.
+    """
+
+    end_period: int
+
+    def begin(self, rig: RigInfo, interlock_limits: Any = None) -> Any:
+        """Reset; return the ``TargetDocuments`` (control, compensator, friction)."""
+        ...
+
+    def setpoints(self, first_period: int, n_periods: int) -> Any:
+        """The next block of set-points."""
+        ...
+
+    def observe(self, samples: Any) -> None:
+        """React to a block of samples."""
+        ...
+
+    def logged(self, setpoints: Any, samples: Any) -> list[Any]:
+        """The logged command columns of a block (arrays, ``command_columns()`` order)."""
+        ...

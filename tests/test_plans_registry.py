@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from dhcvt.acquisition.plan import Plan
+from dhcvt.acquisition.plan import Plan, StreamPlan
 from dhcvt.acquisition.plans import (
     BASE_COLUMNS,
     PLAN_NAMES,
@@ -73,6 +73,7 @@ def test_string_options_are_converted_and_bad_values_named():
 def test_defaults_are_documented_and_json_serialisable(name):
     plan = make_plan(name)
     assert isinstance(plan, Plan)
+    assert isinstance(plan, StreamPlan)  # every plan is also a set-point stream for the target
     assert plan.name == name
     params = plan.parameters()
     json.dumps(params, allow_nan=False)

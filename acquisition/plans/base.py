@@ -326,6 +326,8 @@ class ControlledPlan:
     #: Whether the plan reacts to measurements at block rate (:meth:`observe`); a plan that does
     #: not can be sent in long blocks.
     reactive: ClassVar[bool] = False
+    #: Last target period to log (set by :meth:`begin`; a reactive plan may lower it).
+    end_period: int = -1
     options_class: ClassVar[type[PlanOptions]] = PlanOptions
     extra_columns: ClassVar[tuple[str, ...]] = ()
 
