@@ -545,3 +545,60 @@ def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_per
         if not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])
             raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")
+
+
+class BlockInterlocks:
+    """The host's interlocks on the sample blocks of one run, with the state they carry across blocks.
+
+    Each :meth:`check` runs :func:`check_sample_block` (period counter, torque limit, non-finite)
+    and the frozen-counter ``watchdog``: a counter that has not changed for
+    ``frozen_counter_timeout_s`` while the torque of its actuator over those periods stayed at or
+    above ``frozen_torque_fraction`` of its limit (motor counter: motor torque; flywheel counter:
+    drive torque, when a drive torque limit is set) — a broken encoder or a blocked shaft.
+    """
+
+    def __init__(self, limits: InterlockLimits, control_period_s: float) -> None:
+        self.limits = limits
+        self.control_period_s = float(control_period_s)
+        self.expected_period = 0
+        lim = limits
+        self._channels = [("motor", "motor_counts", "motor_torque_Nm", lim.frozen_torque_fraction * lim.motor_torque_limit_Nm)]
+        if lim.drive_torque_limit_Nm is not None:
+            self._channels.append(("flywheel", "flywheel_counts", "drive_torque_Nm",
+                                   lim.frozen_torque_fraction * lim.drive_torque_limit_Nm))
+        # per channel: (last counter, torque applied over the last period, period of the last
+        # sample that was not frozen)
+        self._state: dict[str, tuple[int | None, float, int]] = {c[0]: (None, 0.0, -1) for c in self._channels}
+
+    def check(self, samples: Any, logged: Sequence[Any] = (), logged_names: Sequence[str] = ()) -> None:
+        """Check one sample block (in period order); raises :class:`InterlockTripped`."""
+        import numpy as np
+
+        check_sample_block(samples, self.limits, self.expected_period, logged, logged_names)
+        n = samples.shape[0]
+        if n == 0:
+            return
+        periods = samples["period"].astype(np.int64)
+        self.expected_period = int(periods[-1]) + 1
+        timeout_periods = self.limits.frozen_counter_timeout_s / self.control_period_s
+        for name, count_field, torque_field, push_Nm in self._channels:
+            counts = samples[count_field]
+            torque = samples[torque_field]
+            last, last_torque, start = self._state[name]
+            prev_counts = np.concatenate([[counts[0] if last is None else last], counts[:-1]])
+            prev_torque = np.concatenate([[last_torque], torque[:-1]])  # the torque leading into each sample
+            frozen = (counts == prev_counts) & (np.abs(prev_torque) >= push_Nm)
+            if last is None:
+                frozen[0] = False  # the run's first sample has nothing to compare with
+            resets = np.where(frozen, -1, periods)
+            begun = np.maximum.accumulate(np.concatenate([[start], resets]))[1:]
+            duration = periods - begun
+            trip = np.nonzero(frozen & (duration >= timeout_periods - 1e-9))[0]
+            if trip.size:
+                k = int(trip[0])
+                raise InterlockTripped(
+                    f"interlock watchdog: {name} counter frozen at {int(counts[k])} for "
+                    f"{duration[k] * self.control_period_s:.3f} s while {float(prev_torque[k]):.4f} N·m is commanded "
+                    f"(target period {int(periods[k])})"
+                )
+            self._state[name] = (int(counts[-1]), float(torque[-1]), int(begun[-1]))

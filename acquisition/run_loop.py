@@ -428,13 +428,14 @@ def _run_stream(
     """:func:`run_plan` on the target path: set-point blocks out, sample blocks in, block rate.
 
     The control layers run in ``target`` (:mod:`acquisition.target`) every period; here, per
-    block: the plan makes the set-points and reacts to the samples (:func:`acquisition.target.host.stream_plan`),
-    the host interlocks check the block (:func:`acquisition.interlocks.check_sample_block`),
-    the block goes to the crash-safe writer in one piece, and the progress bar is updated. The
-    target trips its own interlocks within the period; the run then ends ``aborted`` with
-    every sample up to the tripping period in the dataset.
+    block: the plan makes the set-points and reacts to the samples
+    (:func:`acquisition.target.host.stream_plan`), the host interlocks
+    (:class:`acquisition.interlocks.BlockInterlocks`: period counter, torque limit, non-finite,
+    frozen counters) check the block, the block goes to the crash-safe writer in one piece, and
+    the progress bar is updated. The target trips its own interlocks within the period; the run
+    then ends ``aborted`` with every sample up to the tripping period in the dataset.
     """
-    from dhcvt.acquisition.interlocks import check_sample_block
+    from dhcvt.acquisition.interlocks import BlockInterlocks
     from dhcvt.acquisition.target.blocks import TRUTH_FIELDS
     from dhcvt.acquisition.target.host import stream_plan
 
@@ -499,7 +500,7 @@ def _run_stream(
                 bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)
             reason: str | None = None
             n_cols = len(columns)
-            expected = 0
+            block_interlocks = BlockInterlocks(limits, period_s)
             logged_periods = 0
             for setpoints, samples in stream_plan(target, plan, info, max_periods=max_periods, interlock_limits=limits):
                 n = samples.shape[0]
@@ -511,8 +512,7 @@ def _run_stream(
                         f"plan {plan.name!r} returned {len(logged)} logged columns; expected "
                         f"{len(command_columns)} for command_columns {list(command_columns)}"
                     )
-                check_sample_block(samples, limits, expected, logged, command_columns)
-                expected = int(samples["period"][-1]) + 1
+                block_interlocks.check(samples, logged, command_columns)
                 values = np.empty((n, n_cols))
                 values[:, 0] = (target.period_origin + samples["period"]) * period_s
                 values[:, 1] = samples["flywheel_counts"]

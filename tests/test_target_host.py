@@ -124,3 +124,33 @@ def test_reactive_spin_down_with_the_set_points_half_a_second_ahead(lookahead):
         delay_s = (coast[0] - k_held) * PARAMS.control_period_s
         assert 0.0 <= delay_s <= 0.05 + lookahead * 1e-3 + 0.002, delay_s
     assert int(samples["period"][-1]) == plan.end_period
+
+
+def _pushing_block(first: int, n: int, counts: np.ndarray, torque_Nm: float) -> np.ndarray:
+    b = _block(first, n)
+    b["motor_counts"] = counts
+    b["motor_torque_Nm"] = torque_Nm
+    b["flywheel_counts"] = np.arange(first, first + n)  # the flywheel turns
+    return b
+
+
+def test_frozen_motor_counter_while_pushing_trips_the_watchdog_across_blocks():
+    from dhcvt.acquisition.interlocks import BlockInterlocks
+
+    push = LIMITS.frozen_torque_fraction * LIMITS.motor_torque_limit_Nm
+    timeout = int(round(LIMITS.frozen_counter_timeout_s / PARAMS.control_period_s))
+    # counter moving, torque high: fine; then frozen for less than the timeout: fine
+    guard = BlockInterlocks(LIMITS, PARAMS.control_period_s)
+    guard.check(_pushing_block(0, 100, np.arange(100), push))
+    guard.check(_pushing_block(100, timeout - 10, np.full(timeout - 10, 99), push))
+    # ... and still frozen in the next block: trips once the freeze lasts the timeout
+    with pytest.raises(InterlockTripped, match=r"interlock watchdog: motor counter frozen at 99 for 0\.500 s"):
+        guard.check(_pushing_block(100 + timeout - 10, 100, np.full(100, 99), push))
+    # frozen as long, but with a torque below the fraction of the limit: a motor at rest, no trip
+    rest = BlockInterlocks(LIMITS, PARAMS.control_period_s)
+    rest.check(_pushing_block(0, 3 * timeout, np.full(3 * timeout, 7), 0.5 * push))
+    # a counter that moves once inside the window restarts the count
+    moving = BlockInterlocks(LIMITS, PARAMS.control_period_s)
+    counts = np.full(2 * timeout - 20, 5)
+    counts[timeout - 20:] = 6
+    moving.check(_pushing_block(0, counts.size, counts, push))
