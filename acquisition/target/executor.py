@@ -29,8 +29,10 @@ Interface (:class:`TargetExecutor`; names are stable, the transport is written a
     ends there (the samples up to and including the tripping period are returned) and
     :attr:`fault` holds the reason; later blocks are refused until :meth:`configure` again.
 ``run_hold(n_periods) -> samples``
-    Advance ``n_periods`` with no set-point from the host (buffer underrun): the target holds the
-    last set-point's motor reference in ``MODE_HOLD`` with the drive off (``STATUS_HOLD_FILL``).
+    Advance ``n_periods`` with no set-point from the host (buffer underrun): ``MODE_HOLD`` (the
+    motor held at the angle it has when the hold begins) with the drive off, every row flagged
+    ``STATUS_HOLD_FILL``. The transport decides when an underrun becomes the safe state (its
+    watchdog) and calls :meth:`enter_safe_state`.
 ``enter_safe_state(reason)``
     Enter the safe state now (never raises): drive torque off, the motor holds the angle it has
     with its torque bounded by the control document's ``safe_motor_torque_limit_Nm``. The
