@@ -436,7 +436,6 @@ def _run_stream(
     then ends ``aborted`` with every sample up to the tripping period in the dataset.
     """
     from dhcvt.acquisition.interlocks import BlockInterlocks
-    from dhcvt.acquisition.target.blocks import TRUTH_FIELDS
     from dhcvt.acquisition.target.host import stream_plan
 
     wall_start_s = time.monotonic()
@@ -459,7 +458,7 @@ def _run_stream(
             info = RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=rig.parameters)
             command_columns = tuple(plan.command_columns())
             description = dict(rig.describe())
-            available = TRUTH_FIELDS if getattr(rig, "backend", "") == "sim" else ()
+            available = tuple(getattr(target, "truth_channels", ()))  # the simulator's; none on hardware
             if truth_channels is None:
                 truth_keys = tuple(available)
             else:

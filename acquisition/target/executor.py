@@ -37,6 +37,9 @@ Interface (:class:`TargetExecutor`; names are stable, the transport is written a
     Enter the safe state now (never raises): drive torque off, the motor holds the angle it has
     with its torque bounded by the control document's ``safe_motor_torque_limit_Nm``. The
     reason is kept in :attr:`fault`. Subsequent :meth:`run_hold` calls keep the rig there.
+``truth_channels`` (optional)
+    Names (without ``truth_``) of the truth fields the target fills; a simulator target gives
+    :data:`~acquisition.target.blocks.TRUTH_FIELDS`, hardware none (the fields stay NaN).
 ``fault``
     None, or the text of the fault that put the target in its safe state
     (``"interlock end_stop: ..."``, ``"interlock overspeed: ..."``, ``"interlock non_finite: ..."``,

@@ -32,6 +32,7 @@ from dhcvt.acquisition.target import kernel as K
 from dhcvt.acquisition.target.blocks import (
     SAMPLE_DTYPE,
     STATUS_HOLD_FILL,
+    TRUTH_FIELDS,
     BlockError,
     check_setpoint_block,
     sample_block,
@@ -232,6 +233,11 @@ class SimTarget:
     @property
     def fault(self) -> str | None:
         return self._fault
+
+    @property
+    def truth_channels(self) -> tuple[str, ...]:
+        """The ``truth_*`` fields this target fills (the simulator's truth; names without the prefix)."""
+        return TRUTH_FIELDS
 
     @property
     def compiled(self) -> bool:
