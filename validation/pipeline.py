@@ -7,7 +7,9 @@ Steps (each writes under ``OUT``):
    (input and output friction), ``friction-sweep`` (reconfiguration friction);
 2. ``fit/friction.json`` (:func:`ident.friction.fit_friction_datasets`) and
    ``fit/compensator.json`` (:func:`ident.hysteresis_fit.fit_hysteresis_datasets`), with figures;
-3. ``export/c/``: C source of the compensator (:func:`hysteresis.write_c`);
+3. ``export/c/``: C source of the compensator (:func:`hysteresis.write_c`); ``export/target-c/``:
+   the target-side control in C with the compensator and friction documents baked in
+   (:func:`acquisition.target.cexport.write_target_c`);
 4. ``validation/``: staircase and CPA runs with and without compensation
    (:func:`acquisition.validation.run_validation`), ``metrics.json``;
 5. ``report.html``: self-contained report (figures before/after, metrics, acceptance checks).
@@ -101,6 +103,17 @@ def _run_identification(out: Path, plans: Any, *, backend: str, rig: str, seed: 
     return paths
 
 
+def _cpa_documents(rig: str, compensator: Path, friction: Path, cpa_options: Mapping[str, Any]) -> Any:
+    """The documents of the compensated CPA run (what the target is given), for the C export."""
+    from dhcvt.acquisition.plan import RigInfo
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.rig_params import load_rig_params
+
+    params = load_rig_params(rig)
+    plan = make_plan("cpa", compensator=str(compensator), input_friction=str(friction), **dict(cpa_options))
+    return plan.begin(RigInfo(params.control_period_s, params.encoders, params))
+
+
 def run_demo(
     out_dir: str | os.PathLike[str],
     *,
@@ -132,6 +145,7 @@ def run_demo(
         Receives one line per step.
     """
     from dhcvt import hysteresis
+    from dhcvt.acquisition.target.cexport import write_target_c
     from dhcvt.validation.report_html import write_html_report
     from dhcvt.validation.runs import run_validation
     from dhcvt.ident.friction import fit_friction_datasets
@@ -180,6 +194,9 @@ def run_demo(
     c_files = tuple(hysteresis.write_c(out / "export" / "c", doc.inverse, input_name=doc.input_name,
                                        output_name=doc.output_name))
     log(f"  {comp_path}; C source: {', '.join(Path(p).name for p in c_files)}")
+    target_c_dir = out / "export" / "target-c"
+    write_target_c(target_c_dir, _cpa_documents(rig, comp_path, friction_path, conf["cpa"]))
+    log(f"  target-side control in C, compensator and friction baked in: {target_c_dir}")
 
     log("[4/5] validate: staircase and CPA, compensation off and on")
     val = run_validation(out / "validation", compensator=comp_path, friction=friction_path, backend=backend,
