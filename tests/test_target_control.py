@@ -251,3 +251,27 @@ def test_the_documents_alone_reproduce_the_run(kind):
     again = target.run_block(sp)
     for name in SAMPLE_DTYPE.names:
         assert np.array_equal(again[name], out[name], equal_nan=True), name
+
+
+@pytest.mark.parametrize("force_reference", [False, True])
+def test_sim_target_passes_the_executor_conformance_checks(force_reference):
+    from dhcvt.acquisition.target.conformance import check_executor
+
+    plan = make_plan("ratio-test")
+    docs = plan.begin(RigInfo(PARAMS.control_period_s, PARAMS.encoders, PARAMS))
+    check_executor(lambda: SimTarget(PARAMS, seed=2, force_reference=force_reference), docs,
+                   reference=lambda: SimTarget(PARAMS, seed=2))
+
+
+def test_conformance_checks_catch_a_target_that_applies_late_blocks():
+    from dhcvt.acquisition.target.conformance import check_executor
+
+    class Careless(SimTarget):
+        def run_block(self, setpoints):  # re-bases any block onto its next period: applies late ones
+            setpoints = setpoints.copy()
+            setpoints["period"] = np.arange(self.next_period, self.next_period + setpoints.shape[0])
+            return super().run_block(setpoints)
+
+    docs = make_plan("ratio-test").begin(RigInfo(PARAMS.control_period_s, PARAMS.encoders, PARAMS))
+    with pytest.raises(AssertionError, match="late set-point block must be refused"):
+        check_executor(lambda: Careless(PARAMS, seed=2), docs)

@@ -10,5 +10,8 @@
   definition);
 * :mod:`~acquisition.target.kernel` — the same step compiled (numba), with the simulator's physics
   in the same call;
-* :mod:`~acquisition.target.sim_target` — the simulator as a target (``--backend sim``, serve-sim).
+* :mod:`~acquisition.target.sim_target` — the simulator as a target (``--backend sim``, serve-sim);
+* :mod:`~acquisition.target.host` — the host's block-rate loop (plan → set-points → target → samples);
+* :mod:`~acquisition.target.cexport` — the same step in C (``c/``) with the documents baked in;
+* :mod:`~acquisition.target.conformance` — checks any executor against the interface.
 """
