@@ -275,3 +275,31 @@ def test_conformance_checks_catch_a_target_that_applies_late_blocks():
     docs = make_plan("ratio-test").begin(RigInfo(PARAMS.control_period_s, PARAMS.encoders, PARAMS))
     with pytest.raises(AssertionError, match="late set-point block must be refused"):
         check_executor(lambda: Careless(PARAMS, seed=2), docs)
+
+
+def test_wrapping_16_bit_counters_and_the_other_rig_give_the_same_step_in_both():
+    """Counters that wrap many times in a run (16 bits; the flywheel's 36 rad/s is 2.5 wraps per s
+    at 4096 counts/rev) and the as-simulated rig: compiled step = Python step."""
+    import dataclasses
+
+    from dhcvt.acquisition.rig import EncoderSpec
+
+    base = load_rig_params("as-simulated")
+    params = dataclasses.replace(base, encoders={"flywheel": EncoderSpec(4096, 16), "load": EncoderSpec(2000, 16),
+                                                 "motor": EncoderSpec(1024, 16)})
+    plan = make_plan("cpa", motion_time_s=3.0, compensator=_compensator("analytic"))
+    rig = SimRig(params, seed=9)
+    target = rig.target()
+    docs = plan.begin(RigInfo(params.control_period_s, params.encoders, params))
+    target.configure(docs)
+    sp = plan.setpoints(0, plan.end_period + 1)
+    out = target.run_block(sp)
+    flywheel = out["flywheel_counts"]
+    assert flywheel.max() < 2**16 and np.sum(np.diff(flywheel) < -2**15) >= 10  # it wrapped, often
+    counts = np.stack([out["flywheel_counts"], out["load_counts"], out["motor_counts"]], axis=1)
+    ref = run_recorded(docs, sp, counts)
+    for name in ("motor_torque_Nm", "drive_torque_Nm", "motor_angle_cmd_rad", "flywheel_velocity_est_rad_per_s",
+                 "ratio_desired", "servo_torque_Nm", "load_angle_from_start_rad"):
+        np.testing.assert_allclose(out[name], ref[name], rtol=1e-12, atol=0.0, err_msg=name)
+    # the unwrapped flywheel angle the target used grows with the turns, not with the counter
+    assert out["flywheel_velocity_est_rad_per_s"].max() > 30.0
