@@ -71,14 +71,23 @@ def _drive_stream(rig: Any, target: Any, plan: Any, max_duration_s: float | None
     max_periods = None
     if max_duration_s is not None:
         max_periods = int(round(float(max_duration_s) / dt))
-    parts: list[np.ndarray] = []
     columns = tuple(plan.command_columns())
     names = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + columns
     names += tuple(f"truth_{k}" for k in TRUTH_FIELDS)
+    values = np.empty((0, len(names)))
+    n = 0
     try:
         try:
             for setpoints, samples in stream_plan(target, plan, info, max_periods=max_periods):
-                block = np.empty((samples.shape[0], len(names)))
+                m = samples.shape[0]
+                if n + m > values.shape[0]:  # the run's length is known after begin(): one allocation
+                    cap = max(int(plan.end_period) + 1, n + m)
+                    if max_periods is not None:
+                        cap = max(min(cap, max_periods), n + m)
+                    grown = np.empty((cap, len(names)))
+                    grown[:n] = values[:n]
+                    values = grown
+                block = values[n:n + m]
                 block[:, 0] = (target.period_origin + samples["period"]) * dt
                 block[:, 1] = samples["flywheel_counts"]
                 block[:, 2] = samples["load_counts"]
@@ -88,13 +97,14 @@ def _drive_stream(rig: Any, target: Any, plan: Any, max_duration_s: float | None
                 base = 4 + len(columns)
                 for j, key in enumerate(TRUTH_FIELDS):
                     block[:, base + j] = samples["truth_" + key]
-                parts.append(block)
+                n += m
         except TargetFaultError:
             pass  # the target is in its safe state; the log ends at the tripping period
     except BaseException:
         target.enter_safe_state("driver error")
         raise
     target.enter_safe_state("plan done")
-    values = np.concatenate(parts) if parts else np.zeros((0, len(names)))
-    frame = pd.DataFrame(values, columns=list(names))
-    return frame.astype({name: np.int64 for name in names[1:4]})
+    frame = pd.DataFrame(values[:n], columns=list(names), copy=False)
+    for i in (1, 2, 3):  # the raw counters as integers, column by column (no copy of the rest)
+        frame.isetitem(i, values[:n, i].astype(np.int64))
+    return frame
