@@ -154,3 +154,49 @@ def test_frozen_motor_counter_while_pushing_trips_the_watchdog_across_blocks():
     counts = np.full(2 * timeout - 20, 5)
     counts[timeout - 20:] = 6
     moving.check(_pushing_block(0, counts.size, counts, push))
+
+
+class _Delayed:
+    """A target behind a slow link: each block runs at once, its samples come back calls later."""
+
+    def __init__(self, inner, lag_calls: int) -> None:
+        self.inner, self.lag, self.held = inner, lag_calls, []
+
+    period_s = property(lambda self: self.inner.period_s)
+    next_period = property(lambda self: self.inner.next_period)
+    fault = property(lambda self: self.inner.fault)
+
+    def configure(self, documents):
+        self.inner.configure(documents)
+
+    def run_block(self, setpoints):
+        if setpoints.size:
+            self.held.append(self.inner.run_block(setpoints))
+        if len(self.held) > self.lag or (not setpoints.size and self.held):
+            return self.held.pop(0)
+        return sample_block(0)
+
+    def run_hold(self, n):
+        return self.inner.run_hold(n)
+
+    def enter_safe_state(self, reason):
+        self.inner.enter_safe_state(reason)
+
+
+@pytest.mark.parametrize("name", ["ratio-test", "spin-down"])
+def test_samples_that_come_back_late_are_paired_with_their_set_points(name):
+    from dhcvt.acquisition.plan import RigInfo
+    from dhcvt.acquisition.target.host import stream_plan
+
+    options = {"speeds_rad_per_s": (15.0,)} if name == "spin-down" else {}
+    info = RigInfo(PARAMS.control_period_s, PARAMS.encoders, PARAMS)
+    direct = list(stream_plan(SimRig(PARAMS, seed=2).target(), make_plan(name, **options), info))
+    plan = make_plan(name, **options)
+    late = list(stream_plan(_Delayed(SimRig(PARAMS, seed=2).target(), 3), plan, info))
+    sp, out = (np.concatenate(x) for x in zip(*late))
+    assert np.array_equal(out["period"], np.arange(out.shape[0])) and np.array_equal(sp["period"], out["period"])
+    assert int(out["period"][-1]) == plan.end_period  # drained to the end
+    assert np.array_equal(out["phase_index"], sp["phase_index"])  # each sample with its own set-point
+    if name == "ratio-test":  # a plan that does not react: the very same run
+        d_out = np.concatenate([b for _, b in direct])
+        assert np.array_equal(d_out["motor_torque_Nm"], out["motor_torque_Nm"])

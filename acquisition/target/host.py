@@ -10,8 +10,10 @@
              yield setpoints, samples                       # (trimmed to plan.end_period)
 
 Nothing in it runs per period in Python. With an in-process target the look-ahead is one block
-(:data:`DEFAULT_BLOCK_PERIODS` periods); a remote target is fed further ahead by its transport,
-with the same plan calls.
+(:data:`DEFAULT_BLOCK_PERIODS` periods). A target behind a transport may return, for a block it
+is sent, the samples of earlier periods (whatever has come back, in period order): the loop pairs
+samples with the set-points of their periods, and once everything is sent it keeps calling
+``run_block`` with an empty block to collect the rest.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from dhcvt.acquisition.errors import InterlockTripped
+from dhcvt.acquisition.target.blocks import SETPOINT_DTYPE
 
 #: Periods per set-point block of an in-process run of a plan that reacts to measurements
 #: (``plan.reactive``; 50 ms at 1 kHz: its reactions lag by at most this) and of one that does not.
@@ -61,35 +64,58 @@ def stream_plan(
         raise ValueError(f"stream_plan: lookahead_periods must be >= 0, got {lookahead_periods!r}")
     documents = plan.begin(rig_info, interlock_limits)
     target.configure(documents)
-    first = target.next_period
-    made = first  # first period not yet made
-    queue: list[np.ndarray] = []
+    expected = made = int(target.next_period)  # next sample period; first period not yet made
+    queue: list[np.ndarray] = []  # made, not sent
+    sent: list[np.ndarray] = []  # sent, samples not all back (to pair the samples with)
     while True:
         last = int(plan.end_period)
         if max_periods is not None:
             last = min(last, int(max_periods) - 1)
+        if expected > last:
+            return
         # make set-points up to the look-ahead (at least the next block)
-        while made <= last and (not queue or made - first < lookahead_periods + block_periods):
+        while made <= last and (not queue or made - expected < lookahead_periods + block_periods):
             n = min(int(block_periods), last - made + 1)
             queue.append(plan.setpoints(made, n))
             made += n
-        if not queue:
-            return
-        setpoints = queue.pop(0)
-        if int(setpoints["period"][0]) > last:
-            return
-        setpoints = setpoints[setpoints["period"] <= last]
+        if queue:
+            setpoints = queue.pop(0)
+            setpoints = setpoints[setpoints["period"] <= last]
+        else:  # everything is sent: collect what the target still owes
+            setpoints = np.empty(0, dtype=SETPOINT_DTYPE)
+        if setpoints.size:
+            sent.append(setpoints)
         samples = target.run_block(setpoints)
         k = samples.shape[0]
-        setpoints = setpoints[:k]
+        paired = _take(sent, k)
+        if k == 0 and not setpoints.size:
+            raise TargetFaultError(f"target returned no samples for periods {expected}…{last} it was sent")
         plan.observe(samples)
         end = int(plan.end_period)
         if k and int(samples["period"][-1]) > end:
             keep = samples["period"] <= end
-            samples, setpoints = samples[keep], setpoints[keep]
-        yield setpoints, samples
+            samples, paired = samples[keep], paired[keep]
+        expected += k
+        if k:
+            yield paired, samples
         if target.fault is not None:
             raise TargetFaultError(str(target.fault))
-        first += k
-        if k == 0 or first > end:
+        if expected > end:
             return
+
+
+def _take(sent: list[np.ndarray], k: int) -> np.ndarray:
+    """The first ``k`` set-point rows sent and not yet paired with a sample (removed from ``sent``)."""
+    parts = []
+    while k > 0 and sent:
+        head = sent[0]
+        if head.shape[0] <= k:
+            parts.append(sent.pop(0))
+            k -= head.shape[0]
+        else:
+            parts.append(head[:k])
+            sent[0] = head[k:]
+            k = 0
+    if not parts:
+        return np.empty(0, dtype=SETPOINT_DTYPE)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
