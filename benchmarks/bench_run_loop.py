@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -55,12 +56,32 @@ BASELINE_MODULES = (
 )
 
 
+#: Modules renamed when the libraries moved under the ``dhcvt`` namespace (old name -> new name);
+#: every other ``acquisition.X`` / ``ident.X`` / ``hysteresis.X`` became ``dhcvt.<the same>``.
+_RENAMED = {
+    "ident.dataset": "dhcvt.datasets.dataset",
+    "ident.dataset_import": "dhcvt.datasets.log_import",
+    "acquisition.dataset_writer": "dhcvt.datasets.writer",
+    "acquisition._csv_kernel": "dhcvt.datasets._csv_kernel",
+}
+_OLD_IMPORT = re.compile(r"^(\s*from\s+)((?:acquisition|ident|hysteresis)(?:\.\w+)*)(\s+import\b)", re.M)
+
+
+def _namespaced_imports(source: str) -> str:
+    """A baseline from before the ``dhcvt`` namespace, with its imports under their new names."""
+    def new_name(m: re.Match[str]) -> str:
+        old = m.group(2)
+        return m.group(1) + _RENAMED.get(old, "dhcvt." + old) + m.group(3)
+    return _OLD_IMPORT.sub(new_name, source)
+
+
 def load_baseline(rev: str) -> dict[str, types.ModuleType]:
     """The baseline's run-loop modules as private modules ``_baseline_<name>``."""
     loaded: dict[str, types.ModuleType] = {}
     for name, path in BASELINE_MODULES:
         source = subprocess.run(["git", "-C", str(REPO), "show", f"{rev}:{path}"], check=True,
                                 capture_output=True, text=True).stdout
+        source = _namespaced_imports(source)
         for earlier in loaded:
             source = source.replace(f"from {earlier} import", f"from _baseline_{earlier.rsplit('.', 1)[1]} import")
         private = f"_baseline_{name.rsplit('.', 1)[1]}"
