@@ -9,7 +9,11 @@ between machines):
 2. classical PI fit of 600 000 samples x 32 operators: wall time (goal < 1 s), and the
    modified PI fit for comparison;
 3. compensator step latency, Python (goal <= 5 us) and generated C (goal <= 100 ns), for the
-   analytic PI inverse (32 operators) and the bracketing inverse of the modified PI.
+   analytic PI inverse (32 operators) and the bracketing inverse of the modified PI;
+4. the generalized PI (symmetric: analytic inverse; asymmetric: bracketing) and the KP
+   Preisach model (16 and 32 cells per axis): fit time on a 100 000-sample record, forward
+   cost per sample and Python / C step latency, each as a ratio to the classical PI measured
+   on the same record in the same run.
 """
 
 from __future__ import annotations
@@ -202,7 +206,62 @@ def main(argv=None) -> int:
             mpi.evaluate(u, mpi.virgin_state(u[0])).astype("<f8").tofile(ym_path)
             t_cm = run_c(exe_m, ym_path, n, "s")
             print(f"[step] generated C, bracketing inverse of the modified PI: {t_cm / n * 1e9:.0f} ns per call")
+        new_families(tmp, u, y, pi, exe_pi is not None)
     return 0
+
+
+def step_cost(comp, targets):
+    step = comp.step
+    lst = targets.tolist()
+
+    def loop():
+        for v in lst:
+            step(v)
+
+    return best_of(loop) / len(lst)
+
+
+def new_families(tmp, u, y, pi, have_cc, n_fit=100_000):
+    """Section 4: the new families against the classical PI on the same record."""
+    uf, yf = u[:n_fit], y[:n_fit]
+    base = H.PrandtlIshlinskii(n_operators=N_OPS, check="ignore")
+    t_base = best_of(lambda: base.fit(uf, yf), repeat=2)
+    z = pi.virgin_state(u[0])
+    t_fwd_base = best_of(lambda: pi.evaluate(uf, z.copy()))
+    comp_base = base.inverse().compensator(initial_input=float(uf[0]))
+    targets = base.predict(uf)[:100_000]
+    t_step_base = step_cost(comp_base, targets)
+    print(f"[families] baseline classical PI ({N_OPS} operators), {n_fit} samples: fit {t_base:.3f} s, "
+          f"forward {t_fwd_base / n_fit * 1e9:.0f} ns/sample, Python step {t_step_base * 1e6:.2f} us")
+    c_base = None
+    if have_cc:
+        exe = build_c(tmp, comp_base.inverse, "fam_base")
+        p_t = os.path.join(tmp, "fam_targets.bin")
+        targets.astype("<f8").tofile(p_t)
+        c_base = run_c(exe, p_t, targets.size, "s") / targets.size
+    cands = [
+        ("generalized PI, symmetric (analytic)", H.GeneralizedPrandtlIshlinskii(n_operators=16, check="ignore")),
+        ("generalized PI, asymmetric (bracketing)", H.GeneralizedPrandtlIshlinskii(n_operators=16, asymmetric=True, check="ignore")),
+        ("KP Preisach 16x16 (bracketing)", H.KrasnoselskiiPokrovskii(n_levels=16, check="ignore")),
+        ("KP Preisach 32x32 (bracketing)", H.KrasnoselskiiPokrovskii(n_levels=32, check="ignore")),
+    ]
+    for k, (name, est) in enumerate(cands):
+        t_fit = best_of(lambda: est.fit(uf, yf), repeat=1)
+        params = est.parameters_
+        t_fwd = best_of(lambda: params.evaluate(uf, params.virgin_state(float(uf[0]))))
+        comp = est.inverse().compensator(initial_input=float(uf[0]))
+        tg = est.predict(uf)[:100_000]
+        t_step = step_cost(comp, tg)
+        line = (f"[families] {name}, {params.n_channels} channels: fit {t_fit:.3f} s ({t_fit / t_base:.1f}x PI), "
+                f"forward {t_fwd / n_fit * 1e9:.0f} ns/sample ({t_fwd / t_fwd_base:.1f}x), "
+                f"Python step {t_step * 1e6:.2f} us ({t_step / t_step_base:.1f}x)")
+        if have_cc:
+            exe = build_c(tmp, comp.inverse, f"fam_{k}")
+            p_t = os.path.join(tmp, f"fam_{k}.bin")
+            tg.astype("<f8").tofile(p_t)
+            c_step = run_c(exe, p_t, tg.size, "s") / tg.size
+            line += f", C step {c_step * 1e9:.0f} ns ({c_step / c_base:.1f}x)"
+        print(line)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Hysteresis models (Prandtl-Ishlinskii family), their inverses and export.
+"""Hysteresis models (Prandtl-Ishlinskii and Preisach families), their inverses and export.
 
 Pure mathematics: this package never opens a rig or a port, and reads or writes only its own
 compensator document format (JSON) and the C source generated from it.
@@ -7,7 +7,9 @@ Main names::
 
     model = PrandtlIshlinskii(n_operators=24).fit(motor_angle_rad, sphere_angle_rad)
     model = ModifiedPrandtlIshlinskii(n_operators=8, n_knots=5).fit(u, y)     # asymmetric
-    inverse = model.inverse()                 # immutable; analytic (PI) or bracketing (modified)
+    model = GeneralizedPrandtlIshlinskii(n_operators=12).fit(u, y)             # tanh envelopes
+    model = KrasnoselskiiPokrovskii(n_levels=24).fit(u, y)                     # discrete Preisach
+    inverse = model.inverse()                 # immutable; analytic (PI, symmetric GPI) or bracketing
     comp = inverse.compensator()              # comp.step(target) -> command, comp.clamped
     save_compensator(path, model, input_name=..., input_unit=..., output_name=..., output_unit=...)
     doc = load_compensator(path); doc.compensator()
@@ -31,6 +33,7 @@ from dhcvt.hysteresis.errors import (
 from dhcvt.hysteresis.inverse import (
     BracketingInverse,
     Compensator,
+    InverseGeneralizedPI,
     InversePrandtlIshlinskii,
     resting_input,
 )
@@ -46,6 +49,12 @@ from dhcvt.hysteresis.metrics import FitMetrics, fit_metrics
 from dhcvt.hysteresis.models import ConvergenceWarning, ModifiedPrandtlIshlinskii, PrandtlIshlinskii
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, parameters_from_dict
 from dhcvt.hysteresis.play import play_operator
+
+from .envelope import Envelope
+from .generalized import GeneralizedPrandtlIshlinskii
+from .generalized_parameters import GeneralizedPIParameters
+from .preisach import KrasnoselskiiPokrovskii
+from .preisach_parameters import KPParameters
 from dhcvt.hysteresis.selection import Candidate, CandidateResult, ModelSelection, default_candidates, select_model
 
 __all__ = [
@@ -58,11 +67,17 @@ __all__ = [
     "CompensatorDocument",
     "CompensatorFormatError",
     "ConvergenceWarning",
+    "Envelope",
     "Finding",
     "FitMetrics",
+    "GeneralizedPIParameters",
+    "GeneralizedPrandtlIshlinskii",
     "HysteresisDataWarning",
     "InvalidParameterError",
+    "InverseGeneralizedPI",
     "InversePrandtlIshlinskii",
+    "KPParameters",
+    "KrasnoselskiiPokrovskii",
     "ModelSelection",
     "ModifiedPIParameters",
     "ModifiedPrandtlIshlinskii",

@@ -20,7 +20,9 @@ import re
 import numpy as np
 
 from dhcvt.hysteresis.errors import InvalidParameterError
-from dhcvt.hysteresis.inverse import BracketingInverse, InversePrandtlIshlinskii, InverseModel
+from dhcvt.hysteresis.inverse import BracketingInverse, InverseGeneralizedPI, InversePrandtlIshlinskii, InverseModel
+
+from .generalized_parameters import GeneralizedPIParameters
 
 __all__ = ["generate_c", "write_c"]
 
@@ -77,7 +79,7 @@ void {p}_reset({p}_state *s, double input_value)
 {{
     int c;
     double u0 = {p}_clip(input_value, {P}_INPUT_MIN, {P}_INPUT_MAX);
-    for (c = 0; c < {P}_N_STATE; ++c) s->z[c] = {p}_clip(u0, {p}_lo[c], {p}_hi[c]);
+    for (c = 0; c < {P}_N_STATE; ++c) s->z[c] = {p}_clip(u0, {p}_lo[c] + {p}_r[c], {p}_hi[c] - {p}_r[c]);
     s->u_prev = u0;
     s->clamped = 0;
 }}
@@ -128,7 +130,7 @@ double {p}_step({p}_state *s, double target)
 }}
 """
 
-_BRACKET = """
+_BRACKET_NEXT = """
 static double {p}_next_output(const {p}_state *s, double u)
 {{
     /* consecutive channels with the same hat share one evaluation of it */
@@ -146,6 +148,9 @@ static double {p}_next_output(const {p}_state *s, double u)
     return {p}_offset + sum;
 }}
 
+"""
+
+_BRACKET_SOLVER = """
 static double {p}_illinois(const {p}_state *s, double target, double a, double fa, double b, double fb)
 {{
     const double tol = {P}_TOLERANCE;
@@ -220,6 +225,9 @@ static double {p}_solve({p}_state *s, double target)
     return {p}_illinois(s, target, {P}_INPUT_MIN, f_lo, {P}_INPUT_MAX, f_hi);
 }}
 
+"""
+
+_BRACKET_STEP = """
 double {p}_step({p}_state *s, double target)
 {{
     int c;
@@ -228,6 +236,139 @@ double {p}_step({p}_state *s, double target)
         double x = {p}_clip(u, {p}_lo[c], {p}_hi[c]);
         s->z[c] = {p}_play(x, {p}_r[c], s->z[c]);
     }}
+    s->u_prev = u;
+    return u;
+}}
+"""
+
+
+
+_GPI_COMMON = """
+static double {p}_envelope(double u, const double *e)
+{{
+    /* a0 tanh(a1 u + a2) + a3 (a0 != 0, Al Janaideh, Rakheja & Su 2011), else a3 + a4 u */
+    if (e[0] != 0.0) return e[0] * tanh(e[1] * u + e[2]) + e[3];
+    return e[3] + e[4] * u;
+}}
+
+static double {p}_gplay(double gl, double gr, double r, double z)
+{{
+    /* generalized play: max(gamma_l(u) - r, min(gamma_r(u) + r, z)) */
+    double a = gr + r;
+    double b;
+    if (z < a) a = z;
+    b = gl - r;
+    if (a > b) return a;
+    return b;
+}}
+
+void {p}_reset({p}_state *s, double input_value)
+{{
+    int c;
+    double u0 = input_value, gl, gr, m;
+    if (u0 < {P}_INPUT_MIN) u0 = {P}_INPUT_MIN;
+    if (u0 > {P}_INPUT_MAX) u0 = {P}_INPUT_MAX;
+    gl = {p}_envelope(u0, {p}_env_l);
+    gr = {p}_envelope(u0, {p}_env_r);
+    m = 0.5 * (gl + gr);
+    s->z[0] = m;
+    for (c = 1; c < {P}_N_STATE; ++c) s->z[c] = {p}_gplay(gl, gr, {p}_r[c], m);
+    s->u_prev = u0;
+    s->clamped = 0;
+}}
+
+void {p}_init({p}_state *s)
+{{
+    {p}_reset(s, {P}_INITIAL_INPUT);
+}}
+
+double {p}_forward_step({p}_state *s, double u)
+{{
+    int c;
+    double gl = {p}_envelope(u, {p}_env_l), gr = {p}_envelope(u, {p}_env_r), sum;
+    s->z[0] = 0.5 * (gl + gr);
+    sum = {p}_w[0] * s->z[0];
+    for (c = 1; c < {P}_N_STATE; ++c) {{
+        double zc = {p}_gplay(gl, gr, {p}_r[c], s->z[c]);
+        s->z[c] = zc;
+        sum += {p}_w[c] * zc;
+    }}
+    s->u_prev = u;
+    return {p}_offset + sum;
+}}
+"""
+
+_GPI_ANALYTIC = """
+static double {p}_play(double x, double r, double z)
+{{
+    double a = x + r;
+    double b;
+    if (z < a) a = z;
+    b = x - r;
+    if (a > b) return a;
+    return b;
+}}
+
+static double {p}_envelope_inverse(double v, const double *e)
+{{
+    if (e[0] != 0.0) return (atanh((v - e[3]) / e[0]) - e[2]) / e[1];
+    return (v - e[3]) / e[4];
+}}
+
+double {p}_step({p}_state *s, double target)
+{{
+    /* symmetric generalized PI: u = gamma^-1(PI^-1[y]) (Al Janaideh, Rakheja & Su 2011),
+       the inverse PI from the forward play states (Kuhnen 2003); mirrors
+       hysteresis.play._gpi_analytic_solve */
+    double after[{P}_N_STATE];
+    double y = target - {p}_offset;
+    double s_after = 0.0, W = 0.0, v = 0.0, u;
+    int i;
+    for (i = {P}_N_STATE - 1; i >= 0; --i) {{
+        after[i] = s_after;
+        s_after += {p}_w[i] * s->z[i];
+    }}
+    for (i = 0; i < {P}_N_STATE; ++i) {{
+        double zi_inv;
+        W += {p}_w[i];
+        zi_inv = W * s->z[i] + after[i];
+        v += {p}_inv_w[i] * {p}_play(y, {p}_inv_r[i], zi_inv);
+    }}
+    s->clamped = 0;
+    if (v < {P}_V_MIN) {{ v = {P}_V_MIN; s->clamped = 1; }}
+    else if (v > {P}_V_MAX) {{ v = {P}_V_MAX; s->clamped = 1; }}
+    for (i = 0; i < {P}_N_STATE; ++i) s->z[i] = {p}_play(v, {p}_r[i], s->z[i]);
+    if (v <= {P}_V_MIN) u = {P}_INPUT_MIN;
+    else if (v >= {P}_V_MAX) u = {P}_INPUT_MAX;
+    else {{
+        u = {p}_envelope_inverse(v, {p}_env_l);
+        if (u < {P}_INPUT_MIN) u = {P}_INPUT_MIN;
+        else if (u > {P}_INPUT_MAX) u = {P}_INPUT_MAX;
+    }}
+    s->u_prev = u;
+    return u;
+}}
+"""
+
+_GPI_NEXT = """
+static double {p}_next_output(const {p}_state *s, double u)
+{{
+    int c;
+    double gl = {p}_envelope(u, {p}_env_l), gr = {p}_envelope(u, {p}_env_r);
+    double sum = {p}_w[0] * (0.5 * (gl + gr));
+    for (c = 1; c < {P}_N_STATE; ++c) sum += {p}_w[c] * {p}_gplay(gl, gr, {p}_r[c], s->z[c]);
+    return {p}_offset + sum;
+}}
+"""
+
+_GPI_STEP = """
+double {p}_step({p}_state *s, double target)
+{{
+    int c;
+    double u = {p}_solve(s, target);
+    double gl = {p}_envelope(u, {p}_env_l), gr = {p}_envelope(u, {p}_env_r);
+    s->z[0] = 0.5 * (gl + gr);
+    for (c = 1; c < {P}_N_STATE; ++c) s->z[c] = {p}_gplay(gl, gr, {p}_r[c], s->z[c]);
     s->u_prev = u;
     return u;
 }}
@@ -246,8 +387,10 @@ def generate_c(
 
     Parameters
     ----------
-    inverse : InversePrandtlIshlinskii or BracketingInverse
-        The compensator to export (e.g. ``load_compensator(path).inverse``).
+    inverse : InversePrandtlIshlinskii, InverseGeneralizedPI or BracketingInverse
+        The compensator to export (e.g. ``load_compensator(path).inverse``): any model of the
+        package (the KP Preisach model uses the packed play channels; the generalized PI its
+        envelopes, C99 ``tanh``/``atanh``).
     prefix : str
         C identifier prefix of every exported symbol and of the file names.
     initial_input : float, optional
@@ -258,8 +401,10 @@ def generate_c(
     """
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix):
         raise InvalidParameterError(f"prefix: expected a C identifier, got {prefix!r}")
-    if not isinstance(inverse, (InversePrandtlIshlinskii, BracketingInverse)):
-        raise InvalidParameterError(f"inverse: expected an InversePrandtlIshlinskii or BracketingInverse, got {type(inverse).__name__}")
+    if not isinstance(inverse, (InversePrandtlIshlinskii, InverseGeneralizedPI, BracketingInverse)):
+        raise InvalidParameterError(
+            f"inverse: expected an InversePrandtlIshlinskii, InverseGeneralizedPI or BracketingInverse, got {type(inverse).__name__}"
+        )
     p, P = prefix, prefix.upper()
     fwd = inverse.forward
     ch = fwd.channels()
@@ -294,28 +439,48 @@ double {p}_forward_step({p}_state *s, double input);
         f"#define {P}_INPUT_MAX {_lit(hi)}\n",
         f"#define {P}_INITIAL_INPUT {_lit(u0)}\n",
         f"static const double {p}_offset = {_lit(fwd.offset)};\n",
-        _array(f"{p}_lo", ch[0]),
-        _array(f"{p}_hi", ch[1]),
-        _array(f"{p}_r", ch[2]),
-        _array(f"{p}_w", ch[3]),
-        _array(f"{p}_kappa", ch[4]),
-        _array(f"{p}_hat_lo", ch[5]),
-        _array(f"{p}_hat_pk", ch[6]),
-        _array(f"{p}_hat_hi", ch[7]),
     ]
-    if kind == "analytic":
-        defs.append(_array(f"{p}_inv_r", np.array(inverse.parameters.thresholds)))
-        defs.append(_array(f"{p}_inv_w", np.array(inverse.parameters.weights)))
-        body = _ANALYTIC
+    if isinstance(fwd, GeneralizedPIParameters):
+        E = fwd.envelope_array()
+        defs += [_array(f"{p}_r", ch[2]), _array(f"{p}_w", ch[3]), _array(f"{p}_env_l", E[:5]), _array(f"{p}_env_r", E[5:])]
+        common = _GPI_COMMON
+        if kind == "analytic":
+            v_lo, v_hi = inverse._v_range
+            defs += [
+                f"#define {P}_V_MIN {_lit(v_lo)}\n",
+                f"#define {P}_V_MAX {_lit(v_hi)}\n",
+                _array(f"{p}_inv_r", np.array(inverse.parameters.thresholds)),
+                _array(f"{p}_inv_w", np.array(inverse.parameters.weights)),
+            ]
+            body = _GPI_ANALYTIC
+        else:
+            defs += [f"#define {P}_TOLERANCE {_lit(inverse.tolerance)}\n", f"#define {P}_SLOPE_REF {_lit(inverse._slope_ref)}\n"]
+            body = _GPI_NEXT + _BRACKET_SOLVER + _GPI_STEP
     else:
-        defs.append(f"#define {P}_TOLERANCE {_lit(inverse.tolerance)}\n")
-        defs.append(f"#define {P}_SLOPE_REF {_lit(inverse._slope_ref)}\n")
-        body = _BRACKET
+        defs += [
+            _array(f"{p}_lo", ch[0]),
+            _array(f"{p}_hi", ch[1]),
+            _array(f"{p}_r", ch[2]),
+            _array(f"{p}_w", ch[3]),
+            _array(f"{p}_kappa", ch[4]),
+            _array(f"{p}_hat_lo", ch[5]),
+            _array(f"{p}_hat_pk", ch[6]),
+            _array(f"{p}_hat_hi", ch[7]),
+        ]
+        common = _COMMON
+        if kind == "analytic":
+            defs.append(_array(f"{p}_inv_r", np.array(inverse.parameters.thresholds)))
+            defs.append(_array(f"{p}_inv_w", np.array(inverse.parameters.weights)))
+            body = _ANALYTIC
+        else:
+            defs.append(f"#define {P}_TOLERANCE {_lit(inverse.tolerance)}\n")
+            defs.append(f"#define {P}_SLOPE_REF {_lit(inverse._slope_ref)}\n")
+            body = _BRACKET_NEXT + _BRACKET_SOLVER + _BRACKET_STEP
     source = (
         f"/* Generated by dhcvt (hysteresis.codegen). Compile with -ffp-contract=off, no -ffast-math. */\n"
         f"#include <math.h>\n#include \"{p}.h\"\n\n"
         + "".join(defs)
-        + _COMMON.format(p=p, P=P)
+        + common.format(p=p, P=P)
         + body.format(p=p, P=P)
     )
     return {f"{p}.h": header, f"{p}.c": source}

@@ -2,8 +2,11 @@
 
 * :class:`InversePrandtlIshlinskii`: the analytic inverse of a classical PI model (itself a PI
   model of the output, Kuhnen 2003).
+* :class:`InverseGeneralizedPI`: the analytic inverse of a generalized PI model with
+  symmetric envelopes, :math:`u = \\gamma^{-1}(\\Pi^{-1}[y])` (Al Janaideh, Rakheja & Su 2011).
 * :class:`BracketingInverse`: the exact per-sample inverse of any model of this package whose
-  next-step map is strictly increasing (the modified PI, and the classical PI too): at each
+  next-step map is strictly increasing (modified PI, generalized PI with asymmetric envelopes,
+  KP Preisach model, and the classical PI too): at each
   sample solve ``model(u_next | state) = target`` for ``u_next`` by bracketing on the valid
   input range, to an absolute output tolerance.
 * :class:`Compensator`: the thin stateful runner for a control loop, ``step(target) ->
@@ -19,16 +22,28 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Union
+from typing import Any, Union
 
 import numpy as np
 
 from dhcvt.hysteresis import play as _k
-from dhcvt.hysteresis.errors import InvalidParameterError
+from dhcvt.hysteresis.errors import InvalidParameterError, NotInvertibleError
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
 from dhcvt.hysteresis.play import _as_signal
 
-__all__ = ["InversePrandtlIshlinskii", "BracketingInverse", "Compensator", "InverseModel", "resting_input"]
+from .generalized_parameters import GeneralizedPIParameters
+from .preisach_parameters import KPParameters
+
+__all__ = [
+    "InversePrandtlIshlinskii",
+    "InverseGeneralizedPI",
+    "BracketingInverse",
+    "Compensator",
+    "InverseModel",
+    "resting_input",
+]
+
+_NO_ENVELOPE = np.zeros(0)
 
 DEFAULT_RELATIVE_TOLERANCE = 1e-12
 
@@ -128,21 +143,111 @@ class InversePrandtlIshlinskii:
         return Compensator(self, initial_input=initial_input)
 
 
-def resting_input(
-    forward: PIParameters | ModifiedPIParameters, target: float, valid_input_range: tuple[float, float]
-) -> float:
+@dataclass(frozen=True)
+class InverseGeneralizedPI:
+    """Analytic inverse of a generalized PI model with symmetric envelopes.
+
+    The forward model is :math:`y = \\Pi[\\gamma(u)]` (a classical PI :math:`\\Pi` of the envelope),
+    so :math:`u = \\gamma^{-1}(\\Pi^{-1}[y])` (Al Janaideh, Rakheja & Su, IEEE/ASME Trans.
+    Mechatronics 16(4), 2011): the inverse PI runs from the forward play states (Kuhnen 2003),
+    its output v is clamped to :math:`[\\gamma(u_{lo}), \\gamma(u_{hi})]` (the valid input range mapped
+    through the increasing envelope), and :math:`\\gamma^{-1}` is closed form
+    (:class:`hysteresis.envelope.Envelope`).
+
+    Attributes
+    ----------
+    forward : GeneralizedPIParameters
+        Symmetric envelopes (``forward.symmetric``).
+    parameters : PIParameters
+        The inverse PI :math:`\\Pi^{-1}` (output units -> play units).
+    valid_input_range : tuple of float
+        (low, high) input units; commands outside are clamped.
+    """
+
+    forward: GeneralizedPIParameters
+    parameters: PIParameters
+    valid_input_range: tuple[float, float]
+    _Q: np.ndarray = field(init=False, repr=False, compare=False)
+    _E: np.ndarray = field(init=False, repr=False, compare=False)
+    _v_range: tuple[float, float] = field(init=False, repr=False, compare=False)
+
+    kind = "analytic"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "valid_input_range", _check_range(self.valid_input_range))
+        if not self.forward.symmetric:
+            raise NotInvertibleError(
+                "generalized PI with different loading and unloading envelopes has no analytic inverse; "
+                "use BracketingInverse"
+            )
+        self.forward.check_invertible()
+        Q = np.ascontiguousarray(
+            np.vstack([self.forward.thresholds, self.forward.weights, self.parameters.thresholds, self.parameters.weights]),
+            dtype=float,
+        )
+        Q.setflags(write=False)
+        object.__setattr__(self, "_Q", Q)
+        E = self.forward.envelope_array()
+        E.setflags(write=False)
+        object.__setattr__(self, "_E", E)
+        lo, hi = self.valid_input_range
+        # the envelope at the range ends, by the kernel's own arithmetic
+        ends = _k._gpi_channel_matrix(np.array([lo, hi]), self.forward.channels()[:, :1].copy(), E, np.zeros(1))[:, 0]
+        object.__setattr__(self, "_v_range", (float(ends[0]), float(ends[1])))
+
+    @classmethod
+    def from_forward(cls, forward: GeneralizedPIParameters, valid_input_range: tuple[float, float]) -> InverseGeneralizedPI:
+        """Build from the forward parameters (raises ``NotInvertibleError`` if no analytic inverse)."""
+        return cls(forward=forward, parameters=forward.inverse_parameters(), valid_input_range=valid_input_range)
+
+    def _initial(self, initial_state: object, targets: np.ndarray) -> np.ndarray:
+        if initial_state is None:
+            return self.forward.virgin_state(resting_input(self.forward, float(targets[0]), self.valid_input_range))
+        return as_state(self.forward, initial_state)
+
+    def predict(self, targets: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
+        """Commands u for output targets y, shape (n_samples,); arguments as
+        :meth:`InversePrandtlIshlinskii.predict` (the state is the forward model's, play units)."""
+        y = _as_signal(targets, "targets")
+        z = self._initial(initial_state, y)
+        clamped = np.zeros(y.size, dtype=np.bool_)
+        lo, hi = self.valid_input_range
+        v_lo, v_hi = self._v_range
+        return _k._gpi_analytic_apply(y, self._Q, self._E, self.forward.offset, z, lo, hi, v_lo, v_hi, clamped)
+
+    def step(self, target: float, state: np.ndarray) -> tuple[float, np.ndarray, bool]:
+        """Pure step: ``(command, new_state, clamped)``; ``state`` is not modified."""
+        z = as_state(self.forward, state, "state")
+        flag = np.zeros(1 + self._Q.shape[1])
+        lo, hi = self.valid_input_range
+        v_lo, v_hi = self._v_range
+        u = _k._gpi_analytic_step(float(target), self._Q, self._E, self.forward.offset, z, lo, hi, v_lo, v_hi, flag)
+        return float(u), z, bool(flag[0])
+
+    def compensator(self, initial_input: float | None = None) -> Compensator:
+        """A streaming :class:`Compensator` starting virgin at ``initial_input``."""
+        return Compensator(self, initial_input=initial_input)
+
+
+def resting_input(forward: Any, target: float, valid_input_range: tuple[float, float]) -> float:
     """Input u0 at which a virgin plant at rest outputs ``target``, clamped to the range.
 
-    At rest every channel output equals its clipped input, so the resting curve
-    :math:`R(u) = o + \\sum_c w_c \\min(\\max(u, \\ell_c), h_c)` is piecewise linear and
+    At rest every channel output equals its input clipped to :math:`[\\ell_c + r_c, h_c - r_c]`,
+    so the resting curve :math:`R(u) = o + \\sum_c w_c \\min(\\max(u, \\ell_c + r_c), h_c - r_c)` is piecewise linear and
     increasing (for an invertible model); it is inverted exactly by interpolation between its
-    breakpoints. For the classical PI, :math:`u_0 = (y^* - o) / W_{n-1}`.
+    breakpoints. For the classical PI, :math:`u_0 = (y^* - o) / W_{n-1}`. A generalized PI
+    model answers itself (:meth:`GeneralizedPIParameters.resting_input`).
     """
+    if isinstance(forward, GeneralizedPIParameters):
+        return forward.resting_input(float(target), valid_input_range)
     lo, hi = valid_input_range
     P = forward.channels()
-    knots = np.concatenate([[lo, hi], P[0][np.isfinite(P[0])], P[1][np.isfinite(P[1])]])
+    # at rest a play sits at its input, within [window low + r, window high - r] (a windowed
+    # play of the KP Preisach model; the other models have r = 0 or infinite windows there)
+    rest_lo, rest_hi = P[0] + P[2], P[1] - P[2]
+    knots = np.concatenate([[lo, hi], rest_lo[np.isfinite(rest_lo)], rest_hi[np.isfinite(rest_hi)]])
     knots = np.unique(knots[(knots >= lo) & (knots <= hi)])
-    values = forward.offset + (np.clip(knots[:, None], P[0], P[1]) - knots[:, None] * P[4]) @ P[3]
+    values = forward.offset + (np.clip(knots[:, None], rest_lo, rest_hi) - knots[:, None] * P[4]) @ P[3]
     return float(np.interp(float(target), values, knots))
 
 
@@ -168,10 +273,11 @@ class BracketingInverse:
         Absolute tolerance on the output, output units (> 0).
     """
 
-    forward: Union[PIParameters, ModifiedPIParameters]
+    forward: Union[PIParameters, ModifiedPIParameters, GeneralizedPIParameters, KPParameters]
     valid_input_range: tuple[float, float]
     tolerance: float
     _P: np.ndarray = field(init=False, repr=False, compare=False)
+    _E: np.ndarray = field(init=False, repr=False, compare=False)
     _slope_ref: float = field(init=False, repr=False, compare=False)
 
     kind = "bracketing"
@@ -186,6 +292,8 @@ class BracketingInverse:
         P = self.forward.channels()
         P.setflags(write=False)
         object.__setattr__(self, "_P", P)
+        E = self.forward.envelope_array() if isinstance(self.forward, GeneralizedPIParameters) else _NO_ENVELOPE
+        object.__setattr__(self, "_E", E)
         lo, hi = self.valid_input_range
         ends = self.forward.evaluate(np.array([lo, hi]), self.forward.virgin_state(lo))
         # mean slope of the loading curve over the range: first step of the bracket search
@@ -194,7 +302,7 @@ class BracketingInverse:
     @classmethod
     def from_forward(
         cls,
-        forward: PIParameters | ModifiedPIParameters,
+        forward: PIParameters | ModifiedPIParameters | GeneralizedPIParameters | KPParameters,
         valid_input_range: tuple[float, float],
         tolerance: float | None = None,
     ) -> BracketingInverse:
@@ -220,14 +328,14 @@ class BracketingInverse:
         clamped = np.zeros(y.size, dtype=np.bool_)
         lo, hi = self.valid_input_range
         flag = np.array([0.0, np.nan])
-        return _k._bracket_apply(y, self._P, self.forward.offset, z, lo, hi, self.tolerance, self._slope_ref, flag, clamped)
+        return _k._bracket_apply(y, self._P, self._E, self.forward.offset, z, lo, hi, self.tolerance, self._slope_ref, flag, clamped)
 
     def step(self, target: float, state: np.ndarray) -> tuple[float, np.ndarray, bool]:
         """Pure step: ``(command, new_state, clamped)``; ``state`` is not modified."""
         z = as_state(self.forward, state, "state")
         flag = np.array([0.0, np.nan])
         lo, hi = self.valid_input_range
-        u = _k._bracket_step(float(target), self._P, self.forward.offset, z, lo, hi, self.tolerance, self._slope_ref, flag)
+        u = _k._bracket_step(float(target), self._P, self._E, self.forward.offset, z, lo, hi, self.tolerance, self._slope_ref, flag)
         return float(u), z, bool(flag[0])
 
     def compensator(self, initial_input: float | None = None) -> Compensator:
@@ -235,7 +343,9 @@ class BracketingInverse:
         return Compensator(self, initial_input=initial_input)
 
 
-InverseModel = Union[InversePrandtlIshlinskii, BracketingInverse]
+InverseModel = Union[InversePrandtlIshlinskii, InverseGeneralizedPI, BracketingInverse]
+
+_ANALYTIC_PI, _ANALYTIC_GPI, _BRACKETING = 0, 1, 2
 
 
 class Compensator:
@@ -246,7 +356,7 @@ class Compensator:
 
     Parameters
     ----------
-    inverse : InversePrandtlIshlinskii or BracketingInverse
+    inverse : InversePrandtlIshlinskii, InverseGeneralizedPI or BracketingInverse
         The immutable inverse to run.
     initial_input : float, optional
         Input at which the plant rests, virgin, at start and on :meth:`reset` without
@@ -268,7 +378,10 @@ class Compensator:
     (10.0, True)
     """
 
-    __slots__ = ("inverse", "clamped", "_z", "_flag", "_P", "_offset", "_lo", "_hi", "_tol", "_slope_ref", "_initial_input", "_analytic")
+    __slots__ = (
+        "inverse", "clamped", "_z", "_flag", "_P", "_E", "_offset", "_lo", "_hi", "_v_lo", "_v_hi",
+        "_tol", "_slope_ref", "_initial_input", "_mode",
+    )
 
     def __init__(self, inverse: InverseModel, initial_input: float | None = None) -> None:
         self.inverse = inverse
@@ -276,13 +389,24 @@ class Compensator:
         self._lo = lo
         self._hi = hi
         self._offset = float(inverse.forward.offset)
-        self._analytic = isinstance(inverse, InversePrandtlIshlinskii)
-        if self._analytic:
+        self._E = _NO_ENVELOPE
+        self._tol = 0.0
+        self._slope_ref = 1.0
+        self._v_lo = self._v_hi = 0.0
+        if isinstance(inverse, InversePrandtlIshlinskii):
+            self._mode = _ANALYTIC_PI
             self._P = inverse._Q
             self._flag = np.zeros(1 + self._P.shape[1])
-            self._tol = 0.0
+        elif isinstance(inverse, InverseGeneralizedPI):
+            self._mode = _ANALYTIC_GPI
+            self._P = inverse._Q
+            self._E = inverse._E
+            self._v_lo, self._v_hi = inverse._v_range
+            self._flag = np.zeros(1 + self._P.shape[1])
         else:
+            self._mode = _BRACKETING
             self._P = inverse._P
+            self._E = inverse._E
             self._flag = np.array([0.0, np.nan])  # [clamped, previous command]
             self._tol = inverse.tolerance
             self._slope_ref = inverse._slope_ref
@@ -317,7 +441,7 @@ class Compensator:
             u_prev = min(max(u0, self._lo), self._hi)
             z = fwd.virgin_state(u_prev)
         self._z = np.ascontiguousarray(z, dtype=float)
-        if not self._analytic:
+        if self._mode == _BRACKETING:
             self._flag[1] = u_prev  # where the bracket search starts
         self.clamped = False
 
@@ -331,10 +455,15 @@ class Compensator:
 
         Advances the state; sets :attr:`clamped`. Cost: one compiled call, no allocation.
         """
-        if self._analytic:
+        mode = self._mode
+        if mode == _ANALYTIC_PI:
             u = _k._analytic_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._flag)
+        elif mode == _BRACKETING:
+            u = _k._bracket_step(target, self._P, self._E, self._offset, self._z, self._lo, self._hi, self._tol, self._slope_ref, self._flag)
         else:
-            u = _k._bracket_step(target, self._P, self._offset, self._z, self._lo, self._hi, self._tol, self._slope_ref, self._flag)
+            u = _k._gpi_analytic_step(
+                target, self._P, self._E, self._offset, self._z, self._lo, self._hi, self._v_lo, self._v_hi, self._flag
+            )
         self.clamped = self._flag.item(0) != 0.0
         return u
 
@@ -344,9 +473,13 @@ class Compensator:
         also return the per-sample clamp flags (bool array)."""
         y = _as_signal(targets, "targets")
         clamped = np.zeros(y.size, dtype=np.bool_)
-        if self._analytic:
+        if self._mode == _ANALYTIC_PI:
             out = _k._analytic_apply(y, self._P, self._offset, self._z, self._lo, self._hi, clamped)
+        elif self._mode == _BRACKETING:
+            out = _k._bracket_apply(
+                y, self._P, self._E, self._offset, self._z, self._lo, self._hi, self._tol, self._slope_ref, self._flag, clamped
+            )
         else:
-            out = _k._bracket_apply(y, self._P, self._offset, self._z, self._lo, self._hi, self._tol, self._slope_ref, self._flag, clamped)
+            out = _k._gpi_analytic_apply(y, self._P, self._E, self._offset, self._z, self._lo, self._hi, self._v_lo, self._v_hi, clamped)
         self.clamped = bool(clamped[-1]) if y.size else False
         return (out, clamped) if return_clamped else out

@@ -1,13 +1,16 @@
 """The compensator document: a versioned JSON file holding a fitted model and its inverse.
 
-Schema ``dhcvt.hysteresis-compensator``, version 1 (every key required unless marked)::
+Schema ``dhcvt.hysteresis-compensator``, versions 1 and 2 (every key required unless marked)::
 
     {
       "schema": "dhcvt.hysteresis-compensator",
-      "schema_version": 1,
-      "model":   {"type": "prandtl-ishlinskii" | "modified-prandtl-ishlinskii",
-                  "parameters": {...}},             # PIParameters / ModifiedPIParameters.to_dict()
-      "inverse": {"type": "analytic", "parameters": {...}}      # inverse PI (classical model only)
+      "schema_version": 1 | 2,
+      "model":   {"type": "prandtl-ishlinskii" | "modified-prandtl-ishlinskii"      # version 1
+                        | "generalized-prandtl-ishlinskii" | "krasnoselskii-pokrovskii",  # version 2
+                  "parameters": {...}},             # the parameter class's to_dict()
+      "inverse": {"type": "analytic", "parameters": {...}}      # inverse PI (classical PI, or
+                                                                # generalized PI with symmetric
+                                                                # envelopes: then in play units)
                | {"type": "bracketing", "tolerance": float},   # output units
       "input":  {"name": "motor_angle_rad", "unit": "rad"},
       "output": {"name": "sphere_angle_rad", "unit": "rad"},
@@ -17,6 +20,10 @@ Schema ``dhcvt.hysteresis-compensator``, version 1 (every key required unless ma
                      "software": "dhcvt", "software_version": str,
                      "created_utc": "YYYY-MM-DDTHH:MM:SSZ", ...}   # extra keys kept
     }
+
+Version 2 only adds the two model types; a document is written with the lowest version that
+holds its model (a classical or modified PI document stays version 1, readable by older
+dhcvt), and a version-1 document naming a version-2 model type is rejected.
 
 Floats are written with Python's shortest round-trip repr, so a saved and reloaded model gives
 bit-identical outputs. :func:`load_compensator` rejects unknown schemas and versions, missing
@@ -38,16 +45,28 @@ import numpy as np
 
 from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.errors import CompensatorFormatError, InvalidParameterError, NotInvertibleError
-from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InverseModel, InversePrandtlIshlinskii
+from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InverseGeneralizedPI, InverseModel, InversePrandtlIshlinskii
 from dhcvt.hysteresis.metrics import FitMetrics
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state, parameters_from_dict
 from dhcvt.hysteresis.play import _as_signal
 
+from .generalized_parameters import GeneralizedPIParameters
+from .preisach_parameters import KPParameters
+
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "CompensatorDocument", "save_compensator", "load_compensator", "document_from_dict"]
 
 SCHEMA = "dhcvt.hysteresis-compensator"
-SCHEMA_VERSION = 1
-SUPPORTED_VERSIONS = (1,)
+SCHEMA_VERSION = 2
+SUPPORTED_VERSIONS = (1, 2)
+#: lowest schema version that holds each model type
+_MODEL_VERSION = {
+    PIParameters.model_type: 1,
+    ModifiedPIParameters.model_type: 1,
+    GeneralizedPIParameters.model_type: 2,
+    KPParameters.model_type: 2,
+}
+_FORWARD_TYPES = (PIParameters, ModifiedPIParameters, GeneralizedPIParameters, KPParameters)
+_INVERSE_TYPES = (InversePrandtlIshlinskii, InverseGeneralizedPI, BracketingInverse)
 _TOP_KEYS = ("schema", "schema_version", "model", "inverse", "input", "output", "valid_input_range", "fit_metrics", "provenance")
 
 
@@ -77,7 +96,7 @@ class CompensatorDocument:
         Sources with checksums, software version, creation time, extra keys.
     """
 
-    model: PIParameters | ModifiedPIParameters
+    model: PIParameters | ModifiedPIParameters | GeneralizedPIParameters | KPParameters
     inverse: InverseModel
     input_name: str
     input_unit: str
@@ -103,13 +122,13 @@ class CompensatorDocument:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON document as a dict."""
-        if isinstance(self.inverse, InversePrandtlIshlinskii):
+        if isinstance(self.inverse, (InversePrandtlIshlinskii, InverseGeneralizedPI)):
             inv = {"type": "analytic", "parameters": self.inverse.parameters.to_dict()}
         else:
             inv = {"type": "bracketing", "tolerance": self.inverse.tolerance}
         return {
             "schema": SCHEMA,
-            "schema_version": SCHEMA_VERSION,
+            "schema_version": _MODEL_VERSION[self.model.model_type],
             "model": {"type": self.model.model_type, "parameters": self.model.to_dict()},
             "inverse": inv,
             "input": {"name": self.input_name, "unit": self.input_unit},
@@ -120,18 +139,19 @@ class CompensatorDocument:
         }
 
 
-def _forward_of(model: object) -> tuple[PIParameters | ModifiedPIParameters, Any]:
+def _forward_of(model: object) -> tuple[Any, Any]:
     """(forward parameters, estimator or None) from an estimator, parameters or inverse."""
-    if isinstance(model, (PIParameters, ModifiedPIParameters)):
+    if isinstance(model, _FORWARD_TYPES):
         return model, None
-    if isinstance(model, (InversePrandtlIshlinskii, BracketingInverse)):
+    if isinstance(model, _INVERSE_TYPES):
         return model.forward, None
     params = getattr(model, "parameters_", None)
-    if isinstance(params, (PIParameters, ModifiedPIParameters)):
+    if isinstance(params, _FORWARD_TYPES):
         return params, model
     raise InvalidParameterError(
-        f"model: expected a fitted PrandtlIshlinskii/ModifiedPrandtlIshlinskii, PIParameters, "
-        f"ModifiedPIParameters or an inverse, got {type(model).__name__}"
+        "model: expected a fitted estimator of this package (PrandtlIshlinskii, ModifiedPrandtlIshlinskii, "
+        "GeneralizedPrandtlIshlinskii, KrasnoselskiiPokrovskii), its parameters or an inverse, "
+        f"got {type(model).__name__}"
     )
 
 
@@ -155,8 +175,9 @@ def save_compensator(
     path : path-like
         File to write (overwritten; written to a temporary file first, then renamed).
     model : estimator, parameters or inverse
-        A fitted :class:`~hysteresis.PrandtlIshlinskii` or
-        :class:`~hysteresis.ModifiedPrandtlIshlinskii`, bare parameters, or an inverse.
+        A fitted estimator of this package, bare parameters, or an inverse. The inverse
+        written is the analytic one for a classical PI and a generalized PI with symmetric
+        envelopes, the bracketing one otherwise (an inverse given is written as it is).
     input_name, input_unit, output_name, output_unit : str
         E.g. ``"motor_angle_rad", "rad", "sphere_angle_rad", "rad"``.
     valid_input_range : (float, float), optional
@@ -180,7 +201,7 @@ def save_compensator(
     forward, estimator = _forward_of(model)
     if valid_input_range is None:
         if estimator is None:
-            if isinstance(model, (InversePrandtlIshlinskii, BracketingInverse)):
+            if isinstance(model, _INVERSE_TYPES):
                 valid_input_range = model.valid_input_range
             else:
                 raise InvalidParameterError("valid_input_range: required when saving bare parameters")
@@ -198,8 +219,12 @@ def save_compensator(
     prov.setdefault("software", "dhcvt")
     prov.setdefault("software_version", _software_version())
     prov.setdefault("created_utc", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
-    if isinstance(forward, PIParameters):
-        inverse: InverseModel = InversePrandtlIshlinskii.from_forward(forward, valid_input_range)
+    if isinstance(model, _INVERSE_TYPES) and tuple(model.valid_input_range) == tuple(valid_input_range):
+        inverse: InverseModel = model  # the inverse given (e.g. a bracketing inverse of a symmetric GPI)
+    elif isinstance(forward, PIParameters):
+        inverse = InversePrandtlIshlinskii.from_forward(forward, valid_input_range)
+    elif isinstance(forward, GeneralizedPIParameters) and forward.symmetric:
+        inverse = InverseGeneralizedPI.from_forward(forward, valid_input_range)
     else:
         inverse = BracketingInverse.from_forward(forward, valid_input_range, tolerance)
     doc = CompensatorDocument(
@@ -286,6 +311,11 @@ def document_from_dict(data: Any, *, where: str = "<compensator>") -> Compensato
     model_d = _need(data, "model", Mapping, where, "")
     model_type = _need(model_d, "type", str, where, "model")
     params_d = _need(model_d, "parameters", Mapping, where, "model")
+    if model_type in _MODEL_VERSION and _MODEL_VERSION[model_type] > version:
+        raise CompensatorFormatError(
+            f"{where}: model type {model_type!r} needs schema_version >= {_MODEL_VERSION[model_type]}, "
+            f"the document says {version}"
+        )
     try:
         model = parameters_from_dict(model_type, dict(params_d))
     except (TypeError, InvalidParameterError) as exc:
@@ -298,8 +328,11 @@ def document_from_dict(data: Any, *, where: str = "<compensator>") -> Compensato
     inv_type = _need(inv_d, "type", str, where, "inverse")
     try:
         if inv_type == "analytic":
-            if not isinstance(model, PIParameters):
-                raise CompensatorFormatError(f"{where}: 'inverse.type' 'analytic' needs a classical PI model, got {model_type!r}")
+            if not (isinstance(model, PIParameters) or (isinstance(model, GeneralizedPIParameters) and model.symmetric)):
+                raise CompensatorFormatError(
+                    f"{where}: 'inverse.type' 'analytic' needs a classical PI model or a generalized PI with "
+                    f"symmetric envelopes, got {model_type!r}"
+                )
             inv_params = PIParameters.from_dict(dict(_need(inv_d, "parameters", Mapping, where, "inverse")))
             expected = model.inverse_parameters()
             if len(inv_params.weights) != len(expected.weights) or not (
@@ -311,7 +344,10 @@ def document_from_dict(data: Any, *, where: str = "<compensator>") -> Compensato
                     f"{where}: 'inverse.parameters' do not match the analytic inverse of 'model.parameters' "
                     "(edited by hand?); expected the inverse computed from the model"
                 )
-            inverse: InverseModel = InversePrandtlIshlinskii(forward=model, parameters=inv_params, valid_input_range=valid)
+            if isinstance(model, PIParameters):
+                inverse: InverseModel = InversePrandtlIshlinskii(forward=model, parameters=inv_params, valid_input_range=valid)
+            else:
+                inverse = InverseGeneralizedPI(forward=model, parameters=inv_params, valid_input_range=valid)
         elif inv_type == "bracketing":
             tol = _need(inv_d, "tolerance", (int, float), where, "inverse")
             if not (math.isfinite(tol) and tol > 0):

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-from scipy.optimize import lsq_linear, minimize
+from scipy.optimize import lsq_linear, minimize, nnls
 
 from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.checks import check_representable
@@ -39,6 +39,12 @@ from dhcvt.hysteresis.play import _as_signal
 __all__ = ["PrandtlIshlinskii", "ModifiedPrandtlIshlinskii", "ConvergenceWarning"]
 
 _CHUNK = 32768
+
+
+def _chunk_for(n_channels: int) -> int:
+    """Samples per chunk of the normal equations: at most ~4 M matrix entries per chunk (wide
+    models such as a fine Preisach grid get shorter chunks)."""
+    return max(1024, min(_CHUNK, (1 << 22) // max(n_channels, 1)))
 
 
 class ConvergenceWarning(UserWarning):
@@ -72,11 +78,12 @@ def _normal_equations(
     b = np.zeros(m + 1)
     bounds = [0] + ([] if starts is None else [int(i) for i in starts]) + [x.size]
     pieces = []
+    chunk = _chunk_for(m)
     for a, e in zip(bounds[:-1], bounds[1:]):
-        pieces.extend((i, min(i + _CHUNK, e), i == a) for i in range(a, e, _CHUNK))
+        pieces.extend((i, min(i + chunk, e), i == a) for i in range(a, e, chunk))
     for start, stop, restart in pieces:
         if restart and start > 0:
-            z = (np.clip(u[start], P[0], P[1]) - centre) / scale  # virgin at rest at u[start]
+            z = (np.clip(u[start], P[0] + P[2], P[1] - P[2]) - centre) / scale  # virgin at rest at u[start] (plays centred, within their window)
         xs = x[start:stop]
         F = _k._channel_matrix(xs, Pn, z) if plain else _k._gchannel_matrix(xs, Pn, z)
         ys = yn[start:stop]
@@ -131,6 +138,36 @@ def _bounded_solve(
         )
     theta = np.maximum(res.x, lb)
     return T @ theta + e
+
+
+def _nonneg_solve(G: np.ndarray, b: np.ndarray, lower: np.ndarray, ridge: float) -> np.ndarray:
+    """min θᵀGθ - 2bᵀθ with θ[:-1] >= lower and the offset θ[-1] free, for wide models.
+
+    The offset is eliminated exactly (Schur complement of the normal equations), the bounds
+    shifted to zero (θ = lower + φ, φ >= 0), and the non-negative least-squares problem
+    min ||Lᵀφ - L⁻¹b'||² solved by Lawson & Hanson's active-set NNLS
+    (``scipy.optimize.nnls``), whose passive-set solves are far cheaper than BVLS's for
+    hundreds of unknowns (a fine Preisach grid).
+    """
+    m = G.shape[0] - 1
+    goo = float(G[m, m])
+    gfo = G[:m, m]
+    Gr = G[:m, :m] - np.outer(gfo, gfo) / goo
+    br = b[:m] - gfo * float(b[m]) / goo
+    br = br - Gr @ lower
+    lam = max(ridge * float(np.mean(np.diag(Gr))), 1e-300)
+    for _ in range(8):
+        try:
+            L = scipy.linalg.cholesky(Gr + lam * np.eye(m), lower=True)
+            break
+        except np.linalg.LinAlgError:
+            lam *= 100.0
+    else:  # pragma: no cover - a Gram matrix plus a growing ridge is positive definite
+        raise np.linalg.LinAlgError("normal equations not positive definite")
+    rhs = scipy.linalg.solve_triangular(L, br, lower=True)
+    phi, _ = nnls(L.T, rhs, maxiter=50 * m)
+    theta = lower + phi
+    return np.concatenate([theta, [(float(b[m]) - float(gfo @ theta)) / goo]])
 
 
 def _record_starts(record_starts: Sequence[int] | None, n: int) -> np.ndarray:

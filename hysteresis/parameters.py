@@ -409,17 +409,24 @@ _TYPES: dict[str, type] = {
 }
 
 
-def parameters_from_dict(model_type: str, data: dict[str, Any]) -> PIParameters | ModifiedPIParameters:
-    """Build the parameter object of ``model_type`` (``"prandtl-ishlinskii"`` or
-    ``"modified-prandtl-ishlinskii"``) from its :meth:`to_dict` form."""
+def parameters_from_dict(model_type: str, data: dict[str, Any]) -> Any:
+    """Build the parameter object of ``model_type`` from its :meth:`to_dict` form:
+    ``"prandtl-ishlinskii"``, ``"modified-prandtl-ishlinskii"``,
+    ``"generalized-prandtl-ishlinskii"`` or ``"krasnoselskii-pokrovskii"``."""
+    from .generalized_parameters import GeneralizedPIParameters
+    from .preisach_parameters import KPParameters
+
+    types = dict(_TYPES)
+    types[GeneralizedPIParameters.model_type] = GeneralizedPIParameters
+    types[KPParameters.model_type] = KPParameters
     try:
-        cls = _TYPES[model_type]
+        cls = types[model_type]
     except KeyError:
-        raise InvalidParameterError(f"model type {model_type!r} unknown; expected one of {sorted(_TYPES)}") from None
+        raise InvalidParameterError(f"model type {model_type!r} unknown; expected one of {sorted(types)}") from None
     return cls.from_dict(data)
 
 
-def as_state(params: PIParameters | ModifiedPIParameters, state: Sequence[float] | np.ndarray, name: str = "initial_state") -> np.ndarray:
+def as_state(params: Any, state: Sequence[float] | np.ndarray, name: str = "initial_state") -> np.ndarray:
     """Validated, owned copy of a state vector for ``params``."""
     n = params.n_operators if isinstance(params, PIParameters) else params.n_channels
     z = np.array(state, dtype=float).ravel()

@@ -196,8 +196,123 @@ def _commit(u, P, z):
         z[c] = _play(x, P[2, c], z[c])
 
 
+# --- generalized play operators (generalized Prandtl-Ishlinskii model) ----------------------
+#
+# E (shape (10,)) holds the loading envelope gamma_l (E[0:5]) and the unloading envelope
+# gamma_r (E[5:10]), each as (a0, a1, a2, a3, a4) meaning
+#   a0 tanh(a1 u + a2) + a3      when a0 != 0   (Al Janaideh, Rakheja & Su 2011, tanh form)
+#   a3 + a4 u                    when a0 == 0   (affine form)
+# Channel c of a generalized PI model (P row 2: threshold r_c, row 3: weight w_c):
+#   c = 0 (r_0 = 0): the direct term (gamma_l(u) + gamma_r(u)) / 2
+#   c >= 1:          z_c = max(gamma_l(u) - r_c, min(gamma_r(u) + r_c, z_c))
+
+
 @njit(cache=True, inline="always")
-def _illinois(target, P, offset, z, a, fa, b, fb, tol):
+def _envelope(u, E, o):
+    a0 = E[o]
+    if a0 != 0.0:
+        return a0 * np.tanh(E[o + 1] * u + E[o + 2]) + E[o + 3]
+    return E[o + 3] + E[o + 4] * u
+
+
+@njit(cache=True, inline="always")
+def _envelope_inverse(v, E, o):
+    a0 = E[o]
+    if a0 != 0.0:
+        return (np.arctanh((v - E[o + 3]) / a0) - E[o + 2]) / E[o + 1]
+    return (v - E[o + 3]) / E[o + 4]
+
+
+@njit(cache=True, inline="always")
+def _gplay(gl, gr, r, z):
+    # z_k = max(gamma_l(u_k) - r, min(gamma_r(u_k) + r, z_{k-1}))
+    a = gr + r
+    if z < a:
+        a = z
+    b = gl - r
+    if a > b:
+        return a
+    return b
+
+
+@njit(cache=True)
+def _gpi_channel_matrix(u, P, E, z):
+    """Generalized PI channel outputs for all samples, shape (n, m); ``z`` advanced in place."""
+    n = u.shape[0]
+    m = P.shape[1]
+    out = np.empty((n, m))
+    for k in range(n):
+        gl = _envelope(u[k], E, 0)
+        gr = _envelope(u[k], E, 5)
+        z[0] = 0.5 * (gl + gr)
+        out[k, 0] = z[0]
+        for c in range(1, m):
+            zc = _gplay(gl, gr, P[2, c], z[c])
+            z[c] = zc
+            out[k, c] = zc
+    return out
+
+
+@njit(cache=True)
+def _gpi_forward(u, P, E, offset, z):
+    """Generalized PI output y_k = offset + sum_c w_c z_{c,k}; ``z`` advanced in place."""
+    n = u.shape[0]
+    m = P.shape[1]
+    y = np.empty(n)
+    for k in range(n):
+        gl = _envelope(u[k], E, 0)
+        gr = _envelope(u[k], E, 5)
+        z[0] = 0.5 * (gl + gr)
+        s = P[3, 0] * z[0]
+        for c in range(1, m):
+            zc = _gplay(gl, gr, P[2, c], z[c])
+            z[c] = zc
+            s += P[3, c] * zc
+        y[k] = offset + s
+    return y
+
+
+@njit(cache=True, inline="always")
+def _gpi_next_output(u, P, E, offset, z):
+    """Generalized PI next-step map (state unchanged): strictly increasing in u when
+    w_0 > 0, w_c >= 0 and both envelopes are strictly increasing."""
+    m = P.shape[1]
+    gl = _envelope(u, E, 0)
+    gr = _envelope(u, E, 5)
+    s = P[3, 0] * (0.5 * (gl + gr))
+    for c in range(1, m):
+        s += P[3, c] * _gplay(gl, gr, P[2, c], z[c])
+    return offset + s
+
+
+@njit(cache=True, inline="always")
+def _gpi_commit(u, P, E, z):
+    m = P.shape[1]
+    gl = _envelope(u, E, 0)
+    gr = _envelope(u, E, 5)
+    z[0] = 0.5 * (gl + gr)
+    for c in range(1, m):
+        z[c] = _gplay(gl, gr, P[2, c], z[c])
+
+
+@njit(cache=True, inline="always")
+def _any_next_output(u, P, E, offset, z):
+    if E.shape[0] == 0:
+        return _next_output(u, P, offset, z)
+    return _gpi_next_output(u, P, E, offset, z)
+
+
+@njit(cache=True, inline="always")
+def _any_commit(u, P, E, z):
+    if E.shape[0] == 0:
+        _commit(u, P, z)
+    else:
+        _gpi_commit(u, P, E, z)
+
+
+
+@njit(cache=True, inline="always")
+def _illinois(target, P, E, offset, z, a, fa, b, fb, tol):
     """Illinois regula falsi on a bracket [a, b] with fa < 0 < fb (residuals f - target)."""
     side = 0
     for _ in range(200):
@@ -206,7 +321,7 @@ def _illinois(target, P, offset, z, a, fa, b, fb, tol):
             c = 0.5 * (a + b)
             if not (c > a and c < b):
                 break
-        fc = _next_output(c, P, offset, z) - target
+        fc = _any_next_output(c, P, E, offset, z) - target
         if fc == 0.0 or abs(fc) <= tol:
             return c
         if fc < 0.0:
@@ -228,8 +343,11 @@ def _illinois(target, P, offset, z, a, fa, b, fb, tol):
 
 
 @njit(cache=True, inline="always")
-def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
+def _bracket_solve(target, P, E, offset, z, u_lo, u_hi, tol, slope_ref, flag):
     """Solve next_output(u) = target on [u_lo, u_hi] by bracketing.
+
+    ``E`` is empty for the packed-channel models (classical, modified PI, KP Preisach) and
+    holds the two envelopes of a generalized PI model otherwise (see :func:`_gpi_next_output`).
 
     The next-step map f is continuous and strictly increasing for the models of this package
     (piecewise linear for the classical PI, piecewise quadratic for the modified PI), so the
@@ -241,7 +359,7 @@ def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
     """
     u_prev = flag[1]
     if u_prev == u_prev and u_prev >= u_lo and u_prev <= u_hi:
-        f0 = _next_output(u_prev, P, offset, z) - target
+        f0 = _any_next_output(u_prev, P, E, offset, z) - target
         if f0 == 0.0:
             flag[0] = 0.0
             return u_prev
@@ -253,7 +371,7 @@ def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
                 b = a + h
                 if b >= u_hi:
                     b = u_hi
-                fb = _next_output(b, P, offset, z) - target
+                fb = _any_next_output(b, P, E, offset, z) - target
                 if fb >= 0.0:
                     break
                 if b == u_hi:
@@ -266,14 +384,14 @@ def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
                 flag[0] = 0.0
                 return b
             flag[0] = 0.0
-            return _illinois(target, P, offset, z, a, fa, b, fb, tol)
+            return _illinois(target, P, E, offset, z, a, fa, b, fb, tol)
         b = a
         fb = fa
         while True:
             a = b - h
             if a <= u_lo:
                 a = u_lo
-            fa = _next_output(a, P, offset, z) - target
+            fa = _any_next_output(a, P, E, offset, z) - target
             if fa <= 0.0:
                 break
             if a == u_lo:
@@ -285,34 +403,34 @@ def _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
         flag[0] = 0.0
         if fa == 0.0:
             return a
-        return _illinois(target, P, offset, z, a, fa, b, fb, tol)
-    f_lo = _next_output(u_lo, P, offset, z) - target
+        return _illinois(target, P, E, offset, z, a, fa, b, fb, tol)
+    f_lo = _any_next_output(u_lo, P, E, offset, z) - target
     if f_lo >= 0.0:
         flag[0] = 1.0 if f_lo > tol else 0.0
         return u_lo
-    f_hi = _next_output(u_hi, P, offset, z) - target
+    f_hi = _any_next_output(u_hi, P, E, offset, z) - target
     if f_hi <= 0.0:
         flag[0] = 1.0 if -f_hi > tol else 0.0
         return u_hi
     flag[0] = 0.0
-    return _illinois(target, P, offset, z, u_lo, f_lo, u_hi, f_hi, tol)
+    return _illinois(target, P, E, offset, z, u_lo, f_lo, u_hi, f_hi, tol)
 
 
 @njit(cache=True)
-def _bracket_step(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag):
-    u = _bracket_solve(target, P, offset, z, u_lo, u_hi, tol, slope_ref, flag)
-    _commit(u, P, z)
+def _bracket_step(target, P, E, offset, z, u_lo, u_hi, tol, slope_ref, flag):
+    u = _bracket_solve(target, P, E, offset, z, u_lo, u_hi, tol, slope_ref, flag)
+    _any_commit(u, P, E, z)
     flag[1] = u
     return u
 
 
 @njit(cache=True)
-def _bracket_apply(targets, P, offset, z, u_lo, u_hi, tol, slope_ref, flag, clamped):
+def _bracket_apply(targets, P, E, offset, z, u_lo, u_hi, tol, slope_ref, flag, clamped):
     n = targets.shape[0]
     out = np.empty(n)
     for k in range(n):
-        u = _bracket_solve(targets[k], P, offset, z, u_lo, u_hi, tol, slope_ref, flag)
-        _commit(u, P, z)
+        u = _bracket_solve(targets[k], P, E, offset, z, u_lo, u_hi, tol, slope_ref, flag)
+        _any_commit(u, P, E, z)
         flag[1] = u
         out[k] = u
         clamped[k] = flag[0] != 0.0
@@ -374,6 +492,47 @@ def _analytic_apply(targets, Q, offset, z, u_lo, u_hi, clamped):
     for k in range(n):
         u = _analytic_solve(targets[k], Q, offset, z, u_lo, u_hi, flag)
         _analytic_commit(u, Q, z)
+        out[k] = u
+        clamped[k] = flag[0] != 0.0
+    return out
+
+
+@njit(cache=True, inline="always")
+def _gpi_analytic_solve(target, Q, E, offset, z, u_lo, u_hi, v_lo, v_hi, flag):
+    """Analytic inverse of a symmetric generalized PI model (gamma_l = gamma_r = gamma).
+
+    The model is the classical PI of gamma(u), so its inverse is gamma^{-1} after the inverse
+    PI (Al Janaideh, Rakheja & Su 2011): v = PI^{-1}[y] from the forward play states, clamped
+    to [v_lo, v_hi] = [gamma(u_lo), gamma(u_hi)], then u = gamma^{-1}(v). Returns (u, v).
+    """
+    v = _analytic_solve(target, Q, offset, z, v_lo, v_hi, flag)
+    if v <= v_lo:
+        return u_lo, v
+    if v >= v_hi:
+        return u_hi, v
+    u = _envelope_inverse(v, E, 0)
+    if u < u_lo:
+        u = u_lo
+    elif u > u_hi:
+        u = u_hi
+    return u, v
+
+
+@njit(cache=True)
+def _gpi_analytic_step(target, Q, E, offset, z, u_lo, u_hi, v_lo, v_hi, flag):
+    u, v = _gpi_analytic_solve(target, Q, E, offset, z, u_lo, u_hi, v_lo, v_hi, flag)
+    _analytic_commit(v, Q, z)
+    return u
+
+
+@njit(cache=True)
+def _gpi_analytic_apply(targets, Q, E, offset, z, u_lo, u_hi, v_lo, v_hi, clamped):
+    n = targets.shape[0]
+    out = np.empty(n)
+    flag = np.zeros(1 + Q.shape[1])
+    for k in range(n):
+        u, v = _gpi_analytic_solve(targets[k], Q, E, offset, z, u_lo, u_hi, v_lo, v_hi, flag)
+        _analytic_commit(v, Q, z)
         out[k] = u
         clamped[k] = flag[0] != 0.0
     return out

@@ -208,7 +208,7 @@ def _candidates(model: str, n_operators: Sequence[int] | None) -> tuple[hysteres
     every = hysteresis.default_candidates(ops)
     if model == "auto":
         return every
-    if model in ("pi", "modified-pi"):
+    if model in ("pi", "modified-pi", "generalized-pi"):
         chosen = tuple(c for c in every if c.kind == model)
         if model == "modified-pi" and n_operators:
             chosen = tuple(
@@ -216,7 +216,13 @@ def _candidates(model: str, n_operators: Sequence[int] | None) -> tuple[hysteres
                 for c in chosen for n in ops
             )
         return chosen
-    raise InvalidParameterError(f"model: expected 'auto', 'pi' or 'modified-pi', got {model!r}")
+    if model == "preisach":
+        if n_operators:  # cells per axis of the Preisach grid
+            return tuple(hysteresis.Candidate("preisach", (("n_levels", n),)) for n in ops)
+        return tuple(c for c in every if c.kind == model)
+    raise InvalidParameterError(
+        f"model: expected 'auto', 'pi', 'modified-pi', 'generalized-pi' or 'preisach', got {model!r}"
+    )
 
 
 def fit_hysteresis_datasets(
@@ -240,10 +246,12 @@ def fit_hysteresis_datasets(
     out : path-like
         Compensator document to write (:func:`hysteresis.save_compensator`); figures go next
         to it (``<stem>-loop.png``, ``<stem>-residuals.png``) unless ``figures`` is False.
-    model : {'auto', 'pi', 'modified-pi'}
-        Model families to choose from.
+    model : {'auto', 'pi', 'modified-pi', 'generalized-pi', 'preisach'}
+        Model families to choose from ('auto': every family, scored on held-out RMS and max
+        error, :func:`hysteresis.select_model`).
     n_operators : sequence of int, optional
-        Candidate numbers of play operators (default 8, 16, 32).
+        Candidate numbers of play operators (default 8, 16, 32); for 'preisach', cells per
+        axis of the Preisach grid.
     holdout : path-like, optional
         The held-out dataset (one of ``paths``); default the last one.
     check : {'raise', 'warn', 'ignore'}
@@ -310,6 +318,8 @@ def fit_hysteresis_datasets(
     holdout_metrics = {
         "rmse_rad": chosen.holdout_rmse,
         "max_abs_error_rad": chosen.holdout_max_abs_error,
+        "rmse_percent_of_span": chosen.holdout_rmse_percent_of_span,
+        "max_abs_error_percent_of_span": chosen.holdout_max_abs_error_percent_of_span,
         "fit_percent": chosen.holdout_fit_percent,
         "n_pairs": n_hold,
     }
@@ -322,6 +332,7 @@ def fit_hysteresis_datasets(
     provenance = {
         "sources": [{"path": r.source, "sha256": r.data_sha256, "experiment": r.experiment} for r in records],
         "holdout": holdout_desc,
+        "holdout_metrics": holdout_metrics,
         "selection": selection_dict,
         "rig": {"file": None if rig is None else os.fspath(rig),
                 "sources": {str(ds.path): ds.meta["rig"]["parameter_sources"] for ds in datasets}},

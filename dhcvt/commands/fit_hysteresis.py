@@ -17,7 +17,9 @@ import hashlib
 import os
 
 COMMAND = ("fit", "hysteresis")
-HELP = "fit a Prandtl-Ishlinskii hysteresis model (CSV table or rig datasets) and write COMP.json"
+HELP = "fit a hysteresis model (PI, modified/generalized PI, KP Preisach; CSV table or rig datasets) and write COMP.json"
+
+_MODELS = ("auto", "pi", "modified-pi", "generalized-pi", "preisach")
 
 _KNOWN_UNITS = ("rad", "deg", "m", "mm", "um", "N", "Nm", "V", "A", "s", "rad_per_s")
 
@@ -30,11 +32,14 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="COMP.json", required=True, help="compensator document to write")
     parser.add_argument(
         "--model",
-        choices=("auto", "pi", "modified-pi"),
+        choices=_MODELS,
         default="auto",
-        help="model type; 'auto' picks type and size on held-out data (default: auto)",
+        help="model family; 'auto' picks family and size on held-out RMS and max error (default: auto)",
     )
-    parser.add_argument("--n-operators", type=int, default=None, help="number of operators (default: the model's own)")
+    parser.add_argument(
+        "--n-operators", type=int, default=None,
+        help="number of operators (for preisach: cells per axis of the Preisach grid; default: the model's own)",
+    )
     parser.add_argument(
         "--max-threshold", type=float, default=None, help="largest play/stop threshold, input units (default: the model's own)"
     )
@@ -100,10 +105,18 @@ def read_columns(path: str, columns: list[str]) -> dict:
 def _estimator_options(args: argparse.Namespace) -> dict:
     opts: dict = {} if args.check is None else {"check": args.check}
     if args.n_operators is not None:
-        opts["n_operators"] = args.n_operators
+        opts["n_levels" if args.model == "preisach" else "n_operators"] = args.n_operators
     if args.max_threshold is not None:
+        if args.model in ("preisach", "generalized-pi"):
+            raise ValueError(f"--max-threshold applies to --model pi or modified-pi, not {args.model}")
         opts["max_threshold"] = args.max_threshold
     return opts
+
+
+def print_selection(selection) -> None:
+    """The candidates' held-out RMS and max errors, chosen one marked."""
+    print("held-out errors of the candidates (* chosen):")
+    print(selection.table())
 
 
 def run(args: argparse.Namespace) -> int:
@@ -131,7 +144,10 @@ def run(args: argparse.Namespace) -> int:
         if args.holdout_fraction is not None:
             kwargs["holdout_fraction"] = args.holdout_fraction
         result = fit_hysteresis_datasets(list(args.datasets), args.out, **kwargs)
-        reason = getattr(getattr(result, "selection", None), "reason", None)
+        selection = getattr(result, "selection", None)
+        if selection is not None and hasattr(selection, "table"):
+            print_selection(selection)
+        reason = getattr(selection, "reason", None)
         if reason:
             print(f"model: {reason}")
         print(f"wrote {args.out}")
@@ -144,26 +160,42 @@ def run(args: argparse.Namespace) -> int:
     u, y = cols[args.input_col], cols[args.output_col]
     opts = _estimator_options(args)
     reason = None
+    selection = None
     if args.model == "auto":
         cands = None
         fixed = {k: v for k, v in opts.items() if k != "check"}
         if fixed:
             cands = [hysteresis.Candidate("pi", tuple(fixed.items())), hysteresis.Candidate("modified-pi", tuple(fixed.items()))]
+            if "n_operators" in fixed:
+                cands.append(hysteresis.Candidate("generalized-pi", (("n_operators", fixed["n_operators"]),)))
+                cands.append(hysteresis.Candidate("preisach", (("n_levels", fixed["n_operators"]),)))
         check = {} if args.check is None else {"check": args.check}
         if args.holdout_fraction is not None:
             check["holdout_fraction"] = args.holdout_fraction
         selection = hysteresis.select_model(u, y, candidates=cands, **check)
         model = selection.model
         reason = selection.reason
+        print_selection(selection)
     else:
-        cls = hysteresis.PrandtlIshlinskii if args.model == "pi" else hysteresis.ModifiedPrandtlIshlinskii
-        model = cls(**opts).fit(u, y)
+        classes = {
+            "pi": hysteresis.PrandtlIshlinskii,
+            "modified-pi": hysteresis.ModifiedPrandtlIshlinskii,
+            "generalized-pi": hysteresis.GeneralizedPrandtlIshlinskii,
+            "preisach": hysteresis.KrasnoselskiiPokrovskii,
+        }
+        model = classes[args.model](**opts).fit(u, y)
     provenance = {
         "sources": [{"path": os.path.abspath(args.csv), "sha256": _sha256(args.csv)}],
         "columns": {"input": args.input_col, "output": args.output_col},
         "n_samples": int(u.size),
         "model_choice": reason or f"--model {args.model}",
     }
+    if selection is not None:
+        provenance["selection"] = {
+            "chosen": selection.results[selection.chosen].candidate.label,
+            "reason": selection.reason,
+            "candidates": [r.to_dict() for r in selection.results],
+        }
     doc = hysteresis.save_compensator(
         args.out,
         model,
