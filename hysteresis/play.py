@@ -21,6 +21,12 @@ The modified PI model also uses channels of the form
 :math:`B_c(u)\\,(F_{r_c}[u] - u) = -B_c(u) E_{r_c}[u]`, a stop operator :math:`E_r` modulated by a
 piecewise-linear hat of the input (see :mod:`hysteresis.parameters`).
 
+The KP Preisach model (:mod:`hysteresis.preisach_parameters`) is also a sum of such channels
+(a KP kernel is the play of a window), so it runs on the same kernels. The generalized PI
+model uses *generalized* plays, :math:`z_k = \\max(\\gamma_l(u_k) - r, \\min(\\gamma_r(u_k) + r, z_{k-1}))`
+on two envelope functions (:mod:`hysteresis.envelope`), with kernels of their own below; the
+bracketing inverse serves both kinds (an empty envelope array selects the packed channels).
+
 The compiled kernels (numba, ``cache=True``) are private: the estimators and the compensator in
 this package are their public face. Channel parameters are packed in one C-contiguous array
 ``P`` of shape ``(8, n_channels)`` (rows: window low, window high, threshold, weight, kappa,

@@ -151,3 +151,26 @@ def test_loader_rejects_invalid_json(tmp_path):
 def test_save_needs_range_for_bare_parameters(tmp_path):
     with pytest.raises(H.InvalidParameterError, match="valid_input_range"):
         H.save_compensator(tmp_path / "x.json", PIParameters((0.0,), (1.0,)), input_name="u", input_unit="1", output_name="y", output_unit="1")
+
+
+@pytest.mark.parametrize("name", ["generalized", "kp"])
+def test_golden_v2_files_keep_loading_and_match_recorded_outputs(name):
+    """Schema version 2 (generalized PI, KP Preisach): the files written when it was introduced
+    keep loading and give the recorded outputs; the first values by hand."""
+    import math
+
+    doc = H.load_compensator(GOLDEN / f"compensator_v2_{name}.json")
+    ref = json.loads((GOLDEN / f"compensator_v2_{name}_reference.json").read_text())
+    y = doc.predict(ref["input"])
+    if name == "generalized":
+        # virgin at u = 0: gamma(0) = 0, play 0 -> y = 0.5; u = 0.25: gamma = tanh(0.125), play still 0
+        assert y[0] == 0.5 and math.isclose(y[1], 0.5 + math.tanh(0.125), rel_tol=0, abs_tol=1e-15)
+        assert doc.inverse.kind == "analytic"
+    else:
+        # u = 0: 0.5*0 + 1*clip(0, 0, .5) + 2*clip(0, .25, .75) + 3*clip(0, .5, .5) = 2.0
+        # u = 0.125: 0.0625 + 0.125 + 2*0.25 + 1.5 = 2.1875
+        assert y[0] == 2.0 and y[1] == 2.1875
+        assert doc.inverse.kind == "bracketing"
+    np.testing.assert_allclose(y, ref["forward_output"], rtol=0, atol=1e-14)
+    u_back = doc.predict_inverse(y, initial_state=doc.model.virgin_state(ref["input"][0]))
+    np.testing.assert_allclose(u_back, ref["input"], rtol=0, atol=1e-9)
