@@ -82,11 +82,11 @@ def params_sources(ki: np.ndarray, kf: np.ndarray, documents: TargetDocuments) -
 def generate_target_c(documents: TargetDocuments) -> dict[str, str]:
     """All files of the C target control for ``documents`` (name → text)."""
     from dhcvt.acquisition.target.reference import compensator_from_documents
-    from dhcvt.acquisition.target.sim_target import compilable, pack_constants
+    from dhcvt.acquisition.target.sim_target import documents_only, pack_constants
     from dhcvt.hysteresis.codegen import generate_c
 
     comp = compensator_from_documents(documents)
-    if not compilable(documents, comp):
+    if not documents_only(documents, comp):
         raise ValueError("C export: the documents hold objects that are not documents (a plugged-in compensator "
                          "or friction model); export works from the compensator and friction JSON documents")
     ki, kf, _ = pack_constants(documents, comp)

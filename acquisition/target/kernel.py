@@ -64,6 +64,8 @@ SPF_MOTOR_REF, SPF_RATIO_REF, SPF_BLEND, SPF_LOAD_REF, SPF_LOAD_ACC, SPF_DRIVE_T
 FAULT_NONE, FAULT_NON_FINITE, FAULT_END_STOP, FAULT_OVERSPEED, FAULT_EXTERNAL, FAULT_PHYSICS = range(6)
 
 _STATUS_SAFE, _STATUS_SATURATED, _STATUS_COMP_CLAMPED, _STATUS_ACTUATING = 1, 2, 4, 8
+#: Envelope array of a bracketing inverse built from plain plays (no generalized-PI envelope).
+_NO_ENVELOPE = np.zeros(0)
 
 
 @njit(cache=True)
@@ -255,8 +257,8 @@ def control_step(ci, cf, ki, kf, comp_P, comp_z, comp_flag, sp_i, sp_f, k, fc, l
             if ki[KI_COMP_KIND] == 1:
                 cmd = _k._analytic_step(phi, comp_P, kf[KF_C_OFFSET], comp_z, kf[KF_C_LO], kf[KF_C_HI], comp_flag)
             else:
-                cmd = _k._bracket_step(phi, comp_P, kf[KF_C_OFFSET], comp_z, kf[KF_C_LO], kf[KF_C_HI], kf[KF_C_TOL],
-                                       kf[KF_C_SLOPE], comp_flag)
+                cmd = _k._bracket_step(phi, comp_P, _NO_ENVELOPE, kf[KF_C_OFFSET], comp_z, kf[KF_C_LO], kf[KF_C_HI],
+                                       kf[KF_C_TOL], kf[KF_C_SLOPE], comp_flag)
             clamped = comp_flag[0] != 0.0
         else:
             cmd = (phi - kf[KF_PHI0]) * kf[KF_N]

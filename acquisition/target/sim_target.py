@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from dhcvt.hysteresis.inverse import _ANALYTIC_PI, _BRACKETING
 from dhcvt.acquisition.control import EncoderChannel, RatioController
 from dhcvt.acquisition.control.encoders import EncoderTriple
 from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward
@@ -53,11 +54,32 @@ _SPF = ("motor_angle_ref_rad", "ratio_ref", "ref_blend", "load_angle_ref_rad", "
         "drive_torque_Nm", "flywheel_speed_ref_rad_per_s")
 
 
-def compilable(documents: TargetDocuments, compensator: Any) -> bool:
-    """Whether the compiled step can run these documents (else: the reference step)."""
+def documents_only(documents: TargetDocuments, compensator: Any) -> bool:
+    """Whether the compensator and friction objects are the project's own document types
+    (not objects plugged in by a caller), i.e. what a C target can be generated from."""
     from dhcvt.hysteresis.inverse import Compensator
 
     if compensator is not None and not isinstance(compensator, Compensator):
+        return False
+    for name in ("input_friction", "output_friction"):
+        obj = documents.objects.get(name)
+        if obj is not None and type(obj) is not CoulombViscousFeedForward:
+            return False
+    return True
+
+
+def compilable(documents: TargetDocuments, compensator: Any) -> bool:
+    """Whether the compiled step can run these documents (else: the reference step).
+
+    The compiled step runs the classical PI's analytic inverse and the bracketing inverse of
+    models built from plain plays (modified PI, Krasnosel'skii-Pokrovskii Preisach). A
+    generalized PI (envelope functions) runs in the reference step.
+    """
+    from dhcvt.hysteresis.inverse import Compensator
+
+    if compensator is not None and not isinstance(compensator, Compensator):
+        return False
+    if compensator is not None and (compensator._mode not in (_ANALYTIC_PI, _BRACKETING) or compensator._E.size):
         return False
     for name in ("input_friction", "output_friction"):
         obj = documents.objects.get(name)
@@ -137,10 +159,11 @@ def pack_constants(documents: TargetDocuments, compensator: Any) -> tuple[np.nda
     kf[K.KF_MEAS_MIN] = MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S
     comp_P = np.zeros((1, 1))
     if compensator is not None:
-        ki[K.KI_COMP_KIND] = 1 if compensator._analytic else 2
+        analytic = compensator._mode == _ANALYTIC_PI
+        ki[K.KI_COMP_KIND] = 1 if analytic else 2
         comp_P = compensator._P
         kf[K.KF_C_OFFSET], kf[K.KF_C_LO], kf[K.KF_C_HI] = compensator._offset, compensator._lo, compensator._hi
-        if not compensator._analytic:
+        if not analytic:
             kf[K.KF_C_TOL], kf[K.KF_C_SLOPE] = compensator._tol, compensator._slope_ref
     return ki, kf, comp_P
 
