@@ -4,9 +4,12 @@
     The simulated rig, ``acquisition.sim.SimRig(load_rig_params(rig), seed=seed)`` (imported
     lazily so that plans and the run loop do not pull in the simulator).
 ``'remote'``
-    The real-time target client ``acquisition.remote.RemoteRig(address)`` (protocol in
-    ``acquisition/remote/PROTOCOL.md``); ``rig`` and ``seed`` are the target's business (give
-    them to ``dhcvt serve-sim``), the rig parameters come from the handshake.
+    A real-time target over protocol version 2: ``acquisition.remote.RemoteTarget(address)``
+    (``acquisition/remote/PROTOCOL.md``). The control runs on the target; the host streams the
+    plan's set-point blocks ahead (``RemoteTarget.target()`` is the stream target) and logs every
+    sample. ``rig`` and ``seed`` are the target's business (give them to ``dhcvt serve-sim``);
+    the rig parameters come from the handshake, or from ``rig`` when the target sends none (a
+    hardware target such as the C reference target).
 """
 
 from __future__ import annotations
@@ -55,9 +58,10 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
                 "backend 'remote' needs the target's address: give --address HOST:PORT (e.g. of "
                 "`dhcvt serve-sim`, which prints it)"
             )
-        from dhcvt.acquisition.remote import RemoteRig
+        from dhcvt.acquisition.remote import RemoteTarget
+        from dhcvt.acquisition.rig_params import load_rig_params
 
-        return RemoteRig(address)
+        return RemoteTarget(address, rig_params=load_rig_params(rig))
     raise InvalidParameterError(f"backend {backend!r} unknown; expected one of {list(BACKEND_NAMES)}")
 
 

@@ -1,167 +1,175 @@
-"""Link faults between RemoteRig and the target, injected by FaultProxy on loopback.
+"""Link faults and target fault reactions of protocol version 2, on loopback (PROTOCOL.md, "Faults").
 
-Lock-step: drops, duplicates, delays and reorders are detected by sequence number and handled
-(retransmission; duplicates and stale packets ignored and counted), so the dataset is the
-in-process one, byte for byte. Real time: reordered samples are counted late (not lost), a burst
-of lost samples beyond ``max_gap_periods`` is a RigError naming the gap.
+Link faults (FaultProxy: random loss, duplicates, delays, reordering) lose no sample: the stream
+over the link equals the in-process run of the same set-points byte for byte. Target faults
+(underrun, host gone, invalid set-point, interlock) put the target in its safe state by itself,
+are reported with their cause, and the host gets every sample up to the fault before the error.
+Every test is bounded: a few seconds of target time at most.
 """
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
 import pytest
 
-from dhcvt.acquisition.backends import make_rig
-from dhcvt.acquisition.errors import RigError
-from dhcvt.acquisition.plans import make_plan
-from dhcvt.acquisition.remote import RemoteRig
-from dhcvt.acquisition.remote import protocol as P
+from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError, stream_setpoints
 from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
-from dhcvt.acquisition.remote.server import SimTargetServer
-from dhcvt.acquisition.rig import RigCommand
-from dhcvt.acquisition.run_loop import run_plan
-from dhcvt.acquisition.sim.testing import HostPaced
-
-SPIN_DOWN_SHORT = {"speeds_rad_per_s": "10", "init_time_s": "0.2", "ratio_settle_s": "0.1",
-                   "coast_timeout_s": "1.0", "rest_s": "0.1", "spin_up_timeout_s": "2"}
-SEED = 3
-SAMPLES = (P.MSG_SAMPLE,)
-COMMANDS = (P.MSG_COMMAND,)
+from dhcvt.acquisition.remote.server import TargetServer
+from remote_toy import SAMPLES, ToyAxis, ramp_setpoints, run_in_process
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    path = tmp_path_factory.mktemp("inproc") / "ds"
-    rig = HostPaced(make_rig("sim", seed=SEED))
-    try:
-        assert run_plan(rig, make_plan("spin-down", **SPIN_DOWN_SHORT), path, progress=False).complete
-    finally:
-        rig.close()
-    return path
+@pytest.fixture
+def link():
+    made = []
+
+    def make(factory=ToyAxis, up=None, down=None, **kwargs):
+        server = TargetServer(factory, **kwargs).start()
+        made.append(server)
+        address = server.address_text
+        if up is not None or down is not None:
+            proxy = FaultProxy(server.address, up=up, down=down).start()
+            made.append(proxy)
+            address = proxy.address_text
+        return server, address
+
+    yield make
+    for thing in reversed(made):
+        thing.stop()
 
 
-CASES = {
-    "drop": (FaultRule(msg_types=COMMANDS, drop_every=89), FaultRule(msg_types=SAMPLES, drop_every=97)),
-    "duplicate": (FaultRule(msg_types=COMMANDS, duplicate_every=13), FaultRule(msg_types=SAMPLES, duplicate_every=11)),
-    "delay": (FaultRule(msg_types=COMMANDS), FaultRule(msg_types=SAMPLES, delay_every=300, delay_s=0.06)),
-    "reorder": (FaultRule(msg_types=COMMANDS, reorder_every=250, hold_max_s=0.03),
-                FaultRule(msg_types=SAMPLES, reorder_every=270, hold_max_s=0.03)),
+LINK_CASES = {
+    "loss-5%": (FaultRule(drop_probability=0.05, seed=1), FaultRule(drop_probability=0.05, seed=2)),
+    "duplicate": (FaultRule(duplicate_every=7), FaultRule(duplicate_every=5)),
+    "delay+reorder": (FaultRule(reorder_every=9, hold_max_s=0.02),
+                      FaultRule(delay_every=13, delay_s=0.05, reorder_every=11, hold_max_s=0.02)),
+    "burst": (FaultRule(drop_burst=(20, 6)), FaultRule(drop_burst=(40, 8))),
 }
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
-def test_lockstep_link_faults_are_handled_and_the_dataset_is_unchanged(case, reference, tmp_path):
-    up, down = CASES[case]
-    server = SimTargetServer(seed=SEED, watchdog_s=5.0).start()
-    proxy = FaultProxy(server.address, up=up, down=down).start()
-    try:
-        with RemoteRig(proxy.address_text, timeout_s=2.0, retransmit_s=0.02) as rig:
-            result = run_plan(rig, make_plan("spin-down", **SPIN_DOWN_SHORT), tmp_path / case, progress=False)
-            client = dict(rig.link_stats)
-    finally:
-        proxy.stop()
-        server.stop()
-    target = server.status()["stats"]
-    injected = proxy.stats
-    assert result.status == "complete", result.reason
-    assert (tmp_path / case / "data.csv").read_bytes() == (reference / "data.csv").read_bytes()
-    if case == "drop":
-        assert injected["up"]["dropped"] > 0 and injected["down"]["dropped"] > 0
-        # every lost COMMAND or SAMPLE costs at least one retransmission of the COMMAND
-        assert client["retransmits"] >= injected["up"]["dropped"] + injected["down"]["dropped"]
-        # a lost SAMPLE makes the target see its COMMAND twice and answer from its cache
-        assert target["duplicate_commands"] >= injected["down"]["dropped"]
-    elif case == "duplicate":
-        assert client["duplicate_samples"] >= injected["down"]["duplicated"] > 0
-        assert target["duplicate_commands"] >= injected["up"]["duplicated"] > 0
-    elif case == "delay":
-        assert injected["down"]["delayed"] > 0
-        assert client["retransmits"] >= injected["down"]["delayed"]
-        # the delayed original arrives after its retransmitted copy: ignored as a duplicate, or as
-        # late once it is older than the client's window of recent periods (the last one may still
-        # be on its way when the run ends)
-        assert client["duplicate_samples"] + client["late_samples"] >= injected["down"]["delayed"] - 1 > 0
-    else:
-        assert injected["up"]["reordered"] > 0 and injected["down"]["reordered"] > 0
-        assert client["duplicate_samples"] + client["late_samples"] >= injected["down"]["reordered"]
-    assert client["dropped_samples"] == 0  # lock-step never skips a period
+@pytest.mark.parametrize("case", sorted(LINK_CASES))
+def test_real_time_link_faults_lose_no_sample(link, case):
+    up, down = LINK_CASES[case]
+    sp = ramp_setpoints(2000)
+    server, address = link(realtime=True, up=up, down=down)
+    with RemoteTarget(address) as target:
+        target.start()
+        samples = stream_setpoints(target, sp)
+        stats = dict(target.link_stats)
+    assert samples.tobytes() == run_in_process(sp).tobytes()  # no sample missing, none doubled
+    st = server.status()["stats"]
+    assert st["underrun_periods"] == 0 and st["late_blocks"] == 0
+    if case in ("loss-5%", "burst"):
+        assert st["telemetry_resent"] > 0 and stats["setpoint_resent"] > 0
+    if case == "duplicate":
+        assert stats["duplicate_telemetry"] > 0 and st["duplicate_blocks"] > 0
 
 
-def _realtime_periods(rig: RemoteRig, n: int) -> None:
-    for _ in range(n):
-        rig.read()
-        rig.write(RigCommand())
-        rig.advance()
+def test_lock_step_with_loss_equals_in_process(link):
+    sp = ramp_setpoints(1200)
+    _, address = link(realtime=False, watchdog_s=2.0, up=FaultRule(drop_probability=0.05, seed=3),
+                      down=FaultRule(drop_probability=0.05, seed=4))
+    with RemoteTarget(address) as target:
+        target.start()
+        assert stream_setpoints(target, sp).tobytes() == run_in_process(sp).tobytes()
 
 
-def test_realtime_reordered_samples_are_late_not_lost():
-    server = SimTargetServer(seed=SEED, realtime=True, watchdog_s=1.0).start()
-    proxy = FaultProxy(server.address, down=FaultRule(msg_types=SAMPLES, start_after=5, reorder_every=7)).start()
-    try:
-        with RemoteRig(proxy.address_text, timeout_s=1.0) as rig:
-            _realtime_periods(rig, 150)
-            client = dict(rig.link_stats)
-    finally:
-        proxy.stop()
-        server.stop()
-    assert proxy.stats["down"]["reordered"] >= 15
-    # each held sample arrives right after its successor: older than the newest, never seen -> late
-    assert client["late_samples"] >= proxy.stats["down"]["reordered"] - 1
-    assert client["dropped_samples"] <= 1  # at most the one still held when the client stopped
+def _collect_until_fault(target, submit=None, freeze_at=None, freeze_s=0.0):
+    rows = [np.zeros(0, SAMPLES)]
+    deadline = time.monotonic() + 10.0
+    frozen = False
+    while time.monotonic() < deadline:
+        if submit is not None:
+            submit(target)
+        target.pump(0.005)
+        try:
+            rows.append(target.take())
+        except TargetFaultError as exc:
+            return np.concatenate(rows), exc
+        if target.done:
+            return np.concatenate(rows), None
+        if freeze_at is not None and not frozen and target.delivered_through >= freeze_at:
+            frozen = True
+            time.sleep(freeze_s)  # the host is silent: no datagram at all
+    raise AssertionError("no fault within 10 s")
 
 
-def test_realtime_duplicates_are_ignored_and_counted():
-    server = SimTargetServer(seed=SEED, realtime=True, watchdog_s=1.0).start()
-    proxy = FaultProxy(server.address, down=FaultRule(msg_types=SAMPLES, duplicate_every=4),
-                       up=FaultRule(msg_types=COMMANDS, duplicate_every=3)).start()
-    try:
-        with RemoteRig(proxy.address_text, timeout_s=1.0) as rig:
-            _realtime_periods(rig, 120)
-            client = dict(rig.link_stats)
-    finally:
-        proxy.stop()
-        server.stop()
-    assert client["duplicate_samples"] >= proxy.stats["down"]["duplicated"] - 1 > 0
-    assert server.status()["stats"]["duplicate_commands"] >= proxy.stats["up"]["duplicated"] - 1 > 0
+def test_underrun_safe_state_every_sample_kept_then_host_gone(link):
+    """The host sends 700 periods then falls silent: the buffer runs dry at period 700."""
+    server, address = link(realtime=True, lookahead_s=0.5, watchdog_s=0.1)
+    sp = ramp_setpoints(2000)
+    with RemoteTarget(address, timeout_s=5.0) as target:
+        target.start()
+        target.submit(sp[:700])
+        samples, fault = _collect_until_fault(target, freeze_at=400, freeze_s=0.6)
+        assert fault is not None and fault.fault == "underrun" and fault.fault_period == 700
+        assert "no set-point for period 700" in fault.text and "target in its safe state" in fault.text
+        time.sleep(0.15)
+        st = target.status()
+    assert len(samples) == 700  # every executed period, nothing after the fault
+    assert samples.tobytes() == run_in_process(sp[:700]).tobytes()
+    assert st["state"] == "fault" and st["safe_state"].startswith("underrun")
+    assert any(line.startswith("host_gone: host silent") for line in st["fault_log"])
 
 
-def test_realtime_sample_gap_beyond_max_is_a_fault():
-    server = SimTargetServer(seed=SEED, realtime=True, watchdog_s=1.0).start()
-    proxy = FaultProxy(server.address, down=FaultRule(msg_types=SAMPLES, drop_burst=(40, 30))).start()
-    try:
-        with RemoteRig(proxy.address_text, timeout_s=1.0, max_gap_periods=10) as rig:
-            with pytest.raises(RigError, match=r"sample sequence gap: 30 periods missing .*max_gap_periods=10"):
-                _realtime_periods(rig, 2000)
-            assert rig.link_stats["dropped_samples"] == 30
-    finally:
-        proxy.stop()
-        server.stop()
+def test_host_frozen_shorter_than_the_look_ahead_loses_nothing(link):
+    server, address = link(realtime=True, lookahead_s=0.5)
+    sp = ramp_setpoints(1500)
+    state = {"i": 0}
+
+    def submit(target):
+        room = target.room()
+        if state["i"] < len(sp) and room >= 20:
+            j = min(len(sp), state["i"] + room)
+            target.submit(sp[state["i"]:j], end_of_stream=j == len(sp))
+            state["i"] = j
+
+    with RemoteTarget(address) as target:
+        target.start()
+        samples, fault = _collect_until_fault(target, submit, freeze_at=500, freeze_s=0.3)
+        min_fill = target.min_setpoint_fill
+    assert fault is None
+    assert samples.tobytes() == run_in_process(sp).tobytes()
+    assert 100 <= min_fill <= 300  # the target reported its buffer draining during the freeze
 
 
-def test_realtime_gap_within_max_is_counted_not_fatal():
-    server = SimTargetServer(seed=SEED, realtime=True, watchdog_s=1.0).start()
-    proxy = FaultProxy(server.address, down=FaultRule(msg_types=SAMPLES, drop_burst=(40, 5))).start()
-    try:
-        with RemoteRig(proxy.address_text, timeout_s=1.0, max_gap_periods=10) as rig:
-            _realtime_periods(rig, 120)
-            assert rig.link_stats["dropped_samples"] == 5
-    finally:
-        proxy.stop()
-        server.stop()
+def test_host_gone_before_the_clock_starts(link):
+    server, address = link(realtime=True, watchdog_s=0.1)
+    with RemoteTarget(address) as target:
+        target.start()
+        target.submit(ramp_setpoints(100))  # less than the look-ahead: the clock waits for the fill
+        target.pump(0.01)
+        time.sleep(0.3)
+        samples, fault = _collect_until_fault(target)
+    assert fault.fault == "host_gone" and "while waiting for set-points at period 0" in fault.text
+    assert len(samples) == 0
 
 
-def test_lockstep_silent_link_is_a_client_watchdog_error(tmp_path):
-    """Every SAMPLE lost from period 300 on: the client gives up after timeout_s, the dataset is aborted."""
-    from dhcvt.datasets.dataset import read_dataset
+def test_invalid_set_point_is_refused_and_ends_the_run(link):
+    server, address = link(realtime=False)
+    sp = ramp_setpoints(600)
+    sp["pos_ref_mrad"][450:] = np.nan
+    with RemoteTarget(address) as target:
+        target.start()
+        with pytest.raises(TargetFaultError, match="pos_ref_mrad holds a non-finite value") as info:
+            stream_setpoints(target, sp)
+    assert info.value.fault == "command"
+    # the block holding the bad row was refused whole; the periods before it were executed
+    assert 0 < info.value.fault_period <= 450
+    assert server.fault_log and server.fault_log[0].startswith("command: set-point block for periods")
 
-    server = SimTargetServer(seed=SEED, watchdog_s=5.0).start()
-    proxy = FaultProxy(server.address, down=FaultRule(msg_types=SAMPLES, drop_burst=(300, 10**9))).start()
-    try:
-        with RemoteRig(proxy.address_text, timeout_s=0.3) as rig:
-            with pytest.raises(RigError, match="no sample from target .* for 0.3 s"):
-                run_plan(rig, make_plan("spin-down", **SPIN_DOWN_SHORT), tmp_path / "silent", progress=False)
-    finally:
-        proxy.stop()
-        server.stop()
-    ds = read_dataset(tmp_path / "silent", allow_incomplete=True)
-    assert ds.status == "aborted" and "no sample from target" in ds.reason
-    assert len(ds.data) == 300
+
+def test_interlock_trips_on_the_target_with_every_sample_up_to_it(link):
+    server, address = link(lambda: ToyAxis(trip_at_rad=0.3), realtime=True)
+    sp = ramp_setpoints(2000)
+    got = []
+    with RemoteTarget(address) as target:
+        target.start()
+        with pytest.raises(TargetFaultError, match="interlock end_stop: axis at") as info:
+            stream_setpoints(target, sp, on_samples=got.append)
+    samples = np.concatenate(got)
+    reference = run_in_process(sp, trip_at_rad=0.3)  # the in-process run trips at the same period
+    assert info.value.fault == "interlock" and info.value.fault_period == len(reference)
+    assert samples.tobytes() == reference.tobytes()
+    assert not samples["held"][:-1].any()

@@ -282,7 +282,8 @@ def run_validation(
             path = out / "datasets" / run.label
             truth = truth_channels
             if isinstance(truth, str) and truth == "energy":
-                truth = ENERGY_TRUTH_CHANNELS if backend == "sim" else ()
+                served = set(getattr(rig_obj, "truth_channels", ()))  # a simulator behind serve-sim has them
+                truth = ENERGY_TRUTH_CHANNELS if backend == "sim" or set(ENERGY_TRUTH_CHANNELS) <= served else ()
             result = run_plan(rig_obj, plan, path, progress=progress, truth_channels=truth)
         finally:
             rig_obj.close()

@@ -1,29 +1,30 @@
-"""The hardware path: the target protocol, the ``RemoteRig`` client and the simulator served over it.
+"""The hardware path: protocol version 2 between the host and a real-time target.
 
 * :mod:`acquisition.remote.protocol`: byte layout of every message (``PROTOCOL.md`` documents it);
-* :class:`RemoteRig` (:mod:`acquisition.remote.client`): the :class:`acquisition.rig.Rig` protocol
-  over UDP, what ``make_rig('remote', address='HOST:PORT')`` returns;
-* :class:`SimTargetServer` (:mod:`acquisition.remote.server`): a rig (``SimRig``) behind the
-  protocol in lock-step or real-time mode, what ``dhcvt serve-sim`` runs;
+* :class:`RemoteTarget` (:mod:`acquisition.remote.client`): the host end; it streams set-point
+  blocks ahead of the target's clock and collects every sample block;
+* :class:`TargetServer` (:mod:`acquisition.remote.server`): the target end around any target
+  executor (:mod:`acquisition.remote.executor`), on its own clock or as fast as asked; what
+  ``dhcvt serve-sim`` runs;
 * :class:`FaultProxy` (:mod:`acquisition.remote.faults`): a UDP proxy that drops, delays,
   duplicates and reorders datagrams, for fault tests.
 
-The server and the proxy are imported lazily (they pull in the simulator / threads).
+The server and the proxy are imported lazily (they pull in threads and the executors).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from dhcvt.acquisition.remote.client import RemoteRig, parse_address
+from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError, parse_address
 from dhcvt.acquisition.remote.protocol import PROTOCOL_VERSION, ProtocolError
 
 
 def __getattr__(name: str) -> Any:
-    if name == "SimTargetServer":
-        from dhcvt.acquisition.remote.server import SimTargetServer
+    if name == "TargetServer":
+        from dhcvt.acquisition.remote.server import TargetServer
 
-        return SimTargetServer
+        return TargetServer
     if name in ("FaultProxy", "FaultRule"):
         from dhcvt.acquisition.remote import faults
 
@@ -31,5 +32,5 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'dhcvt.acquisition.remote' has no attribute {name!r}")
 
 
-__all__ = ["PROTOCOL_VERSION", "FaultProxy", "FaultRule", "ProtocolError", "RemoteRig", "SimTargetServer",
-           "parse_address"]
+__all__ = ["PROTOCOL_VERSION", "FaultProxy", "FaultRule", "ProtocolError", "RemoteTarget", "TargetFaultError",
+           "TargetServer", "parse_address"]

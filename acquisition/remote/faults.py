@@ -1,10 +1,11 @@
 """Fault injection for the target protocol: a UDP proxy that drops, delays, duplicates, reorders.
 
-:class:`FaultProxy` sits between a ``RemoteRig`` and a target (``SimTargetServer``): the client
+:class:`FaultProxy` sits between a ``RemoteTarget`` and a target (``TargetServer``): the client
 talks to the proxy's address, the proxy forwards to the target and back, applying one
 :class:`FaultRule` per direction (``'up'``: client → target, ``'down'``: target → client). Rules
-count only the datagrams of their ``msg_types`` (default: COMMAND up, SAMPLE down), 0-based,
-after the first ``start_after``; the pattern is deterministic (by index, no randomness).
+count only the datagrams of their ``msg_types`` (default: SETPOINTS up, TELEMETRY down), 0-based,
+after the first ``start_after``; the pattern is deterministic (by index), or random with a seeded
+generator (``drop_probability``, ``seed``: the same seed drops the same datagram indices).
 
 Examples
 --------
@@ -24,6 +25,8 @@ import threading
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
+
+import numpy as np
 
 from dhcvt.acquisition.remote import protocol as P
 
@@ -48,6 +51,10 @@ class FaultRule:
         Extra delay of the delayed datagrams, s.
     hold_max_s : float
         Longest time a reordered datagram is held, s.
+    drop_probability : float
+        Drop each matching datagram with this probability (independently; 0 never).
+    seed : int
+        Seed of the random drops (``numpy.random.default_rng``).
     """
 
     msg_types: tuple[int, ...] = ()
@@ -59,8 +66,13 @@ class FaultRule:
     drop_burst: tuple[int, int] | None = None
     delay_s: float = 0.0
     hold_max_s: float = 0.05
+    drop_probability: float = 0.0
+    seed: int = 0
 
     def __post_init__(self) -> None:
+        p = self.drop_probability
+        if not (isinstance(p, (int, float)) and 0.0 <= p < 1.0):
+            raise ValueError(f"FaultRule.drop_probability must be in [0, 1), got {p!r}")
         for name in ("start_after", "drop_every", "duplicate_every", "delay_every", "reorder_every"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 0):
@@ -81,6 +93,11 @@ class FaultRule:
         i = index - self.start_after
         if i < 0:
             return "pass"
+        if self.drop_probability > 0.0:
+            # one uniform draw per index, reproducible without keeping generator state
+            u = np.random.default_rng([self.seed, i]).random()
+            if u < self.drop_probability:
+                return "drop"
         if self.drop_burst is not None and self.drop_burst[0] <= i < self.drop_burst[0] + self.drop_burst[1]:
             return "drop"
         for name, n in (("drop", self.drop_every), ("duplicate", self.duplicate_every),
@@ -112,7 +129,7 @@ class FaultProxy:
     target : (str, int)
         The target's address.
     up, down : FaultRule, optional
-        Rules for client → target and target → client (default: COMMAND up, SAMPLE down, no faults).
+        Rules for client → target and target → client (default: SETPOINTS up, TELEMETRY down, no faults).
     host : str
         Address to listen on (an ephemeral port).
 
@@ -124,12 +141,14 @@ class FaultProxy:
 
     def __init__(self, target: tuple[str, int], *, up: FaultRule | None = None, down: FaultRule | None = None,
                  host: str = "127.0.0.1") -> None:
-        self.up = up or FaultRule(msg_types=(P.MSG_COMMAND,))
-        self.down = down or FaultRule(msg_types=(P.MSG_SAMPLE,))
+        self.up = up or FaultRule(msg_types=(P.MSG_SETPOINTS,))
+        self.down = down or FaultRule(msg_types=(P.MSG_TELEMETRY,))
         self._listen = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._listen.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
         self._listen.bind((host, 0))
         self._listen.setblocking(False)
         self._upstream = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._upstream.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
         self._upstream.connect(target)
         self._upstream.setblocking(False)
         self._client: tuple[str, int] | None = None

@@ -1,17 +1,22 @@
-"""The dhcvt target protocol: binary UDP datagrams between ``RemoteRig`` and a real-time target.
+"""The dhcvt target protocol, version 2: binary UDP datagrams between the host and a real-time target.
 
-Byte layout, message types, sequence-number rules and the fault handling are documented in
-``acquisition/remote/PROTOCOL.md``; this module is the single place that packs and unpacks them
-(``struct``, network byte order). Every datagram is one :data:`HEADER` followed by the body of
-its type. A decoder never trusts a length: a short, long or malformed datagram raises
-:class:`ProtocolError` naming the message type and what was expected.
+Byte layout, message types, the block/acknowledgement rules and the fault reactions are
+documented in ``acquisition/remote/PROTOCOL.md``; this module is the single place that packs and
+unpacks them. Every datagram is one :data:`HEADER` (network byte order) followed by the body of
+its type. Set-point and sample *rows* travel as the numpy structured dtypes the target announces
+in its handshake (:func:`dtype_to_wire` / :func:`dtype_from_wire`; every field little-endian, as
+the description says). A decoder never trusts a length: a short, long or malformed datagram
+raises :class:`ProtocolError` naming the message type and what was expected.
 
 Examples
 --------
->>> data = encode_command(1234, 7, 0.5, -1.0)
->>> header, command = decode(data)
->>> header.msg_type == MSG_COMMAND, header.seq, command
-(True, 7, CommandBody(motor_torque_Nm=0.5, drive_torque_Nm=-1.0))
+>>> import numpy as np
+>>> dt = dtype_from_wire([["motor_angle_ref_rad", "<f8"], ["drive_torque_Nm", "<f8"]])
+>>> rows = np.zeros(3, dt); rows["drive_torque_Nm"] = [0.1, 0.2, 0.3]
+>>> data = encode_setpoints(1234, 7, first_period=100, telemetry_ack=90, rows=rows)
+>>> header, block = decode(data, setpoint_dtype=dt)
+>>> header.msg_type == MSG_SETPOINTS, block.first_period, block.telemetry_ack, block.rows["drive_torque_Nm"].tolist()
+(True, 100, 90, [0.1, 0.2, 0.3])
 """
 
 from __future__ import annotations
@@ -22,17 +27,19 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from dhcvt.acquisition.errors import RigError
 
 #: Protocol version spoken by this module (header byte 4). Peers of another version are refused.
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAGIC = b"DHCV"
 #: Largest datagram either side sends (fits a loopback/LAN UDP payload with room to spare).
 MAX_DATAGRAM_BYTES = 60000
 #: Largest document chunk in one UPLOAD datagram, bytes.
 UPLOAD_CHUNK_BYTES = 32768
 
-#: magic(4s) version(B) type(B) flags(H) session(I) seq(I) = 16 bytes.
+#: magic(4s) version(B) type(B) flags(H) session(I) seq(I) = 16 bytes; unchanged since version 1.
 HEADER = struct.Struct("!4sBBHII")
 
 MSG_HELLO = 0x01
@@ -45,56 +52,151 @@ MSG_STATUS = 0x13
 MSG_UPLOAD = 0x14
 MSG_BYE = 0x15
 MSG_ACK = 0x20
-MSG_COMMAND = 0x30
-MSG_SAMPLE = 0x31
 MSG_FAULT = 0x32
+MSG_SETPOINTS = 0x40
+MSG_TELEMETRY = 0x41
+MSG_REJECT = 0x42
 
 MSG_NAMES = {
     MSG_HELLO: "HELLO", MSG_HELLO_ACK: "HELLO_ACK", MSG_REFUSE: "REFUSE", MSG_ARM: "ARM",
     MSG_START: "START", MSG_STOP: "STOP", MSG_STATUS: "STATUS", MSG_UPLOAD: "UPLOAD", MSG_BYE: "BYE",
-    MSG_ACK: "ACK", MSG_COMMAND: "COMMAND", MSG_SAMPLE: "SAMPLE", MSG_FAULT: "FAULT",
+    MSG_ACK: "ACK", MSG_FAULT: "FAULT", MSG_SETPOINTS: "SETPOINTS", MSG_TELEMETRY: "TELEMETRY",
+    MSG_REJECT: "REJECT",
 }
-#: Requests the client retransmits until it gets an ACK (the target answers duplicates again).
+#: Requests the client retransmits until it gets an ACK (the target answers duplicates from a cache).
 REQUEST_TYPES = (MSG_ARM, MSG_START, MSG_STOP, MSG_STATUS, MSG_UPLOAD, MSG_BYE)
+
+#: SETPOINTS flag: the last block of the stream (the run ends normally after its last period).
+FLAG_END_OF_STREAM = 0x0001
+#: TELEMETRY status flag: the target holds the end-of-stream mark (the host stops resending it).
+STATUS_END_RECEIVED = 0x0001
+#: TELEMETRY status flag: the target's clock runs (real time: the look-ahead was filled once).
+STATUS_CLOCK_RUNNING = 0x0002
 
 STATE_IDLE = 0
 STATE_ARMED = 1
 STATE_RUNNING = 2
 STATE_FAULT = 3
-STATE_NAMES = {STATE_IDLE: "idle", STATE_ARMED: "armed", STATE_RUNNING: "running", STATE_FAULT: "fault"}
+STATE_DONE = 4
+STATE_NAMES = {STATE_IDLE: "idle", STATE_ARMED: "armed", STATE_RUNNING: "running", STATE_FAULT: "fault",
+               STATE_DONE: "done"}
 
 MODE_LOCKSTEP = 0
 MODE_REALTIME = 1
-MODE_NAMES = {MODE_LOCKSTEP: "lock-step", MODE_REALTIME: "real-time"}
+MODE_NAMES = {MODE_LOCKSTEP: "as-fast-as-asked", MODE_REALTIME: "real-time"}
 
 FAULT_NONE = 0
-FAULT_WATCHDOG = 1
-FAULT_SEQUENCE = 2
+FAULT_HOST_GONE = 1
+FAULT_UNDERRUN = 2
 FAULT_RIG = 3
 FAULT_OVERRUN = 4
-FAULT_NAMES = {FAULT_NONE: "none", FAULT_WATCHDOG: "watchdog", FAULT_SEQUENCE: "sequence",
-               FAULT_RIG: "rig", FAULT_OVERRUN: "overrun"}
+FAULT_DOCUMENT = 5
+FAULT_COMMAND = 6
+FAULT_INTERLOCK = 7
+FAULT_TELEMETRY_OVERFLOW = 8
+FAULT_STOPPED = 9
+FAULT_NAMES = {FAULT_NONE: "none", FAULT_HOST_GONE: "host_gone", FAULT_UNDERRUN: "underrun", FAULT_RIG: "rig",
+               FAULT_OVERRUN: "overrun", FAULT_DOCUMENT: "document", FAULT_COMMAND: "command",
+               FAULT_INTERLOCK: "interlock", FAULT_TELEMETRY_OVERFLOW: "telemetry_overflow",
+               FAULT_STOPPED: "stopped"}
+
+REJECT_LATE = 1
+REJECT_WINDOW = 2
+REJECT_MALFORMED = 3
+REJECT_STATE = 4
+REJECT_CONFLICT = 5
+REJECT_NAMES = {REJECT_LATE: "late", REJECT_WINDOW: "beyond window", REJECT_MALFORMED: "malformed",
+                REJECT_STATE: "not running", REJECT_CONFLICT: "conflict"}
 
 DOC_COMPENSATOR = 1
 DOC_FRICTION = 2
-DOC_KINDS = {"compensator": DOC_COMPENSATOR, "friction": DOC_FRICTION}
+DOC_CONTROL = 3
+DOC_KINDS = {"compensator": DOC_COMPENSATOR, "friction": DOC_FRICTION, "control": DOC_CONTROL}
 DOC_NAMES = {v: k for k, v in DOC_KINDS.items()}
 
-_COMMAND = struct.Struct("!dd")
-#: t_s(d) command_seq(I) state(B) fault(B) n_truth(H) flywheel, load, motor counts (3Q).
-_SAMPLE = struct.Struct("!dIBBH3Q")
 _ACK = struct.Struct("!BBHI")  # request type, state, fault code, JSON length
-_FAULT = struct.Struct("!BHI")  # state, fault code, text length
+_FAULT = struct.Struct("!BHQI")  # state, fault code, period of the fault, text length
 _HELLO = struct.Struct("!I")  # JSON length
 _HELLO_ACK = struct.Struct("!BdHI")  # mode, control period s, watchdog ms, JSON length
 _REFUSE = struct.Struct("!BI")  # target's protocol version, text length
 _UPLOAD = struct.Struct("!BII32s")  # kind, total bytes, offset, sha256 of the whole document
+#: first period(Q) rows(H) row bytes(H) telemetry ack(Q)
+_SETPOINTS = struct.Struct("!QHHQ")
+#: first period(Q) rows(H) row bytes(H) state(B) fault(B) status flags(H) setpoints through(Q)
+#: next period(Q) setpoint fill(I) telemetry fill(I) underrun periods(I) late blocks(I)
+_TELEMETRY = struct.Struct("!QHHBBHQQIIII")
+_REJECT = struct.Struct("!QHBQI")  # first period, rows, reason, target's next period, text length
+
+#: numpy type codes a block field may have (fixed-size numbers only).
+_FIELD_KINDS = "iuf"
 
 
 class ProtocolError(RigError):
     """A datagram that does not follow the protocol (message names the type and the defect)."""
 
 
+# --- block dtypes -------------------------------------------------------------------------------
+def dtype_to_wire(dtype: np.dtype) -> list[list[str]]:
+    """``[[name, '<f8'], ...]``: a structured dtype as it is described in the handshake.
+
+    Every field becomes little-endian; only fixed-size integer and float scalars are allowed.
+
+    Raises
+    ------
+    ProtocolError
+        For an unstructured dtype, a nested or non-numeric field.
+    """
+    dtype = np.dtype(dtype)
+    if dtype.names is None:
+        raise ProtocolError(f"block dtype {dtype}: expected a structured dtype with named numeric fields")
+    out = []
+    for name in dtype.names:
+        ft = dtype.fields[name][0]
+        if ft.kind not in _FIELD_KINDS or ft.shape or ft.names is not None:
+            raise ProtocolError(f"block dtype field {name!r} has type {ft}; expected an integer or float scalar")
+        out.append([name, ft.newbyteorder("<").str])
+    return out
+
+
+def dtype_from_wire(desc: Any) -> np.dtype:
+    """The packed little-endian structured dtype of a handshake description (inverse of :func:`dtype_to_wire`)."""
+    if not isinstance(desc, Sequence) or isinstance(desc, (str, bytes)) or not desc:
+        raise ProtocolError(f"block dtype description {desc!r}: expected a non-empty list of [name, type] pairs")
+    fields = []
+    for item in desc:
+        if not (isinstance(item, Sequence) and len(item) == 2 and all(isinstance(x, str) for x in item)):
+            raise ProtocolError(f"block dtype description item {item!r}: expected [name, type string]")
+        name, code = item
+        try:
+            ft = np.dtype(code)
+        except TypeError:
+            raise ProtocolError(f"block dtype field {name!r}: type {code!r} is not a numpy type string") from None
+        if ft.kind not in _FIELD_KINDS or not code.startswith(("<", "|")):
+            raise ProtocolError(f"block dtype field {name!r}: type {code!r}; expected a little-endian integer "
+                                "or float such as '<f8', '<u8', '<i4'")
+        fields.append((name, ft))
+    try:
+        return np.dtype(fields)
+    except (TypeError, ValueError) as exc:
+        raise ProtocolError(f"block dtype description {desc!r}: {exc}") from None
+
+
+def wire_rows(rows: np.ndarray, dtype: np.dtype) -> bytes:
+    """The bytes of ``rows`` in the wire dtype (fields converted by name)."""
+    if rows.dtype != dtype:
+        conv = np.zeros(rows.shape[0], dtype)
+        for name in dtype.names:
+            conv[name] = rows[name]
+        rows = conv
+    return np.ascontiguousarray(rows).tobytes()
+
+
+def max_rows(dtype: np.dtype, fixed: int) -> int:
+    """Most rows of ``dtype`` that fit one datagram after ``fixed`` bytes of header and body."""
+    return max(1, min(65535, (MAX_DATAGRAM_BYTES - HEADER.size - fixed) // np.dtype(dtype).itemsize))
+
+
+# --- bodies -------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Header:
     """The fixed 16-byte header of every datagram."""
@@ -111,25 +213,44 @@ class Header:
 
 
 @dataclass(frozen=True)
-class CommandBody:
-    """COMMAND: actuator commands held for the period ``header.seq``."""
+class SetpointBlock:
+    """SETPOINTS: set-point rows for periods ``first_period ...`` plus the host's telemetry ack.
 
-    motor_torque_Nm: float
-    drive_torque_Nm: float
+    ``telemetry_ack``: the host holds every sample of the periods before it.
+    """
+
+    first_period: int
+    telemetry_ack: int
+    rows: np.ndarray
+    end_of_stream: bool
 
 
 @dataclass(frozen=True)
-class SampleBody:
-    """SAMPLE: sensors at the start of period ``header.seq`` (target time ``t_s``)."""
+class TelemetryBlock:
+    """TELEMETRY: sample rows for periods ``first_period ...`` plus the target's buffer status."""
 
-    t_s: float
-    command_seq: int
+    first_period: int
     state: int
     fault: int
-    flywheel_counts: int
-    load_counts: int
-    motor_counts: int
-    truth: tuple[float, ...]
+    setpoints_through: int
+    next_period: int
+    setpoint_fill: int
+    telemetry_fill: int
+    underrun_periods: int
+    late_blocks: int
+    rows: np.ndarray
+    status_flags: int = 0
+
+
+@dataclass(frozen=True)
+class RejectBody:
+    """REJECT: a set-point block the target refused (never applied) and why."""
+
+    first_period: int
+    n_rows: int
+    reason: int
+    next_period: int
+    text: str
 
 
 @dataclass(frozen=True)
@@ -144,10 +265,11 @@ class AckBody:
 
 @dataclass(frozen=True)
 class FaultBody:
-    """FAULT: the target is in its safe state because of ``fault``; ``text`` says why."""
+    """FAULT: the target is in its safe state since ``period`` because of ``fault``; ``text`` says why."""
 
     state: int
     fault: int
+    period: int
     text: str
 
 
@@ -160,7 +282,7 @@ class HelloBody:
 
 @dataclass(frozen=True)
 class HelloAckBody:
-    """HELLO_ACK: mode, control period, watchdog and the rig identity (JSON object)."""
+    """HELLO_ACK: mode, control period, watchdog and the target's identity and block dtypes (JSON)."""
 
     mode: int
     control_period_s: float
@@ -188,7 +310,7 @@ class UploadBody:
 
 
 def _header(msg_type: int, session: int, seq: int, flags: int = 0, version: int = PROTOCOL_VERSION) -> bytes:
-    return HEADER.pack(MAGIC, version, msg_type, flags, session & 0xFFFFFFFF, seq & 0xFFFFFFFF)
+    return HEADER.pack(MAGIC, version, msg_type, flags & 0xFFFF, session & 0xFFFFFFFF, seq & 0xFFFFFFFF)
 
 
 def _json_bytes(obj: Mapping[str, Any]) -> bytes:
@@ -209,7 +331,7 @@ def encode_hello(session: int, info: Mapping[str, Any], *, version: int = PROTOC
 
 def encode_hello_ack(session: int, mode: int, control_period_s: float, watchdog_ms: int,
                      info: Mapping[str, Any], *, version: int = PROTOCOL_VERSION) -> bytes:
-    """HELLO_ACK carrying the rig identity and parameters in ``info``."""
+    """HELLO_ACK carrying the target's identity, parameters and block dtypes in ``info``."""
     body = _json_bytes(info)
     return _checked(_header(MSG_HELLO_ACK, session, 0, version=version)
                     + _HELLO_ACK.pack(mode, control_period_s, watchdog_ms, len(body)) + body, "HELLO_ACK")
@@ -244,26 +366,40 @@ def encode_ack(session: int, seq: int, request_type: int, state: int, fault: int
     return _checked(_header(MSG_ACK, session, seq) + _ACK.pack(request_type, state, fault, len(body)) + body, "ACK")
 
 
-def encode_command(session: int, seq: int, motor_torque_Nm: float, drive_torque_Nm: float) -> bytes:
-    """COMMAND for period ``seq`` (32 bytes)."""
-    return _header(MSG_COMMAND, session, seq) + _COMMAND.pack(motor_torque_Nm, drive_torque_Nm)
-
-
-def encode_sample(session: int, seq: int, t_s: float, command_seq: int, state: int, fault: int,
-                  counts: Sequence[int], truth: Sequence[float] = ()) -> bytes:
-    """SAMPLE of period ``seq``: target time, last applied command, state, counts, truth values."""
-    return _checked(
-        _header(MSG_SAMPLE, session, seq)
-        + _SAMPLE.pack(t_s, command_seq & 0xFFFFFFFF, state, fault, len(truth), *counts)
-        + struct.pack(f"!{len(truth)}d", *truth),
-        "SAMPLE",
-    )
-
-
-def encode_fault(session: int, seq: int, state: int, fault: int, text: str) -> bytes:
-    """FAULT report (asynchronous, also the answer to a COMMAND while faulted)."""
+def encode_fault(session: int, seq: int, state: int, fault: int, period: int, text: str) -> bytes:
+    """FAULT report: safe state since ``period``, with the cause."""
     body = text.encode("utf-8")[:4000]
-    return _header(MSG_FAULT, session, seq) + _FAULT.pack(state, fault, len(body)) + body
+    return _header(MSG_FAULT, session, seq) + _FAULT.pack(state, fault, period, len(body)) + body
+
+
+def encode_setpoints(session: int, seq: int, *, first_period: int, telemetry_ack: int, rows: np.ndarray,
+                     end_of_stream: bool = False, dtype: np.dtype | None = None) -> bytes:
+    """SETPOINTS: ``rows`` (any number, 0 = a pure acknowledgement/heartbeat) for ``first_period ...``."""
+    dtype = rows.dtype if dtype is None else dtype
+    raw = wire_rows(rows, dtype)
+    return _checked(_header(MSG_SETPOINTS, session, seq, FLAG_END_OF_STREAM if end_of_stream else 0)
+                    + _SETPOINTS.pack(first_period, len(rows), dtype.itemsize, telemetry_ack) + raw, "SETPOINTS")
+
+
+def encode_telemetry(session: int, seq: int, *, first_period: int, rows: np.ndarray, state: int, fault: int,
+                     setpoints_through: int, next_period: int, setpoint_fill: int, telemetry_fill: int,
+                     underrun_periods: int, late_blocks: int, status_flags: int = 0,
+                     dtype: np.dtype | None = None) -> bytes:
+    """TELEMETRY: sample ``rows`` for ``first_period ...`` and the target's status (0 rows = status only)."""
+    dtype = rows.dtype if dtype is None else dtype
+    raw = wire_rows(rows, dtype)
+    return _checked(_header(MSG_TELEMETRY, session, seq)
+                    + _TELEMETRY.pack(first_period, len(rows), dtype.itemsize, state, fault, status_flags, setpoints_through,
+                                      next_period, setpoint_fill & 0xFFFFFFFF, telemetry_fill & 0xFFFFFFFF,
+                                      underrun_periods & 0xFFFFFFFF, late_blocks & 0xFFFFFFFF) + raw, "TELEMETRY")
+
+
+def encode_reject(session: int, seq: int, first_period: int, n_rows: int, reason: int, next_period: int,
+                  text: str) -> bytes:
+    """REJECT of a set-point block (late, beyond the window, malformed, not running)."""
+    body = text.encode("utf-8")[:4000]
+    return _header(MSG_REJECT, session, seq) + _REJECT.pack(first_period, n_rows, reason, next_period,
+                                                            len(body)) + body
 
 
 def decode_header(data: bytes) -> Header:
@@ -298,14 +434,27 @@ def _json_obj(raw: bytes, name: str) -> dict[str, Any]:
     return obj
 
 
-def decode(data: bytes) -> tuple[Header, Any]:
+def _rows(data: bytes, start: int, n: int, row_bytes: int, dtype: np.dtype | None, name: str) -> np.ndarray:
+    if dtype is None:
+        raise ProtocolError(f"{name}: no block dtype agreed (handshake missing)")
+    if row_bytes != dtype.itemsize:
+        raise ProtocolError(f"{name}: rows of {row_bytes} bytes; the agreed dtype has {dtype.itemsize}")
+    raw = _tail(data, start, n * row_bytes, name)
+    return np.frombuffer(raw, dtype=dtype, count=n).copy()
+
+
+def decode(data: bytes, *, setpoint_dtype: np.dtype | None = None,
+           sample_dtype: np.dtype | None = None) -> tuple[Header, Any]:
     """Header and body object of a datagram of this protocol version.
+
+    ``setpoint_dtype`` / ``sample_dtype`` are the block dtypes agreed in the handshake; they are
+    needed to decode SETPOINTS / TELEMETRY rows.
 
     Raises
     ------
     ProtocolError
-        Bad magic, a version other than :data:`PROTOCOL_VERSION` (except for HELLO and REFUSE,
-        whose layout is the same in every version so that a mismatch can be reported), an
+        Bad magic, a version other than :data:`PROTOCOL_VERSION` (except for HELLO, HELLO_ACK and
+        REFUSE, whose layout is the same in every version so that a mismatch can be reported), an
         unknown type or a body of the wrong length.
     """
     h = decode_header(data)
@@ -314,24 +463,27 @@ def decode(data: bytes) -> tuple[Header, Any]:
         raise ProtocolError(f"{name}: protocol version {h.version}; expected {PROTOCOL_VERSION}")
     off = HEADER.size
     t = h.msg_type
-    if t == MSG_COMMAND:
-        motor, drive = _unpack(_COMMAND, data, name)
-        _tail(data, off + _COMMAND.size, 0, name)
-        return h, CommandBody(motor, drive)
-    if t == MSG_SAMPLE:
-        t_s, cseq, state, fault, n_truth, cf, cl, cm = _unpack(_SAMPLE, data, name)
-        start = off + _SAMPLE.size
-        _tail(data, start, 8 * n_truth, name)
-        truth = struct.unpack_from(f"!{n_truth}d", data, start)
-        return h, SampleBody(t_s, cseq, state, fault, cf, cl, cm, truth)
+    if t == MSG_SETPOINTS:
+        first, n, row_bytes, ack = _unpack(_SETPOINTS, data, name)
+        rows = _rows(data, off + _SETPOINTS.size, n, row_bytes, setpoint_dtype, name)
+        return h, SetpointBlock(first, ack, rows, bool(h.flags & FLAG_END_OF_STREAM))
+    if t == MSG_TELEMETRY:
+        (first, n, row_bytes, state, fault, flags, through, nxt, sp_fill, tm_fill, underruns,
+         late) = _unpack(_TELEMETRY, data, name)
+        rows = _rows(data, off + _TELEMETRY.size, n, row_bytes, sample_dtype, name)
+        return h, TelemetryBlock(first, state, fault, through, nxt, sp_fill, tm_fill, underruns, late, rows, flags)
+    if t == MSG_REJECT:
+        first, n, reason, nxt, length = _unpack(_REJECT, data, name)
+        raw = _tail(data, off + _REJECT.size, length, name)
+        return h, RejectBody(first, n, reason, nxt, raw.decode("utf-8", "replace"))
     if t == MSG_ACK:
         rtype, state, fault, n = _unpack(_ACK, data, name)
         raw = _tail(data, off + _ACK.size, n, name)
         return h, AckBody(rtype, state, fault, _json_obj(raw, name))
     if t == MSG_FAULT:
-        state, fault, n = _unpack(_FAULT, data, name)
+        state, fault, period, n = _unpack(_FAULT, data, name)
         raw = _tail(data, off + _FAULT.size, n, name)
-        return h, FaultBody(state, fault, raw.decode("utf-8", "replace"))
+        return h, FaultBody(state, fault, period, raw.decode("utf-8", "replace"))
     if t == MSG_HELLO:
         (n,) = _unpack(_HELLO, data, name)
         return h, HelloBody(_json_obj(_tail(data, off + _HELLO.size, n, name), name))
@@ -352,9 +504,13 @@ def decode(data: bytes) -> tuple[Header, Any]:
     raise ProtocolError(f"unknown message type 0x{t:02x}; expected one of {sorted(MSG_NAMES)}")
 
 
+#: Fixed body bytes before the rows, for :func:`max_rows`.
+SETPOINTS_FIXED_BYTES = _SETPOINTS.size
+TELEMETRY_FIXED_BYTES = _TELEMETRY.size
+
 __all__ = [name for name in dir() if name.isupper() and not name.startswith("_")] + [
-    "AckBody", "CommandBody", "FaultBody", "Header", "HelloAckBody", "HelloBody", "ProtocolError",
-    "RefuseBody", "SampleBody", "UploadBody", "decode", "decode_header", "encode_ack", "encode_command",
-    "encode_fault", "encode_hello", "encode_hello_ack", "encode_refuse", "encode_request", "encode_sample",
-    "encode_upload",
+    "AckBody", "FaultBody", "Header", "HelloAckBody", "HelloBody", "ProtocolError", "RefuseBody", "RejectBody",
+    "SetpointBlock", "TelemetryBlock", "UploadBody", "decode", "decode_header", "dtype_from_wire", "dtype_to_wire",
+    "encode_ack", "encode_fault", "encode_hello", "encode_hello_ack", "encode_refuse", "encode_reject",
+    "encode_request", "encode_setpoints", "encode_telemetry", "encode_upload", "max_rows", "wire_rows",
 ]

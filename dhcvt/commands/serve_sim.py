@@ -1,7 +1,9 @@
-"""``dhcvt serve-sim``: the simulated rig behind the target protocol (the hardware path without hardware).
+"""``dhcvt serve-sim``: the simulator as a real-time target (protocol version 2, the hardware path without hardware).
 
-Prints ``dhcvt serve-sim: listening on HOST:PORT ...`` (flushed) once it serves, then runs until
-Ctrl-C or SIGTERM; ``dhcvt acquire PLAN --backend remote --address HOST:PORT`` talks to it.
+The simulator's target-side control (the same compiled code as ``--backend sim``) runs on the
+target's own clock; the host streams set-point blocks ahead and collects every sample. Prints
+``dhcvt serve-sim: listening on HOST:PORT ...`` (flushed) once it serves, then runs until Ctrl-C or
+SIGTERM; ``dhcvt acquire PLAN --backend remote --address HOST:PORT`` talks to it.
 """
 
 from __future__ import annotations
@@ -12,10 +14,12 @@ import sys
 import threading
 
 COMMAND = ("serve-sim",)
-HELP = "serve the simulated rig over the target protocol (UDP) for --backend remote"
+HELP = "serve the simulated rig as a real-time target over UDP (protocol v2) for --backend remote"
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from dhcvt.acquisition.remote.server import LOOKAHEAD_DEFAULT_S, WATCHDOG_DEFAULT_S
+
     parser.add_argument("--rig", default="as-built", metavar="as-built|as-simulated|FILE.toml",
                         help="rig parameter set (default: as-built)")
     parser.add_argument("--seed", type=int, default=0, help="simulator noise seed (default: 0)")
@@ -23,26 +27,31 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=0, help="UDP port (default: 0, a free one; printed)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--realtime", dest="realtime", action="store_true", default=True,
-                      help="advance on the target's own 1 kHz clock (default)")
+                      help="run on the target's own 1 kHz clock (default)")
     mode.add_argument("--as-fast-as-asked", dest="realtime", action="store_false",
-                      help="lock-step: one control period per command (deterministic)")
-    parser.add_argument("--watchdog-ms", type=float, default=100.0,
-                        help="safe state when commands stop for longer than this, ms (default: 100)")
+                      help="execute every buffered set-point at once (deterministic tests)")
+    parser.add_argument("--lookahead-ms", type=float, default=1000.0 * LOOKAHEAD_DEFAULT_S,
+                        help="set-point look-ahead the host keeps queued, ms (default: %(default)g; the "
+                             "telemetry buffer holds twice as much)")
+    parser.add_argument("--watchdog-ms", type=float, default=1000.0 * WATCHDOG_DEFAULT_S,
+                        help="host-gone watchdog after the set-point buffer runs dry, ms (default: %(default)g)")
 
 
 def run(args: argparse.Namespace) -> int:
     from dhcvt.acquisition.errors import InvalidParameterError
-    from dhcvt.acquisition.remote.server import SimTargetServer
+    from dhcvt.acquisition.remote.sim_serve import sim_target_server
 
     if not 0 <= args.port <= 65535:
         raise InvalidParameterError(f"--port {args.port}: expected 0..65535")
     if not 0.0 < args.watchdog_ms <= 60000.0:
         raise InvalidParameterError(f"--watchdog-ms {args.watchdog_ms}: expected a value in (0, 60000]")
-    server = SimTargetServer(rig=args.rig, seed=args.seed, host=args.host, port=args.port,
-                             realtime=args.realtime, watchdog_s=args.watchdog_ms / 1000.0)
-    mode = "real-time" if args.realtime else "lock-step"
-    print(f"dhcvt serve-sim: listening on {server.address_text} ({mode}, rig {args.rig}, seed {args.seed}, "
-          f"watchdog {args.watchdog_ms:g} ms)", flush=True)
+    if not 1.0 <= args.lookahead_ms <= 60000.0:
+        raise InvalidParameterError(f"--lookahead-ms {args.lookahead_ms}: expected a value in [1, 60000]")
+    server = sim_target_server(rig=args.rig, seed=args.seed, host=args.host, port=args.port, realtime=args.realtime,
+                               watchdog_s=args.watchdog_ms / 1000.0, lookahead_s=args.lookahead_ms / 1000.0)
+    mode = "real-time" if args.realtime else "as fast as asked"
+    print(f"dhcvt serve-sim: listening on {server.address_text} (protocol v2, {mode}, rig {args.rig}, seed "
+          f"{args.seed}, look-ahead {args.lookahead_ms:g} ms, watchdog {args.watchdog_ms:g} ms)", flush=True)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, lambda signum, frame: server.stop(timeout_s=0.0))
     try:
@@ -51,7 +60,11 @@ def run(args: argparse.Namespace) -> int:
         pass
     finally:
         server.stop()
-    stats = server.status()["stats"]
-    print(f"dhcvt serve-sim: stopped after {stats['sessions']} session(s), {stats['samples_sent']} samples, "
-          f"{stats['watchdog_trips']} watchdog trip(s)", file=sys.stderr)
+    st = server.status()
+    stats = st["stats"]
+    print(f"dhcvt serve-sim: stopped after {stats['sessions']} session(s), {stats['periods_executed']} periods, "
+          f"{stats['faults']} fault(s), {stats['late_blocks']} late block(s), {stats['overruns']} overrun(s)",
+          file=sys.stderr)
+    for line in st["fault_log"]:
+        print(f"dhcvt serve-sim: fault: {line}", file=sys.stderr)
     return 0
