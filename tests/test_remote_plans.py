@@ -36,9 +36,12 @@ def test_cpa_over_the_link_equals_in_process(tmp_path, in_process, realtime, cap
         out = tmp_path / "cpa"
         code = main(["acquire", "cpa", "--backend", "remote", "--address", server.address_text, "--out", str(out),
                      "--quiet", *SHORT_CPA])
-        assert code == 0, capsys.readouterr().err
+        captured = capsys.readouterr()
+        assert code == 0, captured.err
     finally:
         server.stop()
+    n_rows = len(in_process.data)
+    assert f"link: {n_rows} samples from the target" in captured.out  # every period, reported once
     ds = read_dataset(out)
     assert ds.status == "complete" and ds.meta["rig"]["backend"] == "remote"
     assert list(ds.data.columns) == list(in_process.data.columns)  # truth channels served too

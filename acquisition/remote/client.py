@@ -727,6 +727,16 @@ class RemoteTarget:
             return ()
         return tuple(n[len("truth_"):] for n in self.sample_dtype.names if n.startswith("truth_"))
 
+    def link_summary(self) -> str:
+        """One line on the run's link: samples, retransmissions, refused blocks, the buffer fills reported."""
+        st = self.link_stats
+        fill = "n/a" if self.min_setpoint_fill > self.max_setpoint_fill else \
+            f"{self.min_setpoint_fill}..{self.max_setpoint_fill}"
+        return (f"link: {st['samples_received']} samples from the target ({st['duplicate_telemetry']} duplicate "
+                f"datagrams ignored), {st['setpoint_resent']} set-point datagrams resent, {st['rejected_late']} late "
+                f"blocks refused; set-point fill {fill} periods (look-ahead {self.lookahead_periods}), telemetry "
+                f"fill max {self.max_telemetry_fill} of {self.telemetry_buffer_periods}")
+
     def status(self) -> dict[str, Any]:
         """The target's STATUS: state, fault, periods, buffer fills, documents, counters."""
         return dict(self._request(P.MSG_STATUS).info)

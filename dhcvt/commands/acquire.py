@@ -105,9 +105,13 @@ def run(args: argparse.Namespace) -> int:
             extra_meta={"acquire": {"backend": args.backend, "rig": args.rig, "seed": args.seed,
                                     "options": parse_options(args.option)}},
         )
+        link = getattr(rig, "link_summary", None)
+        link_text = link() if callable(link) else None
     finally:
         rig.close()
     summary = f"{result.path}: {result.status}, {result.n_rows} rows, {result.run_time_s:.3f} s of run time"
+    if link_text:
+        summary += f"\n{link_text}"
     if result.complete:
         print(summary)
         return 0
