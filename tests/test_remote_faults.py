@@ -140,9 +140,13 @@ def test_host_gone_before_the_clock_starts(link):
         target.start()
         target.submit(ramp_setpoints(100))  # less than the look-ahead: the clock waits for the fill
         target.pump(0.01)
-        time.sleep(0.3)
+        time.sleep(0.3)  # shorter than look-ahead + watchdog: the target still waits
+        target.pump(0.01)
+        assert target.status()["state"] == "running"
+        time.sleep(0.8)
         samples, fault = _collect_until_fault(target)
     assert fault.fault == "host_gone" and "while waiting for set-points at period 0" in fault.text
+    assert "(look-ahead 500 ms + watchdog 100 ms)" in fault.text
     assert len(samples) == 0
 
 

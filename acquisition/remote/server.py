@@ -379,13 +379,16 @@ class TargetServer:
 
     def _check_watchdog(self, s: _Session, now: float) -> None:
         silent_s = now - s.last_rx
-        if s.state == P.STATE_RUNNING and not s.clock_started and silent_s > self.watchdog_s:
+        # before the clock starts nothing moves (the rig holds): the host has the look-ahead's time to fill
+        # the buffer, then the watchdog's, as if the buffer had run dry
+        pre_start_limit_s = self.lookahead_s + self.watchdog_s
+        if s.state == P.STATE_RUNNING and not s.clock_started and silent_s > pre_start_limit_s:
             self.stats["host_gone"] += 1
             s.host_gone_logged = True
             self._trip(s, P.FAULT_HOST_GONE, (
-                f"host_gone: no datagram from the host for {1000.0 * silent_s:.0f} ms (watchdog "
-                f"{1000.0 * self.watchdog_s:.0f} ms) while waiting for set-points at period {s.k}; target in its "
-                "safe state"))
+                f"host_gone: no datagram from the host for {1000.0 * silent_s:.0f} ms (look-ahead "
+                f"{1000.0 * self.lookahead_s:.0f} ms + watchdog {1000.0 * self.watchdog_s:.0f} ms) while waiting for "
+                f"set-points at period {s.k}; target in its safe state"))
         elif (s.state == P.STATE_RUNNING and not self.realtime and s.through <= s.k
               and silent_s > self.watchdog_s):
             self.stats["host_gone"] += 1

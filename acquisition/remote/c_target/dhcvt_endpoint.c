@@ -314,12 +314,14 @@ static void hold_safe(double now) {
 static void check_watchdog(double now) {
     double silent = now - T.last_rx;
     char text[320];
-    if (T.state == STATE_RUNNING && silent > T.watchdog_s &&
+    /* before the clock starts nothing moves: the look-ahead's time to fill the buffer, then the watchdog's */
+    double limit = T.realtime ? (double)T.lookahead * T.period_s + T.watchdog_s : T.watchdog_s;
+    if (T.state == STATE_RUNNING && silent > limit &&
         ((T.realtime && !T.clock_started) || (!T.realtime && T.through <= T.k))) {
         T.host_gone_logged = 1;
         snprintf(text, sizeof text,
-                 "host_gone: no datagram from the host for %.0f ms (watchdog %.0f ms) while waiting for set-points at "
-                 "period %lld", 1000.0 * silent, 1000.0 * T.watchdog_s, (long long)T.k);
+                 "host_gone: no datagram from the host for %.0f ms (limit %.0f ms) while waiting for set-points at "
+                 "period %lld", 1000.0 * silent, 1000.0 * limit, (long long)T.k);
         trip(FAULT_HOST_GONE, text);
     } else if (T.state == STATE_FAULT && T.fault == FAULT_UNDERRUN && !T.host_gone_logged && T.dry_since > 0 &&
                now - T.dry_since > T.watchdog_s && silent > T.watchdog_s) {
