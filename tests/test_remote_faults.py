@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 
+from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError, stream_setpoints
 from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
 from dhcvt.acquisition.remote.server import TargetServer
@@ -177,3 +178,20 @@ def test_interlock_trips_on_the_target_with_every_sample_up_to_it(link):
     assert info.value.fault == "interlock" and info.value.fault_period == len(reference)
     assert samples.tobytes() == reference.tobytes()
     assert not samples["held"][:-1].any()
+
+
+def test_host_that_stops_acknowledging_telemetry_trips_telemetry_overflow(link):
+    """Telemetry is lost from datagram 30 on (the host's acknowledgements stall, its set-points flow):
+    the target never overwrites a sample; with its buffer (here as deep as the look-ahead, the least
+    allowed) full it goes to its safe state."""
+    server, address = link(realtime=True, telemetry_s=0.5,
+                           down=FaultRule(msg_types=(P.MSG_TELEMETRY,), drop_burst=(30, 10**9)))
+    with RemoteTarget(address, timeout_s=1.0) as target:
+        target.start()
+        with pytest.raises(TargetFaultError) as info:
+            stream_setpoints(target, ramp_setpoints(4000))
+        delivered = target.delivered_through
+    assert info.value.fault == "telemetry_overflow"
+    assert "samples unacknowledged (buffer 500)" in info.value.text
+    assert "samples before the fault not received within 1.0 s" in info.value.text
+    assert 0 < delivered < info.value.fault_period

@@ -421,6 +421,7 @@ class RemoteTarget:
         self._rx_pending[first] = tb.rows
         while self._rx_through in self._rx_pending:
             rows = self._rx_pending.pop(self._rx_through)
+            self._last_progress = time.monotonic()
             self._ready.append(rows)
             self._rx_through += len(rows)
             self.link_stats["samples_received"] += len(rows)
@@ -479,6 +480,8 @@ class RemoteTarget:
         self._t_status: dict[str, Any] = {}
         self._fault: tuple[str, int, str] | None = None
         self._fault_state_period: int | None = None
+        self._fault_seen_at: float | None = None
+        self._last_progress = time.monotonic()
         self._target_done = False
         self._end_sent = False
         self._end_acked = False
@@ -679,10 +682,17 @@ class RemoteTarget:
             return out
         if self._fault_state_period is not None or self._fault is not None:
             fault_period = self._fault[1] if self._fault is not None else self._fault_state_period
-            if self._delivered >= fault_period:
+            now = time.monotonic()
+            if self._fault_seen_at is None:
+                self._fault_seen_at = now
+            stalled = now - max(self._fault_seen_at, self._last_progress) > self._timeout_s
+            if self._delivered >= fault_period or stalled:
                 if self._fault is None:
                     self._fetch_fault()
                 name, period, text = self._fault
+                if self._delivered < period:  # the target kept them, but they did not get through
+                    text += (f" ({period - self._delivered} samples before the fault not received within "
+                             f"{self._timeout_s} s)")
                 raise TargetFaultError(name, period, text)
         return np.zeros(0, self.sample_dtype)
 

@@ -126,6 +126,9 @@ class TargetServer:
     watchdog_s : float
         Host-gone watchdog, s (default 0.1): measured from when the set-point buffer ran dry (or,
         before the clock starts, from the host's last datagram).
+    telemetry_s : float, optional
+        Telemetry buffer depth, s (default ``TELEMETRY_DEPTH_FACTOR`` × the look-ahead; at least the
+        look-ahead).
     block_periods : int
         Samples per TELEMETRY datagram.
     retransmit_s : float
@@ -144,10 +147,17 @@ class TargetServer:
         realtime: bool = True,
         lookahead_s: float = LOOKAHEAD_DEFAULT_S,
         watchdog_s: float = WATCHDOG_DEFAULT_S,
+        telemetry_s: float | None = None,
         block_periods: int = BLOCK_PERIODS_DEFAULT,
         retransmit_s: float = RETRANSMIT_DEFAULT_S,
         identity: str | None = None,
     ) -> None:
+        if telemetry_s is None:
+            telemetry_s = TELEMETRY_DEPTH_FACTOR * lookahead_s
+        if not (isinstance(telemetry_s, (int, float)) and lookahead_s <= telemetry_s <= 120.0):
+            raise ValueError(f"TargetServer: telemetry_s must be in [lookahead_s, 120] s (at least as deep as the "
+                             f"look-ahead), got {telemetry_s!r}")
+        self.telemetry_s = float(telemetry_s)
         for name, v, lo, hi in (("watchdog_s", watchdog_s, 0.0, 60.0), ("lookahead_s", lookahead_s, 0.0, 60.0),
                                 ("retransmit_s", retransmit_s, 0.0, 10.0)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo < v <= hi):
@@ -472,7 +482,7 @@ class TargetServer:
         executor = self._factory()
         period_s = float(executor.period_s)
         lookahead = max(1, int(round(self.lookahead_s / period_s)))
-        telemetry = max(lookahead, int(math.ceil(TELEMETRY_DEPTH_FACTOR * lookahead)))
+        telemetry = max(lookahead, int(round(self.telemetry_s / period_s)))
         s = _Session(session, addr, executor, lookahead, telemetry)
         describe = dict(getattr(executor, "describe", dict)())
         params = describe.pop("parameters", None)
