@@ -24,6 +24,8 @@ _COLOURS = {
     "cpa-both": "tab:green",
     "staircase-off": "tab:red",
     "staircase-hysteresis": "tab:green",
+    "staircase-feedback": "tab:blue",
+    "cpa-feedback": "tab:blue",
 }
 
 

@@ -14,7 +14,11 @@ the flywheel spun up, 3 motion):
 
 Staircase run (report exp. 3, fig. 5.12; plan ``staircase``): one static point per settled level
 (:func:`ident.ratio.staircase_steady_states`); ratio error = measured − desired, its RMS and max,
-and the loop width: at each desired level reached from both sides, |r_up − r_down|.
+and the loop width: at each desired level reached from both sides, |r_up − r_down|; the
+overshoot at each step: how far the experimental ratio r = Δθ_load/Δθ_flywheel (encoder
+increments over a centred ``overshoot_window_s``, :func:`ident.ratio.experimental_ratio`) goes past
+the new level in the direction of the step, over the step's transition and hold,
+max(0, max_t s·(r(t) − r_level)) with s = sign(r_level − r_previous level).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from dhcvt.ident.encoder import counts_to_angle_rad
 from dhcvt.ident.errors import DatasetError
 from dhcvt.ident.ratio import MIN_FLYWHEEL_SPEED_RAD_PER_S, staircase_steady_states
 
-__all__ = ["CPA_PHASES", "cpa_metrics", "encoder_angle_from_start_rad", "staircase_metrics"]
+__all__ = ["CPA_PHASES", "cpa_metrics", "encoder_angle_from_start_rad", "staircase_metrics", "staircase_overshoot"]
 
 #: phase_index values of the CPA plan.
 CPA_PHASES = {"init": 0, "zero": 1, "spin_up": 2, "motion": 3}
@@ -158,6 +162,54 @@ def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
     return out
 
 
+def staircase_overshoot(ds: Any, *, window_s: float = 0.1) -> list[dict[str, float]]:
+    """Overshoot of the measured ratio at every step of a staircase dataset (module docstring).
+
+    Parameters
+    ----------
+    ds : ident.dataset.Dataset
+        A ``staircase`` dataset with the plan's markers ``phase_index`` (1 transition, 2 hold),
+        ``level_index`` and ``ratio_desired``, and the flywheel and load counters.
+    window_s : float
+        Window of the experimental ratio, s (0.1 s at 20 rad/s: ≈640 flywheel counts, so the
+        quantisation of the ratio is ≈1e-3, well below the overshoot bound it is checked against).
+
+    Returns
+    -------
+    list of dict
+        One per step (the first level, reached by the initialisation, has none): ``level``,
+        ``ratio_from``, ``ratio_to``, ``overshoot`` (≥ 0, dimensionless ratio).
+    """
+    from dhcvt.ident.ratio import experimental_ratio
+
+    ds = ds.without_truth()
+    for name in ("phase_index", "level_index", "ratio_desired"):
+        _column(ds, name)
+    t = _column(ds, "t_s")
+    r = experimental_ratio(t, encoder_angle_from_start_rad(ds, "flywheel"), encoder_angle_from_start_rad(ds, "load"),
+                           window_s=window_s)
+    phase = _column(ds, "phase_index")
+    level = _column(ds, "level_index")
+    desired = _column(ds, "ratio_desired")
+    hold_value: dict[int, float] = {}
+    for k in np.unique(level[phase == 2]).astype(int):
+        sel = (phase == 2) & (level == k)
+        hold_value[int(k)] = float(np.median(desired[sel]))
+    out = []
+    for k in sorted(hold_value):
+        if k - 1 not in hold_value:
+            continue
+        target, previous = hold_value[k], hold_value[k - 1]
+        sign = float(np.sign(target - previous))
+        if sign == 0.0:
+            continue
+        sel = ((phase == 1) | (phase == 2)) & (level == k) & np.isfinite(r)
+        past = sign * (r[sel] - target)
+        out.append({"level": int(k), "ratio_from": previous, "ratio_to": target,
+                    "overshoot": float(max(0.0, np.max(past))) if past.size else float("nan")})
+    return out
+
+
 def staircase_metrics(ds: Any, **steady_options: Any) -> dict[str, Any]:
     """Ratio error and loop width of one staircase dataset (see the module docstring).
 
@@ -166,7 +218,9 @@ def staircase_metrics(ds: Any, **steady_options: Any) -> dict[str, Any]:
     dict
         ``ratio_error_rms``, ``ratio_error_max``, ``loop_width_max``, ``loop_width_at_zero``
         (at the desired level nearest 0 reached from both sides), ``n_levels`` and ``levels``
-        (list of per-level dicts: desired, measured, direction).
+        (list of per-level dicts: desired, measured, direction); with the plan's markers also
+        ``overshoot_max`` (the largest :func:`staircase_overshoot` of its steps) and
+        ``overshoots`` (per step).
     """
     steady = staircase_steady_states(ds.without_truth(), **steady_options)
     if len(steady) == 0:
@@ -186,7 +240,13 @@ def staircase_metrics(ds: Any, **steady_options: Any) -> dict[str, Any]:
     if widths:
         nearest = min(widths, key=abs)
         at_zero = widths[nearest]
-    return {
+    out: dict[str, Any] = {}
+    if all(c in ds.data.columns for c in ("phase_index", "level_index", "ratio_desired")):
+        steps = staircase_overshoot(ds)
+        values = [s["overshoot"] for s in steps if s["overshoot"] == s["overshoot"]]
+        out["overshoot_max"] = max(values) if values else float("nan")
+        out["overshoots"] = steps
+    return out | {
         "ratio_error_rms": float(np.sqrt(np.mean(err**2))),
         "ratio_error_max": float(np.max(np.abs(err))),
         "loop_width_max": max(widths.values()) if widths else float("nan"),

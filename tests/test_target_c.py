@@ -35,9 +35,11 @@ def _build(tmp_path, documents):
     return exe
 
 
-@pytest.mark.parametrize("kind", ["analytic", "bracketing", None])
+@pytest.mark.parametrize("kind", ["analytic", "bracketing", None, "analytic+feedback"])
 def test_c_control_equals_python_control_on_a_full_cpa_run(tmp_path, kind):
-    plan = _cpa_plan(None if kind is None else _compensator(kind), motion_time_s=30.0)
+    feedback = kind is not None and kind.endswith("+feedback")
+    comp = None if kind is None else _compensator(kind.split("+")[0])
+    plan = _cpa_plan(comp, motion_time_s=30.0, ratio_feedback=feedback)
     docs, sp, out = _run_on_target(plan, SimRig(PARAMS, seed=11).target(), block=1000)
     assert out.shape[0] == 40001
     exe = _build(tmp_path, docs)
@@ -62,6 +64,14 @@ def test_c_control_equals_python_control_on_a_full_cpa_run(tmp_path, kind):
     if kind is not None:
         assert np.ptp(py_out["motor_angle_cmd_rad"]) > 1.0
     assert np.any(py_out["drive_torque_Nm"][py_out["phase_index"] == 3] > 0.0)
+    if feedback:  # the ratio feedback (report §6.2 rec. 1) was in the documents and acted
+        assert docs.control["ratio_feedback"] is not None
+        control = dict(docs.control)
+        control["ratio_feedback"] = None
+        from dhcvt.acquisition.target.executor import TargetDocuments
+
+        plain = run_recorded(TargetDocuments(control, docs.compensator, docs.friction, docs.objects), sp, counts)
+        assert np.max(np.abs(plain["motor_angle_cmd_rad"] - py_out["motor_angle_cmd_rad"])) > 1e-3
     # and the compiled step agrees with both
     compiled = run_recorded_compiled(docs, sp, counts)
     np.testing.assert_allclose(compiled["motor_torque_Nm"], c_out["motor_torque_Nm"], rtol=1e-9, atol=0.0)

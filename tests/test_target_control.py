@@ -54,9 +54,9 @@ def _compensator(kind: str):
     return BracketingInverse.from_forward(fwd, (-130.0, 60.0)).compensator(initial_input=0.0)
 
 
-def _cpa_plan(compensator, motion_time_s: float = 8.0):
+def _cpa_plan(compensator, motion_time_s: float = 8.0, **options):
     return make_plan(
-        "cpa", motion_time_s=motion_time_s, compensator=compensator,
+        "cpa", motion_time_s=motion_time_s, compensator=compensator, **options,
         input_friction=CoulombViscousFeedForward(0.25, 0.002, fraction=0.9),
         output_friction=CoulombViscousFeedForward(0.01, 0.0001),
     )
@@ -102,6 +102,43 @@ def test_compiled_step_equals_python_step_on_a_recorded_cpa_run(kind):
             assert np.array_equal(a, b), name
         # and the in-process run (physics + compiled step in one call) commanded the same
         assert np.allclose(out[name], b, rtol=1e-12, atol=0.0), name
+
+
+def _assert_same_samples(ref, comp, rtol):
+    for name in SAMPLE_DTYPE.names:
+        if name.startswith("truth_"):
+            continue
+        a, b = ref[name], comp[name]
+        if a.dtype.kind == "f":
+            rel = np.abs(a - b) / np.maximum(np.abs(a), 1e-300)
+            rel[(a == 0.0) & (b == 0.0)] = 0.0
+            assert rel.max() <= rtol, (name, rel.max(), int(rel.argmax()))
+        else:
+            assert np.array_equal(a, b), name
+
+
+@pytest.mark.parametrize("kind", ["analytic", None])
+def test_compiled_step_equals_python_step_with_the_ratio_feedback_on(kind):
+    """Report §6.2 rec. 1: the PI on the measured ratio, in both steps, on a recorded CPA run."""
+    plan = _cpa_plan(None if kind is None else _compensator(kind), motion_time_s=2.0, ratio_feedback=True)
+    docs, sp, out = _run_on_target(plan, SimRig(PARAMS, seed=4).target())
+    assert docs.control["ratio_feedback"]["integral_gain_per_s"] > 0.0
+    counts = np.stack([out["flywheel_counts"], out["load_counts"], out["motor_counts"]], axis=1)
+    ref = run_recorded(docs, sp, counts)
+    comp = run_recorded_compiled(docs, sp, counts)
+    # 1e-9, not 1e-12: the feedback's own arctan (Φ of the measured ratio) differs between numpy
+    # and libm in the last bit, and the integral sums those differences (as the C test allows)
+    _assert_same_samples(ref, comp, 1e-9)
+    np.testing.assert_allclose(out["motor_angle_cmd_rad"], comp["motor_angle_cmd_rad"], rtol=1e-9, atol=0.0)
+    # the feedback acted: the same counters without it give other commands once the flywheel
+    # turns (spin-up, phase 2), and the same ones while it is at rest (phases 0-1: hold at 0)
+    control = dict(docs.control)
+    control["ratio_feedback"] = None
+    plain = run_recorded(TargetDocuments(control, docs.compensator, docs.friction, docs.objects), sp, counts)
+    spin = out["phase_index"] == 2
+    rest = (out["phase_index"] <= 1) & (np.abs(out["flywheel_velocity_est_rad_per_s"]) < 1.0)
+    assert rest.sum() > 1000 and np.array_equal(plain["motor_angle_cmd_rad"][rest], ref["motor_angle_cmd_rad"][rest])
+    assert np.max(np.abs(plain["motor_angle_cmd_rad"][spin] - ref["motor_angle_cmd_rad"][spin])) > 1e-3
 
 
 class _ForeignCompensator:

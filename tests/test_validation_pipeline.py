@@ -62,6 +62,22 @@ def test_friction_feed_forward_keeps_the_motion_going_and_tracking(demo):
     assert hy["truth_friction_loss_motion_J"] == pytest.approx(hy["flywheel_energy_at_motion_start_J"], rel=0.15)
 
 
+def test_ratio_feedback_runs_stand_beside_the_feed_forward_alone(demo):
+    """Report §6.2 rec. 1: feed-forward + PI on the measured ratio vs the feed-forward alone."""
+    result, _ = demo
+    m = result.validation.metrics
+    ff, fb = m["staircase-hysteresis"], m["staircase-feedback"]
+    assert fb["ratio_feedback"] and not ff["ratio_feedback"]
+    assert fb["ratio_error_rms"] <= 0.5 * ff["ratio_error_rms"]
+    assert fb["overshoot_max"] <= 0.05
+    cpa_fb = m["cpa-feedback"]
+    assert cpa_fb["ratio_feedback"] and abs(cpa_fb["zero_phase_effective_ratio"]) <= 0.03
+    assert cpa_fb["controllable_motion_s"] >= 20.0
+    names = [c.name for c in result.validation.checks]
+    assert any(n.startswith("staircase-feedback vs") for n in names)
+    assert any(n.startswith("staircase-feedback: largest overshoot") for n in names)
+
+
 def test_outputs_are_written_and_consistent(demo):
     result, lines = demo
     with open(f"{result.validation.out_dir}/metrics.json", encoding="utf-8") as fh:

@@ -36,6 +36,7 @@ __all__ = ["evaluate_datasets", "parse_labelled"]
 _TABLE_FLAGS = {
     "staircase-off": (False, False), "staircase-hysteresis": (True, False), "cpa-off": (False, False),
     "cpa-hysteresis": (True, False), "cpa-friction": (False, True), "cpa-both": (True, True),
+    "staircase-feedback": (True, False),
 }
 
 
@@ -69,6 +70,7 @@ def evaluate_datasets(
     report: bool = True,
     statuses: Mapping[str, str] | None = None,
     compensation: Mapping[str, tuple[bool, bool]] | None = None,
+    feedback: Mapping[str, bool] | None = None,
     title: str = "dhcvt: evaluation of CPA and staircase runs",
 ) -> Any:
     """Metrics, acceptance checks, figures, ``metrics.json`` and ``report.html`` of existing datasets.
@@ -86,6 +88,9 @@ def evaluate_datasets(
     statuses, compensation : mapping, optional
         Per label: how the run ended, and whether (hysteresis, friction) compensation was on
         (default: from the validation table's labels, else from the experiment's parameters).
+    feedback : mapping, optional
+        Per label: whether the ratio feedback was on (default: the experiment's
+        ``ratio_feedback`` parameter).
 
     Returns
     -------
@@ -111,6 +116,8 @@ def evaluate_datasets(
         hy, fr = (compensation or {}).get(label) or _flags(label, ds)
         m["hysteresis_compensation"] = hy
         m["friction_compensation"] = fr
+        fb = (feedback or {}).get(label)
+        m["ratio_feedback"] = bool(ds.parameters.get("ratio_feedback")) if fb is None else bool(fb)
         metrics[label] = m
     checks = acceptance_checks(metrics)
     figure_paths: tuple[str, ...] = ()

@@ -10,8 +10,9 @@ Steps (each writes under ``OUT``):
 3. ``export/c/``: C source of the compensator (:func:`hysteresis.write_c`); ``export/target-c/``:
    the target-side control in C with the compensator and friction documents baked in
    (:func:`acquisition.target.cexport.write_target_c`);
-4. ``validation/``: staircase and CPA runs with and without compensation
-   (:func:`acquisition.validation.run_validation`), ``metrics.json``;
+4. ``validation/``: staircase and CPA runs with and without compensation, and with the ratio
+   feedback on top of the compensator (report §6.2 rec. 1; ``ratio_feedback``)
+   (:func:`dhcvt.validation.runs.run_validation`), ``metrics.json``;
 5. ``report.html``: self-contained report (figures before/after, metrics, acceptance checks).
 
 Identification sees only what the encoders recorded (the fits drop ``truth_`` columns); the
@@ -124,6 +125,7 @@ def run_demo(
     profile: str = "full",
     progress: bool = False,
     overwrite: bool = False,
+    ratio_feedback: bool = True,
     log: Callable[[str], None] = print,
 ) -> DemoResult:
     """Run the whole pipeline (module docstring) and return what it wrote and measured.
@@ -141,6 +143,9 @@ def run_demo(
     overwrite : bool
         Remove a previous demo's outputs in ``out_dir`` first (only the paths a demo writes:
         ``datasets/``, ``fit/``, ``export/``, ``validation/``, ``report.html``).
+    ratio_feedback : bool
+        Validate also with the ratio feedback on top of the compensator (``staircase-feedback``,
+        ``cpa-feedback``), beside the feed-forward alone.
     log : callable
         Receives one line per step.
     """
@@ -201,7 +206,7 @@ def run_demo(
     log("[4/5] validate: staircase and CPA, compensation off and on")
     val = run_validation(out / "validation", compensator=comp_path, friction=friction_path, backend=backend,
                          rig=rig, seed=seed, address=address, staircase_options=conf["staircase"],
-                         cpa_options=conf["cpa"], progress=progress, on_run=lambda label: log(f"  {label}"))
+                         cpa_options=conf["cpa"], ratio_feedback=ratio_feedback, progress=progress, on_run=lambda label: log(f"  {label}"))
 
     log("[5/5] report")
     sections = [

@@ -30,6 +30,7 @@ SUMMARY_ROWS: tuple[tuple[str, str, str, float], ...] = (
     ("ratio_error_rms", "staircase: ratio error RMS", "", 1.0),
     ("ratio_error_max", "staircase: ratio error max", "", 1.0),
     ("loop_width_at_zero", "staircase: loop width at r = 0", "", 1.0),
+    ("overshoot_max", "staircase: largest overshoot of a step", "", 1.0),
 )
 
 

@@ -11,7 +11,14 @@ label                       plan and plug-ins
 ``cpa-hysteresis``          ``cpa`` with the hysteresis compensator only
 ``cpa-friction``            ``cpa`` with the friction feed-forward only (needs a friction file)
 ``cpa-both``                ``cpa`` with both
+``staircase-feedback``      ``staircase`` with the compensator and the ratio feedback (report §6.2
+                            rec. 1: feed-forward + PI on the measured ratio), with ``ratio_feedback``
+``cpa-feedback``            ``cpa`` with the compensator, the friction feed-forward when given, and
+                            the ratio feedback, with ``ratio_feedback``
 ==========================  ===========================================================
+
+So the feed-forward alone (``staircase-hysteresis``, ``cpa-both`` or ``cpa-hysteresis``) and the
+feed-forward with the ratio feedback stand side by side in the metrics and the report.
 
 Each run is a dataset under ``OUT/datasets/<label>``; they are then evaluated as any existing
 logs would be (:func:`dhcvt.validation.evaluate.evaluate_datasets`, ``dhcvt evaluate``): the figures
@@ -52,6 +59,7 @@ class ValidationRun:
     options: tuple[tuple[str, Any], ...] = ()
     hysteresis_compensation: bool = False
     friction_compensation: bool = False
+    ratio_feedback: bool = False
 
 
 def default_runs(
@@ -60,8 +68,10 @@ def default_runs(
     *,
     staircase_options: Mapping[str, Any] | None = None,
     cpa_options: Mapping[str, Any] | None = None,
+    ratio_feedback: bool = False,
 ) -> tuple[ValidationRun, ...]:
-    """The runs of the module table (``cpa-friction`` and ``cpa-both`` only with ``friction``)."""
+    """The runs of the module table (``cpa-friction`` and ``cpa-both`` only with ``friction``;
+    ``staircase-feedback`` and ``cpa-feedback`` only with ``ratio_feedback``)."""
     comp = os.fspath(compensator)
     st = tuple((staircase_options or {}).items())
     cp = tuple((cpa_options or {}).items())
@@ -77,6 +87,12 @@ def default_runs(
         runs.append(
             ValidationRun("cpa-both", "cpa", cp + (("compensator", comp), ("input_friction", fr)), True, True)
         )
+    if ratio_feedback:
+        fb = (("ratio_feedback", True),)
+        runs.append(ValidationRun("staircase-feedback", "staircase", st + (("compensator", comp),) + fb, True, False, True))
+        fr_opt = () if friction is None else (("input_friction", os.fspath(friction)),)
+        runs.append(ValidationRun("cpa-feedback", "cpa", cp + (("compensator", comp),) + fr_opt + fb, True,
+                                  friction is not None, True))
     return tuple(runs)
 
 
@@ -137,7 +153,10 @@ def acceptance_checks(metrics: Mapping[str, Mapping[str, Any]]) -> tuple[Accepta
     * ``cpa-hysteresis``: |effective ratio| ≤ 0.03 in the zero phase;
     * staircase: RMS ratio error at least 10× smaller with the compensator;
     * ``cpa-both`` (identified friction feed-forward): controllable motion ≥ 20 s, tracking RMS
-      ≤ 2 mrad, and no worse than ``cpa-friction``'s over its own controllable motion.
+      ≤ 2 mrad, and no worse than ``cpa-friction``'s over its own controllable motion;
+    * ``staircase-feedback`` (report §6.2 rec. 1, feed-forward + ratio feedback): RMS ratio error at
+      most half of ``staircase-hysteresis``'s (feed-forward alone), and no step overshooting its
+      level by more than 0.05 in ratio (``overshoot_max``, encoder increments).
     """
     out: list[AcceptanceCheck] = []
     off = metrics.get("cpa-off")
@@ -154,6 +173,14 @@ def acceptance_checks(metrics: Mapping[str, Mapping[str, Any]]) -> tuple[Accepta
     if s_off and s_on:
         gain = s_off["ratio_error_rms"] / max(s_on["ratio_error_rms"], 1e-12)
         out.append(_check("staircase: RMS ratio error reduction factor", gain, lambda v: v >= 10.0, ">= 10"))
+    s_fb = metrics.get("staircase-feedback")
+    if s_fb and s_on:
+        share = s_fb["ratio_error_rms"] / max(s_on["ratio_error_rms"], 1e-12)
+        out.append(_check("staircase-feedback vs staircase-hysteresis: RMS ratio error ratio", share,
+                          lambda v: v <= 0.5, "<= 0.5 (feedback halves the feed-forward's error)"))
+    if s_fb and "overshoot_max" in s_fb:
+        out.append(_check("staircase-feedback: largest overshoot of a step, ratio", s_fb["overshoot_max"],
+                          lambda v: v <= 0.05, "<= 0.05"))
     both = metrics.get("cpa-both")
     if both:
         out.append(_check("cpa-both: controllable motion, s", both["controllable_motion_s"],
@@ -229,6 +256,7 @@ def run_validation(
     runs: Sequence[ValidationRun] | None = None,
     staircase_options: Mapping[str, Any] | None = None,
     cpa_options: Mapping[str, Any] | None = None,
+    ratio_feedback: bool = False,
     progress: bool = True,
     figures: bool = True,
     truth_channels: Sequence[str] | None = "energy",
@@ -250,6 +278,9 @@ def run_validation(
         Default :func:`default_runs`.
     staircase_options, cpa_options : mapping, optional
         Plan options for a shortened variant (tests, quick demo).
+    ratio_feedback : bool
+        Add the ``staircase-feedback`` and ``cpa-feedback`` runs (feed-forward + ratio feedback,
+        report §6.2 rec. 1) beside the feed-forward-only runs.
     truth_channels : sequence of str, None or ``"energy"``
         Truth channels to log on the simulator: ``"energy"`` (default) logs the friction
         torques and velocities for the energy check of CPA runs (:func:`friction_energy_check`;
@@ -269,7 +300,8 @@ def run_validation(
     out.mkdir(parents=True, exist_ok=True)
     (out / "datasets").mkdir(exist_ok=True)
     chosen = tuple(runs) if runs is not None else default_runs(
-        compensator, friction, staircase_options=staircase_options, cpa_options=cpa_options
+        compensator, friction, staircase_options=staircase_options, cpa_options=cpa_options,
+        ratio_feedback=ratio_feedback,
     )
     datasets: dict[str, str] = {}
     statuses: dict[str, str] = {}
@@ -293,6 +325,7 @@ def run_validation(
     result = evaluate_datasets(
         datasets, out, figures=figures, statuses=statuses,
         compensation={r.label: (r.hysteresis_compensation, r.friction_compensation) for r in chosen},
+        feedback={r.label: r.ratio_feedback for r in chosen},
         title="dhcvt validate: staircase and CPA runs, compensation off and on",
     )
     return result

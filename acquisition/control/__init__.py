@@ -8,7 +8,9 @@ Three layers, outermost first, each a small stateful runner with ``step`` and ``
   (eq. 4.2), rate-limited, bounded, idle when the flywheel is (nearly) stopped;
 * :mod:`~acquisition.control.ratio_controller` — desired ratio → motor torque (Bonilla 2016):
   inverse eq. 5.1, the hysteresis-compensator hook, gravity/friction feed-forward, PID at
-  ≈100 rad/s.
+  ≈100 rad/s;
+* :mod:`~acquisition.control.ratio_feedback` — optional PI on the measured ratio that corrects the
+  desired sphere angle before the compensator hook (report §6.2 rec. 1).
 
 Helpers: :mod:`~acquisition.control.profile` (second-order stroke profile, fig. 4.5),
 :mod:`~acquisition.control.encoders` (raw counts → unwrapped angle → velocity estimate),
@@ -26,6 +28,7 @@ from dhcvt.acquisition.control.ratio_controller import (
     RatioControllerParams,
     RatioControlOutput,
 )
+from dhcvt.acquisition.control.ratio_feedback import RatioFeedback, RatioFeedbackParams
 from dhcvt.acquisition.control.servo import (
     LoopMargins,
     ServoPD,
@@ -53,6 +56,8 @@ __all__ = [
     "RatioControlOutput",
     "RatioController",
     "RatioControllerParams",
+    "RatioFeedback",
+    "RatioFeedbackParams",
     "ServoPD",
     "ServoPDParams",
     "StrokeProfile",

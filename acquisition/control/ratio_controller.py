@@ -3,8 +3,9 @@
 Signal path, once per control period::
 
     r_des ──clamp──▶ φ_des = RatioMap.sphere_angle_rad(r_des)          (inverse of eq. 5.1)
-          ──hook───▶ θ_cmd = compensator.step(φ_des)    if a compensator is plugged in
-                     θ_cmd = MotorToSphere.motor_angle_rad(φ_des)   otherwise (nominal, rigid)
+          ──[ratio feedback, optional]──▶ φ_cmd = φ_des + Δφ(r_m)      (acquisition.control.ratio_feedback)
+          ──hook───▶ θ_cmd = compensator.step(φ_cmd)    if a compensator is plugged in
+                     θ_cmd = MotorToSphere.motor_angle_rad(φ_cmd)   otherwise (nominal, rigid)
           ──────────▶ τ_m = τ_ff + PID(θ_cmd − θ_motor),  clamped to ±motor_torque_limit_Nm
 
 * **Feed-forward** τ_ff (Bonilla 2016): the gravity-compensator residual
@@ -18,6 +19,11 @@ Signal path, once per control period::
   atan(1/(2√β)) ≈ 9° of phase at ω_c for β = 10. Lead-lag by Tustin, integral by forward Euler
   with conditional integration (the integral stops while the torque is saturated in the
   direction it pushes: no wind-up).
+* **Ratio feedback** (optional, report §6.2 rec. 1; off unless ``feedback`` is given): a slow PI
+  on the *measured* ratio r_m = ω_l/ω_f (encoder velocity estimates) corrects the desired sphere
+  angle before the hook, Δφ = clamp(K_p·e + K_i·∫e dt), e = φ_des − Φ(r_m), with clamping
+  anti-windup and a hold below a minimum flywheel speed; equations and tuning in
+  :mod:`acquisition.control.ratio_feedback`. Without it φ_cmd = φ_des.
 
 The hysteresis-compensator hook
 -------------------------------
@@ -53,6 +59,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any, Protocol, runtime_checkable
 
+from dhcvt.acquisition.control.ratio_feedback import RatioFeedback, RatioFeedbackParams
 from dhcvt.acquisition.control.servo import ServoPDParams, rule_of_thumb_pd, tustin_lead_lag
 from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
@@ -273,6 +280,8 @@ class RatioController:
         None: no gravity feed-forward.
     compensator : HysteresisCompensator | None
         The hook (module docstring). None: nominal relation.
+    feedback : RatioFeedbackParams | None
+        The ratio feedback on the measured ratio (module docstring). None (default): off.
     """
 
     def __init__(
@@ -284,6 +293,7 @@ class RatioController:
         *,
         gravity_residual_torque_at_motor_Nm: Callable[[float], float] | None = None,
         compensator: HysteresisCompensator | None = None,
+        feedback: RatioFeedbackParams | None = None,
     ) -> None:
         if compensator is not None and not (callable(getattr(compensator, "step", None)) and callable(getattr(compensator, "reset", None))):
             raise InvalidParameterError(
@@ -297,6 +307,7 @@ class RatioController:
         self.dt_s = float(dt_s)
         self.gravity_residual = gravity_residual_torque_at_motor_Nm
         self.compensator = compensator
+        self.feedback = None if feedback is None else RatioFeedback(feedback, self.dt_s)
         self.params = params  # also derives the per-period constants (see the setter)
         self.reset()
 
@@ -337,6 +348,7 @@ class RatioController:
         dt_s: float | None = None,
         *,
         compensator: HysteresisCompensator | None = None,
+        feedback: RatioFeedbackParams | None = None,
         **options: Any,
     ) -> "RatioController":
         """Controller for a rig: tuning by :meth:`RatioControllerParams.from_rig`, maps from the rig."""
@@ -348,6 +360,7 @@ class RatioController:
             float(rig_params.control_period_s) if dt_s is None else dt_s,
             gravity_residual_torque_at_motor_Nm=rig_params.reconfiguration.gravity_residual_torque_at_motor_Nm,
             compensator=compensator,
+            feedback=feedback,
         )
 
     def retune(self, params: RatioControllerParams) -> None:
@@ -377,6 +390,9 @@ class RatioController:
         self._cmd_velocity = 0.0
         self._started = False
         self._setpoint_cache: tuple = (None, None, None, 0.0, None)  # see step_values
+        self._comp_clamped = False
+        if self.feedback is not None:
+            self.feedback.reset()
         if self.compensator is not None:
             if motor_angle_rad is not None and _accepts_argument(self.compensator.reset):
                 self.compensator.reset(float(motor_angle_rad))
@@ -389,12 +405,52 @@ class RatioController:
             return float(self.compensator.step(sphere_angle_desired_rad))
         return float(self.motor_to_sphere.motor_angle_rad(sphere_angle_desired_rad))
 
-    def step(self, ratio_desired: float, motor_angle_rad: float) -> RatioControlOutput:
-        """One period: desired ratio and measured motor angle (rad) → motor torque and command."""
-        return RatioControlOutput(*self.step_values(ratio_desired, motor_angle_rad))
+    def sphere_angle_command_rad(
+        self,
+        sphere_angle_desired_rad: float,
+        flywheel_velocity_rad_per_s: float | None,
+        load_velocity_rad_per_s: float | None,
+        *,
+        feedback_active: bool = True,
+    ) -> float:
+        """φ_cmd = φ_des + Δφ of the ratio feedback (φ_des itself without feedback).
 
-    def step_values(self, ratio_desired: float, motor_angle_rad: float) -> tuple[float, float, float, float, float, bool]:
+        Velocities None (not measured) or ``feedback_active`` False: the feedback holds.
+        """
+        fb = self.feedback
+        phi = float(sphere_angle_desired_rad)
+        if fb is None:
+            return phi
+        if flywheel_velocity_rad_per_s is None or load_velocity_rad_per_s is None:
+            return phi + fb.step(phi, self.ratio_map.sphere_angle_rad, 0.0, 0.0, active=False)
+        return phi + fb.step(phi, self.ratio_map.sphere_angle_rad, flywheel_velocity_rad_per_s,
+                             load_velocity_rad_per_s, active=feedback_active)
+
+    def step(
+        self,
+        ratio_desired: float,
+        motor_angle_rad: float,
+        flywheel_velocity_rad_per_s: float | None = None,
+        load_velocity_rad_per_s: float | None = None,
+    ) -> RatioControlOutput:
+        """One period: desired ratio and measured motor angle (rad) → motor torque and command.
+
+        The velocity estimates (rad/s) feed the ratio feedback when it is configured.
+        """
+        return RatioControlOutput(*self.step_values(ratio_desired, motor_angle_rad, flywheel_velocity_rad_per_s,
+                                                    load_velocity_rad_per_s))
+
+    def step_values(
+        self,
+        ratio_desired: float,
+        motor_angle_rad: float,
+        flywheel_velocity_rad_per_s: float | None = None,
+        load_velocity_rad_per_s: float | None = None,
+    ) -> tuple[float, float, float, float, float, bool]:
         """:meth:`step` without building the output object (the plans' 1 kHz path).
+
+        With the ratio feedback, ``sphere_angle_desired_rad`` of the output is the corrected
+        φ_cmd = φ_des + Δφ (where the sphere is sent).
 
         Returns
         -------
@@ -418,14 +474,22 @@ class RatioController:
         if not (r is cached_r and ratio_map is cached_map and motor_to_sphere is cached_m2s):
             phi = float(ratio_map.sphere_angle_rad(r))
             nominal = None
+        self._setpoint_cache = (r, ratio_map, motor_to_sphere, phi, nominal)
         compensator = self.compensator
+        if self.feedback is not None:
+            # anti-windup: hold while the compensator clamped its command (last period)
+            phi = self.sphere_angle_command_rad(phi, flywheel_velocity_rad_per_s, load_velocity_rad_per_s,
+                                                feedback_active=not self._comp_clamped)
+            nominal = None
         if compensator is not None:
             cmd = float(compensator.step(phi))
+            self._comp_clamped = bool(getattr(compensator, "clamped", False))
         else:
             if nominal is None:
                 nominal = float(motor_to_sphere.motor_angle_rad(phi))
+                if self.feedback is None:
+                    self._setpoint_cache = (r, ratio_map, motor_to_sphere, phi, nominal)
             cmd = nominal
-        self._setpoint_cache = (r, ratio_map, motor_to_sphere, phi, nominal)
         return self._track_values(cmd, float(motor_angle_rad), phi, float(r))
 
     def track(

@@ -5,7 +5,7 @@ Every plan is a :class:`acquisition.plan.Plan`. Its parameters are a frozen data
 and set them (``dhcvt acquire PLAN --option KEY=VALUE``; string values are converted by
 :meth:`PlanOptions.from_options`). Options that several plans have (``init_time_s``,
 ``flywheel_speed_rad_per_s``, ``ratio_min``/``ratio_max``, ``rate_per_s``, ``settle_s``,
-``dwell_s``, ``compensator``) are documented once, in :data:`SHARED_OPTIONS`.
+``dwell_s``, ``compensator``, ``ratio_feedback``, ``ratio_feedback_crossover_rad_per_s``) are documented once, in :data:`SHARED_OPTIONS`.
 
 :class:`ControlledPlan` does what every plan needs each control period:
 
@@ -148,7 +148,41 @@ SHARED_OPTIONS: dict[str, OptionDoc] = {
         "``step(desired_sphere_angle_rad)`` and ``reset()``, or a compensator JSON path "
         "(``dhcvt fit hysteresis``); None: the nominal motor → sphere relation.",
     ),
+    "ratio_feedback": OptionDoc(
+        "bool",
+        "Ratio feedback on top of the feed-forward (report §6.2 rec. 1): a PI on the measured ratio "
+        "ω_l/ω_f (encoder velocity estimates) that corrects the desired sphere angle before the "
+        "compensator, with clamping anti-windup and a hold below a minimum flywheel speed "
+        "(acquisition.control.ratio_feedback). Runs on the target; False keeps the feed-forward alone.",
+    ),
+    "ratio_feedback_crossover_rad_per_s": OptionDoc(
+        "float or None",
+        "Crossover of the ratio feedback, rad/s (its integral gain K_i); None: a tenth of the ratio "
+        "controller's bandwidth (10 rad/s at the report's 100 rad/s).",
+    ),
 }
+
+
+def ratio_feedback_params(options: Any, ratio_bandwidth_rad_per_s: float = 100.0) -> Any:
+    """The plan's :class:`~acquisition.control.ratio_feedback.RatioFeedbackParams`, or None (option off).
+
+    Uses the options ``ratio_feedback`` and ``ratio_feedback_crossover_rad_per_s`` (see
+    :data:`SHARED_OPTIONS`): K_i = the crossover, or a tenth of the ratio loop's bandwidth.
+    """
+    from dhcvt.acquisition.control.ratio_feedback import RatioFeedbackParams
+
+    if not getattr(options, "ratio_feedback", False):
+        return None
+    crossover = getattr(options, "ratio_feedback_crossover_rad_per_s", None)
+    design = RatioFeedbackParams.design(ratio_bandwidth_rad_per_s)
+    if crossover is None:
+        return design
+    if not (isinstance(crossover, (int, float)) and math.isfinite(crossover) and 0 < crossover < ratio_bandwidth_rad_per_s):
+        raise InvalidParameterError(
+            f"plan option 'ratio_feedback_crossover_rad_per_s' must be in (0, {ratio_bandwidth_rad_per_s:g}) rad/s "
+            f"(below the ratio controller's bandwidth), got {crossover!r}"
+        )
+    return dataclasses.replace(design, integral_gain_per_s=float(crossover))
 
 
 def _format_default(value: Any) -> str:

@@ -86,6 +86,12 @@ The friction feed-forward goes out as ``drive_torque_Nm`` (the input motor of re
 rec. 3): the identified input friction T_in(ω_f) plus the power the load loses to its own
 friction, T_out(ω_l)·ω_l/ω_f (``output_friction``).
 
+Ratio feedback (option ``ratio_feedback``, report §6.2 rec. 1): the PI on the measured ratio
+acts in the ratio phases 0–2 (designed on ``ratio_bandwidth_rad_per_s``) and holds in the motion
+phase: there the servo's loop on the load position already integrates a ratio offset (through the
+torque abstraction, eq. 4.2), and a second integrator on the same error inside it would only cost
+phase; the correction learnt at zero ratio stays applied (bumpless at the motion start).
+
 Plug-ins (options ``compensator`` and ``input_friction``): objects, or paths to a compensator
 JSON (``hysteresis.load_compensator``) and a friction JSON (``dhcvt fit friction``, keys
 ``input.coulomb_torque_Nm`` and ``input.viscous_Nm_s_per_rad``).
@@ -357,6 +363,8 @@ class CPAOptions(PlanOptions):
     motion_ratio_bandwidth_rad_per_s: float = 150.0
     ratio_beta: float = 10.0
     ratio_integral_factor: float = 2.0
+    ratio_feedback: bool = False
+    ratio_feedback_crossover_rad_per_s: float | None = None
 
     def __post_init__(self) -> None:
         check_positive("CPAOptions", init_time_s=self.init_time_s, motion_time_s=self.motion_time_s,
@@ -542,6 +550,7 @@ class CPAPlan(ControlledPlan):
         return _friction_document(self.input_friction, self.output_friction), objects
 
     def control_document(self) -> dict[str, Any]:
+        from dhcvt.acquisition.plans.base import ratio_feedback_params
         from dhcvt.acquisition.target.documents import control_document
 
         o = self.options
@@ -558,12 +567,14 @@ class CPAPlan(ControlledPlan):
             input_friction_fraction=o.input_friction_fraction,
             min_flywheel_speed_rad_per_s=o.min_flywheel_speed_rad_per_s,
             interlock_limits=getattr(self, "interlock_limits", None),
+            ratio_feedback=ratio_feedback_params(o, o.ratio_bandwidth_rad_per_s),
         )
 
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
         """Table 5.1 as set-points: ratio initialisation, zero ratio, spin-up, load-angle motion."""
         from dhcvt.acquisition.target.blocks import (
-            DRIVE_FRICTION_FF, DRIVE_SPEED, FLAG_COMPENSATION, FLAG_MOTION_GAINS, MODE_LOAD_ANGLE, MODE_RATIO,
+            DRIVE_FRICTION_FF, DRIVE_SPEED, FLAG_COMPENSATION, FLAG_MOTION_GAINS, FLAG_RATIO_FEEDBACK, MODE_LOAD_ANGLE,
+            MODE_RATIO,
         )
 
         o = self.options
@@ -593,6 +604,8 @@ class CPAPlan(ControlledPlan):
         flags = np.where(motion, FLAG_MOTION_GAINS, 0)
         if self.compensator is not None:
             flags = flags | FLAG_COMPENSATION
+        if o.ratio_feedback:
+            flags = np.where(motion, flags, flags | FLAG_RATIO_FEEDBACK)
         block["flags"] = flags
 
     def extra_logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:

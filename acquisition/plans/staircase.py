@@ -71,6 +71,8 @@ class StaircaseOptions(PlanOptions):
     settle_tolerance: float = 0.005
     flywheel_speed_rad_per_s: float = 20.0
     compensator: Any = None
+    ratio_feedback: bool = False
+    ratio_feedback_crossover_rad_per_s: float | None = None
 
     def __post_init__(self) -> None:
         check_ratio("StaircaseOptions", ratio_min=self.ratio_min, ratio_max=self.ratio_max)
@@ -199,6 +201,15 @@ class StaircasePlan(ControlledPlan):
 
         return _compensator_document(self.options.compensator), self.compensator
 
+    def control_document(self) -> dict[str, Any]:
+        from dhcvt.acquisition.plans.base import ratio_feedback_params
+        from dhcvt.acquisition.target.documents import control_document
+
+        return control_document(self.rig_params, ratio_controller=self.controller.params,
+                                interlock_limits=getattr(self, "interlock_limits", None),
+                                ratio_feedback=ratio_feedback_params(self.options,
+                                                                     self.controller.params.bandwidth_rad_per_s))
+
     def on_begin(self) -> None:
         n = self.end_period + 2
         self._level_of = np.zeros(n)
@@ -225,15 +236,17 @@ class StaircasePlan(ControlledPlan):
         self._s_hold_start = None
 
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
-        from dhcvt.acquisition.target.blocks import DRIVE_SPEED, FLAG_COMPENSATION, MODE_RATIO
+        from dhcvt.acquisition.target.blocks import DRIVE_SPEED, FLAG_COMPENSATION, FLAG_RATIO_FEEDBACK, MODE_RATIO
 
         o = self.options
         n = block.shape[0]
         block["control_mode"] = MODE_RATIO
         block["drive_mode"] = DRIVE_SPEED
         block["flywheel_speed_ref_rad_per_s"] = float(o.flywheel_speed_rad_per_s)
-        if self.compensator is not None:
-            block["flags"] = FLAG_COMPENSATION
+        flags = FLAG_COMPENSATION if self.compensator is not None else 0
+        if o.ratio_feedback:
+            flags |= FLAG_RATIO_FEEDBACK
+        block["flags"] = flags
         periods = block["period"]
         ratio = np.empty(n)
         phase = np.empty(n, dtype=np.int64)

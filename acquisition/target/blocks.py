@@ -39,7 +39,10 @@ the flywheel, from the friction document). The drive torque is clamped to the dr
 
 ``flags`` (:data:`FLAG_*`): ``FLAG_COMPENSATION`` (bit 0: use the compensator document's H⁻¹ in
 the ratio controller's hook; without it, or without a compensator, the nominal map),
-``FLAG_MOTION_GAINS`` (bit 1: ratio controller at the control document's motion-phase gains).
+``FLAG_MOTION_GAINS`` (bit 1: ratio controller at the control document's motion-phase gains),
+``FLAG_RATIO_FEEDBACK`` (bit 2: in the ratio and load-angle modes, the ratio feedback of the control
+document's ``ratio_feedback`` section acts on the measured ratio; without the flag, or without the
+section, it holds its integral, :mod:`acquisition.control.ratio_feedback`).
 ``phase_index`` is the plan's phase number, echoed into the samples (logged).
 
 Sample row (what the target did in that period)
@@ -75,6 +78,7 @@ DRIVE_NAMES = ("off", "torque", "speed", "friction-ff")
 #: Set-point flags.
 FLAG_COMPENSATION = 1
 FLAG_MOTION_GAINS = 2
+FLAG_RATIO_FEEDBACK = 4
 #: Sample status bits.
 STATUS_SAFE = 1            # the target is in its safe state (motor holds, drive off)
 STATUS_SATURATED = 2       # the motor torque hit its limit this period

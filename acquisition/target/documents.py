@@ -10,7 +10,10 @@ at the motor, Bonilla 2016: τ_ff = −(−m·g·L·cos φ + k_gc·L_gc²·(φ_g
 or null); ``ratio_controller`` and ``ratio_controller_motion`` (the PID at the motor, report
 eq. 2.6–2.8 at ≈100 rad/s; an infinite integral time is written null); ``servo`` (the load PD,
 eq. 2.5, its integral and acceleration feed-forward, or null); ``torque_abstraction`` (eq. 4.2);
-``drive`` (the drill's PI, :mod:`acquisition.control.drive`) and ``drive_torque_limit_Nm``;
+``ratio_feedback`` (the PI on the measured ratio that corrects the desired sphere angle before
+the compensator, report §6.2 rec. 1: its gains, correction limit and minimum flywheel speed,
+:mod:`acquisition.control.ratio_feedback`; null, the default: no feedback, switched on per period
+by ``FLAG_RATIO_FEEDBACK``); ``drive`` (the drill's PI, :mod:`acquisition.control.drive`) and ``drive_torque_limit_Nm``;
 ``friction_feedforward`` (fraction of the input friction the input motor offsets, and the
 flywheel speed below which the load-side term is off); ``interlocks`` (end stops of the nominal
 sphere-angle estimate, overspeed, and the motor torque bound of the safe state).
@@ -24,6 +27,7 @@ from typing import Any
 
 from dhcvt.acquisition.control.drive import FlywheelDriveParams
 from dhcvt.acquisition.control.ratio_controller import RatioControllerParams
+from dhcvt.acquisition.control.ratio_feedback import RatioFeedbackParams
 from dhcvt.acquisition.control.servo import ServoPDParams
 from dhcvt.acquisition.control.torque_abstraction import TorqueAbstractionParams
 from dhcvt.acquisition.target.blocks import BlockError
@@ -50,6 +54,18 @@ def ratio_params_from_doc(d: dict[str, Any]) -> RatioControllerParams:
         raise BlockError(f"control document: ratio_controller: {exc}") from None
 
 
+def ratio_feedback_from_doc(d: Any) -> RatioFeedbackParams | None:
+    """The ``ratio_feedback`` section of a control document (None: absent or null)."""
+    if d is None:
+        return None
+    if not isinstance(d, dict):
+        raise BlockError(f"control document: ratio_feedback: expected an object or null, got {type(d).__name__}")
+    try:
+        return RatioFeedbackParams(**d)
+    except (TypeError, ValueError) as exc:
+        raise BlockError(f"control document: ratio_feedback: {exc}") from None
+
+
 def control_document(
     rig_params: Any,
     *,
@@ -65,13 +81,14 @@ def control_document(
     min_flywheel_speed_rad_per_s: float = 2.0,
     drive_torque_limit_Nm: float | None = None,
     interlock_limits: Any = None,
+    ratio_feedback: RatioFeedbackParams | None = None,
 ) -> dict[str, Any]:
     """The control document for ``rig_params`` (a ``RigParams``) and a plan's tuning.
 
     Defaults are those the plans used on the host: the ratio controller of
     ``RatioControllerParams.from_rig`` (also for the motion phase), no servo, the drill of
     ``FlywheelDriveParams`` at the rig's drive torque limit, and the interlock limits of
-    ``InterlockLimits.from_rig_params``.
+    ``InterlockLimits.from_rig_params``; no ratio feedback (``ratio_feedback`` None).
     """
     from dhcvt.acquisition.interlocks import InterlockLimits
 
@@ -100,6 +117,7 @@ def control_document(
                     "reduction": float(rec.reduction())},
         "ratio_controller": ratio_params_to_doc(rc),
         "ratio_controller_motion": ratio_params_to_doc(rcm),
+        "ratio_feedback": None if ratio_feedback is None else ratio_feedback.to_dict(),
         "servo": None if servo is None else {
             "proportional_gain_Nm_per_rad": float(servo.proportional_gain_Nm_per_rad),
             "zero_time_constant_s": float(servo.zero_time_constant_s),

@@ -27,18 +27,18 @@ from dhcvt.hysteresis import play as _k
 
 # --- integer state ci ---------------------------------------------------------------------------
 # encoders: (last raw, count, offset) for flywheel, load, motor at 0..8
-CI_STARTED, CI_PREV_MODE, CI_SAFE, CI_RC_STARTED, CI_RC_CMD_SET, CI_SERVO_STARTED, CI_FAULT, CI_PERIOD = range(9, 17)
-N_CI = 17
+CI_STARTED, CI_PREV_MODE, CI_SAFE, CI_RC_STARTED, CI_RC_CMD_SET, CI_SERVO_STARTED, CI_FAULT, CI_PERIOD, CI_COMP_CLAMPED = range(9, 18)
+N_CI = 18
 # --- float state cf -----------------------------------------------------------------------------
 # encoders: (θ, ω, α) for flywheel, load, motor at 0..8
 (CF_TH_F0, CF_TH_L0, CF_TH_M0, CF_R_START, CF_HOLD, CF_LOAD_ORIGIN, CF_SERVO_INT, CF_DRILL_INT, CF_ABS_RATIO,
  CF_ABS_RATE, CF_RC_E, CF_RC_V, CF_RC_INT, CF_RC_CMD_PREV, CF_RC_CMD_VEL, CF_SERVO_E, CF_SERVO_U, CF_FAULT_VALUE,
- CF_MOTOR_ANGLE) = range(9, 28)
-N_CF = 28
+ CF_MOTOR_ANGLE, CF_FB_INT, CF_FB_REF) = range(9, 30)
+N_CF = 30
 # --- integer constants ki -----------------------------------------------------------------------
 # encoders: (modulus, half) for flywheel, load, motor at 0..5
-KI_COMP_KIND, KI_HAS_SERVO, KI_HAS_GRAVITY, KI_HAS_IN_FF, KI_HAS_OUT_FF = range(6, 11)
-N_KI = 11
+KI_COMP_KIND, KI_HAS_SERVO, KI_HAS_GRAVITY, KI_HAS_IN_FF, KI_HAS_OUT_FF, KI_HAS_FB = range(6, 12)
+N_KI = 12
 # --- float constants kf -------------------------------------------------------------------------
 # encoders: (rad_per_count, dt, half_dt2, k0, k1, k2) per channel at 0..17
 KF_RC = 18          # ratio controller, normal gains: RC_* offsets
@@ -53,8 +53,8 @@ _B = KF_RCM + N_RC
  KF_D_GAIN, KF_D_TI, KF_D_LIMIT, KF_D_BAND, KF_DRIVE_LIMIT,
  KF_IN_C, KF_IN_V, KF_IN_VS, KF_IN_FRAC, KF_OUT_C, KF_OUT_V, KF_OUT_VS, KF_OUT_FRAC, KF_FF_MINSPEED,
  KF_SPH_MIN, KF_SPH_MAX, KF_MAX_SPEED, KF_SAFE_TORQUE, KF_C_OFFSET, KF_C_LO, KF_C_HI, KF_C_TOL, KF_C_SLOPE,
- KF_MEAS_MIN) = range(_B, _B + 48)
-N_KF = _B + 48
+ KF_MEAS_MIN, KF_FB_KI, KF_FB_KP, KF_FB_LIMIT, KF_FB_MINSPEED, KF_FB_ALPHA) = range(_B, _B + 53)
+N_KF = _B + 53
 
 # set-point columns passed as one float array sp_f (n, 7) and one int array sp_i (n, 5)
 SPI_PERIOD, SPI_MODE, SPI_DRIVE_MODE, SPI_FLAGS, SPI_PHASE = range(5)
@@ -66,6 +66,30 @@ FAULT_NONE, FAULT_NON_FINITE, FAULT_END_STOP, FAULT_OVERSPEED, FAULT_EXTERNAL, F
 _STATUS_SAFE, _STATUS_SATURATED, _STATUS_COMP_CLAMPED, _STATUS_ACTUATING = 1, 2, 4, 8
 #: Envelope array of a bracketing inverse built from plain plays (no generalized-PI envelope).
 _NO_ENVELOPE = np.zeros(0)
+_FLAG_RATIO_FEEDBACK = 4
+
+
+@njit(cache=True)
+def _ratio_feedback(cf, kf, phi, w_f, w_l, active, X, rfr2):
+    """RatioFeedback.step (acquisition.control.ratio_feedback): the correction Δφ, rad."""
+    ref = cf[CF_FB_REF]
+    ref = phi if ref != ref else ref + kf[KF_FB_ALPHA] * (phi - ref)
+    cf[CF_FB_REF] = ref
+    integral = cf[CF_FB_INT]
+    limit = kf[KF_FB_LIMIT]
+    if not (active and math.isfinite(w_f) and math.isfinite(w_l) and abs(w_f) >= kf[KF_FB_MINSPEED]):
+        return integral
+    e = ref - np.arctan(((w_l / w_f) * rfr2 + rfr2 * (1.0 + X)) / X)
+    kp_e = kf[KF_FB_KP] * e
+    u = kp_e + integral
+    if not (abs(u) >= limit and e * u > 0):
+        candidate = integral + kf[KF_FB_KI] * kf[KF_DT] * e
+        candidate = -limit if -limit > candidate else candidate
+        integral = limit if limit < candidate else candidate
+        cf[CF_FB_INT] = integral
+    u = kp_e + integral
+    u = -limit if -limit > u else u
+    return limit if limit < u else u
 
 
 @njit(cache=True)
@@ -170,6 +194,8 @@ def control_step(ci, cf, ki, kf, comp_P, comp_z, comp_flag, sp_i, sp_f, k, fc, l
         ci[CI_RC_CMD_SET] = 0
         cf[CF_RC_CMD_VEL] = 0.0
         ci[CI_RC_STARTED] = 0
+        cf[CF_FB_INT] = 0.0
+        cf[CF_FB_REF] = np.nan
     load_from_start = th_l - cf[CF_TH_L0]
     mode = sp_i[k, SPI_MODE]
     drive_mode = sp_i[k, SPI_DRIVE_MODE]
@@ -253,6 +279,9 @@ def control_step(ci, cf, ki, kf, comp_P, comp_z, comp_flag, sp_i, sp_f, k, fc, l
         r = lo if lo > r else r
         r = hi if hi < r else r
         phi = np.arctan((r * rfr2 + rfr2 * (1.0 + X)) / X)
+        if ki[KI_HAS_FB] != 0:
+            active = (flags & _FLAG_RATIO_FEEDBACK) != 0 and ci[CI_COMP_CLAMPED] == 0
+            phi = phi + _ratio_feedback(cf, kf, phi, w_f, w_l, active, X, rfr2)
         if comp_on:
             if ki[KI_COMP_KIND] == 1:
                 cmd = _k._analytic_step(phi, comp_P, kf[KF_C_OFFSET], comp_z, kf[KF_C_LO], kf[KF_C_HI], comp_flag)
@@ -262,6 +291,7 @@ def control_step(ci, cf, ki, kf, comp_P, comp_z, comp_flag, sp_i, sp_f, k, fc, l
             clamped = comp_flag[0] != 0.0
         else:
             cmd = (phi - kf[KF_PHI0]) * kf[KF_N]
+        ci[CI_COMP_CLAMPED] = 1 if clamped else 0
         ratio_desired = r
     motor_tau, saturated = _ratio_controller(ci, cf, ki, kf, o, cmd, th_m, phi)
     if safe:

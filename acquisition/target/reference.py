@@ -12,6 +12,9 @@ One period, given the raw counters at its start and its set-point row
                                τ = PD(e) + ∫ + I·a_ref, clamped     (servo, eq. 2.5)
                                r = abstraction(τ, ω_f)              (eq. 4.2)
                                                                     → ratio controller (step)
+                  (ratio and load-angle modes, with a ``ratio_feedback`` section:
+                   φ_cmd = φ_des + Δφ, the PI on r_m = ω_l/ω_f of acquisition.control.ratio_feedback,
+                   acting only with FLAG_RATIO_FEEDBACK and |ω_f| ≥ ω_min, else holding)
     drive         OFF 0 | TORQUE τ_ref | SPEED drill PI(ω_ref, ω_f) | FRICTION_FF
                   f·(F_c tanh(ω_f/v_s) + b ω_f) + [|ω_f| ≥ ω_min] τ_out(ω_l)·ω_l/ω_f; clamp ±τ_max
     interlocks    nominal sphere estimate outside the end stops, ω_f above the overspeed
@@ -46,6 +49,7 @@ from dhcvt.acquisition.target.blocks import (
     DRIVE_TORQUE,
     FLAG_COMPENSATION,
     FLAG_MOTION_GAINS,
+    FLAG_RATIO_FEEDBACK,
     MODE_HOLD,
     MODE_LOAD_ANGLE,
     MODE_MOTOR_ANGLE,
@@ -56,7 +60,7 @@ from dhcvt.acquisition.target.blocks import (
     STATUS_SAFE,
     STATUS_SATURATED,
 )
-from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_params_from_doc
+from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_feedback_from_doc, ratio_params_from_doc
 from dhcvt.acquisition.target.executor import TargetDocuments
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
@@ -135,6 +139,7 @@ class ReferenceControl:
             self.params_normal, self.ratio_map, self.motor_to_sphere, dt,
             gravity_residual_torque_at_motor_Nm=gravity_feedforward(c.get("gravity")),
             compensator=self.compensator,
+            feedback=ratio_feedback_from_doc(c.get("ratio_feedback")),
         )
         # the hook is driven here (compensation can be switched per period), not by step_values
         self.controller.compensator = None
@@ -165,6 +170,7 @@ class ReferenceControl:
         self.load_origin_rad = 0.0
         self.servo_integral_Nm = 0.0
         self.safe = False
+        self.comp_clamped_prev = False
         self.fault: str | None = None
         self.drill.reset()
         self.abstraction.reset(0.0)
@@ -251,11 +257,16 @@ class ReferenceControl:
             r = lo if lo > r else r
             r = hi if hi < r else r
             phi = float(self.ratio_map.sphere_angle_rad(r))
+            if ctl.feedback is not None:
+                # anti-windup: hold while the compensator clamped its command (last period)
+                phi = ctl.sphere_angle_command_rad(
+                    phi, w_f, w_l, feedback_active=bool(flags & FLAG_RATIO_FEEDBACK) and not self.comp_clamped_prev)
             if comp is not None:
                 cmd = float(comp.step(phi))
                 clamped = bool(getattr(comp, "clamped", False))
             else:
                 cmd = float(self.motor_to_sphere.motor_angle_rad(phi))
+            self.comp_clamped_prev = clamped
             out = ctl.track_values(cmd, th_m, sphere_angle_desired_rad=phi, ratio_desired=r)
         motor_tau, motor_cmd, _, ratio_desired, _, saturated = out
         if self.safe:

@@ -25,6 +25,7 @@ from dhcvt.hysteresis.inverse import _ANALYTIC_PI, _BRACKETING
 from dhcvt.acquisition.control import EncoderChannel, RatioController
 from dhcvt.acquisition.control.encoders import EncoderTriple
 from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward
+from dhcvt.acquisition.control.ratio_feedback import RatioFeedback
 from dhcvt.acquisition.control.servo import ServoPDParams, tustin_lead_lag
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.rig import EncoderSpec, RigCommand
@@ -39,7 +40,7 @@ from dhcvt.acquisition.target.blocks import (
     sample_block,
     setpoint_block,
 )
-from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_params_from_doc
+from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_feedback_from_doc, ratio_params_from_doc
 from dhcvt.acquisition.target.executor import TargetDocuments
 from dhcvt.acquisition.target.reference import (
     MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S,
@@ -157,6 +158,12 @@ def pack_constants(documents: TargetDocuments, compensator: Any) -> tuple[np.nda
     kf[K.KF_SPH_MIN], kf[K.KF_SPH_MAX] = il["sphere_angle_min_rad"], il["sphere_angle_max_rad"]
     kf[K.KF_MAX_SPEED], kf[K.KF_SAFE_TORQUE] = il["max_flywheel_speed_rad_per_s"], il["safe_motor_torque_limit_Nm"]
     kf[K.KF_MEAS_MIN] = MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S
+    fb = ratio_feedback_from_doc(c.get("ratio_feedback"))
+    if fb is not None:
+        ki[K.KI_HAS_FB] = 1
+        kf[K.KF_FB_KI], kf[K.KF_FB_KP] = fb.integral_gain_per_s, fb.proportional_gain
+        kf[K.KF_FB_LIMIT], kf[K.KF_FB_MINSPEED] = fb.correction_limit_rad, fb.min_flywheel_speed_rad_per_s
+        kf[K.KF_FB_ALPHA] = RatioFeedback(fb, dt)._alpha
     comp_P = np.zeros((1, 1))
     if compensator is not None:
         analytic = compensator._mode == _ANALYTIC_PI

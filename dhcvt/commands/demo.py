@@ -18,6 +18,9 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="shortened runs (fewer minor loops and staircase levels, 22 s of CPA motion)")
     parser.add_argument("--progress", action="store_true", help="progress bars of the individual runs")
+    parser.add_argument("--no-ratio-feedback", action="store_true",
+                        help="skip the validation runs with the ratio feedback on top of the compensator "
+                             "(report 6.2 rec. 1)")
     parser.add_argument("--overwrite", action="store_true",
                         help="replace a previous demo's outputs in --out (datasets/, fit/, export/, validation/, report.html)")
 
@@ -26,7 +29,8 @@ def run(args: argparse.Namespace) -> int:
     from dhcvt.validation.pipeline import format_summary, run_demo
 
     result = run_demo(args.out, rig=args.rig, seed=args.seed, profile="quick" if args.quick else "full",
-                      progress=args.progress, overwrite=args.overwrite, log=lambda line: print(line, flush=True))
+                      progress=args.progress, overwrite=args.overwrite,
+                      ratio_feedback=not args.no_ratio_feedback, log=lambda line: print(line, flush=True))
     val = result.validation
     print()
     print(format_summary(val.metrics, val.checks))

@@ -37,6 +37,9 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="staircase plan option (repeatable), e.g. ratio_min=-2")
     parser.add_argument("--cpa-option", action="append", metavar="KEY=VALUE",
                         help="cpa plan option (repeatable), e.g. motion_time_s=25")
+    parser.add_argument("--ratio-feedback", action="store_true",
+                        help="also run the staircase and CPA with the ratio feedback on the measured ratio on top of "
+                             "the compensator (report 6.2 rec. 1), beside the feed-forward-only runs")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -48,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
         args.out, compensator=args.compensator, friction=args.friction, backend=args.backend, rig=args.rig,
         seed=args.seed, address=args.address,
         staircase_options=_options(args.staircase_option, "--staircase-option"),
-        cpa_options=_options(args.cpa_option, "--cpa-option"),
+        cpa_options=_options(args.cpa_option, "--cpa-option"), ratio_feedback=args.ratio_feedback,
         progress=not args.quiet, on_run=lambda label: print(label, flush=True),
     )
     print(format_summary(result.metrics, result.checks))

@@ -109,6 +109,30 @@ static double ratio_controller(dhcvt_target_state *s, const dhcvt_target_constan
     return u;
 }
 
+/* RatioFeedback.step: the correction of the desired sphere angle, rad (clamping anti-windup,
+ * hold below the minimum flywheel speed or without FLAG_RATIO_FEEDBACK). */
+static double ratio_feedback(dhcvt_target_state *s, const dhcvt_target_constants *k, double phi, double w_f,
+                             double w_l, int active, double X, double rfr2)
+{
+    double ref = CF[DHCVT_CF_FB_REF], integral, limit = KF[DHCVT_KF_FB_LIMIT], e, kp_e, candidate, u;
+    ref = ref != ref ? phi : ref + KF[DHCVT_KF_FB_ALPHA] * (phi - ref);
+    CF[DHCVT_CF_FB_REF] = ref;
+    integral = CF[DHCVT_CF_FB_INT];
+    if (!(active && isfinite(w_f) && isfinite(w_l) && fabs(w_f) >= KF[DHCVT_KF_FB_MINSPEED])) return integral;
+    e = ref - atan(((w_l / w_f) * rfr2 + rfr2 * (1.0 + X)) / X);
+    kp_e = KF[DHCVT_KF_FB_KP] * e;
+    u = kp_e + integral;
+    if (!(fabs(u) >= limit && e * u > 0)) {
+        candidate = integral + KF[DHCVT_KF_FB_KI] * KF[DHCVT_KF_DT] * e;
+        candidate = -limit > candidate ? -limit : candidate;
+        integral = limit < candidate ? limit : candidate;
+        CF[DHCVT_CF_FB_INT] = integral;
+    }
+    u = kp_e + integral;
+    u = -limit > u ? -limit : u;
+    return limit < u ? limit : u;
+}
+
 static double min2(double a, double b) { return b < a ? b : a; } /* Python min(a, b) */
 static double max2(double a, double b) { return b > a ? b : a; } /* Python max(a, b) */
 
@@ -141,6 +165,8 @@ void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, c
         CI[DHCVT_CI_RC_CMD_SET] = 0;
         CF[DHCVT_CF_RC_CMD_VEL] = 0.0;
         CI[DHCVT_CI_RC_STARTED] = 0;
+        CF[DHCVT_CF_FB_INT] = 0.0;
+        CF[DHCVT_CF_FB_REF] = NAN;
         if (KI[DHCVT_KI_COMP_KIND] != 0) dhcvt_comp_reset(&s->comp, th_m); /* virgin at rest */
     }
     load_from_start = th_l - CF[DHCVT_CF_TH_L0];
@@ -219,12 +245,15 @@ void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, c
         r = lo > r ? lo : r;
         r = hi < r ? hi : r;
         phi = atan((r * rfr2 + rfr2 * (1.0 + X)) / X);
+        if (KI[DHCVT_KI_HAS_FB] != 0)
+            phi = phi + ratio_feedback(s, k, phi, w_f, w_l, (flags & 4) != 0 && CI[DHCVT_CI_COMP_CLAMPED] == 0, X, rfr2);
         if (comp_on) {
             cmd = dhcvt_comp_step(&s->comp, phi);
             clamped = s->comp.clamped != 0;
         } else {
             cmd = (phi - KF[DHCVT_KF_PHI0]) * KF[DHCVT_KF_N];
         }
+        CI[DHCVT_CI_COMP_CLAMPED] = clamped ? 1 : 0;
         ratio_desired = r;
     }
     motor_tau = ratio_controller(s, k, o, cmd, th_m, phi, &saturated);

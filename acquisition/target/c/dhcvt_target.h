@@ -2,8 +2,8 @@
  *
  * Portable C99, no dynamic allocation, one state struct. The equations are those of
  * dhcvt.acquisition.target.reference (servo PD eq. 2.5, torque abstraction eq. 4.2, ratio
- * controller after Bonilla 2016 with the hysteresis compensator hook and the gravity and
- * friction feed-forwards, the hand drill's push-only PI, the input motor's friction
+ * controller after Bonilla 2016 with the hysteresis compensator hook, the optional ratio
+ * feedback on the measured ratio (report 6.2 rec. 1) and the gravity and friction feed-forwards, the hand drill's push-only PI, the input motor's friction
  * feed-forward, the target-side interlocks), in the order of dhcvt.acquisition.target.kernel.
  * Constants use the flat layout of that kernel (dhcvt_target_layout.h, generated from it).
  * The row structs have the byte layout of the numpy dtypes SETPOINT_DTYPE and SAMPLE_DTYPE.
