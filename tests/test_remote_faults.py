@@ -76,6 +76,19 @@ def test_lock_step_with_loss_equals_in_process(link):
         assert stream_setpoints(target, sp).tobytes() == run_in_process(sp).tobytes()
 
 
+def test_lock_step_target_waits_for_a_host_behind_with_its_acknowledgements(link):
+    """As fast as asked there is no clock to keep: while telemetry is lost (the host's
+    acknowledgements stall) the target waits with a full buffer instead of tripping, and the
+    run is still the in-process one once the telemetry flows again."""
+    sp = ramp_setpoints(2500)
+    server, address = link(realtime=False, watchdog_s=5.0, telemetry_s=0.5,
+                           down=FaultRule(msg_types=(P.MSG_TELEMETRY,), drop_burst=(5, 60)))
+    with RemoteTarget(address) as target:
+        target.start()
+        assert stream_setpoints(target, sp).tobytes() == run_in_process(sp).tobytes()
+    assert not server.fault_log
+
+
 def _collect_until_fault(target, submit=None, freeze_at=None, freeze_s=0.0):
     rows = [np.zeros(0, SAMPLES)]
     deadline = time.monotonic() + 10.0

@@ -10,9 +10,11 @@ set-point, interlock) by itself. ``dhcvt serve-sim`` runs it around the simulato
   until the host has filled the look-ahead (or sent the end of its stream), then its own clock
   runs: period *k* is executed at ``t0 + (k − k0)·period_s``. A simulator target executes the
   periods that are due in one ``run_block`` call per loop pass (a hardware target: one per tick).
+
 * **as fast as asked** (``realtime=False``): every period whose set-point is buffered is executed
-  at once; nothing advances without set-points (deterministic: the dataset equals the in-process
-  one for the same set-points).
+  at once, as long as the telemetry buffer has room for its sample; nothing advances without
+  set-points or while the host is behind with its acknowledgements (deterministic: the dataset
+  equals the in-process one for the same set-points).
 
 Examples
 --------
@@ -315,6 +317,12 @@ class TargetServer:
             return
         # telemetry must hold every sample until the host acknowledges it
         room = s.tm_capacity - (s.k - s.tm_ack)
+        if not self.realtime:
+            # as fast as asked: no clock to keep, so the target waits for the host's
+            # acknowledgements (a slow or lossy host makes the run slower, never different)
+            n = min(n, room)
+            if n <= 0:
+                return
         if room < n:
             self._trip(s, P.FAULT_TELEMETRY_OVERFLOW, (
                 f"telemetry_overflow: {s.k - s.tm_ack} samples unacknowledged (buffer {s.tm_capacity}) at "
