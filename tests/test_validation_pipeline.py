@@ -8,6 +8,7 @@ assertions are the acceptance inequalities on the numbers this run computed.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -91,6 +92,75 @@ def test_outputs_are_written_and_consistent(demo):
     assert "cpa-both" in html
     assert any(p.endswith(".c") for p in result.c_files) and any(p.endswith(".h") for p in result.c_files)
     assert lines[0].startswith("[1/5]") and any(line.startswith("[5/5]") for line in lines)
+
+
+def test_report_is_a_document_checked_against_the_json_files(demo):
+    """report.html read back with html.parser: its tables hold the numbers of metrics.json,
+    friction.json and the compensator's model choice, rounded to their intervals; no JSON on it."""
+    from html_report_reader import check_rounded, read_report
+
+    result, _ = demo
+    text = open(result.report_path, encoding="utf-8").read()
+    page = read_report(text)
+    metrics = json.load(open(f"{result.validation.out_dir}/metrics.json", encoding="utf-8"))
+    friction = json.load(open(result.friction_path, encoding="utf-8"))
+    selection = json.load(open(result.compensator_path, encoding="utf-8"))["provenance"]["selection"]
+    assert "pre" not in page.tags and "script" not in page.tags
+    assert '"ci95"' not in text and "\\u00b7" not in text
+    for needed in ("checks", "metrics", "friction", "inertia", "model-choice", "figures", "files"):
+        assert needed in page.sections, needed
+    # acceptance checks: name, result and value of each
+    (checks,) = page.sections["checks"].tables
+    assert len(checks.rows) == len(metrics["checks"])
+    for row, check in zip(checks.rows, metrics["checks"]):
+        assert row[checks.column("check")] == check["name"]
+        assert row[checks.column("result")] == ("pass" if check["passed"] else "FAIL")
+        assert float(row[checks.column("value")]) == pytest.approx(check["value"], rel=5e-4)
+    # metrics per run: the tracking error of every CPA run, in mrad
+    (table,) = page.sections["metrics"].tables
+    rms = next(r for r in table.rows if r[0].startswith("motion phase: load tracking error RMS"))
+    for label, run in metrics["runs"].items():
+        cell = rms[table.header.index(label)]
+        if "tracking_rms_rad" in run:
+            assert float(cell) == pytest.approx(1e3 * run["tracking_rms_rad"], rel=5e-4)
+    # friction: every identified shaft, both terms with their 95 % intervals, count and method
+    (fr,) = page.sections["friction"].tables
+    rows = {r[0]: r for r in fr.rows}
+    identified = [k for k in ("input", "output", "reconfiguration") if friction[k] is not None]
+    assert sorted(rows) == sorted(identified)
+    for key in identified:
+        doc = friction[key]
+        check_rounded(rows[key][fr.column("Coulomb")], doc["coulomb_torque_Nm"], *doc["ci95"]["coulomb_torque_Nm"])
+        check_rounded(rows[key][fr.column("viscous")], doc["viscous_Nm_s_per_rad"], *doc["ci95"]["viscous_Nm_s_per_rad"])
+        assert rows[key][fr.column("from")].split()[0] == str(doc["n_points"])
+        assert rows[key][fr.column("method")] == doc["method"]
+        assert rows[key][fr.column("shaft")] == doc["shaft"]
+    # inertias: identified with interval, assumed from the spin-down dataset's rig parameters
+    (inertia,) = page.sections["inertia"].tables
+    j_in = inertia.rows[0]
+    check_rounded(j_in[inertia.column("identified")], friction["inertia"]["input_inertia_kg_m2"],
+                  *friction["inertia"]["input_ci95"])
+    meta = json.load(open(f"{friction['sources'][0]}/meta.json", encoding="utf-8"))
+    assumed = meta["rig"]["parameters"]["drive_train"]["flywheel_inertia_kg_m2"]
+    assert float(j_in[inertia.column("assumed")]) == pytest.approx(assumed, rel=5e-4)
+    # model choice: one row per candidate, the chosen one marked, held-out RMS and max error
+    (choice,) = page.sections["model-choice"].tables
+    assert len(choice.rows) == len(selection["candidates"])
+    marked = [i for i, c in enumerate(choice.row_classes) if "chosen" in c]
+    labels = [c["label"] for c in selection["candidates"]]
+    assert marked == [labels.index(selection["chosen"])]
+    for row, cand in zip(choice.rows, selection["candidates"]):
+        assert float(row[choice.column("held-out RMS")]) == pytest.approx(1e3 * cand["holdout_rmse"], rel=5e-4)
+        assert float(row[choice.column("held-out max error")]) == pytest.approx(
+            1e3 * cand["holdout_max_abs_error"], rel=5e-4)
+    assert selection["reason"] in " ".join(page.sections["model-choice"].text.split())
+    # every figure embedded and captioned; the files linked, relative to the report
+    figures = page.sections["figures"].figures
+    assert len(figures) == len(metrics["figures"]) + len(list(Path(result.friction_path).parent.glob("*.png")))
+    assert all(f["src"].startswith("data:image/png;base64,") and len(f["caption"]) > 80 for f in figures)
+    base = Path(result.report_path).parent
+    for link in page.sections["files"].links:
+        assert not link.startswith(("http:", "https:", "/")) and (base / link).exists(), link
 
 
 def test_validate_cli_names_a_missing_compensator(tmp_path, capsys):

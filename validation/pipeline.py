@@ -32,7 +32,7 @@ from typing import Any
 
 from dhcvt.acquisition.errors import InvalidParameterError
 
-__all__ = ["DEMO_OUTPUTS", "DEMO_PROFILES", "DemoResult", "format_summary", "run_demo"]
+__all__ = ["DEMO_OUTPUTS", "DEMO_PROFILES", "DemoResult", "format_summary", "run_demo", "write_demo_report"]
 
 #: What a demo writes into its output directory (and ``overwrite`` removes).
 DEMO_OUTPUTS = ("datasets", "fit", "export", "validation", "report.html")
@@ -151,7 +151,6 @@ def run_demo(
     """
     from dhcvt import hysteresis
     from dhcvt.acquisition.target.cexport import write_target_c
-    from dhcvt.validation.report_html import write_html_report
     from dhcvt.validation.runs import run_validation
     from dhcvt.ident.friction import fit_friction_datasets
     from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets
@@ -209,29 +208,106 @@ def run_demo(
                          cpa_options=conf["cpa"], ratio_feedback=ratio_feedback, progress=progress, on_run=lambda label: log(f"  {label}"))
 
     log("[5/5] report")
-    sections = [
-        ("Friction (fit/friction.json)", json.dumps({k: fr.to_json_dict().get(k) for k in ("input", "output", "reconfiguration")}, indent=2)),
-        ("Hysteresis model choice (fit/compensator.json)", json.dumps(hy.to_dict()["selection"], indent=2)),
-    ]
-    figures = list(val.figures) + [str(p) for p in sorted(fit_dir.glob("*.png"))]
-    report = write_html_report(out / "report.html", title="dhcvt: DH-CVT hysteresis and friction compensation",
-                               metrics=val.metrics, checks=[c.to_dict() for c in val.checks], figures=figures,
-                               sections=sections)
+    report = write_demo_report(out, val, friction_path, comp_path, c_files, datasets=ds,
+                               intro=f"dhcvt demo on the {backend} backend, rig {rig}, seed {seed}, "
+                                     f"profile {profile}: identification runs, friction and hysteresis fits "
+                                     "on their encoder data, then the validation runs with compensation off and on.")
     return DemoResult(str(out), str(friction_path), str(comp_path), c_files, val, report,
                       time.perf_counter() - t_start)
 
 
-def format_summary(metrics: Mapping[str, Mapping[str, Any]], checks: Any) -> str:
-    """The terminal summary: metrics table and acceptance checks."""
-    from dhcvt.validation.report_html import format_value, summary_table_rows
+REPORT_TITLE = "dhcvt: DH-CVT hysteresis and friction compensation"
 
-    header, rows = summary_table_rows(metrics)
-    table = [header] + rows
-    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
-    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))) for r in table]
-    lines.insert(1, "  ".join("-" * w for w in widths))
+
+def _read_json(path: str | os.PathLike[str]) -> Any:
+    return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+def write_demo_report(
+    out: str | os.PathLike[str],
+    validation: Any,
+    friction_path: str | os.PathLike[str],
+    compensator_path: str | os.PathLike[str],
+    c_files: tuple[str, ...] = (),
+    *,
+    datasets: Mapping[str, str] | None = None,
+    intro: str = "",
+) -> str:
+    """``OUT/report.html`` from the files the demo wrote (metrics, friction and compensator JSON)."""
+    from dhcvt.validation.report_html import write_html_report
+
+    out = Path(out)
+    metrics_path = Path(validation.out_dir) / "metrics.json"
+    doc = _read_json(metrics_path)
+    friction = _read_json(friction_path)
+    comp = _read_json(compensator_path)
+    selection = (comp.get("provenance") or {}).get("selection")
+    output_unit = str((comp.get("output") or {}).get("unit", "rad"))
+    fit_dir = Path(friction_path).parent
+    figures = list(doc.get("figures", [])) + [str(p) for p in sorted(fit_dir.glob("*.png"))]
+    files: list[tuple[str, str]] = [
+        (str(metrics_path), "metrics of every validation run and the acceptance checks"),
+        (str(friction_path), "identified friction and inertias, with intervals, coast-down fits, sweep levels"),
+        (str(compensator_path), "the hysteresis compensator: model, inverse, model choice, provenance"),
+    ]
+    files += [(p, "compensator as C source") for p in c_files]
+    for label, path in (datasets or {}).items():
+        files.append((path, f"identification dataset ({label})"))
+    for label, path in (doc.get("datasets") or {}).items():
+        files.append((path, f"validation dataset ({label})"))
+    return write_html_report(
+        out / "report.html", title=REPORT_TITLE, metrics=doc["runs"], checks=doc["checks"], figures=figures,
+        friction=friction, selection=selection, output_unit=output_unit, files=files, intro=intro,
+    )
+
+
+def _text_table(table: Any, indent: str = "") -> list[str]:
+    rows = [list(table.header)] + [list(r) for r in table.rows]
+    if table.marked is not None:
+        rows[table.marked + 1][0] = "*" if rows[table.marked + 1][0] else rows[table.marked + 1][0]
+    from dhcvt.validation.report_tables import is_numeric
+
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    def mostly_numbers(i: int) -> bool:
+        cells = [r[i] for r in rows[1:] if r[i].strip()]
+        return i > 0 and 2 * sum(map(is_numeric, cells)) > len(cells)
+
+    numeric = [mostly_numbers(i) for i in range(len(widths))]
+    lines = [indent + "  ".join(c.rjust(w) if numeric[i] else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip()
+             for r in rows]
+    lines.insert(1, indent + "  ".join("-" * w for w in widths))
+    return lines + [indent + n for n in table.notes]
+
+
+def format_summary(
+    metrics: Mapping[str, Mapping[str, Any]],
+    checks: Any,
+    *,
+    friction: Mapping[str, Any] | None = None,
+    selection: Mapping[str, Any] | None = None,
+    output_unit: str = "rad",
+) -> str:
+    """The terminal summary: metrics table and acceptance checks; with ``friction`` (the friction
+    document) its table and the inertias, with ``selection`` the hysteresis model choice."""
+    from dhcvt.validation.report_tables import (
+        format_value,
+        friction_table,
+        inertia_table,
+        metrics_table,
+        model_choice_table,
+    )
+
+    lines = _text_table(metrics_table(metrics))
     lines.append("")
     for c in checks:
         mark = "pass" if c.passed else "FAIL"
         lines.append(f"  [{mark}] {c.name}: {format_value(c.value)} ({c.threshold})")
+    if friction is not None:
+        lines += ["", "friction (95 % intervals):"] + _text_table(friction_table(friction), "  ")
+        inertia = inertia_table(friction)
+        if inertia is not None:
+            lines += ["", "inertias:"] + _text_table(inertia, "  ")
+    if selection is not None:
+        lines += ["", "hysteresis model choice (* chosen):"] + _text_table(
+            model_choice_table(selection, output_unit=output_unit), "  ")
     return "\n".join(lines)

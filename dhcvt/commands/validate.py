@@ -54,6 +54,12 @@ def run(args: argparse.Namespace) -> int:
         cpa_options=_options(args.cpa_option, "--cpa-option"), ratio_feedback=args.ratio_feedback,
         progress=not args.quiet, on_run=lambda label: print(label, flush=True),
     )
-    print(format_summary(result.metrics, result.checks))
+    friction = None
+    if args.friction:
+        import json
+        from pathlib import Path
+
+        friction = json.loads(Path(args.friction).read_text(encoding="utf-8"))
+    print(format_summary(result.metrics, result.checks, friction=friction))
     print(f"metrics: {args.out}/metrics.json")
     return 0
