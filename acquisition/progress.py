@@ -1,17 +1,23 @@
-"""A small text progress bar for runs (stderr by default; no dependencies).
+"""Progress of a run, drawn by tqdm: run time done and planned, elapsed and remaining wall time,
+run seconds per wall second, and live values (the ratio and flywheel speed estimates) as postfix.
 
-On a terminal it redraws one line in place (carriage return) at most ``min_interval_s`` apart;
-on a pipe or file it prints a plain line every ``log_interval_s`` so logs stay readable.
+On a terminal tqdm redraws one line in place, at most ``min_interval_s`` apart. On a pipe or
+file the same line (tqdm's own formatting) is printed plainly, one every ``log_interval_s``,
+so logs stay readable and quiet. The run loop decides when to look at the clock (every 64
+periods, :meth:`ProgressBar.due`), so the bar adds nothing to the other periods.
 
 Examples
 --------
 >>> import io
 >>> out = io.StringIO()
->>> bar = ProgressBar(total_s=10.0, stream=out, min_interval_s=0.0, log_interval_s=0.0)
+>>> bar = ProgressBar(total_s=10.0, stream=out, min_interval_s=0.0, log_interval_s=0.0, label="demo")
 >>> bar.update(5.0, {"ratio": 0.25})
->>> bar.close()
->>> "50%" in out.getvalue() and "ratio 0.250" in out.getvalue()
+>>> bar.close("demo: complete")
+>>> text = out.getvalue()
+>>> "demo:  50%" in text and "5.0/10.0 s" in text and "ratio 0.250" in text
 True
+>>> text.splitlines()[-1]
+'demo: complete'
 """
 
 from __future__ import annotations
@@ -22,19 +28,11 @@ import time
 from collections.abc import Mapping
 from typing import TextIO
 
+from tqdm import tqdm
 
-def format_duration(seconds: float) -> str:
-    """``m:ss`` (or ``h:mm:ss``) for a duration in s; ``--:--`` if unknown.
-
-    >>> format_duration(75.2), format_duration(3725), format_duration(float('nan'))
-    ('1:15', '1:02:05', '--:--')
-    """
-    if not math.isfinite(seconds) or seconds < 0:
-        return "--:--"
-    total = int(round(seconds))
-    hours, rest = divmod(total, 3600)
-    minutes, secs = divmod(rest, 60)
-    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
+#: tqdm's usual line with the run time in seconds: ``label:  50%|█████     | 5.0/10.0 s
+#: [00:02<00:02,  2.50s/s, ratio 0.250, ...]`` (the rate is run seconds per wall second).
+BAR_FORMAT = "{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}, {rate_fmt}{postfix}]"
 
 
 class ProgressBar:
@@ -78,24 +76,26 @@ class ProgressBar:
             self._tty = False
         self._start_wall_s = time.monotonic()
         self._last_draw_wall_s = -math.inf
-        self._last_text = ""
         self._t_s = 0.0
         self._values: Mapping[str, float] = {}
+        # On a terminal tqdm draws (and owns the line); elsewhere it only formats (disable=True).
+        self._bar = tqdm(
+            total=self.total_s, desc=label or None, unit="s", file=self.stream, ncols=None,
+            bar_format=BAR_FORMAT, mininterval=self.min_interval_s, miniters=0, dynamic_ncols=self._tty,
+            leave=True, disable=not self._tty, ascii=None,
+        )
+
+    @staticmethod
+    def _postfix(values: Mapping[str, float]) -> str:
+        return ", ".join(f"{k} {v:.3f}" for k, v in values.items())
 
     def render(self, t_s: float, values: Mapping[str, float] | None = None) -> str:
         """The progress line for run time ``t_s`` and live ``values`` (no drawing)."""
-        values = values or {}
-        elapsed = time.monotonic() - self._start_wall_s
-        frac = min(max(t_s / self.total_s, 0.0), 1.0) if self.total_s > 0 else 0.0
-        remaining = elapsed * (1.0 - frac) / frac if frac > 0 else math.nan
-        filled = int(round(frac * self.width))
-        bar = "#" * filled + "-" * (self.width - filled)
-        live = "  ".join(f"{k} {v:.3f}" for k, v in values.items())
-        prefix = f"{self.label} " if self.label else ""
-        return (
-            f"{prefix}[{bar}] {frac * 100:3.0f}%  t {t_s:.1f}/{self.total_s:.1f} s  "
-            f"elapsed {format_duration(elapsed)}  remaining {format_duration(remaining)}"
-            + (f"  {live}" if live else "")
+        postfix = self._postfix(values or {})
+        return tqdm.format_meter(
+            n=min(max(float(t_s), 0.0), self.total_s) if self.total_s > 0 else 0.0, total=self.total_s,
+            elapsed=time.monotonic() - self._start_wall_s, prefix=self.label, unit="s",
+            bar_format=BAR_FORMAT.replace("{bar}", f"{{bar:{self.width}}}"), postfix=postfix or None, ascii=True,
         )
 
     def record(self, t_s: float, values: Mapping[str, float] | None = None) -> None:
@@ -115,19 +115,23 @@ class ProgressBar:
         if now - self._last_draw_wall_s < interval:
             return
         self._last_draw_wall_s = now
-        self._draw(self.render(t_s, values))
+        self._draw()
 
-    def _draw(self, text: str) -> None:
+    def _draw(self) -> None:
         try:
             if self._tty:
-                pad = max(len(self._last_text) - len(text), 0)
-                self.stream.write("\r" + text + " " * pad)
+                bar = self._bar
+                bar.set_postfix_str(self._postfix(self._values), refresh=False)
+                step = (min(max(self._t_s, 0.0), bar.total) if bar.total else 0.0) - bar.n
+                if step > 0:
+                    bar.update(step)  # tqdm's own rate and remaining-time estimate (smoothed)
+                else:
+                    bar.refresh()
             else:
-                self.stream.write(text + "\n")
-            self.stream.flush()
+                self.stream.write(self.render(self._t_s, self._values) + "\n")
+                self.stream.flush()
         except (OSError, ValueError):
             pass  # a closed or broken stream never stops a run
-        self._last_text = text
 
     def close(self, message: str | None = None, *, finished: bool = False) -> None:
         """Draw the final state (and an optional message) and end the line.
@@ -137,10 +141,10 @@ class ProgressBar:
         """
         if finished and self._t_s > 0:
             self.total_s = self._t_s
-        self._draw(self.render(self._t_s, self._values))
+            self._bar.total = self._t_s
+        self._draw()
         try:
-            if self._tty:
-                self.stream.write("\n")
+            self._bar.close()
             if message:
                 self.stream.write(message + "\n")
             self.stream.flush()
@@ -148,4 +152,4 @@ class ProgressBar:
             pass
 
 
-__all__ = ["ProgressBar", "format_duration"]
+__all__ = ["BAR_FORMAT", "ProgressBar"]

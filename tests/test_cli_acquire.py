@@ -53,7 +53,7 @@ def test_progress_bar_on_stderr_and_truth_selection(tmp_path, capsys):
                  "--truth", "flywheel_velocity_rad_per_s"])
     assert code == 0
     err = capsys.readouterr().err
-    assert "spin-down [" in err and "elapsed" in err and "remaining" in err
+    assert "spin-down: " in err and "100%|" in err and " s [" in err  # tqdm's line, run time in s
     assert read_dataset(out).truth_columns == ("truth_flywheel_velocity_rad_per_s",)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import re
 import json
 
 import pytest
@@ -124,8 +125,10 @@ def test_progress_bar_reports_plan_and_end(tmp_path):
     stream = io.StringIO()
     run_plan(FakeRig(), ConstantPlan(duration_s=0.2), tmp_path / "r", progress=True, progress_stream=stream)
     text = stream.getvalue()
-    assert "constant [" in text and "100%" in text
-    assert "flywheel_rad_per_s" in text and "remaining" in text
+    assert "constant: " in text and "100%|" in text
+    # tqdm's [elapsed<remaining, rate] and the live values as postfix
+    assert re.search(r"\[\d\d:\d\d<(\d\d:\d\d|\?), ", text)
+    assert "flywheel_rad_per_s" in text and "ratio_est" in text
     assert text.rstrip().endswith("constant: complete")
 
 
@@ -145,7 +148,7 @@ def test_progress_bar_shows_100_percent_when_the_plan_finishes_early(tmp_path):
              progress=True, progress_stream=stream)
     lines = stream.getvalue().strip().splitlines()
     assert "  0%" in lines[0]
-    assert "100%" in lines[-2] and "t 0.2/0.2 s" in lines[-2]
+    assert "100%" in lines[-2] and "0.2/0.2 s" in lines[-2]
 
 
 def test_progress_bar_on_abort_names_the_reason(tmp_path):
