@@ -163,6 +163,24 @@ def test_report_is_a_document_checked_against_the_json_files(demo):
         assert not link.startswith(("http:", "https:", "/")) and (base / link).exists(), link
 
 
+def test_validate_cli_writes_its_report_and_summary(demo, tmp_path, capsys):
+    from html_report_reader import read_report
+
+    result, _ = demo
+    out = tmp_path / "v"
+    code = main(["validate", "--backend", "sim", "--compensator", result.compensator_path, "--friction",
+                 result.friction_path, "--out", str(out), "--quiet", "--staircase-option", "ratio_min=-1",
+                 "--staircase-option", "ratio_max=1", "--staircase-option", "max_hold_s=1.5",
+                 "--cpa-option", "motion_time_s=2"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "friction (95 % intervals):" in printed and "hysteresis model choice" in printed
+    page = read_report((out / "report.html").read_text(encoding="utf-8"))
+    assert {"checks", "metrics", "friction", "model-choice", "figures", "files"} <= set(page.sections)
+    metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    assert page.sections["metrics"].tables[0].header[2:] == list(metrics["runs"])
+
+
 def test_validate_cli_names_a_missing_compensator(tmp_path, capsys):
     code = main(["validate", "--backend", "sim", "--compensator", str(tmp_path / "none.json"), "--out", str(tmp_path / "v")])
     assert code == 1

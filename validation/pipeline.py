@@ -13,7 +13,9 @@ Steps (each writes under ``OUT``):
 4. ``validation/``: staircase and CPA runs with and without compensation, and with the ratio
    feedback on top of the compensator (report §6.2 rec. 1; ``ratio_feedback``)
    (:func:`dhcvt.validation.runs.run_validation`), ``metrics.json``;
-5. ``report.html``: self-contained report (figures before/after, metrics, acceptance checks).
+5. ``report.html`` (:func:`write_report`, :mod:`dhcvt.validation.report_html`): the acceptance
+   checks, metrics per run, friction with 95 % intervals, inertias, the hysteresis model choice,
+   captioned figures and links to the files; self-contained.
 
 Identification sees only what the encoders recorded (the fits drop ``truth_`` columns); the
 runs log no truth channels at all, except where noted for the report's truth check.
@@ -32,7 +34,7 @@ from typing import Any
 
 from dhcvt.acquisition.errors import InvalidParameterError
 
-__all__ = ["DEMO_OUTPUTS", "DEMO_PROFILES", "DemoResult", "format_summary", "run_demo", "write_demo_report"]
+__all__ = ["DEMO_OUTPUTS", "DEMO_PROFILES", "DemoResult", "format_summary", "report_documents", "run_demo", "write_report"]
 
 #: What a demo writes into its output directory (and ``overwrite`` removes).
 DEMO_OUTPUTS = ("datasets", "fit", "export", "validation", "report.html")
@@ -208,7 +210,7 @@ def run_demo(
                          cpa_options=conf["cpa"], ratio_feedback=ratio_feedback, progress=progress, on_run=lambda label: log(f"  {label}"))
 
     log("[5/5] report")
-    report = write_demo_report(out, val, friction_path, comp_path, c_files, datasets=ds,
+    report = write_report(out / "report.html", val, comp_path, friction_path, c_files, datasets=ds,
                                intro=f"dhcvt demo on the {backend} backend, rig {rig}, seed {seed}, "
                                      f"profile {profile}: identification runs, friction and hysteresis fits "
                                      "on their encoder data, then the validation runs with compensation off and on.")
@@ -223,40 +225,52 @@ def _read_json(path: str | os.PathLike[str]) -> Any:
     return json.loads(Path(path).read_text(encoding="utf-8"))
 
 
-def write_demo_report(
-    out: str | os.PathLike[str],
+def report_documents(
+    friction_path: str | os.PathLike[str] | None, compensator_path: str | os.PathLike[str] | None
+) -> tuple[Any, Any, str]:
+    """(friction document, model-choice record, model output unit) from the fit files (None where absent)."""
+    friction = _read_json(friction_path) if friction_path is not None else None
+    selection, output_unit = None, "rad"
+    if compensator_path is not None:
+        comp = _read_json(compensator_path)
+        selection = (comp.get("provenance") or {}).get("selection")
+        output_unit = str((comp.get("output") or {}).get("unit", "rad"))
+    return friction, selection, output_unit
+
+
+def write_report(
+    target: str | os.PathLike[str],
     validation: Any,
-    friction_path: str | os.PathLike[str],
     compensator_path: str | os.PathLike[str],
+    friction_path: str | os.PathLike[str] | None = None,
     c_files: tuple[str, ...] = (),
     *,
     datasets: Mapping[str, str] | None = None,
     intro: str = "",
 ) -> str:
-    """``OUT/report.html`` from the files the demo wrote (metrics, friction and compensator JSON)."""
+    """``report.html`` at ``target`` from the files a validation wrote (``metrics.json`` in its
+    ``out_dir``) and the fits it used (friction and compensator JSON, and their figures)."""
     from dhcvt.validation.report_html import write_html_report
 
-    out = Path(out)
     metrics_path = Path(validation.out_dir) / "metrics.json"
     doc = _read_json(metrics_path)
-    friction = _read_json(friction_path)
-    comp = _read_json(compensator_path)
-    selection = (comp.get("provenance") or {}).get("selection")
-    output_unit = str((comp.get("output") or {}).get("unit", "rad"))
-    fit_dir = Path(friction_path).parent
-    figures = list(doc.get("figures", [])) + [str(p) for p in sorted(fit_dir.glob("*.png"))]
-    files: list[tuple[str, str]] = [
-        (str(metrics_path), "metrics of every validation run and the acceptance checks"),
-        (str(friction_path), "identified friction and inertias, with intervals, coast-down fits, sweep levels"),
-        (str(compensator_path), "the hysteresis compensator: model, inverse, model choice, provenance"),
-    ]
+    friction, selection, output_unit = report_documents(friction_path, compensator_path)
+    figures = list(doc.get("figures", []))
+    files: list[tuple[str, str]] = [(str(metrics_path), "metrics of every validation run and the acceptance checks")]
+    if friction_path is not None:
+        fp = Path(friction_path)
+        figures += [str(p) for p in sorted(fp.parent.glob(f"{fp.stem}_*.png"))]
+        files.append((str(fp), "identified friction and inertias, with intervals, coast-down fits, sweep levels"))
+    cp = Path(compensator_path)
+    figures += [str(p) for p in sorted(cp.parent.glob(f"{cp.stem}-*.png"))]
+    files.append((str(cp), "the hysteresis compensator: model, inverse, model choice, provenance"))
     files += [(p, "compensator as C source") for p in c_files]
     for label, path in (datasets or {}).items():
         files.append((path, f"identification dataset ({label})"))
     for label, path in (doc.get("datasets") or {}).items():
         files.append((path, f"validation dataset ({label})"))
     return write_html_report(
-        out / "report.html", title=REPORT_TITLE, metrics=doc["runs"], checks=doc["checks"], figures=figures,
+        target, title=REPORT_TITLE, metrics=doc["runs"], checks=doc["checks"], figures=figures,
         friction=friction, selection=selection, output_unit=output_unit, files=files, intro=intro,
     )
 

@@ -26,21 +26,15 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
-    from pathlib import Path
-
-    from dhcvt.validation.pipeline import format_summary, run_demo
+    from dhcvt.validation.pipeline import format_summary, report_documents, run_demo
 
     result = run_demo(args.out, rig=args.rig, seed=args.seed, profile="quick" if args.quick else "full",
                       progress=args.progress, overwrite=args.overwrite,
                       ratio_feedback=not args.no_ratio_feedback, log=lambda line: print(line, flush=True))
     val = result.validation
-    friction = json.loads(Path(result.friction_path).read_text(encoding="utf-8"))
-    compensator = json.loads(Path(result.compensator_path).read_text(encoding="utf-8"))
+    friction, selection, unit = report_documents(result.friction_path, result.compensator_path)
     print()
-    print(format_summary(val.metrics, val.checks, friction=friction,
-                         selection=(compensator.get("provenance") or {}).get("selection"),
-                         output_unit=str((compensator.get("output") or {}).get("unit", "rad"))))
+    print(format_summary(val.metrics, val.checks, friction=friction, selection=selection, output_unit=unit))
     print()
     print(f"report: {result.report_path}")
     print(f"compensator: {result.compensator_path}; friction: {result.friction_path}; "

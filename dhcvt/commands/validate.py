@@ -1,11 +1,11 @@
-"""``dhcvt validate``: staircase and CPA runs with compensation off and on, metrics and figures."""
+"""``dhcvt validate``: staircase and CPA runs with compensation off and on, metrics, figures and ``report.html``."""
 
 from __future__ import annotations
 
 import argparse
 
 COMMAND = ("validate",)
-HELP = "run the staircase and CPA experiments with and without compensation; write metrics.json and figures"
+HELP = "run the staircase and CPA experiments with and without compensation; write metrics.json, figures and report.html"
 
 
 def _options(pairs: list[str] | None, flag: str) -> dict[str, str]:
@@ -54,12 +54,13 @@ def run(args: argparse.Namespace) -> int:
         cpa_options=_options(args.cpa_option, "--cpa-option"), ratio_feedback=args.ratio_feedback,
         progress=not args.quiet, on_run=lambda label: print(label, flush=True),
     )
-    friction = None
-    if args.friction:
-        import json
-        from pathlib import Path
+    from pathlib import Path
 
-        friction = json.loads(Path(args.friction).read_text(encoding="utf-8"))
-    print(format_summary(result.metrics, result.checks, friction=friction))
-    print(f"metrics: {args.out}/metrics.json")
+    from dhcvt.validation.pipeline import report_documents, write_report
+
+    report = write_report(Path(args.out) / "report.html", result, args.compensator, args.friction,
+                          intro=f"dhcvt validate on the {args.backend} backend, rig {args.rig}, seed {args.seed}.")
+    friction, selection, unit = report_documents(args.friction, args.compensator)
+    print(format_summary(result.metrics, result.checks, friction=friction, selection=selection, output_unit=unit))
+    print(f"metrics: {args.out}/metrics.json; report: {report}")
     return 0
