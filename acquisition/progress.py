@@ -79,11 +79,13 @@ class ProgressBar:
         self._t_s = 0.0
         self._values: Mapping[str, float] = {}
         # On a terminal tqdm draws (and owns the line); elsewhere it only formats (disable=True).
-        self._bar = tqdm(
-            total=self.total_s, desc=label or None, unit="s", file=self.stream, ncols=None,
-            bar_format=BAR_FORMAT, mininterval=self.min_interval_s, miniters=0, dynamic_ncols=self._tty,
-            leave=True, disable=not self._tty, ascii=None,
-        )
+        options = dict(total=self.total_s, desc=label or None, unit="s", file=self.stream, bar_format=BAR_FORMAT,
+                       mininterval=self.min_interval_s, miniters=0, dynamic_ncols=self._tty, leave=True)
+        try:
+            self._bar = tqdm(disable=not self._tty, **options)
+        except (OSError, ValueError):  # a closed or broken stream never stops a run
+            self._tty = False
+            self._bar = tqdm(disable=True, **options)
 
     @staticmethod
     def _postfix(values: Mapping[str, float]) -> str:
