@@ -66,12 +66,28 @@ FIGURE_CAPTIONS: tuple[tuple[str, str, str], ...] = (
     ("_residuals.png", "Angle residuals of the coast-down fits",
      "They should stay within about one encoder count (the quantisation step) and show no trend; a drift "
      "within a coast is friction the model does not describe."),
+    ("_segments.png", "The parts of the friction datasets the fit used",
+     "One panel per dataset: the flywheel speed, with each coast and spin-up the fit used shaded and "
+     "labelled, and whether the plan's phases or the signals gave it. Look at whether each shaded coast "
+     "is a clean deceleration with the drive off and the ratio held, and each spin-up a clean "
+     "acceleration: a segment across a ratio change or the drive switching would bias the fit."),
+    ("_torque.png", "IDIM-LS fit: measured and modelled motor torque",
+     "Look at whether the modelled torque follows the measured one through the velocity reversals, "
+     "where Coulomb friction changes sign; the relative error is in the title."),
+    ("_friction.png", "IDIM-LS friction against motor velocity",
+     "The jump at zero velocity is the Coulomb term, the slope the viscous one. Look at whether the "
+     "points of both directions lie on the two branches of the fitted law."),
     ("-loop.png", "Static hysteresis: motor angle → sphere angle, measured and modelled",
      "Grey are the records the model was fitted on, blue the held-out record, red the chosen model's "
      "prediction on it. Look at the red curve following the blue loop, above all at the reversals."),
     ("-residuals.png", "Hysteresis model residuals, pair by pair",
      "The held-out part (blue) is the out-of-sample error the model was chosen on; it should look like "
      "noise of a fraction of a degree, without steps at the reversals."),
+    ("-segments.png", "The parts of the hysteresis datasets the fit used",
+     "One panel per dataset: the flywheel speed and the desired ratio (dashed), with the segments "
+     "found shaded: held steps and sweeps. Look at whether the sweeps cover the plan's loops and ramps "
+     "and the flywheel turns steadily through them: the sphere angle is measured from the ratio "
+     "ω_load/ω_flywheel, so only while the flywheel turns."),
 )
 
 _CSS = """
