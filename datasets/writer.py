@@ -64,21 +64,39 @@ _DEFERRED_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
 
 @contextmanager
 def _signals_deferred() -> Iterator[None]:
-    """Hold SIGINT/SIGTERM back (they stay pending, nothing is lost) for a few lines of code.
+    """Hold SIGINT/SIGTERM back (nothing is lost) for a few lines of code.
 
     Python runs signal handlers between bytecodes of the main thread, so a ``KeyboardInterrupt``
-    can land between two statements that must happen together. Blocking the signals at the
-    OS level (``pthread_sigmask``) delays them until the block ends. Other threads never run
+    can land between two statements that must happen together. Masking the signals in this
+    thread (``pthread_sigmask``) is not enough: the OS hands a signal sent to the process to
+    any thread that does not mask it (numpy's worker threads, for one), and Python then runs
+    the handler in the main thread all the same. So for the block the Python-level handlers
+    are replaced by one that only notes the signal; at the end the previous handlers are put
+    back and each noted signal is handed to its handler, in order. Other threads never run
     Python signal handlers; there this is a no-op.
     """
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _DEFERRED_SIGNALS)
+    noted: list[int] = []
+    previous: dict[int, Any] = {}
+    for signum in _DEFERRED_SIGNALS:
+        handler = signal.getsignal(signum)
+        if handler is None:  # installed outside Python: leave it alone
+            continue
+        previous[signum] = handler
+        signal.signal(signum, lambda s, _frame: noted.append(s))
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in noted:
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
 
 
 class DatasetWriter:
@@ -125,7 +143,6 @@ class DatasetWriter:
         self.n_rows = 0
         self._fh: Any = None
         self._rows: list[tuple[Any, ...]] = []  # rows since the last flush, formatted at flush
-        self._chunks: list[bytes] = []  # blocks formatted by append_block, not yet written
         self._n_columns = len(self.columns)
         self._hash = hashlib.sha256()
         self._last_flush_t_s: float | None = None
@@ -133,9 +150,7 @@ class DatasetWriter:
         self._template = row_template(self.columns)
         self._block_template = ""
         self._block_template_n = 0
-        self._use_kernel = True  # format blocks with dhcvt.datasets._csv_kernel (same text)
-        self._kinds: Any = None
-        self._format_rows: Any = None
+        self._count_columns = tuple(i for i, c in enumerate(self.columns) if c.endswith("_counts"))
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -159,21 +174,15 @@ class DatasetWriter:
             columns=self.columns, experiment=self.experiment, parameters=self.parameters,
             encoders=self.encoders, **options,
         )
-        # Loading the compiled formatter takes a noticeable time; a Ctrl-C/SIGTERM (or any error)
-        # meanwhile closes the dataset that already exists on disk as 'aborted' rather than
-        # leaving it 'running'. Creating the two files is one step for a signal.
+        # A Ctrl-C/SIGTERM (or any error) while opening closes the dataset that already exists on
+        # disk as 'aborted' rather than leaving it 'running'. Creating the two files is one step
+        # for a signal.
         try:
             with _signals_deferred():
                 # Metadata first: a directory with data.csv always has a meta.json saying 'running'.
                 write_json_atomic(self.out_dir / META_FILE, self.meta)
                 self._fh = open(self.out_dir / DATA_FILE, "ab", buffering=0)
                 self._write_bytes(header_line(self.columns).encode("utf-8"))
-            # Load (and run once) the compiled formatter now, not at the first flush: on hardware
-            # the loop runs in real time and must not stall for an import or a compilation.
-            if self._use_kernel:
-                self._load_kernel()
-                if self._kinds is not None:
-                    self._format_rows([(0.0,) * len(self.columns)], self._kinds)
         except BaseException as exc:
             if self._fh is not None:
                 with _signals_deferred():
@@ -229,9 +238,8 @@ class DatasetWriter:
     def append_block(self, values: Any) -> None:
         """Add a block of rows at once: ``values`` is (n_rows, n_columns), column order, ``t_s`` first.
 
-        The block is formatted now by the compiled formatter (the same text as :meth:`append`
-        row by row) and handed to the OS with the next flush; a block the formatter declines
-        (non-finite or extreme values) goes through :meth:`append` row by row (counts as ints).
+        The rows are buffered like :meth:`append`'s (counts as ints) and formatted with the
+        rest of their flush block by the ``%`` row template.
         """
         if self._fh is None:
             raise RuntimeError(f"DatasetWriter({self.out_dir}): append_block() before open() or after close()")
@@ -246,49 +254,20 @@ class DatasetWriter:
         n = values.shape[0]
         if n == 0:
             return
-        if self._rows:
-            self.flush()
-        chunk = None
-        if self._kinds is not None:
-            from dhcvt.datasets import _csv_kernel
-
-            texts = list(map(str, values[:, 0].tolist()))
-            t_text = "".join(texts).encode("ascii")
-            lengths = np.fromiter(map(len, texts), dtype=np.int64, count=n)
-            offsets = np.zeros(n + 1, dtype=np.int64)
-            np.cumsum(lengths, out=offsets[1:])
-            out = np.empty(n * (self._n_columns * 21 + 1) + len(t_text), dtype=np.uint8)
-            kinds = self._kinds
-            if kinds[0] == _csv_kernel.KIND_TEXT:
-                size = _csv_kernel.format_block(values, kinds, np.frombuffer(t_text, dtype=np.uint8), offsets,
-                                                _csv_kernel.POW10_HI, _csv_kernel.POW10_LO, _csv_kernel.POW10_SCALE, out)
-                if size >= 0:
-                    chunk = out[:size].tobytes()
-        if chunk is None:
-            counts = [i for i, c in enumerate(self.columns) if c.endswith("_counts")]
-            for row in values.tolist():
+        rows = values.tolist()
+        counts = self._count_columns
+        if counts:
+            for row in rows:
                 for i in counts:
                     row[i] = int(row[i])
-                self.append(tuple(row))
-            return
-        self._chunks.append(chunk)
+        self._rows.extend(map(tuple, rows))
         self.n_rows += n
-        t_s = float(values[-1, 0])
+        t_s = rows[-1][0]
         if self._last_flush_t_s is None:
-            self._last_flush_t_s = float(values[0, 0])
+            self._last_flush_t_s = rows[0][0]
         if t_s - self._last_flush_t_s >= self.flush_interval_s:
             self.flush()
             self._last_flush_t_s = t_s
-
-    def _load_kernel(self) -> None:
-        """Import the compiled formatter (:mod:`dhcvt.datasets._csv_kernel`), once per writer."""
-        self._use_kernel = False  # one attempt per writer
-        try:
-            from dhcvt.datasets import _csv_kernel
-        except ImportError:  # pragma: no cover - numba is a dependency of the simulator
-            return
-        self._kinds = _csv_kernel.column_kinds(self._template)
-        self._format_rows = _csv_kernel.format_rows
 
     def _format_block(self, rows: Sequence[tuple[Any, ...]]) -> str:
         """The CSV text of ``rows``: the row template repeated, applied once to all values."""
@@ -308,33 +287,26 @@ class DatasetWriter:
             non-integer count). The rows before it are written; it and the rows after it are
             dropped (and not counted in ``n_rows``), so the file stays a valid dataset.
         """
-        if self._fh is not None and self._chunks:
-            data = b"".join(self._chunks)
-            with _signals_deferred():  # as for the rows below: drop and write in one step
-                self._chunks = []
-                self._write_bytes(data)
         if self._fh is None or not self._rows:
             return
         # Format first, then drop the rows from the buffer and write: an interrupt
         # (KeyboardInterrupt from SIGINT/SIGTERM) while formatting leaves every row buffered
         # for close(); only the write itself can be cut short, as with any write.
         rows = self._rows
-        chunk = self._format_rows(rows, self._kinds) if self._kinds is not None else None  # compiled
-        if chunk is None:  # the template (and the error path)
-            try:
-                chunk = self._format_block(rows).encode("utf-8")
-            except (TypeError, ValueError, OverflowError):
-                text, bad, error = self._format_until_bad(rows)
-                self._rows = []
-                self.n_rows -= len(rows) - bad
-                if text:
-                    self._write_bytes(text.encode("utf-8"))
-                first_row = self.n_rows + 1  # 1-based data row of the culprit
-                raise ValueError(
-                    f"DatasetWriter({self.out_dir}): data row {first_row} {rows[bad]!r} cannot be written with "
-                    f"the row format for columns {list(self.columns)} ({error}); expected numbers (ints for "
-                    f"*_counts); it and the {len(rows) - bad - 1} rows after it were dropped"
-                ) from None
+        try:
+            chunk = self._format_block(rows).encode("utf-8")
+        except (TypeError, ValueError, OverflowError):
+            text, bad, error = self._format_until_bad(rows)
+            self._rows = []
+            self.n_rows -= len(rows) - bad
+            if text:
+                self._write_bytes(text.encode("utf-8"))
+            first_row = self.n_rows + 1  # 1-based data row of the culprit
+            raise ValueError(
+                f"DatasetWriter({self.out_dir}): data row {first_row} {rows[bad]!r} cannot be written with "
+                f"the row format for columns {list(self.columns)} ({error}); expected numbers (ints for "
+                f"*_counts); it and the {len(rows) - bad - 1} rows after it were dropped"
+            ) from None
         # Dropping the rows from the buffer and writing them is one step for a signal: an
         # interrupt between the two would lose a whole block that meta.json still counts.
         with _signals_deferred():

@@ -131,17 +131,19 @@ def test_sigterm_and_sigint_close_the_dataset_aborted(tmp_path, sig, words):
 
 @pytest.mark.parametrize("sig, words", [(signal.SIGTERM, "signal SIGTERM"), (signal.SIGINT, "Ctrl-C")])
 def test_a_signal_while_the_writer_opens_closes_the_dataset_aborted(tmp_path, sig, words):
-    """The writer loads its compiled formatter in open() (hundreds of ms on a cold cache): an
-    interrupt then leaves a readable 'aborted' dataset, not one that says 'running'."""
+    """A signal while the writer creates meta.json and data.csv is held until both exist, then
+    leaves a readable 'aborted' dataset, not one that says 'running'. Writing the header is
+    slowed here so that the signal surely arrives in the middle of open() (sent to the process,
+    the OS may hand it to any of its threads)."""
     out = tmp_path / "run"
     child = CHILD.replace(
         "out = sys.argv[1]",
         "import dhcvt.datasets.writer as W\n"
         "import time as _time\n"
-        "_load = W.DatasetWriter._load_kernel\n"
-        "def _slow_load(self):\n"
-        "    sys.stdout.write('opening\\n'); sys.stdout.flush(); _time.sleep(30.0); _load(self)\n"
-        "W.DatasetWriter._load_kernel = _slow_load\n"
+        "_header = W.header_line\n"
+        "def _slow_header(columns):\n"
+        "    sys.stdout.write('opening\\n'); sys.stdout.flush(); _time.sleep(1.0); return _header(columns)\n"
+        "W.header_line = _slow_header\n"
         "out = sys.argv[1]",
     )
     env = dict(os.environ)
