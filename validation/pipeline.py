@@ -27,7 +27,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -211,9 +211,10 @@ def run_demo(
 
     log("[5/5] report")
     report = write_report(out / "report.html", val, comp_path, friction_path, c_files, datasets=ds,
-                               intro=f"dhcvt demo on the {backend} backend, rig {rig}, seed {seed}, "
-                                     f"profile {profile}: identification runs, friction and hysteresis fits "
-                                     "on their encoder data, then the validation runs with compensation off and on.")
+                          extra_files=[(str(target_c_dir), "target-side control in C, compensator and friction baked in")],
+                          intro=f"dhcvt demo on the {backend} backend, rig {rig}, seed {seed}, profile {profile}: "
+                                "identification runs, friction and hysteresis fits on their encoder data, then "
+                                "the validation runs with compensation off and on.")
     return DemoResult(str(out), str(friction_path), str(comp_path), c_files, val, report,
                       time.perf_counter() - t_start)
 
@@ -246,6 +247,7 @@ def write_report(
     c_files: tuple[str, ...] = (),
     *,
     datasets: Mapping[str, str] | None = None,
+    extra_files: Sequence[tuple[str, str]] = (),
     intro: str = "",
 ) -> str:
     """``report.html`` at ``target`` from the files a validation wrote (``metrics.json`` in its
@@ -265,6 +267,7 @@ def write_report(
     figures += [str(p) for p in sorted(cp.parent.glob(f"{cp.stem}-*.png"))]
     files.append((str(cp), "the hysteresis compensator: model, inverse, model choice, provenance"))
     files += [(p, "compensator as C source") for p in c_files]
+    files += list(extra_files)
     for label, path in (datasets or {}).items():
         files.append((path, f"identification dataset ({label})"))
     for label, path in (doc.get("datasets") or {}).items():
