@@ -105,9 +105,9 @@ SELECTION = {
     "reason": "toy(width=2) scores best on the held-out half",
     "candidates": [
         {"label": "toy(width=1)", "kind": "toy", "options": {"width": 1}, "n_parameters": 2,
-         "holdout_rmse": 0.004, "holdout_score": 7.5},
+         "holdout_rmse": 0.004, "holdout_score": 7.5, "holdout_error_percent_of_range": 12.5, "tune_time_s": 0.5},
         {"label": "toy(width=2)", "kind": "toy", "options": {"width": 2}, "n_parameters": 3,
-         "holdout_rmse": 0.002, "holdout_score": 3.25},
+         "holdout_rmse": 0.002, "holdout_score": 3.25, "holdout_error_percent_of_range": 6.25, "tune_time_s": 0.75},
     ],
 }
 
@@ -204,9 +204,14 @@ def test_model_choice_table_follows_the_selection_record(report):
     rms = table.column("held-out RMS")
     assert "mrad" in table.header[rms]
     score = table.column("holdout score")  # a score this report does not know by name
+    # unknown keys read by their endings: a percentage is not scaled to mrad, a time is in s
+    percent = table.column("holdout error, % of range")
+    seconds = table.column("tune time, s")
     for row, cand in zip(table.rows, SELECTION["candidates"]):
         assert float(row[rms]) == pytest.approx(1e3 * cand["holdout_rmse"])
         assert float(row[score]) == pytest.approx(cand["holdout_score"])
+        assert float(row[percent]) == pytest.approx(cand["holdout_error_percent_of_range"])
+        assert float(row[seconds]) == pytest.approx(cand["tune_time_s"])
         assert row[table.column("options")] == f"width {cand['options']['width']}"
     chosen = [i for i, c in enumerate(table.row_classes) if "chosen" in c]
     assert chosen == [1] and "chosen" in table.rows[1][0]

@@ -238,7 +238,26 @@ KNOWN_SCORES: dict[str, tuple[str, bool]] = {
     "holdout_rmse": ("held-out RMS", True),
     "holdout_max_abs_error": ("held-out max error", True),
     "holdout_fit_percent": ("held-out fit, %", False),
+    "holdout_rmse_percent_of_span": ("held-out RMS, % of span", False),
+    "holdout_max_abs_error_percent_of_span": ("held-out max error, % of span", False),
+    "fit_time_s": ("fit time, s", False),
 }
+
+
+def _score_label(key: str) -> tuple[str, bool]:
+    """Column label of a per-candidate score and whether it is in the model's output unit.
+
+    Unknown keys are read by their endings, as the project names quantities: ``…_percent…`` a
+    percentage, ``…_s`` seconds, ``…rmse…``/``…error…`` an error in the output unit.
+    """
+    if key in KNOWN_SCORES:
+        return KNOWN_SCORES[key]
+    if "percent" in key:
+        text = key.replace("_percent_of_span", ", % of span").replace("_percent", ", %")
+        return text.replace("_", " "), False
+    if key.endswith("_s"):
+        return key[:-2].replace("_", " ") + ", s", False
+    return key.replace("_", " "), any(w in key for w in ("rmse", "error"))
 
 _NOT_SCORES = {"label", "kind", "options", "n_parameters"}
 
@@ -273,7 +292,7 @@ def model_choice_table(selection: Mapping[str, Any], *, output_unit: str = "rad"
     in_mrad = output_unit == "rad"
     header = ["", "model", "options", "parameters"]
     for k in scores:
-        label, in_output_unit = KNOWN_SCORES.get(k, (k.replace("_", " "), any(w in k for w in ("rmse", "error"))))
+        label, in_output_unit = _score_label(k)
         if in_output_unit:
             label += ", mrad" if in_mrad else f", {output_unit}"
         header.append(label)
@@ -287,7 +306,7 @@ def model_choice_table(selection: Mapping[str, Any], *, output_unit: str = "rad"
         row = ["chosen" if is_chosen else "", str(c.get("kind", c.get("label", ""))), _options_text(c.get("options")),
                format_value(c.get("n_parameters"))]
         for k in scores:
-            in_output_unit = KNOWN_SCORES.get(k, ("", any(w in k for w in ("rmse", "error"))))[1]
+            in_output_unit = _score_label(k)[1]
             value = c.get(k)
             row.append(format_value(value, 1e3 if (in_output_unit and in_mrad) else 1.0) if value is not None else "–")
         rows.append(tuple(row))
