@@ -224,16 +224,17 @@ def _local_results(tasks: Sequence[Mapping[str, Any]], workers: int | None) -> I
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     n_workers = max(1, min(len(tasks), workers or os.cpu_count() or 1))
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
-        futures = [pool.submit(run_rig_task, t) for t in tasks]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process that may hold threads
+    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+    futures = [pool.submit(run_rig_task, t) for t in tasks]
+    try:
+        for fut in as_completed(futures):
+            yield fut.result()
+    except BaseException:
+        # Interrupted (Ctrl-C, an error): what finished is on disk; do not wait for the rest.
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _dask_results(tasks: Sequence[Mapping[str, Any]], scheduler: Any) -> Iterable[dict[str, Any]]:

@@ -55,7 +55,10 @@ def plot_study(table: Any, tolerances: Sequence[Any], metrics: Sequence[tuple[st
         ax.set_ylabel("rigs")
     for ax in list(axes.flat)[len(cols):]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=8)
+    for ax in axes.flat:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+            break
     fig.suptitle(f"metric distributions over {len(table)} rigs")
     fig.tight_layout()
     path = out / "distributions.png"
