@@ -430,7 +430,7 @@ def calibrate_rig(
             x0 = np.zeros(len(keys))
             parts0 = replay.run(params_at(x0))
             replay.cache[tuple(np.round(x0, 12))] = np.concatenate(parts0)
-            sol = least_squares(fun, x0, jac=jac, bounds=(-lim, lim), method="trf", x_scale=1.0, xtol=5e-3, ftol=1e-4, gtol=1e-8, max_nfev=max_nfev)
+            sol = least_squares(fun, x0, jac=jac, bounds=(-lim, lim), method="trf", x_scale=1.0, xtol=1e-2, ftol=1e-4, gtol=1e-8, max_nfev=max_nfev)
             x = sol.x
             parts1 = replay.run(params_at(x)) if tuple(np.round(x, 12)) not in replay.cache else None
             final = np.concatenate(parts1) if parts1 is not None else replay.cache[tuple(np.round(x, 12))]

@@ -15,8 +15,8 @@ def register(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--rig", required=True, metavar="BASE.toml",
                         help="base rig file (start values; as-built or as-simulated by name)")
-    parser.add_argument("inputs", nargs="+", metavar="FRICTION.json [COMP.json] [DATASET ...]",
-                        help="friction document (dhcvt fit friction), optionally the compensator "
+    parser.add_argument("inputs", nargs="+", metavar="INPUT",
+                        help="FRICTION.json [COMP.json] [DATASET ...]: the friction document (dhcvt fit friction), optionally the compensator "
                              "(dhcvt fit hysteresis; its sweep/minor-loop sources are the default datasets) "
                              "and sweep/minor-loops dataset directories whose loops the simulator must match")
     parser.add_argument("--out", required=True, metavar="RIG.toml",
