@@ -5,17 +5,18 @@ Run: ``python benchmarks/bench_robustness.py [--n 4] [--workers 2] [--motion-tim
 A robustness study (``dhcvt robustness``) is N independent closed-loop validations; its speed is
 set by the closed-loop simulation itself. Measured in one process, on the as-built rig:
 
-1. **baseline**: one ``cpa`` validation run (``run_validation`` with a single run, no
-   compensator plug-in), in this process, serially: runs per second of wall time on one core
-   and its real-time factor (simulated seconds per wall second);
-2. **study**: ``run_study`` over ``--n`` rigs on ``--workers`` local worker processes, each rig
-   the default runs (staircase and CPA, compensation off and on: 4 runs, 6 with a friction
-   file; none here). Runs per second per core = runs / wall time / workers.
+1. one ``cpa`` run (``run_validation`` with that run only), in this process: its wall time and
+   real-time factor (simulated seconds per wall second) — with the control on the target side
+   compiled, this is the number that should drop;
+2. **baseline**: one rig's validation (staircase and CPA, compensation off and on: 4 runs),
+   serially in this process: runs per second on one core;
+3. **study**: ``run_study`` over ``--n`` rigs on ``--workers`` local worker processes, the same
+   4 runs per rig. Runs per second per core = runs / wall time / workers.
 
 The ratio study/baseline (per core) is the efficiency of the study machinery (process start-up,
 task transport, result writing); on a machine shared with others, wall time also counts waiting
-for a core, so compare the ratio, not the absolute numbers. A CPA run's duration is printed too:
-with the control on the target side compiled, this is the number that should drop.
+for a core (the CPU time of this process is printed beside it), so compare the ratio, not the
+absolute numbers.
 """
 
 from __future__ import annotations
@@ -64,25 +65,30 @@ def main() -> None:
         root = Path(tmp)
         comp = _compensator(root / "comp.json")
         runs = [ValidationRun("cpa-off", "cpa", tuple(cpa_opts.items()))]
-        # warm-up (numba cache load, imports), then the timed baseline
+        # warm-up (numba cache load, imports), then the timed runs
         run_validation(root / "warm", compensator=comp, runs=runs, progress=False, figures=False, truth_channels=())
         t0 = time.perf_counter()
-        run_validation(root / "base", compensator=comp, runs=runs, progress=False, figures=False, truth_channels=())
-        base_s = time.perf_counter() - t0
+        run_validation(root / "cpa", compensator=comp, runs=runs, progress=False, figures=False, truth_channels=())
+        cpa_wall_s = time.perf_counter() - t0
+        t0, c0 = time.perf_counter(), time.process_time()
+        base = run_validation(root / "base", compensator=comp, progress=False, figures=False, truth_channels=(),
+                              staircase_options=profile["staircase"], cpa_options=cpa_opts)
+        base_s, base_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         t0 = time.perf_counter()
         res = run_study(root / "study", compensator=comp, rig="as-built", n=args.n, seed=0, workers=args.workers,
                         tolerances=["input_friction.coulomb_torque_Nm=±30%", "reconfiguration.gearbox_backlash_rad=±20%"],
                         staircase_options=profile["staircase"], cpa_options=cpa_opts, figures=False)
         study_s = time.perf_counter() - t0
+    n_base = len(base.metrics)
     n_runs = sum(len(r["metrics"]) for r in res.results)
-    base_rate = 1.0 / base_s
+    base_rate = n_base / base_s
     study_rate = n_runs / study_s / args.workers
-    print(f"baseline: one {cpa_s:.0f} s CPA run in {base_s:.2f} s wall ({cpa_s / base_s:.1f}x real time): "
+    print(f"one {cpa_s:.0f} s CPA run: {cpa_wall_s:.2f} s wall ({cpa_s / cpa_wall_s:.1f}x real time)")
+    print(f"baseline: one rig's {n_base} runs serially in {base_s:.1f} s wall ({base_cpu_s:.1f} s CPU): "
           f"{base_rate:.3f} runs/s on one core")
-    print(f"study: {args.n} rigs, {n_runs} runs (staircase + CPA, off/on) on {args.workers} workers in {study_s:.1f} s: "
+    print(f"study: {args.n} rigs, {n_runs} runs on {args.workers} workers in {study_s:.1f} s wall: "
           f"{study_rate:.3f} runs/s per core")
-    print(f"ratio study/baseline per core: {study_rate / base_rate:.2f} "
-          "(below 1: the staircase runs are longer than a CPA run, plus process start-up)")
+    print(f"ratio study/baseline per core: {study_rate / base_rate:.2f}")
 
 
 if __name__ == "__main__":

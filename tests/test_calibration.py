@@ -26,7 +26,7 @@ LUGRE = "reconfiguration.lugre_coulomb_torque_Nm"
 
 #: The acceptance's starting point: friction and backlash all 40 % off (some up, some down).
 OFF = {
-    "input_friction.coulomb_torque_Nm": 1.4, "input_friction.viscous_Nm_s_per_rad": 0.6,
+    "input_friction.coulomb_torque_Nm": 1.4, "input_friction.viscous_Nm_s_per_rad": 1.4,
     "input_friction.stribeck_torque_Nm": 1.4, "output_friction.coulomb_torque_Nm": 0.6,
     "output_friction.viscous_Nm_s_per_rad": 1.4, BACKLASH: 1.4, LUGRE: 0.6,
     "reconfiguration.lugre_static_torque_Nm": 0.6,

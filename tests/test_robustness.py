@@ -51,7 +51,7 @@ def _study(out, compensator, n, **kw):
 @pytest.mark.slow
 def test_same_results_locally_and_on_a_dask_local_cluster(compensator, tmp_path):
     distributed = pytest.importorskip("distributed")
-    local = _study(tmp_path / "local", compensator, 2, workers=2)
+    local = _study(tmp_path / "local", compensator, 2, workers=2, keep_datasets=True)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
         remote = _study(tmp_path / "dask", compensator, 2, scheduler=client)
@@ -65,6 +65,9 @@ def test_same_results_locally_and_on_a_dask_local_cluster(compensator, tmp_path)
     assert m[0] != m[1]
     assert local.summary["n_rigs"] == 2
     assert (tmp_path / "local" / "table.csv").read_text() == (tmp_path / "dask" / "table.csv").read_text()
+    kept = sorted(p.name for p in (tmp_path / "local" / "runs" / "rig-0001").iterdir())
+    assert kept == ["cpa-hysteresis", "cpa-off", "staircase-hysteresis", "staircase-off"]
+    assert not (tmp_path / "dask" / "runs").exists()
 
 
 def test_a_directory_with_another_study_is_refused(compensator, tmp_path):

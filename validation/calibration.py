@@ -318,7 +318,8 @@ def calibrate_rig(
     seed : int, optional
         Simulator noise seed of the replays (default: each dataset's recorded seed).
     max_nfev : int
-        Largest number of residual evaluations (each replays every dataset once).
+        Largest number of residual evaluations of the least-squares solver; each replays every
+        dataset once, and each Jacobian costs one more replay per calibrated key.
     decimate_s : float
         Spacing of the compared samples, s.
     block_s : float

@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     if keys == ("none",):
         keys = ()
     result = calibrate_rig(args.rig, friction, datasets, compensator=compensator, keys=keys, seed=args.seed,
-                           max_nfev=args.max_evaluations, log=None if args.quiet else print)
+                           max_nfev=args.max_evaluations,
+                           log=None if args.quiet else (lambda line: print(line, flush=True)))
     rig_path, side = write_calibration(result, args.out)
     for k, c in result.calibrated.items():
         print(f"{k}: {c['start']:.6g} -> {c['final']:.6g}")
