@@ -84,7 +84,8 @@ def test_a_directory_with_another_study_is_refused(compensator, tmp_path):
 
 
 @pytest.mark.slow
-def test_killed_study_resumes_and_runs_only_what_was_missing(compensator, tmp_path, capsys):
+@pytest.mark.parametrize("how", ["SIGKILL to every process", "SIGTERM to the study"])
+def test_killed_study_resumes_and_runs_only_what_was_missing(compensator, tmp_path, capsys, how):
     out = tmp_path / "study"
     args = ["robustness", str(compensator), "--rig", "as-built", "--n", "3", "--seed", "5", "--workers", "1",
             "--out", str(out), *[f"--vary={v}" for v in VARY],
@@ -99,8 +100,23 @@ def test_killed_study_resumes_and_runs_only_what_was_missing(compensator, tmp_pa
             assert proc.poll() is None, "the study ended before it was killed"
             time.sleep(0.2)
         assert any(results.glob("*.json")), "no result within the time limit"
+        if how.startswith("SIGTERM"):
+            proc.send_signal(signal.SIGTERM)  # the study alone: it must end its workers itself
+            assert proc.wait(timeout=60) == 130
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:
+                try:
+                    os.killpg(proc.pid, 0)
+                except ProcessLookupError:
+                    break  # no process of the study's group is left
+                time.sleep(0.2)
+            else:
+                pytest.fail("worker processes outlived the interrupted study")
     finally:
-        os.killpg(proc.pid, signal.SIGKILL)  # the study and its worker processes
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the study and its worker processes
+        except ProcessLookupError:
+            pass
         proc.wait()
     first = {p.name: p.read_text() for p in results.glob("*.json")}
     assert 1 <= len(first) < 3

@@ -219,21 +219,43 @@ def _existing_results(results_dir: Path, tasks: Mapping[int, Mapping[str, Any]])
     return done
 
 
+def _stop_workers(pool: Any) -> None:
+    """Cancel what has not started and end the worker processes (their rigs run again on resume)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.terminate()
+
+
 def _local_results(tasks: Sequence[Mapping[str, Any]], workers: int | None) -> Iterable[dict[str, Any]]:
     import multiprocessing
+    import signal
+    import threading
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     n_workers = max(1, min(len(tasks), workers or os.cpu_count() or 1))
     ctx = multiprocessing.get_context("spawn")  # no fork of a process that may hold threads
     pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
-    futures = [pool.submit(run_rig_task, t) for t in tasks]
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        def _interrupt(signum: int, frame: Any) -> None:
+            raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+        previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
+        futures = [pool.submit(run_rig_task, t) for t in tasks]
         for fut in as_completed(futures):
             yield fut.result()
     except BaseException:
-        # Interrupted (Ctrl-C, an error): what finished is on disk; do not wait for the rest.
-        pool.shutdown(wait=False, cancel_futures=True)
+        # Interrupted (Ctrl-C, SIGTERM, an error): what finished is on disk; stop the rest.
+        _stop_workers(pool)
         raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     pool.shutdown(wait=True)
 
 
