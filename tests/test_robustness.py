@@ -87,7 +87,8 @@ def test_a_directory_with_another_study_is_refused(compensator, tmp_path):
 @pytest.mark.parametrize("how", ["SIGKILL to every process", "SIGTERM to the study"])
 def test_killed_study_resumes_and_runs_only_what_was_missing(compensator, tmp_path, capsys, how):
     out = tmp_path / "study"
-    args = ["robustness", str(compensator), "--rig", "as-built", "--n", "3", "--seed", "5", "--workers", "1",
+    n = 6
+    args = ["robustness", str(compensator), "--rig", "as-built", "--n", str(n), "--seed", "5", "--workers", "1",
             "--out", str(out), *[f"--vary={v}" for v in VARY],
             *[f"--staircase-option={k}={v}" for k, v in STAIRCASE_SHORT.items()],
             *[f"--cpa-option={k}={v}" for k, v in CPA_SHORT.items()]]
@@ -119,19 +120,19 @@ def test_killed_study_resumes_and_runs_only_what_was_missing(compensator, tmp_pa
             pass
         proc.wait()
     first = {p.name: p.read_text() for p in results.glob("*.json")}
-    assert 1 <= len(first) < 3
+    assert 1 <= len(first) < n
     capsys.readouterr()
     assert main(args[:-1] + [args[-1]]) == 0
     text = capsys.readouterr().out
-    assert f"{len(first)} of 3 rigs already done; running {3 - len(first)}" in text
-    assert f"({3 - len(first)} run now, {len(first)} from before)" in text
+    assert f"{len(first)} of {n} rigs already done; running {n - len(first)}" in text
+    assert f"({n - len(first)} run now, {len(first)} from before)" in text
     after = {p.name: p.read_text() for p in results.glob("*.json")}
-    assert sorted(after) == ["rig-0000.json", "rig-0001.json", "rig-0002.json"]
+    assert sorted(after) == [f"rig-{i:04d}.json" for i in range(n)]
     for name, content in first.items():
         assert after[name] == content  # finished results were kept, not run again
     assert (out / "report.html").is_file() and (out / "distributions.png").is_file()
     table = (out / "table.csv").read_text().splitlines()
-    assert len(table) == 4 and table[0].startswith("rig,seed,factor:input_friction.coulomb_torque_Nm")
+    assert len(table) == n + 1 and table[0].startswith("rig,seed,factor:input_friction.coulomb_torque_Nm")
 
 
 def _fake_result(i, factors, passed):

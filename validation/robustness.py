@@ -496,12 +496,17 @@ def summarize_study(out_dir: str | os.PathLike[str], results: Sequence[Mapping[s
         summary["figures"] = plot_study(table, tolerances, METRICS, out)
         from dhcvt.validation.report_html import write_html_report
 
-        sections = [("Pass fraction", f"{summary['pass_fraction']:.3f} of {n} rigs ({summary['pass_rule']})"),
-                    ("Failure correlations", json.dumps({k: v["failure_correlation"] for k, v in correlations.items()}, indent=2)),
-                    ("Metric distributions", json.dumps(stats, indent=2))]
-        write_html_report(out / "report.html", title=f"dhcvt robustness: {n} rigs, {', '.join(t.label() for t in tolerances)}",
-                          metrics={}, checks=[{"name": k, "value": v["pass_fraction"], "threshold": "pass fraction",
-                                               "passed": v["pass_fraction"] == 1.0} for k, v in per_check.items()],
-                          figures=summary["figures"], sections=sections)
+        worst = summary["failures_correlate_most_with"]
+        intro = (f"Pass fraction {summary['pass_fraction']:.3f} of {n} rigs drawn with "
+                 f"{', '.join(t.label() for t in tolerances)} ({summary['pass_rule']}). "
+                 + (f"Failures correlate most with {worst} (r = {correlations[worst]['failure_correlation']:.2f})."
+                    if worst else "No failure to correlate."))
+        write_html_report(out / "report.html", title=f"dhcvt robustness: {n} rigs",
+                          metrics={}, checks=[{"name": f"pass fraction: {k}", "value": v["pass_fraction"],
+                                               "threshold": "1 = every rig", "passed": v["pass_fraction"] == 1.0}
+                                              for k, v in per_check.items()],
+                          figures=summary["figures"], intro=intro,
+                          files=[(out / "table.csv", "one row per rig: factors, metrics, pass"),
+                                 (out / "summary.json", "distributions, pass fractions, correlations")])
     _write_json(out / "summary.json", summary)
     return summary
