@@ -27,7 +27,11 @@ from dhcvt.datasets.dataset import DatasetError, read_dataset, read_meta, recove
 TESTS_DIR = Path(__file__).resolve().parent
 
 CHILD = r"""
+import signal
 import sys
+# A child started from a non-interactive shell's background job inherits SIGINT ignored;
+# the test needs Ctrl-C to arrive as it does in a terminal.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from dhcvt.acquisition.run_loop import run_plan
 from test_runloop_fakes import ConstantPlan, FakeRig
 
