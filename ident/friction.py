@@ -1,59 +1,21 @@
 """Friction of the DH-CVT from datasets: the entry point over the three estimators.
 
-:func:`fit_friction` sorts datasets into spin-downs (→ :mod:`dhcvt.ident.coast_down`,
-:mod:`dhcvt.ident.spin_up_inertia`) and friction sweeps (→ :mod:`dhcvt.ident.reconfiguration_sweep`)
-and returns one :class:`~dhcvt.ident.friction_result.FrictionResult`; the public names of those
-modules are re-exported here. The models, in brief:
+:func:`fit_friction` sorts datasets into spin-downs and friction sweeps and returns one
+:class:`~dhcvt.ident.friction_result.FrictionResult` (the ``dhcvt-friction`` JSON document);
+the public names of the estimator modules are re-exported here:
 
-Input and output friction (report §4.8, §6.2 "decoupled friction models for input and output")
-----------------------------------------------------------------------------------------------
-In a coast-down the drill is off and the flywheel decelerates under friction. In the rigid limit
-of the drive train (DESIGN §3), at a ratio r held fixed (load speed r·ω_f)::
-
-    (J_in + r²·J_load)·ω̇_f = −T_in(ω_f) − r·T_out(r·ω_f)
-
-with J_load the inertia turning at the load speed (load disc + fixed hemisphere). With
-Coulomb + viscous laws T(ω) = F_c·sign(ω) + F_v·ω on each side this is, for ω_f > 0,
-J·ω̇ = −C − V·ω with C = F_c,in + |r|·F_c,out and V = F_v,in + r²·F_v,out, whose solution
-(α = C/J, β = V/J) is the closed-form coast-down::
-
-    ω(t) = ω0·e^{−βt} − α·(1 − e^{−βt})/β
-    θ(t) = θ0 + ω0·E1(t) − α·E2(t),    E1 = (1 − e^{−βt})/β,  E2 = (t − E1)/β
-
-:func:`fit_coast_down` fits it to the *angle* record (unwrapped encoder counts): the residual is
-the quantisation error itself (≈ Δ²/12 variance), nothing is differentiated. For a given β the
-model is linear in (θ0, ω0, α), so β is found by a bounded 1-D search of the least-squares
-residual (variable projection, Golub & Pereyra 1973). Only the part of each coast above
-``min_speed_rad_per_s`` is used (2 rad/s by default, the plans' ratio-measurement threshold;
-above the Stribeck region of the simulator, v_s = 0.5 rad/s, and of typical bearings).
-
-Each coast k gives C_k = J_k·α_k and V_k = J_k·β_k, with J_k = J_in + r_k²·J_load from the
-rig parameters recorded in the dataset (``meta['rig']['parameters']['drive_train']``) and r_k
-the ratio *measured* from the two encoders over the coast, r_k ≈ Δθ_load/Δθ_flywheel (never the
-commanded ratio: the hysteresis of the mechanism leaves the rig elsewhere, report §5.3; taken
-as the least-squares slope of θ_load against θ_flywheel over the fitted window). Then
-weighted least squares over the coasts: C_k = F_c,in + |r_k|·F_c,out, V_k = F_v,in +
-r_k²·F_v,out. Output friction needs coasts at two or more different |r|.
-
-Inertia where a known torque acts
----------------------------------
-The drill's spin-ups in the same datasets give the inertias without CAD:
-τ_drive = J_k·(ω̇ + α_k + β_k·ω) with the coast rates of the same ratio, and J_k = J_in +
-r_k²·J_load (:func:`fit_spin_up_inertia`, :class:`InertiaEstimate`). The friction torques are
-still scaled with the rig parameters' inertias; the identified ones are reported beside them.
-
-Reconfiguration friction (report §2.2.3)
-----------------------------------------
-In the ``friction-sweep`` plan the motor runs at constant velocities ±v across the stroke. At
-constant velocity the motor torque is friction plus the position-dependent gravity/compensator
-residual g(θ): τ±(θ) = ±F(v) + g(θ). At equal motor positions, F(v) = (τ+(θ) − τ−(θ))/2 and
-g(θ) = (τ+(θ) + τ−(θ))/2; F(v) is the stroke average, then fitted with F_c + F_v·v
-(+ optional Stribeck (F_s − F_c)·exp(−(v/v_s)²)). Note that an asymmetric friction (F+ ≠ F−)
-cannot be told from gravity this way: only their sum and g + (F+ − F−)/2 are identifiable.
+* input and output friction (report §4.8, §6.2 "decoupled friction models for input and
+  output") from the closed-form coast-down J·ω̇ = −C − V·ω fitted to the encoder angle of every
+  coast, then C_k = F_c,in + |r_k|·F_c,out, V_k = F_v,in + r_k²·F_v,out over the coasts at their
+  measured ratios r_k (:mod:`dhcvt.ident.coast_down`, :mod:`dhcvt.ident.coast_down_model`);
+* the inertias J_in, J_load from the drill's spin-ups, τ_drive = J_k·(ω̇ + α_k + β_k·ω)
+  (:mod:`dhcvt.ident.spin_up_inertia`);
+* the reconfiguration friction F(v) = (τ+(θ) − τ−(θ))/2 from constant-velocity motor sweeps
+  (report §2.2.3; :mod:`dhcvt.ident.reconfiguration_sweep`).
 
 All torques are at their own shaft: input at the flywheel, output at the load, reconfiguration
-at the motor. Uncertainties: from the fits' covariance, inflated by the Birge ratio
-(√χ²_red when > 1) so that scatter between coasts/velocities shows in the 95% intervals.
+at the motor. Uncertainties come from the fits' covariance, inflated by the Birge ratio
+(√χ²_red when > 1), as 95 % intervals.
 
 This module never reads a ``truth_`` column.
 """

@@ -20,48 +20,21 @@ holds the reason. A block the executor refuses (invalid set-point values) raises
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from dhcvt.acquisition.target.executor import TargetExecutor as _ControlExecutor
+
 
 @runtime_checkable
-class TargetExecutor(Protocol):
-    """The target-side control: set-point rows in, sample rows out, period by period."""
+class TargetExecutor(_ControlExecutor, Protocol):
+    """The target-side control (:class:`dhcvt.acquisition.target.executor.TargetExecutor`:
+    ``period_s``, ``next_period``, ``fault``, ``configure``, ``run_block``, ``run_hold``,
+    ``enter_safe_state``) plus the row layouts the transport announces in the handshake."""
 
     setpoint_dtype: np.dtype
     sample_dtype: np.dtype
-
-    @property
-    def period_s(self) -> float:
-        """One control period, s (1 kHz: 0.001)."""
-        ...
-
-    @property
-    def next_period(self) -> int:
-        """The period the next set-point block must start at (0 after :meth:`configure`)."""
-        ...
-
-    @property
-    def fault(self) -> str | None:
-        """Why the target is in its safe state (None while it runs normally)."""
-        ...
-
-    def configure(self, documents: Any) -> None:
-        """Load the parameter documents; reset the period counter. Invalid: raises, naming the document."""
-        ...
-
-    def run_block(self, setpoints: np.ndarray) -> np.ndarray:
-        """Execute one period per set-point row; the sample rows of the periods executed."""
-        ...
-
-    def run_hold(self, n_periods: int) -> np.ndarray:
-        """Advance ``n_periods`` without set-points: the motor holds, the drive is off."""
-        ...
-
-    def enter_safe_state(self, reason: str) -> None:
-        """Motor holds its position with bounded torque, drive torque off; never raises."""
-        ...
 
 
 __all__ = ["TargetExecutor"]
