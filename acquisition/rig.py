@@ -24,6 +24,31 @@ from typing import Any, Protocol, runtime_checkable
 
 ENCODER_NAMES = ("flywheel", "load", "motor")
 
+#: What the simulator records beyond the sensors (``truth_`` + name in datasets and sample rows;
+#: SI units in each name). A real rig reports none of them.
+SIMULATOR_TRUTH_CHANNELS = (
+    "sphere_angle_rad",
+    "sphere_velocity_rad_per_s",
+    "ratio",
+    "flywheel_angle_rad",
+    "flywheel_velocity_rad_per_s",
+    "load_angle_rad",
+    "load_velocity_rad_per_s",
+    "fixed_hemisphere_velocity_rad_per_s",
+    "motor_angle_rad",
+    "motor_velocity_rad_per_s",
+    "motor_torque_applied_Nm",
+    "drive_torque_applied_Nm",
+    "input_friction_torque_Nm",
+    "output_friction_torque_Nm",
+    "contact_friction_torque_Nm",
+    "transmission_torque_Nm",
+    "kinetic_energy_J",
+    "spring_energy_J",
+    "dissipated_energy_J",
+    "drive_work_J",
+)
+
 
 @dataclass(frozen=True)
 class EncoderSpec:

@@ -139,6 +139,61 @@ def _rig_parameter_hash(rig: Rig) -> str | None:
     return None
 
 
+def _run_duration_s(plan: Plan, max_duration_s: float | None) -> float:
+    """The run's duration, s: the plan's own unless ``max_duration_s`` is given; finite and > 0."""
+    duration_s = float(plan.duration_s()) if max_duration_s is None else float(max_duration_s)
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(
+            f"run_plan: run duration {duration_s!r} s (plan {plan.name!r} duration_s() or max_duration_s); "
+            "expected a finite positive number"
+        )
+    return duration_s
+
+
+def _truth_keys(available: Sequence[str], truth_channels: Sequence[str] | None) -> tuple[str, ...]:
+    """The truth channels to log: all the rig reports (None), or the named ones, each reported."""
+    if truth_channels is None:
+        return tuple(available)
+    truth_keys = tuple(truth_channels)
+    unknown = [k for k in truth_keys if k not in available]
+    if unknown:
+        raise ValueError(
+            f"run_plan: truth channel {unknown[0]!r} not reported by the rig; expected names from {list(available)}"
+        )
+    return truth_keys
+
+
+def _dataset_columns(plan_name: str, command_columns: Sequence[str], truth_keys: Sequence[str]) -> tuple[str, ...]:
+    """``t_s``, the raw counters, the plan's logged columns, ``truth_*``; no name twice."""
+    columns = (TIME_COLUMN, *COUNT_COLUMNS, *command_columns, *(TRUTH_PREFIX + k for k in truth_keys))
+    if len(set(columns)) != len(columns):
+        raise ValueError(
+            f"run_plan: plan {plan_name!r} command columns {list(command_columns)} collide with the "
+            f"dataset's own columns {[TIME_COLUMN, *COUNT_COLUMNS]} or the truth channels"
+        )
+    return columns
+
+
+def _new_writer(out_dir: Any, columns: Sequence[str], plan: Plan, rig: Rig, description: Mapping[str, Any],
+                flush_interval_s: float, meta_extra: Mapping[str, Any]) -> DatasetWriter:
+    """The (not yet opened) crash-safe writer of a run, with the rig's and plan's metadata."""
+    return DatasetWriter(
+        out_dir,
+        columns,
+        experiment=plan.name,
+        parameters=plan.parameters(),
+        encoders=rig.encoders,
+        flush_interval_s=flush_interval_s,
+        backend=str(description.get("backend", type(rig).__name__)),
+        rig_description={k: v for k, v in description.items() if k != "parameters"},
+        rig_parameters=_rig_parameters_dict(rig, description),
+        rig_parameter_hash=_rig_parameter_hash(rig),
+        seed=description.get("seed"),
+        control_period_s=float(rig.control_period_s),
+        extra=dict(meta_extra),
+    )
+
+
 class _SigtermAsInterrupt:
     """Turn SIGTERM into ``KeyboardInterrupt`` while the loop runs (main thread only)."""
 
@@ -234,12 +289,7 @@ def run_plan(
                            progress_stream=progress_stream, extra_meta=extra_meta, truth_channels=truth_channels)
     wall_start_s = time.monotonic()
     period_s = float(rig.control_period_s)
-    duration_s = float(plan.duration_s()) if max_duration_s is None else float(max_duration_s)
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(
-            f"run_plan: run duration {duration_s!r} s (plan {plan.name!r} duration_s() or max_duration_s); "
-            "expected a finite positive number"
-        )
+    duration_s = _run_duration_s(plan, max_duration_s)
     max_periods = int(math.ceil(duration_s / period_s - 1e-9)) + 1
     writer: DatasetWriter | None = None
     bar: ProgressBar | None = None
@@ -254,40 +304,12 @@ def run_plan(
             description = dict(rig.describe())
             sample = rig.read()
             available = tuple(getattr(sample, "truth", None) or {}) if sample is not None else ()
-            if truth_channels is None:
-                truth_keys = available
-            else:
-                truth_keys = tuple(truth_channels)
-                unknown = [k for k in truth_keys if k not in available]
-                if unknown:
-                    raise ValueError(
-                        f"run_plan: truth channel {unknown[0]!r} not reported by the rig; expected names from "
-                        f"{list(available)}"
-                    )
-            columns = (TIME_COLUMN, *COUNT_COLUMNS, *command_columns, *(TRUTH_PREFIX + k for k in truth_keys))
-            if len(set(columns)) != len(columns):
-                raise ValueError(
-                    f"run_plan: plan {plan.name!r} command columns {list(command_columns)} collide with the "
-                    f"dataset's own columns {[TIME_COLUMN, *COUNT_COLUMNS]} or the truth channels"
-                )
+            truth_keys = _truth_keys(available, truth_channels)
+            columns = _dataset_columns(plan.name, command_columns, truth_keys)
             meta_extra = {"interlock_limits": limits.to_dict(), "planned_duration_s": duration_s}
             if extra_meta:
                 meta_extra.update(extra_meta)
-            new_writer = DatasetWriter(
-                out_dir,
-                columns,
-                experiment=plan.name,
-                parameters=plan.parameters(),
-                encoders=rig.encoders,
-                flush_interval_s=flush_interval_s,
-                backend=str(description.get("backend", type(rig).__name__)),
-                rig_description={k: v for k, v in description.items() if k != "parameters"},
-                rig_parameters=_rig_parameters_dict(rig, description),
-                rig_parameter_hash=_rig_parameter_hash(rig),
-                seed=description.get("seed"),
-                control_period_s=period_s,
-                extra=meta_extra,
-            )
+            new_writer = _new_writer(out_dir, columns, plan, rig, description, flush_interval_s, meta_extra)
             writer = new_writer.open()  # only an opened writer is ever closed below
             if progress:
                 bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)
@@ -440,12 +462,7 @@ def _run_stream(
 
     wall_start_s = time.monotonic()
     period_s = float(rig.control_period_s)
-    duration_s = float(plan.duration_s()) if max_duration_s is None else float(max_duration_s)
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(
-            f"run_plan: run duration {duration_s!r} s (plan {plan.name!r} duration_s() or max_duration_s); "
-            "expected a finite positive number"
-        )
+    duration_s = _run_duration_s(plan, max_duration_s)
     max_periods = int(math.ceil(duration_s / period_s - 1e-9)) + 1
     writer: DatasetWriter | None = None
     bar: ProgressBar | None = None
@@ -459,41 +476,13 @@ def _run_stream(
             command_columns = tuple(plan.command_columns())
             description = dict(rig.describe())
             available = tuple(getattr(target, "truth_channels", ()))  # the simulator's; none on hardware
-            if truth_channels is None:
-                truth_keys = tuple(available)
-            else:
-                truth_keys = tuple(truth_channels)
-                unknown = [k for k in truth_keys if k not in available]
-                if unknown:
-                    raise ValueError(
-                        f"run_plan: truth channel {unknown[0]!r} not reported by the rig; expected names from "
-                        f"{list(available)}"
-                    )
-            columns = (TIME_COLUMN, *COUNT_COLUMNS, *command_columns, *(TRUTH_PREFIX + k for k in truth_keys))
-            if len(set(columns)) != len(columns):
-                raise ValueError(
-                    f"run_plan: plan {plan.name!r} command columns {list(command_columns)} collide with the "
-                    f"dataset's own columns {[TIME_COLUMN, *COUNT_COLUMNS]} or the truth channels"
-                )
+            truth_keys = _truth_keys(available, truth_channels)
+            columns = _dataset_columns(plan.name, command_columns, truth_keys)
             meta_extra = {"interlock_limits": limits.to_dict(), "planned_duration_s": duration_s,
                           "control": "target"}
             if extra_meta:
                 meta_extra.update(extra_meta)
-            new_writer = DatasetWriter(
-                out_dir,
-                columns,
-                experiment=plan.name,
-                parameters=plan.parameters(),
-                encoders=rig.encoders,
-                flush_interval_s=flush_interval_s,
-                backend=str(description.get("backend", type(rig).__name__)),
-                rig_description={k: v for k, v in description.items() if k != "parameters"},
-                rig_parameters=_rig_parameters_dict(rig, description),
-                rig_parameter_hash=_rig_parameter_hash(rig),
-                seed=description.get("seed"),
-                control_period_s=period_s,
-                extra=meta_extra,
-            )
+            new_writer = _new_writer(out_dir, columns, plan, rig, description, flush_interval_s, meta_extra)
             writer = new_writer.open()
             if progress:
                 bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)

@@ -27,32 +27,11 @@ from typing import Any
 import numpy as np
 
 from dhcvt.acquisition.errors import RigError
-from dhcvt.acquisition.rig import ENCODER_NAMES, EncoderSpec, RigCommand, RigSample, SAFE_COMMAND
+from dhcvt.acquisition.rig import ENCODER_NAMES, SAFE_COMMAND, SIMULATOR_TRUTH_CHANNELS, EncoderSpec, RigCommand, RigSample
 from dhcvt.acquisition.rig_params import RigParams
 from dhcvt.acquisition.sim import physics as ph
 
-TRUTH_KEYS = (
-    "sphere_angle_rad",
-    "sphere_velocity_rad_per_s",
-    "ratio",
-    "flywheel_angle_rad",
-    "flywheel_velocity_rad_per_s",
-    "load_angle_rad",
-    "load_velocity_rad_per_s",
-    "fixed_hemisphere_velocity_rad_per_s",
-    "motor_angle_rad",
-    "motor_velocity_rad_per_s",
-    "motor_torque_applied_Nm",
-    "drive_torque_applied_Nm",
-    "input_friction_torque_Nm",
-    "output_friction_torque_Nm",
-    "contact_friction_torque_Nm",
-    "transmission_torque_Nm",
-    "kinetic_energy_J",
-    "spring_energy_J",
-    "dissipated_energy_J",
-    "drive_work_J",
-)
+TRUTH_KEYS = SIMULATOR_TRUTH_CHANNELS
 
 
 class SimRig:

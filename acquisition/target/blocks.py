@@ -68,6 +68,7 @@ from __future__ import annotations
 import numpy as np
 
 from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.rig import SIMULATOR_TRUTH_CHANNELS
 
 #: Control modes of a set-point row.
 MODE_HOLD, MODE_MOTOR_ANGLE, MODE_RATIO, MODE_LOAD_ANGLE = 0, 1, 2, 3
@@ -102,29 +103,8 @@ SETPOINT_FIELDS = (
 )
 SETPOINT_DTYPE = np.dtype(list(SETPOINT_FIELDS))
 
-#: Truth channels of a simulator target (``truth_`` + ``acquisition.sim.simrig.TRUTH_KEYS``).
-TRUTH_FIELDS = (
-    "sphere_angle_rad",
-    "sphere_velocity_rad_per_s",
-    "ratio",
-    "flywheel_angle_rad",
-    "flywheel_velocity_rad_per_s",
-    "load_angle_rad",
-    "load_velocity_rad_per_s",
-    "fixed_hemisphere_velocity_rad_per_s",
-    "motor_angle_rad",
-    "motor_velocity_rad_per_s",
-    "motor_torque_applied_Nm",
-    "drive_torque_applied_Nm",
-    "input_friction_torque_Nm",
-    "output_friction_torque_Nm",
-    "contact_friction_torque_Nm",
-    "transmission_torque_Nm",
-    "kinetic_energy_J",
-    "spring_energy_J",
-    "dissipated_energy_J",
-    "drive_work_J",
-)
+#: Truth channels of a simulator target (``truth_`` + each name; the simulator's own list).
+TRUTH_FIELDS = SIMULATOR_TRUTH_CHANNELS
 
 SAMPLE_FIELDS = (
     ("period", "<i8"),
