@@ -45,7 +45,6 @@ from .generalized_parameters import GeneralizedPIParameters
 from .inverse import BracketingInverse, InverseGeneralizedPI
 from .metrics import fit_metrics
 from .models import ConvergenceWarning, _bounded_solve, _chunk_for, _PIEstimator, _record_starts
-from .play import _as_signal
 
 __all__ = ["GeneralizedPrandtlIshlinskii"]
 
@@ -215,14 +214,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
     ) -> GeneralizedPrandtlIshlinskii:
         """Fit to input ``u`` and output ``y`` (both shape (n_samples,)); arguments and checks as
         :meth:`PrandtlIshlinskii.fit <hysteresis.PrandtlIshlinskii.fit>`."""
-        u_arr = _as_signal(u, "u")
-        y_arr = _as_signal(y, "y")
-        if u_arr.shape != y_arr.shape:
-            raise InvalidParameterError(f"u and y: expected equal lengths, got {u_arr.size} and {y_arr.size}")
-        if u_arr.size < 10:
-            raise InvalidParameterError(f"u: expected at least 10 samples to fit, got {u_arr.size}")
-        if np.ptp(u_arr) <= 0:
-            raise InvalidParameterError("u: the input is constant; a hysteresis fit needs a moving input")
+        u_arr, y_arr = self._fit_data(u, y)
         self._check_hyperparameters()
         self._check_own()
         if self.check != "ignore":

@@ -213,6 +213,20 @@ class _PIEstimator:
     _model_name = "model"
 
     # --- subclass hooks -------------------------------------------------------------------
+
+    @staticmethod
+    def _fit_data(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``u`` and ``y`` as float signals of equal length (≥ 10 samples, a moving input)."""
+        u_arr = _as_signal(u, "u")
+        y_arr = _as_signal(y, "y")
+        if u_arr.shape != y_arr.shape:
+            raise InvalidParameterError(f"u and y: expected equal lengths, got {u_arr.size} and {y_arr.size}")
+        if u_arr.size < 10:
+            raise InvalidParameterError(f"u: expected at least 10 samples to fit, got {u_arr.size}")
+        if np.ptp(u_arr) <= 0:
+            raise InvalidParameterError("u: the input is constant; a hysteresis fit needs a moving input")
+        return u_arr, y_arr
+
     def _structure(self, u: np.ndarray) -> Any:  # pragma: no cover
         raise NotImplementedError
 
@@ -235,14 +249,7 @@ class _PIEstimator:
         Raises :class:`UnrepresentableDataError` (``check='raise'``) when the data show a
         non-monotone branch, a butterfly or inverted loop; warns on rate dependence.
         """
-        u_arr = _as_signal(u, "u")
-        y_arr = _as_signal(y, "y")
-        if u_arr.shape != y_arr.shape:
-            raise InvalidParameterError(f"u and y: expected equal lengths, got {u_arr.size} and {y_arr.size}")
-        if u_arr.size < 10:
-            raise InvalidParameterError(f"u: expected at least 10 samples to fit, got {u_arr.size}")
-        if np.ptp(u_arr) <= 0:
-            raise InvalidParameterError("u: the input is constant; a hysteresis fit needs a moving input")
+        u_arr, y_arr = self._fit_data(u, y)
         self._check_hyperparameters()
         if self.check != "ignore":
             report = check_representable(u_arr, y_arr, t_s=t_s)
