@@ -34,6 +34,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from dhcvt.datasets.errors import DatasetWriteError
 from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 from dhcvt.acquisition.errors import InterlockTripped
 from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
@@ -116,6 +117,32 @@ def _enter_safe_state(rig: Rig) -> str | None:
     except BaseException as exc:  # noqa: BLE001
         errors.append(f"enter_safe_state() failed: {type(exc).__name__}: {exc}")
     return "; ".join(errors) or None
+
+
+def _close_after_error(writer: DatasetWriter, reason: str, exc: BaseException,
+                       safe_note: str) -> DatasetWriteError | None:
+    """Close the dataset ``aborted`` after ``exc``; a storage fault comes back with ``safe_note``.
+
+    When writing the dataset failed (``exc``, or the last flush while closing) the user gets the
+    writer's named error (the path, the condition, the rows kept, whether the dataset is closed)
+    followed by what was done to the rig first; the caller raises it.
+    """
+    try:
+        writer.close(STATUS_ABORTED, reason)
+    except DatasetWriteError as final:
+        fault = final
+    else:
+        if not isinstance(exc, DatasetWriteError):
+            return None
+        fault = exc
+    return DatasetWriteError(f"{fault}; {safe_note}", path=fault.path, errno=fault.errno, rows_kept=fault.rows_kept)
+
+
+def _safe_note(safe_error: str | None, what: str) -> str:
+    """What was done to the rig (or the target) before the dataset was closed."""
+    if safe_error:
+        return f"putting {what} in its safe state reported: {safe_error}"
+    return f"{what} was put in its safe state first"
 
 
 def _rig_parameters_dict(rig: Rig, description: Mapping[str, Any]) -> dict[str, Any] | None:
@@ -396,14 +423,17 @@ def run_plan(
         except BaseException as exc:
             sigterm.closing = True
             safe_error = _enter_safe_state(rig)
+            fault = None
             if writer is not None:
-                writer.close(
-                    STATUS_ABORTED,
-                    f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
+                fault = _close_after_error(
+                    writer, f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
+                    exc, _safe_note(safe_error, "the rig"),
                 )
             if bar is not None:
                 _record_last(bar, first_t_s, last_t_s, interlocks)
                 bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
+            if fault is not None:
+                raise fault from exc
             raise
     if bar is not None:
         bar.close(f"{plan.name}: {status}" + (f": {meta['reason']}" if status != STATUS_COMPLETE else ""),
@@ -551,14 +581,20 @@ def _run_stream(
             raise exc
         except BaseException as exc:
             sigterm.closing = True
-            safe_error = _target_safe_state(target, rig, f"error: {type(exc).__name__}")
+            storage = isinstance(exc, DatasetWriteError)
+            safe_error = _target_safe_state(
+                target, rig, "host cannot write the dataset" if storage else f"error: {type(exc).__name__}")
+            fault = None
             if writer is not None:
-                writer.close(
-                    STATUS_ABORTED,
-                    f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
+                fault = _close_after_error(
+                    writer, f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
+                    exc, _safe_note(safe_error, "the target") + (
+                        " (the host stopped streaming: it could not write the dataset)" if storage else ""),
                 )
             if bar is not None:
                 bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
+            if fault is not None:
+                raise fault from exc
             raise
     if bar is not None:
         bar.close(f"{plan.name}: {status}" + (f": {meta['reason']}" if status != STATUS_COMPLETE else ""),

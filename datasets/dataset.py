@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import contextlib
 import datetime as _dt
 import hashlib
 import io
@@ -69,6 +70,8 @@ COUNT_SUFFIX = "_counts"
 COUNT_COLUMNS = tuple(f"{name}{COUNT_SUFFIX}" for name in ENCODER_NAMES)
 TRUTH_PREFIX = "truth_"
 
+#: The streaming writer's pre-allocated room for the final ``meta.json`` (``datasets/FORMAT.md``).
+META_RESERVE_FILE = ".meta.json.reserve"
 STATUS_RUNNING = "running"
 STATUS_COMPLETE = "complete"
 STATUS_ABORTED = "aborted"
@@ -239,22 +242,38 @@ def utc_now_iso() -> str:
     return now.strftime("%Y-%m-%dT%H:%M:%S.") + f"{now.microsecond // 1000:03d}Z"
 
 
+def json_text(obj: Any) -> str:
+    """The text of a ``meta.json`` document (indented, no NaN, a final newline)."""
+    return json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=str) + "\n"
+
+
 def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> None:
     """Write ``obj`` as JSON to ``path`` atomically: temporary file, fsync, ``os.replace``.
 
     A reader sees either the old file or the new one, never a half-written one (POSIX rename
-    semantics).
+    semantics). If writing the temporary file fails (a full disk, say), it is removed and the
+    ``OSError`` propagates; ``path`` is unchanged.
     """
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=str) + "\n"
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    try:  # make the rename itself durable where the platform allows it
-        dir_fd = os.open(path.parent, os.O_RDONLY)
+    text = json_text(obj)
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    fsync_directory(path.parent)
+
+
+def fsync_directory(directory: str | os.PathLike[str]) -> None:
+    """Make a rename in ``directory`` durable where the platform allows it (never raises)."""
+    try:
+        dir_fd = os.open(directory, os.O_RDONLY)
     except OSError:
         return
     try:
@@ -900,6 +919,8 @@ def recover_dataset(
         recovered_time_utc=utc_now_iso(),
     )
     write_json_atomic(path / META_FILE, meta)
+    with contextlib.suppress(OSError):  # the killed writer's room for its final meta.json
+        (path / META_RESERVE_FILE).unlink()
     return meta
 
 
@@ -913,6 +934,7 @@ __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "META_FILE",
+    "META_RESERVE_FILE",
     "STATUSES",
     "STATUS_ABORTED",
     "STATUS_COMPLETE",
@@ -924,6 +946,7 @@ __all__ = [
     "REQUIRED_META_KEYS",
     "column_unit",
     "header_line",
+    "json_text",
     "new_meta",
     "parameter_hash",
     "read_dataset",
@@ -934,5 +957,6 @@ __all__ = [
     "validate_columns",
     "write_dataset",
     "write_json_atomic",
+    "fsync_directory",
     "writer_alive",
 ]

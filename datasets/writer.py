@@ -13,6 +13,15 @@ Guarantees
   :func:`ident.dataset.recover_dataset` (``dhcvt datasets recover``) cuts off.
 * No ``os.fsync`` per flush: a killed *process* loses nothing the OS already has; only a power
   cut can lose the OS cache (the final close does fsync).
+* The host's storage faults (disk full, quota, I/O error, file system gone read-only) are named
+  :class:`~dhcvt.datasets.errors.DatasetWriteError` s (:mod:`dhcvt.datasets.storage`). A write
+  that fails is cut back to the last complete flushed line (``ftruncate`` needs no free space),
+  the writer stops writing rows, and :meth:`DatasetWriter.close` still closes the dataset
+  ``aborted`` with the rows kept: the final ``meta.json`` is written into a reserve file
+  (``.meta.json.reserve``) pre-allocated at open, in place, then renamed over ``meta.json``, so
+  closing needs no free space on file systems that overwrite in place (ext4, XFS, tmpfs; a
+  copy-on-write file system may still refuse, and then the error names
+  ``dhcvt datasets recover``).
 
 Examples
 --------
@@ -30,6 +39,7 @@ Examples
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import os
 import signal
@@ -44,19 +54,33 @@ from typing import Any
 from dhcvt.datasets.dataset import (
     DATA_FILE,
     META_FILE,
+    META_RESERVE_FILE,
     STATUS_ABORTED,
     STATUS_COMPLETE,
     STATUS_RUNNING,
+    fsync_directory,
     header_line,
+    json_text,
     new_meta,
     row_template,
     utc_now_iso,
     validate_columns,
     write_json_atomic,
 )
+from dhcvt.datasets.errors import DatasetWriteError
+from dhcvt.datasets.storage import describe, recover_hint, storage_error
 
 #: Default flush interval in s of run time (the task requires at most 0.5 s).
 FLUSH_INTERVAL_DEFAULT_S = 0.25
+
+#: Smallest room reserved for the final ``meta.json``, bytes (at least twice the opening one).
+META_RESERVE_MIN_BYTES = 16384
+
+
+def _open_data_file(path: Path) -> Any:
+    """``data.csv`` opened for appending, unbuffered (one ``write`` per flush reaches the OS)."""
+    return open(path, "ab", buffering=0)
+
 
 #: Signals whose (Python-level) handlers may interrupt a run: Ctrl-C and the run loop's SIGTERM.
 _DEFERRED_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
@@ -151,6 +175,12 @@ class DatasetWriter:
         self._block_template = ""
         self._block_template_n = 0
         self._count_columns = tuple(i for i, c in enumerate(self.columns) if c.endswith("_counts"))
+        self._n_rows_written = 0  # rows whose bytes reached the OS
+        self._bytes_written = 0  # of data.csv, header included
+        self._last_written_t_s: float | None = None
+        self._storage_error: DatasetWriteError | None = None  # the first failed write, if any
+        self._cut_failed = False  # a failed write could not be cut back: recover must do it
+        self._fault: tuple[OSError, str, str] | None = None  # the first failed write: error, what, kept
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -164,10 +194,12 @@ class DatasetWriter:
             )
         validate_columns(self.columns, where=str(self.out_dir / DATA_FILE))
         if self.out_dir.exists() and not self.out_dir.is_dir():
-            raise FileExistsError(f"{self.out_dir}: exists and is not a directory; expected a new dataset directory")
+            raise DatasetWriteError(
+                f"{self.out_dir}: the path exists and is a file, not a directory; nothing was written; "
+                "expected a new dataset directory: choose another output directory", path=str(self.out_dir))
         if (self.out_dir / META_FILE).exists() or (self.out_dir / DATA_FILE).exists():
             raise FileExistsError(f"{self.out_dir}: already holds a dataset; choose a new output directory")
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        created = self._make_directory()
         options = dict(self.meta_options)
         options.setdefault("backend", "unknown")
         self.meta = new_meta(
@@ -180,9 +212,19 @@ class DatasetWriter:
         try:
             with _signals_deferred():
                 # Metadata first: a directory with data.csv always has a meta.json saying 'running'.
+                step = f"writing {META_FILE} (status 'running')"
                 write_json_atomic(self.out_dir / META_FILE, self.meta)
-                self._fh = open(self.out_dir / DATA_FILE, "ab", buffering=0)
+                step = f"reserving room for the final {META_FILE}"
+                self._reserve_meta_room()
+                step = f"creating {DATA_FILE}"
+                self._fh = _open_data_file(self.out_dir / DATA_FILE)
+                step = f"writing the header of {DATA_FILE}"
                 self._write_bytes(header_line(self.columns).encode("utf-8"))
+        except OSError as exc:
+            # Nothing was recorded yet: leave the disk as it was rather than a dataset of no rows.
+            self._undo_open(created)
+            raise storage_error(exc, self.out_dir, writing=step, kept="nothing was kept (no dataset created)",
+                                rows_kept=None) from None
         except BaseException as exc:
             if self._fh is not None:
                 with _signals_deferred():
@@ -193,6 +235,43 @@ class DatasetWriter:
                     self.close(STATUS_ABORTED, reason)
             raise
         return self
+
+    def _make_directory(self) -> bool:
+        """Create the dataset directory (and parents); True if it did not exist before."""
+        existed = self.out_dir.is_dir()
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise storage_error(exc, self.out_dir, writing="creating the dataset directory",
+                                kept="nothing was written") from None
+        return not existed
+
+    def _reserve_meta_room(self) -> None:
+        """Pre-allocate the reserve the final ``meta.json`` is written into (real bytes, not a hole)."""
+        size = max(META_RESERVE_MIN_BYTES, 2 * len(json_text(self.meta).encode("utf-8")))
+        with open(self.out_dir / META_RESERVE_FILE, "wb") as fh:
+            fh.write(b" " * size)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def _undo_open(self, created: bool) -> None:
+        """Remove what a failed :meth:`open` created (never raises)."""
+        if self._fh is not None:
+            try:
+                self._fh.close()
+            except OSError:
+                pass
+            self._fh = None
+        for name in (DATA_FILE, META_RESERVE_FILE, META_FILE):
+            try:
+                (self.out_dir / name).unlink()
+            except OSError:
+                pass
+        if created:
+            try:
+                self.out_dir.rmdir()
+            except OSError:
+                pass
 
     def __enter__(self) -> "DatasetWriter":
         return self.open()
@@ -286,9 +365,18 @@ class DatasetWriter:
             A buffered row holds a value the format cannot write (not a number, or a
             non-integer count). The rows before it are written; it and the rows after it are
             dropped (and not counted in ``n_rows``), so the file stays a valid dataset.
+        DatasetWriteError
+            The write failed (disk full, I/O error, read-only file system): ``data.csv`` is cut
+            back to its last complete flushed line, the block is dropped (``n_rows`` counts the
+            rows kept) and no further rows are written; :meth:`close` closes the dataset
+            ``aborted``.
         """
         if self._fh is None or not self._rows:
             return
+        if self._storage_error is not None:  # stopped writing at the first failed write
+            self.n_rows = self._n_rows_written
+            self._rows = []
+            raise self._storage_error
         # Format first, then drop the rows from the buffer and write: an interrupt
         # (KeyboardInterrupt from SIGINT/SIGTERM) while formatting leaves every row buffered
         # for close(); only the write itself can be cut short, as with any write.
@@ -300,7 +388,7 @@ class DatasetWriter:
             self._rows = []
             self.n_rows -= len(rows) - bad
             if text:
-                self._write_bytes(text.encode("utf-8"))
+                self._write_rows(text.encode("utf-8"), rows[:bad])
             first_row = self.n_rows + 1  # 1-based data row of the culprit
             raise ValueError(
                 f"DatasetWriter({self.out_dir}): data row {first_row} {rows[bad]!r} cannot be written with "
@@ -311,7 +399,7 @@ class DatasetWriter:
         # interrupt between the two would lose a whole block that meta.json still counts.
         with _signals_deferred():
             self._rows = []
-            self._write_bytes(chunk)
+            self._write_rows(chunk, rows)
 
     def _format_until_bad(self, rows: Sequence[tuple[Any, ...]]) -> tuple[str, int, str]:
         """Text of the rows before the first unformattable one, its index and the error text."""
@@ -330,6 +418,54 @@ class DatasetWriter:
             written = self._fh.write(view)
             view = view[written:]
         self._hash.update(chunk)
+        self._bytes_written += len(chunk)
+
+    def _write_rows(self, chunk: bytes, rows: Sequence[tuple[Any, ...]]) -> None:
+        """Write the text ``chunk`` of ``rows``; a failed write becomes the writer's storage error."""
+        try:
+            self._write_bytes(chunk)
+        except OSError as exc:
+            self._storage_error = self._write_failed(exc, rows)
+            raise self._storage_error from None
+        self._n_rows_written += len(rows)
+        self._last_written_t_s = float(rows[-1][0])
+
+    def _write_failed(self, exc: OSError, rows: Sequence[tuple[Any, ...]]) -> DatasetWriteError:
+        """Cut ``data.csv`` back to its last complete line, stop writing, name the fault."""
+        try:  # a partial write leaves part of a line; ftruncate needs no free space
+            os.ftruncate(self._fh.fileno(), self._bytes_written)
+        except OSError:
+            self._cut_failed = True
+        self.n_rows = self._n_rows_written
+        self._rows = []
+        first = self._n_rows_written + 1
+        writing = (f"writing data rows {first}-{first + len(rows) - 1} "
+                   f"(t_s {float(rows[0][0]):.6g}-{float(rows[-1][0]):.6g} s)")
+        self._fault = (exc, writing, self._kept_text())
+        return self._fault_error()
+
+    def _fault_error(self, kept_suffix: str = "", todo: str | None = None) -> DatasetWriteError:
+        """The named error of the first failed write, with what the dataset keeps now."""
+        assert self._fault is not None
+        exc, writing, kept = self._fault
+        return storage_error(exc, self.out_dir / DATA_FILE, writing=writing, kept=kept + kept_suffix, todo=todo,
+                             rows_kept=self._n_rows_written)
+
+    def _kept_text(self) -> str:
+        """``kept N rows up to t_s T s`` (what the dataset holds after a failed write)."""
+        upto = f" up to t_s {self._last_written_t_s:.6g} s" if self._last_written_t_s is not None else ""
+        return f"kept {self._n_rows_written} rows{upto}"
+
+    def _sync_data(self) -> None:
+        """fsync ``data.csv``; an I/O or space error there is a storage error (rows may be lost)."""
+        try:
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            if exc.errno in (errno.EIO, errno.ENOSPC, errno.EDQUOT, errno.EROFS) and self._storage_error is None:
+                self._fault = (exc, f"making {DATA_FILE} durable (fsync)",
+                               f"{self._n_rows_written} rows were handed to the operating system, which may not "
+                               "have stored them all")
+                self._storage_error = self._fault_error()
 
     def close(self, status: str = STATUS_COMPLETE, reason: str | None = None) -> dict[str, Any]:
         """Flush, fsync and close ``data.csv``; write the final ``meta.json`` atomically.
@@ -350,6 +486,11 @@ class DatasetWriter:
         ValueError
             A buffered row could not be formatted (see :meth:`flush`); the dataset is still
             closed, with status ``'aborted'`` and the error in its reason.
+        DatasetWriteError
+            A write failed during the run or here (see :meth:`flush`): the dataset is closed
+            ``'aborted'`` with the named fault as its reason and the rows kept, and the error
+            says so; or the final ``meta.json`` could not be written either, and the error says
+            which command closes the dataset once the file system is writable again.
         """
         if status not in (STATUS_COMPLETE, STATUS_ABORTED):
             raise ValueError(f"DatasetWriter.close: status {status!r}; expected 'complete' or 'aborted'")
@@ -361,16 +502,24 @@ class DatasetWriter:
         try:
             try:
                 self.flush()
+            except DatasetWriteError:  # recorded in self._storage_error
+                pass
             except ValueError as exc:  # an unformattable row: recorded, dataset closed aborted
                 flush_error = exc
-            try:
-                os.fsync(self._fh.fileno())
-            except OSError:
-                pass
+            if self._storage_error is None:
+                self._sync_data()
         finally:
-            self._fh.close()
+            try:
+                self._fh.close()
+            except OSError:
+                pass  # unbuffered: nothing is left to write; a storage fault was seen above
             self._fh = None
             self._closed = True
+        failure = self._storage_error
+        if failure is not None:
+            status = STATUS_ABORTED
+            cause = str(failure)
+            reason = cause if not reason else (reason if cause in reason else f"{reason}; {cause}")
         if flush_error is not None:
             status = STATUS_ABORTED
             reason = f"{reason}; {flush_error}" if reason else str(flush_error)
@@ -382,10 +531,61 @@ class DatasetWriter:
             n_rows=self.n_rows,
             data_sha256=self._hash.hexdigest(),
         )
-        write_json_atomic(self.out_dir / META_FILE, meta)
+        if self._cut_failed:
+            raise self._not_closed(failure, None)
+        try:
+            self._write_final_meta(meta)
+        except OSError as exc:
+            raise self._not_closed(failure, exc) from None
+        if failure is not None:
+            raise self._fault_error(f", the dataset is closed {STATUS_ABORTED!r}")
         if flush_error is not None:
             raise flush_error
         return meta
+
+    def _write_final_meta(self, meta: Mapping[str, Any]) -> None:
+        """The final ``meta.json``: written in place into the reserve, renamed over ``meta.json``.
+
+        The reserve's bytes were allocated at open, so on a full disk overwriting them needs no
+        new space; the rename is atomic. Without a (large enough) reserve, or if writing into it
+        fails, :func:`write_json_atomic` (a new temporary file) is the fallback.
+        """
+        meta_path, reserve = self.out_dir / META_FILE, self.out_dir / META_RESERVE_FILE
+        data = json_text(meta).encode("utf-8")
+        try:
+            with open(reserve, "r+b") as fh:
+                if len(data) <= os.fstat(fh.fileno()).st_size:
+                    fh.write(data)
+                    fh.truncate(len(data))
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                    fits = True
+                else:
+                    fits = False
+            if fits:
+                os.replace(reserve, meta_path)
+                fsync_directory(self.out_dir)
+                return
+        except OSError:
+            pass  # no reserve, or it failed: a new temporary file may still work
+        write_json_atomic(meta_path, meta)
+        try:
+            reserve.unlink()
+        except OSError:
+            pass
+
+    def _not_closed(self, failure: DatasetWriteError | None, exc: OSError | None) -> DatasetWriteError:
+        """The error of a dataset whose final ``meta.json`` could not be written (still 'running')."""
+        still = f"{META_FILE} still says {STATUS_RUNNING!r}" + (
+            " and the last line may be partial" if self._cut_failed else "")
+        todo = recover_hint(self.out_dir)
+        if failure is not None:
+            closing = f" but closing {META_FILE} failed too" + (f" ({describe(exc)[0]})" if exc is not None else "")
+            return self._fault_error(f" in {DATA_FILE},{closing}: {still}", todo=todo)
+        assert exc is not None
+        return storage_error(exc, self.out_dir / META_FILE, writing=f"closing {META_FILE}",
+                             kept=f"{self._kept_text()} in {DATA_FILE}, but {still}", todo=todo,
+                             rows_kept=self._n_rows_written)
 
     @property
     def status(self) -> str:
@@ -395,4 +595,4 @@ class DatasetWriter:
         return str(self.meta["status"])
 
 
-__all__ = ["DatasetWriter", "FLUSH_INTERVAL_DEFAULT_S"]
+__all__ = ["DatasetWriter", "FLUSH_INTERVAL_DEFAULT_S", "META_RESERVE_MIN_BYTES"]
