@@ -177,6 +177,31 @@ def _run_duration_s(plan: Plan, max_duration_s: float | None) -> float:
     return duration_s
 
 
+def _period_count(duration_s: float, period_s: float) -> int:
+    """Control periods of a run of ``duration_s`` (the first period at 0 and the one at the end)."""
+    return int(math.ceil(duration_s / period_s - 1e-9)) + 1
+
+
+def planned_dataset_bytes(
+    plan: Plan,
+    control_period_s: float,
+    truth_keys: Sequence[str] = (),
+    *,
+    counter_bits: int = 32,
+    max_duration_s: float | None = None,
+) -> int:
+    """Most bytes :func:`run_plan` can write for ``plan`` (:func:`dhcvt.datasets.space.dataset_bytes_max`).
+
+    Rows: one per control period of the plan's duration (or ``max_duration_s``); columns: ``t_s``,
+    the counters, the plan's logged columns and ``truth_`` + each of ``truth_keys``.
+    """
+    from dhcvt.datasets.space import dataset_bytes_max
+
+    columns = _dataset_columns(plan.name, tuple(plan.command_columns()), truth_keys)
+    n_rows = _period_count(_run_duration_s(plan, max_duration_s), float(control_period_s))
+    return dataset_bytes_max(columns, n_rows, counter_bits)
+
+
 def _truth_keys(available: Sequence[str], truth_channels: Sequence[str] | None) -> tuple[str, ...]:
     """The truth channels to log: all the rig reports (None), or the named ones, each reported."""
     if truth_channels is None:
@@ -317,7 +342,7 @@ def run_plan(
     wall_start_s = time.monotonic()
     period_s = float(rig.control_period_s)
     duration_s = _run_duration_s(plan, max_duration_s)
-    max_periods = int(math.ceil(duration_s / period_s - 1e-9)) + 1
+    max_periods = _period_count(duration_s, period_s)
     writer: DatasetWriter | None = None
     bar: ProgressBar | None = None
     first_t_s = last_t_s = math.nan
@@ -493,7 +518,7 @@ def _run_stream(
     wall_start_s = time.monotonic()
     period_s = float(rig.control_period_s)
     duration_s = _run_duration_s(plan, max_duration_s)
-    max_periods = int(math.ceil(duration_s / period_s - 1e-9)) + 1
+    max_periods = _period_count(duration_s, period_s)
     writer: DatasetWriter | None = None
     bar: ProgressBar | None = None
     first_t_s = last_t_s = math.nan
@@ -611,4 +636,4 @@ def _run_stream(
     )
 
 
-__all__ = ["RunResult", "run_plan"]
+__all__ = ["RunResult", "planned_dataset_bytes", "run_plan"]

@@ -105,9 +105,31 @@ def storage_error(
     )
 
 
+def make_directory(path: str | os.PathLike[str], *, what: str) -> None:
+    """``mkdir -p path``, with a named :class:`DatasetWriteError` for a refusal (read-only, a file, ...).
+
+    >>> import tempfile, pathlib
+    >>> blocker = pathlib.Path(tempfile.mkdtemp()) / "a-file"
+    >>> _ = blocker.write_text("x")
+    >>> make_directory(blocker / "out", what="the output directory")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    dhcvt.datasets.errors.DatasetWriteError: .../a-file/out: a part of the path is a file, not a directory (ENOTDIR) while creating the output directory; nothing was written; choose another output directory
+    """
+    target = os.fspath(path)
+    if os.path.exists(target) and not os.path.isdir(target):
+        raise DatasetWriteError(
+            f"{target}: the path exists and is a file, not a directory, while creating {what}; nothing was "
+            "written; choose another output directory", path=target)
+    try:
+        os.makedirs(target, exist_ok=True)
+    except OSError as exc:
+        raise storage_error(exc, target, writing=f"creating {what}", kept="nothing was written") from None
+
+
 def recover_hint(dataset_dir: str | os.PathLike[str]) -> str:
     """What to run to close a dataset whose final ``meta.json`` could not be written."""
     return f"once the file system is writable again run `{RECOVER_COMMAND} {os.fspath(dataset_dir)}`"
 
 
-__all__ = ["RECOVER_COMMAND", "SPACE_ERRNOS", "describe", "recover_hint", "storage_error"]
+__all__ = ["RECOVER_COMMAND", "SPACE_ERRNOS", "describe", "make_directory", "recover_hint", "storage_error"]

@@ -56,6 +56,7 @@ import numpy as np
 from dhcvt.acquisition.errors import InvalidParameterError
 from dhcvt.ident.errors import IdentificationError
 from dhcvt.acquisition.rig_params import RigParams, load_rig_params
+from dhcvt.datasets.storage import make_directory
 from dhcvt.validation.rig_file import replace_rig_values, rig_value, write_rig_toml
 
 __all__ = [
@@ -283,6 +284,24 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
 
 
+def _require_replay_space(work_dir: str | os.PathLike[str] | None, rig: RigParams,
+                          paths: Sequence[str | os.PathLike[str]]) -> None:
+    """Refuse a calibration whose largest replay (truth-free, one at a time) may not fit."""
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.run_loop import planned_dataset_bytes
+    from dhcvt.datasets.dataset import read_meta
+    from dhcvt.datasets.space import require_free_space
+
+    bits = max(int(spec.counter_bits) for spec in rig.encoders.values())
+    need = 0
+    for path in paths:
+        exp = read_meta(path)["experiment"]
+        plan = make_plan(exp["name"], **exp.get("parameters", {}))
+        need = max(need, planned_dataset_bytes(plan, float(rig.control_period_s), (), counter_bits=bits))
+    where = work_dir if work_dir is not None else tempfile.gettempdir()
+    require_free_space(where, need, what="the largest replayed dataset (scratch directory)")
+
+
 def calibrate_rig(
     base: RigParams | str | os.PathLike[str],
     friction: str | os.PathLike[str] | Mapping[str, Any],
@@ -298,6 +317,7 @@ def calibrate_rig(
     bound_factor: float = 4.0,
     work_dir: str | os.PathLike[str] | None = None,
     log: Callable[[str], None] | None = None,
+    check_space: bool = True,
 ) -> CalibrationResult:
     """Calibrate a rig file from identification results and loop datasets (module docstring).
 
@@ -332,6 +352,10 @@ def calibrate_rig(
         Scratch directory of the replays (default a temporary one, removed afterwards).
     log : callable, optional
         Receives a line per evaluation.
+    check_space : bool
+        Before the first replay, refuse (:class:`~dhcvt.datasets.errors.InsufficientSpaceError`)
+        when the scratch directory cannot hold the largest replayed dataset (one at a time, each
+        removed after its residuals); ``False`` skips the check.
 
     Returns
     -------
@@ -385,13 +409,15 @@ def calibrate_rig(
                 vals[lk] = v0 * f
         return replace_rig_values(start, vals)
 
+    if check_space and paths:
+        _require_replay_space(work_dir, start, paths)
     tmp_owner = None
     if work_dir is None:
         tmp_owner = tempfile.mkdtemp(prefix="dhcvt-calibrate-")
         wd = Path(tmp_owner)
     else:
         wd = Path(work_dir)
-        wd.mkdir(parents=True, exist_ok=True)
+        make_directory(wd, what="the calibration's scratch directory")
     replay = _Replay(paths, measured, wd, seed, decimate_s, block_s)
     labels = [Path(p).name for p in paths]
     if len(set(labels)) != len(labels):

@@ -37,6 +37,7 @@ datasets are written where the worker runs).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -53,6 +54,8 @@ import numpy as np
 
 from dhcvt.acquisition.errors import InvalidParameterError
 from dhcvt.acquisition.rig_params import RigParams, load_rig_params
+from dhcvt.datasets.errors import DatasetWriteError
+from dhcvt.datasets.storage import make_directory, storage_error
 from dhcvt.validation.rig_file import rig_toml_text, rig_value, write_rig_toml
 from dhcvt.validation.rig_sampling import DISTRIBUTIONS, Tolerance, rig_factors, sampled_rig
 
@@ -100,8 +103,15 @@ def _read_text(path: str | os.PathLike[str], what: str) -> str:
 
 def _write_json(path: Path, doc: Any) -> None:
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise storage_error(exc, path, writing="writing a study document",
+                            kept="the results written before it are kept (the study resumes from them)",
+                            todo="free space or make the directory writable, then run the same command again") from None
 
 
 # --- one rig: the task a worker runs --------------------------------------------------------
@@ -135,6 +145,8 @@ def run_rig_task(task: Mapping[str, Any]) -> dict[str, Any]:
                 seed=int(task["seed"]), staircase_options=task.get("staircase_options") or {},
                 cpa_options=task.get("cpa_options") or {}, progress=False, figures=False, truth_channels=(),
             )
+        except DatasetWriteError:
+            raise  # the host's disk, not the rig: stops the study with its named error
         except (ValueError, RuntimeError) as exc:
             # A rig on which a run yields no metrics (no settled staircase level, an interlock
             # before the zero phase, ...) fails the study's checks; the reason is kept.
@@ -279,6 +291,27 @@ def _dask_results(tasks: Sequence[Mapping[str, Any]], scheduler: Any) -> Iterabl
             client.close()
 
 
+def _require_study_space(out: Path, nominal: RigParams, compensator: str | os.PathLike[str],
+                         friction: str | os.PathLike[str] | None, staircase_options: Mapping[str, Any],
+                         cpa_options: Mapping[str, Any], n_todo: int, *, local: bool, workers: int | None,
+                         keep_datasets: bool) -> None:
+    """Refuse a study whose datasets may not fit: the validations the local workers run at once in
+    the temporary directory (Dask workers check their own), every rig's under ``out/runs`` with
+    ``keep_datasets``."""
+    from dhcvt.datasets.space import require_free_space
+    from dhcvt.validation.runs import default_runs, planned_validation_bytes
+
+    runs = default_runs(compensator, friction, staircase_options=staircase_options, cpa_options=cpa_options)
+    bits = max(int(spec.counter_bits) for spec in nominal.encoders.values())
+    per_rig = planned_validation_bytes(runs, float(nominal.control_period_s), (), bits)
+    if local:
+        n_workers = max(1, min(n_todo, workers or os.cpu_count() or 1))
+        require_free_space(tempfile.gettempdir(), n_workers * per_rig,
+                           what=f"the validation datasets of {n_workers} rigs at once (temporary directory)")
+    if keep_datasets:
+        require_free_space(out / "runs", n_todo * per_rig, what=f"the kept datasets of {n_todo} rigs")
+
+
 def run_study(
     out_dir: str | os.PathLike[str],
     *,
@@ -296,6 +329,7 @@ def run_study(
     cpa_options: Mapping[str, Any] | None = None,
     figures: bool = True,
     log: Callable[[str], None] | None = None,
+    check_space: bool = True,
 ) -> RobustnessResult:
     """Run (or resume) a robustness study; write results as they arrive and the summary at the end.
 
@@ -328,6 +362,10 @@ def run_study(
         Draw the distribution and failure figures.
     log : callable, optional
         Receives a line per finished rig.
+    check_space : bool
+        Before any rig runs, refuse (:class:`~dhcvt.datasets.errors.InsufficientSpaceError`) when
+        the temporary directory cannot hold the datasets the local workers write at once, or
+        ``out_dir/runs`` those of every rig to run with ``keep_datasets``; ``False`` skips it.
 
     Returns
     -------
@@ -364,7 +402,7 @@ def run_study(
     elif out.exists() and any(out.iterdir()):
         raise InvalidParameterError(f"{out}: exists and holds no robustness study (study.json); choose a new --out")
     for sub in ("rigs", "results"):
-        (out / sub).mkdir(parents=True, exist_ok=True)
+        make_directory(out / sub, what=f"the study's {sub} directory")
     if not study_path.is_file():
         _write_json(study_path, study)
 
@@ -385,6 +423,9 @@ def run_study(
         }
     done = _existing_results(out / "results", tasks)
     todo = [tasks[i] for i in sorted(tasks) if i not in done]
+    if check_space and todo:
+        _require_study_space(out, nominal, compensator, friction, st_opts, cp_opts, len(todo),
+                             local=scheduler is None, workers=workers, keep_datasets=keep_datasets)
     if log is not None:
         where = f"Dask scheduler {scheduler}" if scheduler is not None else "local worker processes"
         log(f"{len(done)} of {n} rigs already done; running {len(todo)} on {where}")

@@ -244,6 +244,37 @@ def _metrics_of(ds: Any) -> dict[str, Any]:
     raise InvalidParameterError(f"{ds.path}: no validation metrics for experiment {ds.experiment!r}")
 
 
+def planned_validation_bytes(
+    runs: Sequence[ValidationRun],
+    control_period_s: float,
+    truth_keys: Sequence[str] = (),
+    counter_bits: int = 32,
+) -> int:
+    """Most bytes the datasets of ``runs`` can take together (:func:`acquisition.run_loop.planned_dataset_bytes`)."""
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.run_loop import planned_dataset_bytes
+
+    return sum(planned_dataset_bytes(make_plan(r.plan, **dict(r.options)), control_period_s, truth_keys,
+                                     counter_bits=counter_bits) for r in runs)
+
+
+def _require_validation_space(out: Path, runs: Sequence[ValidationRun], rig: Any,
+                              truth_channels: Sequence[str] | None | str) -> None:
+    """Refuse the validation (before the first run) when its datasets may not fit under ``out``."""
+    from dhcvt.acquisition.rig import SIMULATOR_TRUTH_CHANNELS
+    from dhcvt.datasets.space import require_free_space
+
+    if isinstance(truth_channels, str):  # "energy": at most these (fewer on a rig without them)
+        keys: Sequence[str] = ENERGY_TRUTH_CHANNELS
+    elif truth_channels is None:
+        keys = tuple(getattr(rig, "truth_channels", SIMULATOR_TRUTH_CHANNELS))
+    else:
+        keys = truth_channels
+    bits = max(int(spec.counter_bits) for spec in rig.encoders.values())
+    need = planned_validation_bytes(runs, float(rig.control_period_s), keys, bits)
+    require_free_space(out / "datasets", need, what=f"the {len(runs)} validation datasets")
+
+
 def run_validation(
     out_dir: str | os.PathLike[str],
     *,
@@ -261,6 +292,7 @@ def run_validation(
     figures: bool = True,
     truth_channels: Sequence[str] | None = "energy",
     on_run: Callable[[str], None] | None = None,
+    check_space: bool = True,
 ) -> ValidationResult:
     """Run the validation experiments, write their datasets, metrics and figures.
 
@@ -288,28 +320,34 @@ def run_validation(
         backends, which report no truth.
     on_run : callable, optional
         Called with each label before its run (progress reporting).
+    check_space : bool
+        Before the first run moves the rig, refuse (:class:`~dhcvt.datasets.errors.InsufficientSpaceError`)
+        when the file system of ``out_dir`` has less free space than the datasets may need
+        (:func:`planned_validation_bytes`); ``False`` skips the check.
     """
     from dhcvt.acquisition.backends import make_rig
     from dhcvt.acquisition.plans import make_plan
     from dhcvt.acquisition.run_loop import run_plan
+    from dhcvt.datasets.storage import make_directory
 
     for path, what in ((compensator, "compensator"), (friction, "friction")):
         if path is not None and not Path(path).is_file():
             raise InvalidParameterError(f"{what}: {os.fspath(path)} is not a file")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "datasets").mkdir(exist_ok=True)
+    make_directory(out / "datasets", what="the validation's dataset directory")
     chosen = tuple(runs) if runs is not None else default_runs(
         compensator, friction, staircase_options=staircase_options, cpa_options=cpa_options,
         ratio_feedback=ratio_feedback,
     )
     datasets: dict[str, str] = {}
     statuses: dict[str, str] = {}
-    for run in chosen:
+    for index, run in enumerate(chosen):
         if on_run is not None:
             on_run(run.label)
         rig_obj = make_rig(backend, rig=rig, seed=seed, address=address)
         try:
+            if check_space and index == 0:
+                _require_validation_space(out, chosen, rig_obj, truth_channels)
             plan = make_plan(run.plan, **dict(run.options))
             path = out / "datasets" / run.label
             truth = truth_channels

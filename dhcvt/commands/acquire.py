@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 COMMAND = ("acquire",)
 HELP = "run an experiment plan on a rig backend (simulator or rig) and log it as a dataset"
@@ -57,6 +58,10 @@ def register(parser: argparse.ArgumentParser) -> None:
         help="simulator truth channels to log as truth_* columns (default: all)",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--force", action="store_true",
+        help="start even when the output file system has less free space than the dataset may need",
+    )
 
 
 def parse_truth(text: str) -> tuple[str, ...] | None:
@@ -86,6 +91,19 @@ def parse_options(items: list[str]) -> dict[str, str]:
     return options
 
 
+def require_run_space(out: str, plan: Any, rig: Any, truth: tuple[str, ...] | None) -> None:
+    """Refuse a run whose dataset may not fit on the file system of ``out`` (before the rig moves)."""
+    from dhcvt.acquisition.rig import SIMULATOR_TRUTH_CHANNELS
+    from dhcvt.acquisition.run_loop import planned_dataset_bytes
+    from dhcvt.datasets.space import require_free_space
+
+    keys = truth if truth is not None else tuple(getattr(rig, "truth_channels", SIMULATOR_TRUTH_CHANNELS))
+    bits = max(int(spec.counter_bits) for spec in rig.encoders.values())
+    need = planned_dataset_bytes(plan, float(rig.control_period_s), keys, counter_bits=bits)
+    require_free_space(out, need, what=f"the {plan.name} dataset ({plan.duration_s():g} s at "
+                                       f"{1 / float(rig.control_period_s):g} Hz)")
+
+
 def run(args: argparse.Namespace) -> int:
     from dhcvt.acquisition.backends import make_rig
     from dhcvt.acquisition.plans import make_plan
@@ -100,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
         rig_kwargs["seed"] = args.seed
     rig = make_rig(args.backend, **rig_kwargs)
     try:
+        if not args.force:
+            require_run_space(args.out, plan, rig, parse_truth(args.truth))
         result = run_plan(
             rig, plan, args.out, progress=not args.quiet, truth_channels=parse_truth(args.truth),
             extra_meta={"acquire": {"backend": args.backend, "rig": args.rig, "seed": args.seed,

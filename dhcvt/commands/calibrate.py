@@ -30,6 +30,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None,
                         help="simulator noise seed of the replays (default: each dataset's own)")
     parser.add_argument("--quiet", action="store_true", help="no line per evaluation")
+    parser.add_argument("--force", action="store_true",
+                        help="start even when the scratch file system has less free space than a replay may need")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     if keys == ("none",):
         keys = ()
     result = calibrate_rig(args.rig, friction, datasets, compensator=compensator, keys=keys, seed=args.seed,
-                           max_nfev=args.max_evaluations,
+                           max_nfev=args.max_evaluations, check_space=not args.force,
                            log=None if args.quiet else (lambda line: print(line, flush=True)))
     rig_path, side = write_calibration(result, args.out)
     for k, c in result.calibrated.items():

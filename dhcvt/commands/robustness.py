@@ -34,6 +34,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="staircase plan option (repeatable), overriding the profile's")
     parser.add_argument("--cpa-option", action="append", metavar="KEY=VALUE",
                         help="cpa plan option (repeatable), overriding the profile's")
+    parser.add_argument("--force", action="store_true",
+                        help="start even when the file systems have less free space than the datasets may need")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="study directory; started again with the same arguments, it finishes what is missing")
 
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         args.out, compensator=args.compensator, friction=args.friction, rig=args.rig, tolerances=args.vary,
         n=args.n, seed=args.seed, distribution=args.distribution, scheduler=args.scheduler, workers=args.workers,
         keep_datasets=args.keep_datasets, staircase_options=staircase, cpa_options=cpa,
-        log=lambda line: print(line, flush=True),
+        log=lambda line: print(line, flush=True), check_space=not args.force,
     )
     s = result.summary
     print(f"pass fraction: {s['pass_fraction']:.3f} of {s['n_rigs']} rigs ({len(result.ran)} run now, "

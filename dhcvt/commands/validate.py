@@ -41,6 +41,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="also run the staircase and CPA with the ratio feedback on the measured ratio on top of "
                              "the compensator (report 6.2 rec. 1), beside the feed-forward-only runs")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--force", action="store_true",
+                        help="start even when the output file system has less free space than the datasets may need")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed, address=args.address,
         staircase_options=_options(args.staircase_option, "--staircase-option"),
         cpa_options=_options(args.cpa_option, "--cpa-option"), ratio_feedback=args.ratio_feedback,
-        progress=not args.quiet, on_run=lambda label: print(label, flush=True),
+        progress=not args.quiet, on_run=lambda label: print(label, flush=True), check_space=not args.force,
     )
     from pathlib import Path
 
