@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import errno
 import hashlib
+import math
 import os
 import signal
 import threading
@@ -167,6 +168,7 @@ class DatasetWriter:
         self.n_rows = 0
         self._fh: Any = None
         self._rows: list[tuple[Any, ...]] = []  # rows since the last flush, formatted at flush
+        self._blocks: list[Any] = []  # float blocks since the last flush (after the rows in time)
         self._n_columns = len(self.columns)
         self._hash = hashlib.sha256()
         self._last_flush_t_s: float | None = None
@@ -305,6 +307,8 @@ class DatasetWriter:
                 f"DatasetWriter({self.out_dir}): row has {len(row)} values; expected {len(self.columns)} "
                 f"for columns {list(self.columns)}"
             )
+        if self._blocks:  # keep the buffer in time order: earlier blocks become rows first
+            self._rows.extend(self._block_rows())
         self._rows.append(row if type(row) is tuple else tuple(row))
         self.n_rows += 1
         t_s = float(row[0])
@@ -317,14 +321,15 @@ class DatasetWriter:
     def append_block(self, values: Any) -> None:
         """Add a block of rows at once: ``values`` is (n_rows, n_columns), column order, ``t_s`` first.
 
-        The rows are buffered like :meth:`append`'s (counts as ints) and formatted with the
-        rest of their flush block by the ``%`` row template.
+        The block is buffered as it is (a float array) and formatted with the rest of its flush
+        block by the ``%`` row template applied once to the flat values (counts, exact integers
+        in a float, print as ``%d`` does an int), so a block costs no per-row conversion.
         """
         if self._fh is None:
             raise RuntimeError(f"DatasetWriter({self.out_dir}): append_block() before open() or after close()")
         import numpy as np
 
-        values = np.ascontiguousarray(values, dtype=np.float64)
+        values = np.array(values, dtype=np.float64, order="C")  # a copy: the caller may reuse its array
         if values.ndim != 2 or values.shape[1] != self._n_columns:
             raise ValueError(
                 f"DatasetWriter({self.out_dir}): block has shape {values.shape}; expected (n_rows, "
@@ -333,28 +338,43 @@ class DatasetWriter:
         n = values.shape[0]
         if n == 0:
             return
-        rows = values.tolist()
-        counts = self._count_columns
-        if counts:
-            for row in rows:
-                for i in counts:
-                    row[i] = int(row[i])
-        self._rows.extend(map(tuple, rows))
+        self._blocks.append(values)
         self.n_rows += n
-        t_s = rows[-1][0]
+        t_s = float(values[-1, 0])
         if self._last_flush_t_s is None:
-            self._last_flush_t_s = rows[0][0]
+            self._last_flush_t_s = float(values[0, 0])
         if t_s - self._last_flush_t_s >= self.flush_interval_s:
             self.flush()
             self._last_flush_t_s = t_s
 
-    def _format_block(self, rows: Sequence[tuple[Any, ...]]) -> str:
-        """The CSV text of ``rows``: the row template repeated, applied once to all values."""
-        n = len(rows)
+    def _block_rows(self) -> list[tuple[Any, ...]]:
+        """The buffered blocks as row tuples (counts as ints where they are finite), emptied."""
+        rows = [row for block in self._blocks for row in block.tolist()]
+        self._blocks = []
+        counts = self._count_columns
+        for row in rows:
+            for i in counts:
+                if math.isfinite(row[i]):
+                    row[i] = int(row[i])
+        return list(map(tuple, rows))
+
+    def _block_text(self, n: int) -> str:
+        """The row template repeated ``n`` times (kept for the next block of the same length)."""
         if self._block_template_n != n:
             self._block_template = self._template * n
             self._block_template_n = n
-        return self._block_template % tuple(chain.from_iterable(rows))
+        return self._block_template
+
+    def _format_block(self, rows: Sequence[tuple[Any, ...]]) -> str:
+        """The CSV text of ``rows``: the row template repeated, applied once to all values."""
+        return self._block_text(len(rows)) % tuple(chain.from_iterable(rows))
+
+    def _format_arrays(self, blocks: Sequence[Any]) -> str:
+        """The CSV text of float blocks: the row template repeated, applied once to the flat values."""
+        import numpy as np
+
+        values = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+        return self._block_text(values.shape[0]) % tuple(values.ravel().tolist())
 
     def flush(self) -> None:
         """Format the buffered rows and hand them to the OS (one ``write`` of whole lines).
@@ -371,24 +391,28 @@ class DatasetWriter:
             rows kept) and no further rows are written; :meth:`close` closes the dataset
             ``aborted``.
         """
-        if self._fh is None or not self._rows:
+        if self._fh is None or not (self._rows or self._blocks):
             return
         if self._storage_error is not None:  # stopped writing at the first failed write
             self.n_rows = self._n_rows_written
-            self._rows = []
+            self._rows, self._blocks = [], []
             raise self._storage_error
         # Format first, then drop the rows from the buffer and write: an interrupt
         # (KeyboardInterrupt from SIGINT/SIGTERM) while formatting leaves every row buffered
         # for close(); only the write itself can be cut short, as with any write.
-        rows = self._rows
+        rows, blocks = self._rows, self._blocks
         try:
-            chunk = self._format_block(rows).encode("utf-8")
+            text = self._format_block(rows) if rows else ""
+            if blocks:
+                text += self._format_arrays(blocks)
+            chunk = text.encode("utf-8")
         except (TypeError, ValueError, OverflowError):
+            rows = rows + self._block_rows()
             text, bad, error = self._format_until_bad(rows)
             self._rows = []
             self.n_rows -= len(rows) - bad
             if text:
-                self._write_rows(text.encode("utf-8"), rows[:bad])
+                self._write_rows(text.encode("utf-8"), len(rows[:bad]), rows[0][0], rows[bad - 1][0])
             first_row = self.n_rows + 1  # 1-based data row of the culprit
             raise ValueError(
                 f"DatasetWriter({self.out_dir}): data row {first_row} {rows[bad]!r} cannot be written with "
@@ -397,9 +421,12 @@ class DatasetWriter:
             ) from None
         # Dropping the rows from the buffer and writing them is one step for a signal: an
         # interrupt between the two would lose a whole block that meta.json still counts.
+        n = len(rows) + sum(len(b) for b in blocks)
+        t_first = rows[0][0] if rows else blocks[0][0, 0]
+        t_last = blocks[-1][-1, 0] if blocks else rows[-1][0]
         with _signals_deferred():
-            self._rows = []
-            self._write_rows(chunk, rows)
+            self._rows, self._blocks = [], []
+            self._write_rows(chunk, n, t_first, t_last)
 
     def _format_until_bad(self, rows: Sequence[tuple[Any, ...]]) -> tuple[str, int, str]:
         """Text of the rows before the first unformattable one, its index and the error text."""
@@ -420,27 +447,29 @@ class DatasetWriter:
         self._hash.update(chunk)
         self._bytes_written += len(chunk)
 
-    def _write_rows(self, chunk: bytes, rows: Sequence[tuple[Any, ...]]) -> None:
-        """Write the text ``chunk`` of ``rows``; a failed write becomes the writer's storage error."""
+    def _write_rows(self, chunk: bytes, n: int, t_first: float, t_last: float) -> None:
+        """Write the text ``chunk`` of ``n`` rows (``t_s`` from ``t_first`` to ``t_last``).
+
+        A failed write becomes the writer's storage error (see :meth:`flush`).
+        """
         try:
             self._write_bytes(chunk)
         except OSError as exc:
-            self._storage_error = self._write_failed(exc, rows)
+            self._storage_error = self._write_failed(exc, n, float(t_first), float(t_last))
             raise self._storage_error from None
-        self._n_rows_written += len(rows)
-        self._last_written_t_s = float(rows[-1][0])
+        self._n_rows_written += n
+        self._last_written_t_s = float(t_last)
 
-    def _write_failed(self, exc: OSError, rows: Sequence[tuple[Any, ...]]) -> DatasetWriteError:
+    def _write_failed(self, exc: OSError, n: int, t_first: float, t_last: float) -> DatasetWriteError:
         """Cut ``data.csv`` back to its last complete line, stop writing, name the fault."""
         try:  # a partial write leaves part of a line; ftruncate needs no free space
             os.ftruncate(self._fh.fileno(), self._bytes_written)
         except OSError:
             self._cut_failed = True
         self.n_rows = self._n_rows_written
-        self._rows = []
+        self._rows, self._blocks = [], []
         first = self._n_rows_written + 1
-        writing = (f"writing data rows {first}-{first + len(rows) - 1} "
-                   f"(t_s {float(rows[0][0]):.6g}-{float(rows[-1][0]):.6g} s)")
+        writing = f"writing data rows {first}-{first + n - 1} (t_s {t_first:.6g}-{t_last:.6g} s)"
         self._fault = (exc, writing, self._kept_text())
         return self._fault_error()
 

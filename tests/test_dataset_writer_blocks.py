@@ -58,3 +58,35 @@ def test_unformattable_row_keeps_the_rows_before_it(tmp_path, rng):
     assert "data row 8" in ds.reason
     assert ds.meta["n_rows"] == 7
     np.testing.assert_array_equal(ds.data["flywheel_counts"].to_numpy(), [r[1] for r in rows[:7]])
+
+
+def test_blocks_and_rows_in_any_mix_give_the_row_by_row_text(tmp_path, rng):
+    # append_block keeps its float array and formats it flat at the flush; the text must be the
+    # format's row template applied row by row, whatever the mix of blocks and single rows
+    rows = _rows(rng, 3000)
+    with DatasetWriter(tmp_path / "d", COLS, experiment="t", parameters={}, encoders=ENC) as w:
+        i = 0
+        while i < len(rows):
+            n = int(rng.integers(1, 400))
+            if rng.uniform() < 0.3:
+                for row in rows[i:i + n]:
+                    w.append(row)
+            else:
+                w.append_block(np.array(rows[i:i + n], dtype=float))
+            i += n
+    template = row_template(COLS)
+    expected = ",".join(COLS) + "\n" + "".join(template % row for row in rows)
+    assert (tmp_path / "d" / "data.csv").read_text() == expected
+    assert read_dataset(tmp_path / "d").meta["n_rows"] == 3000
+
+
+def test_a_non_finite_count_in_a_block_keeps_the_rows_before_it(tmp_path, rng):
+    values = np.array(_rows(rng, 100), dtype=float)
+    values[42, 2] = np.nan  # load_counts of data row 43
+    w = DatasetWriter(tmp_path / "d", COLS, experiment="t", parameters={}, encoders=ENC).open()
+    w.append_block(values)
+    with pytest.raises(ValueError, match=r"data row 43 .* 57 rows after it were dropped"):
+        w.close("complete")
+    ds = read_dataset(tmp_path / "d")
+    assert ds.status == "aborted" and ds.meta["n_rows"] == 42
+    np.testing.assert_array_equal(ds.data["load_counts"].to_numpy(), values[:42, 2])
