@@ -135,7 +135,8 @@ def _close_after_error(writer: DatasetWriter, reason: str, exc: BaseException,
         if not isinstance(exc, DatasetWriteError):
             return None
         fault = exc
-    return DatasetWriteError(f"{fault}; {safe_note}", path=fault.path, errno=fault.errno, rows_kept=fault.rows_kept)
+    return DatasetWriteError(f"{fault}; {safe_note}", path=fault.path, errno=fault.errno,
+                             rows_kept=fault.rows_kept)
 
 
 def _safe_note(safe_error: str | None, what: str) -> str:

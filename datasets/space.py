@@ -105,9 +105,9 @@ def require_free_space(path: str | os.PathLike[str], need_bytes: int, *, what: s
     if free < need_bytes:
         where = os.fspath(path)
         raise InsufficientSpaceError(
-            f"{where}: {what} needs up to {_size_text(need_bytes)} but its file system has {_size_text(free)} "
-            "free; refused before the run started (nothing written, the rig not moved); free space or choose "
-            "another output directory, or give --force to start anyway",
+            f"{where}: {what} needs up to {_size_text(need_bytes)} but its file system has "
+            f"{_size_text(free)} free; refused before the run started (nothing written, the rig not "
+            "moved); free space or choose another output directory, or give --force to start anyway",
             path=where, rows_kept=None,
         )
 

@@ -15,8 +15,9 @@ condition rather than as a system message.
 >>> import errno
 >>> err = storage_error(OSError(errno.EROFS, "Read-only file system"), "/ro/run",
 ...                     writing="creating the dataset directory", kept="nothing was written")
->>> print(err)
-/ro/run: the file system is read-only (EROFS) while creating the dataset directory; nothing was written; choose an output directory on a writable file system (or remount it read-write)
+>>> print(err)  # doctest: +NORMALIZE_WHITESPACE
+/ro/run: the file system is read-only (EROFS) while creating the dataset directory; nothing was
+written; choose an output directory on a writable file system (or remount it read-write)
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ _CONDITIONS: dict[int, tuple[str, str]] = {
     _errno.EROFS: ("the file system is read-only", _WRITABLE),
     _errno.EIO: ("the disk reported an input/output error",
                  "check the disk and its connection (the kernel log names the device), then run again"),
-    _errno.EACCES: ("permission denied: this user may not write there", "choose a directory this user may write to"),
+    _errno.EACCES: ("permission denied: this user may not write there",
+                    "choose a directory this user may write to"),
     _errno.EPERM: ("the operation is not permitted there", "choose a directory this user may write to"),
     _errno.ENOTDIR: ("a part of the path is a file, not a directory", "choose another output directory"),
     _errno.EEXIST: ("the path exists and is not a directory", "choose a new output directory"),
@@ -111,10 +113,12 @@ def make_directory(path: str | os.PathLike[str], *, what: str) -> None:
     >>> import tempfile, pathlib
     >>> blocker = pathlib.Path(tempfile.mkdtemp()) / "a-file"
     >>> _ = blocker.write_text("x")
-    >>> make_directory(blocker / "out", what="the output directory")  # doctest: +ELLIPSIS
+    >>> make_directory(blocker / "out", what="the output")  # doctest: +ELLIPSIS +NORMALIZE_WHITESPACE
     Traceback (most recent call last):
     ...
-    dhcvt.datasets.errors.DatasetWriteError: .../a-file/out: a part of the path is a file, not a directory (ENOTDIR) while creating the output directory; nothing was written; choose another output directory
+    dhcvt.datasets.errors.DatasetWriteError: .../a-file/out: a part of the path is a file, not a
+    directory (ENOTDIR) while creating the output; nothing was written; choose another output
+    directory
     """
     target = os.fspath(path)
     if os.path.exists(target) and not os.path.isdir(target):

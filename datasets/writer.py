@@ -477,7 +477,8 @@ class DatasetWriter:
         """The named error of the first failed write, with what the dataset keeps now."""
         assert self._fault is not None
         exc, writing, kept = self._fault
-        return storage_error(exc, self.out_dir / DATA_FILE, writing=writing, kept=kept + kept_suffix, todo=todo,
+        return storage_error(exc, self.out_dir / DATA_FILE, writing=writing, kept=kept + kept_suffix,
+                             todo=todo,
                              rows_kept=self._n_rows_written)
 
     def _kept_text(self) -> str:
@@ -490,10 +491,11 @@ class DatasetWriter:
         try:
             os.fsync(self._fh.fileno())
         except OSError as exc:
-            if exc.errno in (errno.EIO, errno.ENOSPC, errno.EDQUOT, errno.EROFS) and self._storage_error is None:
+            refused = exc.errno in (errno.EIO, errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+            if refused and self._storage_error is None:
                 self._fault = (exc, f"making {DATA_FILE} durable (fsync)",
-                               f"{self._n_rows_written} rows were handed to the operating system, which may not "
-                               "have stored them all")
+                               f"{self._n_rows_written} rows were handed to the operating system, "
+                               "which may not have stored them all")
                 self._storage_error = self._fault_error()
 
     def close(self, status: str = STATUS_COMPLETE, reason: str | None = None) -> dict[str, Any]:
@@ -609,7 +611,8 @@ class DatasetWriter:
             " and the last line may be partial" if self._cut_failed else "")
         todo = recover_hint(self.out_dir)
         if failure is not None:
-            closing = f" but closing {META_FILE} failed too" + (f" ({describe(exc)[0]})" if exc is not None else "")
+            closing = f" but closing {META_FILE} failed too" + (
+                f" ({describe(exc)[0]})" if exc is not None else "")
             return self._fault_error(f" in {DATA_FILE},{closing}: {still}", todo=todo)
         assert exc is not None
         return storage_error(exc, self.out_dir / META_FILE, writing=f"closing {META_FILE}",

@@ -109,9 +109,11 @@ def _write_json(path: Path, doc: Any) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise storage_error(exc, path, writing="writing a study document",
-                            kept="the results written before it are kept (the study resumes from them)",
-                            todo="free space or make the directory writable, then run the same command again") from None
+        raise storage_error(
+            exc, path, writing="writing a study document",
+            kept="the results written before it are kept (the study resumes from them)",
+            todo="free space or make the directory writable, then run the same command again",
+        ) from None
 
 
 # --- one rig: the task a worker runs --------------------------------------------------------

@@ -250,7 +250,7 @@ def planned_validation_bytes(
     truth_keys: Sequence[str] = (),
     counter_bits: int = 32,
 ) -> int:
-    """Most bytes the datasets of ``runs`` can take together (:func:`acquisition.run_loop.planned_dataset_bytes`)."""
+    """Most bytes the datasets of ``runs`` take together (``run_loop.planned_dataset_bytes`` each)."""
     from dhcvt.acquisition.plans import make_plan
     from dhcvt.acquisition.run_loop import planned_dataset_bytes
 
