@@ -55,6 +55,7 @@ import numpy as np
 import pandas as pd
 
 from dhcvt.datasets.errors import DatasetError
+from dhcvt.datasets.storage import make_directory, recover_hint, storage_error
 
 # --------------------------------------------------------------------------------------------
 # Format constants (shared with acquisition.dataset_writer)
@@ -270,6 +271,41 @@ def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> None:
     fsync_directory(path.parent)
 
 
+def write_closing_meta(directory: str | os.PathLike[str], meta: Mapping[str, Any]) -> None:
+    """The closing ``meta.json``: written in place into the writer's reserve, renamed over ``meta.json``.
+
+    The reserve's (``META_RESERVE_FILE``) bytes were allocated when the writer opened, so on a
+    full disk overwriting them needs no new space, and the rename is atomic. Without a (large
+    enough) reserve, or if writing into it fails, :func:`write_json_atomic` (a new temporary
+    file) is the fallback, and the reserve is removed.
+
+    Raises
+    ------
+    OSError
+        Neither way worked; ``meta.json`` is unchanged.
+    """
+    directory = Path(directory)
+    meta_path, reserve = directory / META_FILE, directory / META_RESERVE_FILE
+    data = json_text(meta).encode("utf-8")
+    try:
+        with open(reserve, "r+b") as fh:
+            fits = len(data) <= os.fstat(fh.fileno()).st_size
+            if fits:
+                fh.write(data)
+                fh.truncate(len(data))
+                fh.flush()
+                os.fsync(fh.fileno())
+        if fits:
+            os.replace(reserve, meta_path)
+            fsync_directory(directory)
+            return
+    except OSError:
+        pass  # no reserve, or it failed: a new temporary file may still work
+    write_json_atomic(meta_path, meta)
+    with contextlib.suppress(OSError):
+        reserve.unlink()
+
+
 def fsync_directory(directory: str | os.PathLike[str]) -> None:
     """Make a rename in ``directory`` durable where the platform allows it (never raises)."""
     try:
@@ -433,8 +469,6 @@ def write_dataset(
     for row in zip(*cols):
         buf.write(template % row)
     raw = buf.getvalue().encode("utf-8")
-    with open(path / DATA_FILE, "wb") as fh:
-        fh.write(raw)
     meta.update(
         status=status,
         reason=reason,
@@ -442,7 +476,17 @@ def write_dataset(
         n_rows=int(len(data)),
         data_sha256=hashlib.sha256(raw).hexdigest(),
     )
-    write_json_atomic(path / META_FILE, meta)
+    target = path / DATA_FILE
+    try:
+        with open(target, "wb") as fh:
+            fh.write(raw)
+        target = path / META_FILE
+        write_json_atomic(target, meta)
+    except OSError as exc:
+        with contextlib.suppress(OSError):  # no data.csv without its meta.json
+            (path / DATA_FILE).unlink()
+        raise storage_error(exc, target, writing=f"writing the dataset ({len(data)} rows)",
+                            kept="nothing was kept") from None
     return meta
 
 
@@ -451,7 +495,7 @@ def _prepare_directory(path: Path) -> None:
         raise FileExistsError(f"{path}: exists and is not a directory; expected a new dataset directory")
     if (path / META_FILE).exists() or (path / DATA_FILE).exists():
         raise FileExistsError(f"{path}: already holds a dataset; choose a new output directory")
-    path.mkdir(parents=True, exist_ok=True)
+    make_directory(path, what="the dataset directory")
 
 
 # --------------------------------------------------------------------------------------------
@@ -894,6 +938,18 @@ def recover_dataset(
     kept = _complete_lines(raw)
     if not kept:
         kept = header_line(meta["columns"]).encode("utf-8")
+    try:
+        return _close_recovered(path, meta, raw, kept, reason)
+    except OSError as exc:
+        raise storage_error(exc, path, writing="recovering the dataset",
+                            kept=f"its rows are still in {DATA_FILE} and {META_FILE} still says 'running'",
+                            todo=recover_hint(path)) from None
+
+
+def _close_recovered(path: Path, meta: dict[str, Any], raw: bytes, kept: bytes,
+                     reason: str | None) -> dict[str, Any]:
+    """Cut ``data.csv`` to ``kept`` and write the recovered ``meta.json`` (see :func:`recover_dataset`)."""
+    data_path = path / DATA_FILE
     if kept != raw:
         with open(data_path, "r+b" if data_path.exists() else "wb") as fh:
             if raw.startswith(kept):
@@ -918,9 +974,7 @@ def recover_dataset(
         data_sha256=hashlib.sha256(kept).hexdigest(),
         recovered_time_utc=utc_now_iso(),
     )
-    write_json_atomic(path / META_FILE, meta)
-    with contextlib.suppress(OSError):  # the killed writer's room for its final meta.json
-        (path / META_RESERVE_FILE).unlink()
+    write_closing_meta(path, meta)  # into the killed writer's reserve where there is one
     return meta
 
 
@@ -956,6 +1010,7 @@ __all__ = [
     "software_provenance",
     "validate_columns",
     "write_dataset",
+    "write_closing_meta",
     "write_json_atomic",
     "fsync_directory",
     "writer_alive",

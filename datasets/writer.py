@@ -59,13 +59,13 @@ from dhcvt.datasets.dataset import (
     STATUS_ABORTED,
     STATUS_COMPLETE,
     STATUS_RUNNING,
-    fsync_directory,
     header_line,
     json_text,
     new_meta,
     row_template,
     utc_now_iso,
     validate_columns,
+    write_closing_meta,
     write_json_atomic,
 )
 from dhcvt.datasets.errors import DatasetWriteError
@@ -565,7 +565,7 @@ class DatasetWriter:
         if self._cut_failed:
             raise self._not_closed(failure, None)
         try:
-            self._write_final_meta(meta)
+            write_closing_meta(self.out_dir, meta)
         except OSError as exc:
             raise self._not_closed(failure, exc) from None
         if failure is not None:
@@ -573,37 +573,6 @@ class DatasetWriter:
         if flush_error is not None:
             raise flush_error
         return meta
-
-    def _write_final_meta(self, meta: Mapping[str, Any]) -> None:
-        """The final ``meta.json``: written in place into the reserve, renamed over ``meta.json``.
-
-        The reserve's bytes were allocated at open, so on a full disk overwriting them needs no
-        new space; the rename is atomic. Without a (large enough) reserve, or if writing into it
-        fails, :func:`write_json_atomic` (a new temporary file) is the fallback.
-        """
-        meta_path, reserve = self.out_dir / META_FILE, self.out_dir / META_RESERVE_FILE
-        data = json_text(meta).encode("utf-8")
-        try:
-            with open(reserve, "r+b") as fh:
-                if len(data) <= os.fstat(fh.fileno()).st_size:
-                    fh.write(data)
-                    fh.truncate(len(data))
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                    fits = True
-                else:
-                    fits = False
-            if fits:
-                os.replace(reserve, meta_path)
-                fsync_directory(self.out_dir)
-                return
-        except OSError:
-            pass  # no reserve, or it failed: a new temporary file may still work
-        write_json_atomic(meta_path, meta)
-        try:
-            reserve.unlink()
-        except OSError:
-            pass
 
     def _not_closed(self, failure: DatasetWriteError | None, exc: OSError | None) -> DatasetWriteError:
         """The error of a dataset whose final ``meta.json`` could not be written (still 'running')."""
