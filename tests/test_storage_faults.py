@@ -14,6 +14,7 @@ refuses the remount, so a file system gone read-only mid-run is the injected ERO
 from __future__ import annotations
 
 import errno
+import json
 import os
 from pathlib import Path
 
@@ -241,3 +242,36 @@ def test_remote_write_failure_stops_the_target_and_says_why(small_disk, monkeypa
     stats = status["stats"]
     assert stats["faults"] == 0 and stats["underrun_periods"] == 0 and status["fault_log"] == []
     assert n <= stats["periods_executed"] < 2401
+
+
+@pytest.fixture(scope="module")
+def short_sweep(sim_dataset):
+    """A short sweep dataset for the calibration, recorded before any small disk exists."""
+    return sim_dataset("sweep", seed=4, truth=(), ratio_min=-1.0, ratio_max=1.0, rate_per_s=1.0, settle_s=0.5)
+
+
+def test_robustness_and_calibrate_are_refused_before_any_run(tmp_path, short_sweep, small_disk, monkeypatch,
+                                                             capsys):
+    where, _ = small_disk
+    ran = []
+    monkeypatch.setattr("dhcvt.validation.robustness._local_results", lambda *a, **k: ran.append(a) or [])
+    comp = Path(__file__).parent / "golden" / "compensator_v1_pi.json"
+    code = main(["robustness", str(comp), "--rig", "as-built", "--vary", "reconfiguration.gearbox_backlash_rad=±10%",
+                 "--n", "2", "--keep-datasets", "--quick", "--out", str(where / "study")])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and ran == [] and "InsufficientSpaceError" in err and "--force" in err
+
+    sweep = short_sweep
+    friction = tmp_path / "friction.json"
+    friction.write_text(json.dumps({
+        "format": "dhcvt-friction",
+        "input": {"coulomb_torque_Nm": 0.41, "viscous_Nm_s_per_rad": 0.005},
+        "output": {"coulomb_torque_Nm": 0.2, "viscous_Nm_s_per_rad": 0.001},
+    }))
+    monkeypatch.setattr("tempfile.tempdir", str(where))  # the replays' scratch directory is the small disk
+    code = main(["calibrate", "--rig", "as-built", str(friction), str(sweep), "--out", str(tmp_path / "rig.toml"),
+                 "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and "largest replayed dataset" in err and "--force" in err
+    assert [p.name for p in where.iterdir()] == ["study"]  # no replay was started there
+    assert not (tmp_path / "rig.toml").exists()
