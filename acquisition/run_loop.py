@@ -17,7 +17,10 @@ SIGTERM while the loop runs in the main thread) or on any exception, the loop ca
 ``rig.enter_safe_state()`` **first** (drive off, reconfiguration motor unpowered), and only then
 closes the dataset with status ``aborted`` and the reason. A trip returns a :class:`RunResult`;
 an interrupt or an exception is re-raised after the dataset is closed. A run that completes
-also ends in the safe state.
+also ends in the safe state. A write the host's storage refuses (disk full, I/O error, file
+system read-only) is a :class:`~dhcvt.datasets.errors.DatasetWriteError` from the writer: the
+rig (or the target: the host stops streaming) is made safe first, the dataset is closed
+``aborted`` with the rows kept, and the error raised names them and what was done to the rig.
 """
 
 from __future__ import annotations
@@ -332,6 +335,10 @@ def run_plan(
     ------
     KeyboardInterrupt
         Re-raised after the safe state and closing the dataset ``aborted``.
+    DatasetWriteError
+        Writing the dataset failed (:mod:`dhcvt.datasets.storage`): raised after the safe state
+        and closing the dataset ``aborted``, naming the rows kept (or, if even the closing
+        ``meta.json`` could not be written, the ``dhcvt datasets recover`` command).
     Exception
         Any error of the rig or the plan, re-raised likewise.
     """

@@ -342,12 +342,12 @@ def run_validation(
     datasets: dict[str, str] = {}
     statuses: dict[str, str] = {}
     for index, run in enumerate(chosen):
-        if on_run is not None:
-            on_run(run.label)
         rig_obj = make_rig(backend, rig=rig, seed=seed, address=address)
         try:
             if check_space and index == 0:
                 _require_validation_space(out, chosen, rig_obj, truth_channels)
+            if on_run is not None:
+                on_run(run.label)
             plan = make_plan(run.plan, **dict(run.options))
             path = out / "datasets" / run.label
             truth = truth_channels

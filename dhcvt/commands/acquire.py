@@ -30,6 +30,9 @@ def _plans_epilog() -> str:
         "give them as --option KEY=VALUE, e.g. --option speeds_rad_per_s=30,20.",
         "On an interlock trip, Ctrl-C or an error the rig is put in its safe state first",
         "(drive off, reconfiguration motor unpowered), then the dataset is closed 'aborted'.",
+        "A write the disk refuses (full, read-only, I/O error) ends the run the same way; the",
+        "message names the dataset and the rows kept. A run whose dataset may not fit on the",
+        "output file system is refused before it starts (--force starts it anyway).",
     ]
     return "\n".join(lines)
 
