@@ -69,7 +69,7 @@ from dhcvt.datasets.dataset import (
     write_json_atomic,
 )
 from dhcvt.datasets.errors import DatasetWriteError
-from dhcvt.datasets.storage import describe, recover_hint, storage_error
+from dhcvt.datasets.storage import describe, make_directory, recover_hint, storage_error
 
 #: Default flush interval in s of run time (the task requires at most 0.5 s).
 FLUSH_INTERVAL_DEFAULT_S = 0.25
@@ -195,13 +195,10 @@ class DatasetWriter:
                 f"DatasetWriter: flush_interval_s must be in (0, 0.5] s of run time, got {self.flush_interval_s!r}"
             )
         validate_columns(self.columns, where=str(self.out_dir / DATA_FILE))
-        if self.out_dir.exists() and not self.out_dir.is_dir():
-            raise DatasetWriteError(
-                f"{self.out_dir}: the path exists and is a file, not a directory; nothing was written; "
-                "expected a new dataset directory: choose another output directory", path=str(self.out_dir))
         if (self.out_dir / META_FILE).exists() or (self.out_dir / DATA_FILE).exists():
             raise FileExistsError(f"{self.out_dir}: already holds a dataset; choose a new output directory")
-        created = self._make_directory()
+        created = not self.out_dir.is_dir()
+        make_directory(self.out_dir, what="the dataset directory")  # a file there is a named error
         options = dict(self.meta_options)
         options.setdefault("backend", "unknown")
         self.meta = new_meta(
@@ -237,16 +234,6 @@ class DatasetWriter:
                     self.close(STATUS_ABORTED, reason)
             raise
         return self
-
-    def _make_directory(self) -> bool:
-        """Create the dataset directory (and parents); True if it did not exist before."""
-        existed = self.out_dir.is_dir()
-        try:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise storage_error(exc, self.out_dir, writing="creating the dataset directory",
-                                kept="nothing was written") from None
-        return not existed
 
     def _reserve_meta_room(self) -> None:
         """Pre-allocate the reserve the final ``meta.json`` is written into (real bytes, not a hole)."""
