@@ -1,5 +1,5 @@
-/* dhcvt target-side control, one period (see dhcvt_target.h). Written once, by hand, from
- * dhcvt/acquisition/target/kernel.py: same operations in the same order. */
+/* dhcvt target-side control, one period (see dhcvt_target.h). Written from the Python definition
+ * dhcvt/acquisition/target/reference.py: the same operations in the same order. */
 #include <math.h>
 #include "dhcvt_target.h"
 
@@ -7,6 +7,7 @@
 #define CF s->cf
 #define KI k->ki
 #define KF k->kf
+
 
 void dhcvt_target_init(dhcvt_target_state *s)
 {
@@ -33,7 +34,7 @@ static int64_t floor_mod(int64_t a, int64_t m)
 }
 
 /* EncoderTriple.update for channel j: unwrap, then the steady-state Kalman filter. */
-static void encoder(dhcvt_target_state *s, const dhcvt_target_constants *k, int j, int64_t raw,
+static void encoder(dhcvt_target_state *s, const dhcvt_config *k, int j, int64_t raw,
                     double *angle_out, double *omega_out)
 {
     int64_t mod = KI[2 * j], half = KI[2 * j + 1], count, offset;
@@ -65,7 +66,7 @@ static void encoder(dhcvt_target_state *s, const dhcvt_target_constants *k, int 
 }
 
 /* RatioController._track_values, gains at kf[o]. */
-static double ratio_controller(dhcvt_target_state *s, const dhcvt_target_constants *k, int o, double cmd,
+static double ratio_controller(dhcvt_target_state *s, const dhcvt_config *k, int o, double cmd,
                                double th_m, double phi, int *saturated)
 {
     double dt = KF[o + DHCVT_RC_DT], kp = KF[o + DHCVT_RC_KP];
@@ -111,7 +112,7 @@ static double ratio_controller(dhcvt_target_state *s, const dhcvt_target_constan
 
 /* RatioFeedback.step: the correction of the desired sphere angle, rad (clamping anti-windup,
  * hold below the minimum flywheel speed or without FLAG_RATIO_FEEDBACK). */
-static double ratio_feedback(dhcvt_target_state *s, const dhcvt_target_constants *k, double phi, double w_f,
+static double ratio_feedback(dhcvt_target_state *s, const dhcvt_config *k, double phi, double w_f,
                              double w_l, int active, double X, double rfr2)
 {
     double ref = CF[DHCVT_CF_FB_REF], integral, limit = KF[DHCVT_KF_FB_LIMIT], e, kp_e, candidate, u;
@@ -136,7 +137,7 @@ static double ratio_feedback(dhcvt_target_state *s, const dhcvt_target_constants
 static double min2(double a, double b) { return b < a ? b : a; } /* Python min(a, b) */
 static double max2(double a, double b) { return b > a ? b : a; } /* Python max(a, b) */
 
-void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, const dhcvt_setpoint *sp,
+void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp,
                        int64_t fc, int64_t lc, int64_t mc, dhcvt_sample *out)
 {
     double th_f, w_f, th_l, w_l, th_m, w_m;
@@ -167,7 +168,7 @@ void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, c
         CI[DHCVT_CI_RC_STARTED] = 0;
         CF[DHCVT_CF_FB_INT] = 0.0;
         CF[DHCVT_CF_FB_REF] = NAN;
-        if (KI[DHCVT_KI_COMP_KIND] != 0) dhcvt_comp_reset(&s->comp, th_m); /* virgin at rest */
+        if (KI[DHCVT_KI_COMP_KIND] != 0) dhcvt_comp_reset(&k->comp, &s->comp, th_m); /* virgin at rest */
     }
     load_from_start = th_l - CF[DHCVT_CF_TH_L0];
     if (safe) {
@@ -248,7 +249,7 @@ void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, c
         if (KI[DHCVT_KI_HAS_FB] != 0)
             phi = phi + ratio_feedback(s, k, phi, w_f, w_l, (flags & 4) != 0 && CI[DHCVT_CI_COMP_CLAMPED] == 0, X, rfr2);
         if (comp_on) {
-            cmd = dhcvt_comp_step(&s->comp, phi);
+            cmd = dhcvt_comp_step(&k->comp, &s->comp, phi);
             clamped = s->comp.clamped != 0;
         } else {
             cmd = (phi - KF[DHCVT_KF_PHI0]) * KF[DHCVT_KF_N];
@@ -324,3 +325,39 @@ void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, c
     out->load_angle_from_start_rad = load_from_start;
     out->ratio_measured = measured;
 }
+
+static int64_t floor_mod_counts(double count, int64_t m)
+{
+    return floor_mod((int64_t)count, m);
+}
+
+int64_t dhcvt_run_recorded(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp,
+                           const int64_t *counts, int64_t n, dhcvt_sample *out)
+{
+    int64_t i;
+    for (i = 0; i < n; ++i)
+        dhcvt_target_step(s, k, sp + i, counts[3 * i], counts[3 * i + 1], counts[3 * i + 2], out + i);
+    return n;
+}
+
+int64_t dhcvt_run_sim(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp, int64_t n,
+                      dhcvt_sample *out, dhcvt_physics_fn physics, double *context, double *obs, int32_t stop_on_fault)
+{
+    int64_t i;
+    int j;
+    for (i = 0; i < n; ++i) {
+        int64_t was_safe = s->ci[DHCVT_CI_SAFE];
+        int64_t fc = floor_mod_counts(obs[0], KI[0]), lc = floor_mod_counts(obs[1], KI[2]);
+        int64_t mc = floor_mod_counts(obs[2], KI[4]);
+        for (j = 0; j < 20; ++j) out[i].truth[j] = obs[3 + j];
+        dhcvt_target_step(s, k, sp + i, fc, lc, mc, out + i);
+        if (!physics(context, out[i].motor_torque_Nm, out[i].drive_torque_Nm, i, obs)) return -(i + 1);
+        if (stop_on_fault && was_safe == 0 && s->ci[DHCVT_CI_SAFE] != 0) return i + 1;
+    }
+    return n;
+}
+
+int64_t dhcvt_sizeof_state(void) { return (int64_t)sizeof(dhcvt_target_state); }
+int64_t dhcvt_sizeof_config(void) { return (int64_t)sizeof(dhcvt_config); }
+int64_t dhcvt_sizeof_setpoint(void) { return (int64_t)sizeof(dhcvt_setpoint); }
+int64_t dhcvt_sizeof_sample(void) { return (int64_t)sizeof(dhcvt_sample); }

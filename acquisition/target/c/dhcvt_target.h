@@ -4,8 +4,10 @@
  * dhcvt.acquisition.target.reference (servo PD eq. 2.5, torque abstraction eq. 4.2, ratio
  * controller after Bonilla 2016 with the hysteresis compensator hook, the optional ratio
  * feedback on the measured ratio (report 6.2 rec. 1) and the gravity and friction feed-forwards, the hand drill's push-only PI, the input motor's friction
- * feed-forward, the target-side interlocks), in the order of dhcvt.acquisition.target.kernel.
- * Constants use the flat layout of that kernel (dhcvt_target_layout.h, generated from it).
+ * feed-forward, the target-side interlocks), in the order of dhcvt.acquisition.target.reference.
+ * Configured at run time: the constants and the compensator come from a packed layout
+ * (dhcvt_layout.h; offsets in dhcvt_target_layout.h, generated from
+ * dhcvt.acquisition.target.layout), so one compiled step runs every configuration.
  * The row structs have the byte layout of the numpy dtypes SETPOINT_DTYPE and SAMPLE_DTYPE.
  * Compile with -ffp-contract=off and without -ffast-math to match the Python step.
  */
@@ -14,7 +16,8 @@
 
 #include <stdint.h>
 #include "dhcvt_target_layout.h"
-#include "dhcvt_comp.h"
+#include "dhcvt_compensator.h"
+#include "dhcvt_layout.h"
 
 typedef struct {
     int64_t period;
@@ -33,11 +36,6 @@ typedef struct {
 } dhcvt_sample;
 
 typedef struct {
-    int64_t ki[DHCVT_N_KI];
-    double kf[DHCVT_N_KF];
-} dhcvt_target_constants;
-
-typedef struct {
     int64_t ci[DHCVT_N_CI];
     double cf[DHCVT_N_CF];
     dhcvt_comp_state comp;
@@ -48,10 +46,32 @@ void dhcvt_target_init(dhcvt_target_state *s);
 
 /* One period: raw counters at its start and its set-point -> the sample row (truth left as is).
  * Writes the motor torque and the drive torque to apply over the period into out. */
-void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_target_constants *k, const dhcvt_setpoint *sp,
+void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp,
                        int64_t flywheel_counts, int64_t load_counts, int64_t motor_counts, dhcvt_sample *out);
 
 /* Safe state now: drive off, motor holds its angle with the safe torque bound. */
 void dhcvt_target_enter_safe_state(dhcvt_target_state *s, int64_t fault_code);
+
+/* The simulator's physics over one period under the commanded torques: advances its state
+ * (context), writes the next observation into obs (3 pre-modulo counts, then the 20 truth
+ * values), returns 0 when the state became non-finite. */
+typedef int32_t (*dhcvt_physics_fn)(double *context, double motor_torque_Nm, double drive_torque_Nm,
+                                    int64_t row, double *obs);
+
+/* The step over recorded raw counters (n rows of 3 int64); truth left as given. Returns n. */
+int64_t dhcvt_run_recorded(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp,
+                           const int64_t *counts, int64_t n, dhcvt_sample *out);
+
+/* Software in the loop: per row the step on the counters of obs, then physics under its torques.
+ * Returns the rows run (ends at the row whose interlock tripped with stop_on_fault), or -(row+1)
+ * when the physics became non-finite in that row. */
+int64_t dhcvt_run_sim(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp, int64_t n,
+                      dhcvt_sample *out, dhcvt_physics_fn physics, double *context, double *obs,
+                      int32_t stop_on_fault);
+
+int64_t dhcvt_sizeof_state(void);
+int64_t dhcvt_sizeof_config(void);
+int64_t dhcvt_sizeof_setpoint(void);
+int64_t dhcvt_sizeof_sample(void);
 
 #endif /* DHCVT_TARGET_H */

@@ -1,0 +1,230 @@
+"""The compiled control step, loaded in process: build on first use, cache, call through ctypes.
+
+The per-period control has one readable definition (:mod:`acquisition.target.reference`) and one
+compiled artefact: the portable C99 of ``c/`` (``dhcvt_target.c`` the step, ``dhcvt_compensator.c``
+every hysteresis family and its inverse, ``dhcvt_layout.c`` the layout check), configured at run
+time from a packed layout (:mod:`acquisition.target.layout`). The simulator runs that C step in
+process (:class:`acquisition.target.sim_target.SimTarget`), the C target on its hardware.
+
+Build, the way scientific Python packages build C on first use: the system compiler (``$CC``, else
+``cc``) compiles the sources with ``-std=c99 -O2 -ffp-contract=off -fPIC -shared`` (no fast-math:
+the step rounds as the Python reference does) into a shared library in a cache directory
+(``$DHCVT_CACHE_DIR``, else ``$XDG_CACHE_HOME/dhcvt`` or ``~/.cache/dhcvt``), named by the sha256
+of the sources, the generated layout header and the flags; later runs load it without compiling.
+Without a compiler :func:`library` raises :class:`CompilerNotFoundError`, whose message says what
+to install; the simulator then runs the Python reference step (correct, slower).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dhcvt.acquisition.target import layout as L
+from dhcvt.acquisition.target.blocks import SAMPLE_DTYPE, SETPOINT_DTYPE, BlockError
+
+#: The C sources of the step (``c/``), compiled into one shared library.
+SOURCES = ("dhcvt_target.c", "dhcvt_compensator.c", "dhcvt_layout.c")
+HEADERS = ("dhcvt_target.h", "dhcvt_compensator.h", "dhcvt_layout.h")
+CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared")
+_REASON_BYTES = 512
+
+
+class CompilerNotFoundError(RuntimeError):
+    """No C compiler: the compiled step cannot be built (the message says what to install)."""
+
+
+class LayoutError(BlockError):
+    """A layout the C validator refused (the message is its one-line reason)."""
+
+
+def source_files() -> dict[str, str]:
+    """Every file the build needs: the shipped sources and the generated layout header."""
+    folder = resources.files("dhcvt.acquisition.target") / "c"
+    files = {name: (folder / name).read_text(encoding="utf-8") for name in SOURCES + HEADERS}
+    files["dhcvt_target_layout.h"] = L.layout_header()
+    return files
+
+
+def cache_dir() -> Path:
+    """Where the built library is kept (module docstring)."""
+    env = os.environ.get("DHCVT_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "dhcvt"
+
+
+def find_compiler() -> str | None:
+    """``$CC`` if set, else the first of cc, gcc, clang on the PATH (None: no compiler)."""
+    env = os.environ.get("CC")
+    if env:
+        return env
+    for name in ("cc", "gcc", "clang"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def build(directory: Path | None = None) -> Path:
+    """The shared library's path, compiling it if the cache has no build of these sources."""
+    files = source_files()
+    compiler = find_compiler()
+    key = hashlib.sha256()
+    for name in sorted(files):
+        key.update(name.encode() + b"\0" + files[name].encode() + b"\0")
+    key.update(" ".join(CFLAGS).encode())
+    suffix = ".dll" if sys.platform == "win32" else ".so"
+    target_dir = cache_dir() if directory is None else Path(directory)
+    path = target_dir / f"dhcvt_control_{key.hexdigest()[:20]}{suffix}"
+    if path.exists():
+        return path
+    if compiler is None:
+        raise CompilerNotFoundError(
+            "no C compiler found ($CC, cc, gcc or clang): install one (on Debian/Ubuntu: apt install gcc; "
+            "on macOS: xcode-select --install) to run the compiled control step")
+    target_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="dhcvt-build-") as tmp:
+        for name, text in files.items():
+            Path(tmp, name).write_text(text, encoding="utf-8")
+        out = Path(tmp, path.name)
+        cmd = [compiler, *CFLAGS, "-I", tmp, *(os.path.join(tmp, s) for s in SOURCES), "-o", str(out), "-lm"]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        except OSError as exc:
+            raise CompilerNotFoundError(f"C compiler {compiler!r} could not run ({exc}): install a C compiler "
+                                        "(on Debian/Ubuntu: apt install gcc)") from None
+        if done.returncode != 0:
+            raise RuntimeError(f"building the C control step failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
+        os.replace(out, path)  # atomic: a concurrent build of the same sources writes the same bytes
+    return path
+
+
+_i64, _p = ctypes.c_int64, ctypes.c_void_p
+
+
+@lru_cache(maxsize=1)
+def library() -> ctypes.CDLL:
+    """The loaded shared library (built on first use; :class:`CompilerNotFoundError` without a compiler)."""
+    lib = ctypes.CDLL(str(build()))
+    for name in ("dhcvt_sizeof_state", "dhcvt_sizeof_config", "dhcvt_sizeof_setpoint", "dhcvt_sizeof_sample"):
+        getattr(lib, name).restype = _i64
+        getattr(lib, name).argtypes = []
+    lib.dhcvt_layout_check.restype = ctypes.c_int
+    lib.dhcvt_layout_check.argtypes = [_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t]
+    lib.dhcvt_layout_load.restype = ctypes.c_int
+    lib.dhcvt_layout_load.argtypes = [_p, ctypes.c_size_t, _p, ctypes.c_char_p, ctypes.c_size_t]
+    lib.dhcvt_target_init.restype = None
+    lib.dhcvt_target_init.argtypes = [_p]
+    lib.dhcvt_target_enter_safe_state.restype = None
+    lib.dhcvt_target_enter_safe_state.argtypes = [_p, _i64]
+    lib.dhcvt_run_recorded.restype = _i64
+    lib.dhcvt_run_recorded.argtypes = [_p, _p, _p, _p, _i64, _p]
+    lib.dhcvt_run_sim.restype = _i64
+    lib.dhcvt_run_sim.argtypes = [_p, _p, _p, _i64, _p, _p, _p, _p, ctypes.c_int32]
+    if lib.dhcvt_sizeof_setpoint() != SETPOINT_DTYPE.itemsize or lib.dhcvt_sizeof_sample() != SAMPLE_DTYPE.itemsize:
+        raise RuntimeError("the C control step's row structs differ from SETPOINT_DTYPE/SAMPLE_DTYPE in size")
+    return lib
+
+
+def available() -> bool:
+    """Whether the compiled step can be loaded here (a compiler, or a cached build)."""
+    try:
+        library()
+    except CompilerNotFoundError:
+        return False
+    return True
+
+
+def _aligned(n_bytes: int) -> np.ndarray:
+    return np.zeros(max(1, (int(n_bytes) + 7) // 8), dtype=np.float64)
+
+
+def check_layout(layout: bytes) -> str | None:
+    """The C validator's one-line reason for refusing ``layout`` (None: it can run)."""
+    lib = library()
+    buf = _aligned(len(layout))
+    buf.view(np.uint8)[: len(layout)] = np.frombuffer(layout, dtype=np.uint8)
+    reason = ctypes.create_string_buffer(_REASON_BYTES)
+    rc = lib.dhcvt_layout_check(buf.ctypes.data, len(layout), reason, _REASON_BYTES)
+    return None if rc == 0 else reason.value.decode("utf-8", "replace")
+
+
+class CStep:
+    """The compiled step configured from one layout, with its state (one :class:`ReferenceControl`'s worth).
+
+    Parameters
+    ----------
+    layout : bytes
+        :func:`acquisition.target.layout.pack_documents`. Refused with :class:`LayoutError` (the
+        C validator's reason) when it cannot run.
+    """
+
+    def __init__(self, layout: bytes) -> None:
+        lib = self._lib = library()
+        self.layout = bytes(layout)
+        self.layout_sha256 = L.layout_hash(self.layout)
+        self._layout = _aligned(len(self.layout))
+        self._layout.view(np.uint8)[: len(self.layout)] = np.frombuffer(self.layout, dtype=np.uint8)
+        self._config = _aligned(lib.dhcvt_sizeof_config())
+        reason = ctypes.create_string_buffer(_REASON_BYTES)
+        if lib.dhcvt_layout_load(self._layout.ctypes.data, len(self.layout), self._config.ctypes.data, reason,
+                                 _REASON_BYTES) != 0:
+            raise LayoutError(reason.value.decode("utf-8", "replace"))
+        self._state = _aligned(lib.dhcvt_sizeof_state())
+        #: Views of the state's integer and float arrays (offsets: acquisition.target.layout CI_*, CF_*).
+        self.ci = self._state.view(np.int64)[: L.N_CI]
+        self.cf = self._state[L.N_CI: L.N_CI + L.N_CF]
+        self.reset()
+
+    @property
+    def state_address(self) -> int:
+        return int(self._state.ctypes.data)
+
+    @property
+    def config_address(self) -> int:
+        return int(self._config.ctypes.data)
+
+    def reset(self) -> None:
+        """Back to before period 0."""
+        self._lib.dhcvt_target_init(self._state.ctypes.data)
+
+    def enter_safe_state(self, fault_code: int) -> None:
+        self._lib.dhcvt_target_enter_safe_state(self._state.ctypes.data, int(fault_code))
+
+    def run_recorded(self, setpoints: np.ndarray, counts: np.ndarray) -> np.ndarray:
+        """The step over recorded set-points and raw counters (n, 3): a sample block (truth NaN)."""
+        sp = np.ascontiguousarray(setpoints, dtype=SETPOINT_DTYPE)
+        c = np.ascontiguousarray(counts, dtype=np.int64)
+        if c.shape != (sp.shape[0], 3):
+            raise BlockError(f"run_recorded: counts must have shape ({sp.shape[0]}, 3), got {c.shape}")
+        out = np.zeros(sp.shape[0], dtype=SAMPLE_DTYPE)
+        for name in SAMPLE_DTYPE.names:
+            if name.startswith("truth_"):
+                out[name] = np.nan
+        self._lib.dhcvt_run_recorded(self._state.ctypes.data, self._config.ctypes.data, sp.ctypes.data,
+                                     c.ctypes.data, sp.shape[0], out.ctypes.data)
+        return out
+
+    def run_sim(self, setpoints: np.ndarray, out: np.ndarray, physics: Any, context: np.ndarray, obs: np.ndarray,
+                stop_on_fault: bool) -> int:
+        """:c:func:`dhcvt_run_sim` with the physics callback address ``physics`` (see ``c/dhcvt_target.h``)."""
+        return int(self._lib.dhcvt_run_sim(self._state.ctypes.data, self._config.ctypes.data, setpoints.ctypes.data,
+                                           setpoints.shape[0], out.ctypes.data, int(physics), context.ctypes.data,
+                                           obs.ctypes.data, 1 if stop_on_fault else 0))
+
+
+__all__ = ["CFLAGS", "CStep", "CompilerNotFoundError", "LayoutError", "SOURCES", "available", "build", "cache_dir",
+           "check_layout", "find_compiler", "library", "source_files"]
