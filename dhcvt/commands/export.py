@@ -6,9 +6,10 @@ inputs, double *outarr, int outputs, int major)``, ``Initialize``/``Terminate``;
 only when ``major`` is 1) and the SIDOPS lines that call it (:mod:`hysteresis.codegen_20sim`);
 with ``--friction`` the input-friction feed-forward of ``dhcvt fit friction`` is its second output.
 ``--target-c DIR``: the whole target-side control (servo, torque abstraction, ratio controller with
-this compensator, drill and input-motor friction feed-forward, interlocks) as portable C99 with the
-compensator, the friction document (``--friction``) and the rig's control parameters (``--rig``)
-baked in, plus a replay tool (:mod:`acquisition.target.cexport`); the build line is printed.
+any compensator, drill and input-motor friction feed-forward, interlocks) as portable C99, the same
+C the simulator runs, with this compensator, the friction document (``--friction``) and the rig's
+control parameters (``--rig``) packed into ``dhcvt_layout.bin``, which the step loads and checks at
+run time, plus a replay tool (:mod:`acquisition.target.cexport`); the build line is printed.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def register(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--20sim", metavar="DIR", dest="sim20_dir",
                         help="directory for the 20-sim static DLL sources and <prefix>.sidops")
     parser.add_argument("--target-c", metavar="DIR", dest="target_dir",
-                        help="directory for the target-side control in C with the documents baked in")
+                        help="directory for the target-side control in C and the documents packed into its layout file")
     parser.add_argument("--friction", metavar="FRICTION.json",
                         help="--20sim / --target-c: friction (dhcvt fit friction) for the input-motor feed-forward")
     parser.add_argument("--friction-fraction", type=float, default=1.0,
