@@ -194,6 +194,15 @@ def _new_writer(out_dir: Any, columns: Sequence[str], plan: Plan, rig: Rig, desc
     )
 
 
+def _record_control_step(writer: DatasetWriter, target: Any) -> None:
+    """Provenance of the control that ran, once the target is configured: which step (the compiled C
+    step or the Python reference) and the sha256 of the layout and documents *the target* reports
+    (its START echo for a remote target), into ``meta.json`` ``rig.control_step``."""
+    step = getattr(target, "control_step", None)
+    if isinstance(step, Mapping) and writer.meta is not None:
+        writer.meta["rig"]["control_step"] = dict(step)
+
+
 class _SigtermAsInterrupt:
     """Turn SIGTERM into ``KeyboardInterrupt`` while the loop runs (main thread only)."""
 
@@ -514,6 +523,7 @@ def _run_stream(
                 writer.append_block(values)
                 if not math.isfinite(first_t_s):
                     first_t_s = float(values[0, 0])
+                    _record_control_step(writer, target)
                 last_t_s = float(values[-1, 0])
                 logged_periods += n
                 last = samples[-1]

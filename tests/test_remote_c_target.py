@@ -2,9 +2,9 @@
 protocol v2 on loopback by the Python host.
 
 It speaks the same protocol as ``serve-sim`` with the set-point and sample layouts of
-``acquisition.target.blocks``, runs its reference control (report servo form on the motor angle,
-ratio set-points through the nominal map) against its loopback hardware stub, and applies the
-same fault reactions. Every test is bounded in time (a few seconds of target time).
+``acquisition.target.blocks``, runs the one compiled control step (``acquisition/target/c``) configured
+from the layout the host uploads, against its loopback hardware stub, and applies the same fault
+reactions. Every test is bounded in time (a few seconds of target time).
 """
 
 from __future__ import annotations
@@ -26,23 +26,30 @@ from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.target.blocks import (
     MODE_LOAD_ANGLE, MODE_MOTOR_ANGLE, MODE_RATIO, SAMPLE_DTYPE, SETPOINT_DTYPE, setpoint_block,
 )
+from dhcvt.acquisition.target.cexport import reference_target_command, write_target_c
 from dhcvt.acquisition.target.documents import control_document
+from dhcvt.acquisition.target.executor import TargetDocuments
 
-C_DIR = Path(__file__).resolve().parents[1] / "acquisition" / "remote" / "c_target"
-SOURCES = ["dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "control_minimal.c", "hal_loopback.c"]
 CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler on this system")
 
 
-@pytest.fixture(scope="module")
-def binary(tmp_path_factory):
-    out = tmp_path_factory.mktemp("c_target") / "dhcvt_reference_target"
-    cmd = [CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-o", str(out),
-           *(str(C_DIR / s) for s in SOURCES), "-lm"]
+def build_reference_target(directory: Path) -> Path:
+    """The C reference target: endpoint, loopback stub and the one control step (no documents in it)."""
+    step = directory / "step"
+    write_target_c(step, TargetDocuments(control=control_document(load_rig_params("as-built"))))
+    (step / "dhcvt_layout.bin").unlink()  # the binary is built without any configuration
+    out = directory / "dhcvt_reference_target"
+    cmd = reference_target_command(step, str(out), CC) + ["-Wall", "-Wextra", "-pedantic", "-Werror"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     return out
+
+
+@pytest.fixture(scope="module")
+def binary(tmp_path_factory):
+    return build_reference_target(tmp_path_factory.mktemp("c_target"))
 
 
 @pytest.fixture
@@ -70,6 +77,11 @@ def c_target(binary):
 @pytest.fixture(scope="module")
 def control_doc():
     return json.dumps(control_document(load_rig_params("as-built"))).encode()
+
+
+@pytest.fixture(scope="module")
+def documents():
+    return TargetDocuments(control=control_document(load_rig_params("as-built")))
 
 
 def motor_ratio_plan(n):
@@ -101,12 +113,11 @@ def test_upload_is_acknowledged_with_the_documents_sha256(c_target, control_doc)
 
 
 @pytest.mark.parametrize("mode", ["real-time", "as-fast-as-asked"])
-def test_c_target_completes_a_plan_with_every_sample(c_target, control_doc, mode):
+def test_c_target_completes_a_plan_with_every_sample(c_target, documents, mode):
     sp = motor_ratio_plan(3000)
     args = () if mode == "real-time" else ("--as-fast-as-asked",)
     with RemoteTarget(c_target(*args)) as target:
-        target.upload_document("control", control_doc)
-        target.start()
+        target.configure(documents)
         t0 = time.monotonic()
         samples = stream_setpoints(target, sp)
         wall_s = time.monotonic() - t0
@@ -123,7 +134,7 @@ def test_c_target_completes_a_plan_with_every_sample(c_target, control_doc, mode
     assert abs(angle[-1] - cmd[-1]) < 0.05
 
 
-def test_c_target_with_5_percent_loss_both_ways_loses_no_sample(c_target, control_doc):
+def test_c_target_with_5_percent_loss_both_ways_loses_no_sample(c_target, documents):
     sp = motor_ratio_plan(2000)
     address = c_target()
     host, port = address.split(":")
@@ -131,8 +142,7 @@ def test_c_target_with_5_percent_loss_both_ways_loses_no_sample(c_target, contro
                        down=FaultRule(drop_probability=0.05, seed=6)).start()
     try:
         with RemoteTarget(proxy.address_text) as target:
-            target.upload_document("control", control_doc)
-            target.start()
+            target.configure(documents)
             samples = stream_setpoints(target, sp)
             resent = target.link_stats["setpoint_resent"]
             st = target.status()
@@ -142,23 +152,14 @@ def test_c_target_with_5_percent_loss_both_ways_loses_no_sample(c_target, contro
     assert resent > 0 and st["stats"]["telemetry_resent"] > 0
 
 
-def test_c_target_fault_reactions(c_target, control_doc):
+def test_c_target_fault_reactions(c_target, documents):
     with RemoteTarget(c_target()) as target:
-        # no control document: START refused, document fault
-        with pytest.raises(TargetFaultError, match="no control document uploaded") as info:
+        # no layout: START refused, document fault
+        with pytest.raises(TargetFaultError, match="no layout uploaded") as info:
             target.start()
         assert info.value.fault == "document"
-        target.upload_document("control", control_doc)
-        # a mode the reference control cannot follow: command fault, samples up to it kept
-        sp = motor_ratio_plan(1200)
-        sp["control_mode"][700:] = MODE_LOAD_ANGLE
-        target.start()
-        got = []
-        with pytest.raises(TargetFaultError, match="control_mode 3 at period 700 needs the full target-side"):
-            stream_setpoints(target, sp, on_samples=got.append)
-        assert np.array_equal(np.concatenate(got)["period"], np.arange(701))
+        target.configure(documents)
         # underrun: the host stops sending after 600 periods
-        target.start()
         target.submit(motor_ratio_plan(600))
         rows = []
         deadline = time.monotonic() + 5.0
@@ -180,33 +181,12 @@ def test_version_1_hello_is_refused(c_target):
     assert P.PROTOCOL_VERSION == 2
 
 
-@pytest.fixture(scope="module")
-def exported_binary(tmp_path_factory):
-    """The reference target built with the exported target-side control (documents baked in)."""
-    from dhcvt.acquisition.target.cexport import write_target_c
-    from dhcvt.acquisition.target.executor import TargetDocuments
-
-    work = tmp_path_factory.mktemp("c_export")
-    documents = TargetDocuments(control=control_document(load_rig_params("as-built")))
-    write_target_c(work / "control", documents)
-    out = work / "dhcvt_reference_target"
-    d = work / "control"
-    cmd = [CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-O2", "-ffp-contract=off", "-DDHCVT_TARGET_CONTROL",
-           "-I", str(d), *(str(C_DIR / s) for s in ("dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c",
-                                                   "control_target.c", "hal_loopback.c")),
-           *(str(d / s) for s in ("dhcvt_target.c", "dhcvt_target_params.c", "dhcvt_comp.c")), "-o", str(out), "-lm"]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    return out, documents
-
-
-def test_c_target_with_the_exported_control_equals_the_python_step(exported_binary):
-    """The endpoint runs the exported control step on its stub rig; the Python step on the recorded
-    counters and set-points gives the same sample rows (the target-side control is one definition)."""
+def test_c_target_equals_the_python_step(binary, documents):
+    """The endpoint runs the one control step, configured from the uploaded layout, on its stub rig;
+    the Python step on the recorded counters and set-points gives the same sample rows."""
     from dhcvt.acquisition.target.blocks import DRIVE_OFF
     from dhcvt.acquisition.target.reference import run_recorded
 
-    binary, documents = exported_binary
     proc = subprocess.Popen([str(binary), "--port", "0", "--once"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
@@ -218,10 +198,9 @@ def test_c_target_with_the_exported_control_equals_the_python_step(exported_bina
         sp["ratio_ref"] = 1.0
         sp["ref_blend"] = np.minimum(1.0, np.arange(n) / 1500.0)
         with RemoteTarget(address) as target:
-            target.upload_document("control", json.dumps(documents.control))
-            target.start()
+            target.configure(documents)
             samples = stream_setpoints(target, sp)
-            assert "exported target-side control" in target.describe()["target"]["control"]
+            assert "configured from the uploaded layout" in target.describe()["target"]["control"]
     finally:
         proc.terminate()
         proc.wait(5)
@@ -233,46 +212,88 @@ def test_c_target_with_the_exported_control_equals_the_python_step(exported_bina
     assert abs(samples["ratio_desired"][-1] - 1.0) < 1e-9  # the ratio set-point was followed to its end
 
 
-RATIO_TEST = {"init_time_s": "0.5", "step_ratios": "1,0", "hold_s": "0.3", "ramp_rates_per_s": "2",
-              "ramp_ratio_min": "-1.5", "ramp_ratio_max": "1.5"}
+def _bad_layouts(layout: bytes) -> dict[str, bytes]:
+    """An unknown family, a wrong schema, a NaN weight: what the target must refuse at START."""
+    import struct
+
+    from dhcvt.acquisition.target import layout as L
+
+    def with_header(**fields):
+        h = L.header_fields(layout)
+        h.update(fields)
+        return struct.pack("<8s8I", *(h[k] for k in ("magic", "schema", "total_bytes", "n_ki", "n_kf", "family",
+                                                      "inverse", "n_channels", "n_envelope"))) + layout[40:]
+
+    n = L.header_fields(layout)["n_channels"]
+    w0 = 40 + 8 * (L.N_KI + L.N_KF) + 8 * 8 + 8 * 3 * n  # the first weight (P row 3)
+    return {"unknown model family 7": with_header(family=7),
+            "schema version 3; this target runs schema version 1": with_header(schema=3),
+            "channel 0 weight is nan": layout[:w0] + struct.pack("<d", float("nan")) + layout[w0 + 8:]}
 
 
-def test_c_target_completes_a_plan_from_the_command_line(tmp_path):
-    """``dhcvt acquire ratio-test --backend remote`` against the C reference target built with the plan's
-    exported control: the plan completes, one row per target period."""
-    from dhcvt.acquisition.interlocks import InterlockLimits
-    from dhcvt.acquisition.plan import RigInfo
-    from dhcvt.acquisition.plans import make_plan
-    from dhcvt.acquisition.target.cexport import write_target_c
-    from dhcvt.cli import main
-    from dhcvt.datasets.dataset import read_dataset
+def test_c_target_refuses_a_layout_it_cannot_run_at_start_and_stays_safe(c_target, tmp_path):
+    from dhcvt.acquisition.target.layout import pack_documents
+
+    from test_target_model_families import family_compensator
+    from test_target_control import _cpa_plan
 
     params = load_rig_params("as-built")
-    documents = make_plan("ratio-test", **RATIO_TEST).begin(
-        RigInfo(control_period_s=params.control_period_s, encoders=params.encoders, parameters=params),
-        InterlockLimits.from_rig_params(params))
-    d = tmp_path / "control"
-    write_target_c(d, documents)
-    binary = tmp_path / "dhcvt_reference_target"
-    cmd = [CC, "-std=c99", "-O2", "-ffp-contract=off", "-DDHCVT_TARGET_CONTROL", "-I", str(d),
-           *(str(C_DIR / s) for s in ("dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "control_target.c",
-                                      "hal_loopback.c")),
-           *(str(d / s) for s in ("dhcvt_target.c", "dhcvt_target_params.c", "dhcvt_comp.c")), "-o", str(binary), "-lm"]
-    subprocess.run(cmd, check=True, capture_output=True, timeout=120)
-    proc = subprocess.Popen([str(binary), "--port", "0", "--once", "--as-fast-as-asked"], stdout=subprocess.PIPE,
+    from dhcvt.acquisition.plan import RigInfo
+
+    docs = _cpa_plan(family_compensator("modified"), motion_time_s=0.2).begin(
+        RigInfo(params.control_period_s, params.encoders, params))
+    with RemoteTarget(c_target()) as target:
+        for expected, bad in _bad_layouts(pack_documents(docs)).items():
+            target.upload_document("control", json.dumps(docs.control))
+            target.upload_document("layout", bad)
+            with pytest.raises(TargetFaultError, match=expected.replace("(", r"\(")) as info:
+                target.start()
+            assert info.value.fault == "document" and "\n" not in str(info.value)
+            st = target.status()
+            # the rig never left its safe state: not running, no period executed
+            assert st["state"] == "fault" and st["stats"]["periods_executed"] == 0
+
+
+def test_one_c_target_runs_cpa_with_compensator_a_then_b_and_each_dataset_records_the_echo(binary, tmp_path):
+    """One binary, started once: a CPA plan with a KP Preisach compensator, then with a generalized
+    PI one, over the Python host (``dhcvt acquire --backend remote``); each dataset records the
+    sha256 the target echoed at START for the layout and every document it ran."""
+    from dhcvt.acquisition.plan import RigInfo
+    from dhcvt.acquisition.plans import make_plan
+    from dhcvt.acquisition.target.layout import layout_hash, pack_documents
+    from dhcvt.cli import main
+    from dhcvt.datasets.dataset import read_dataset
+    from dhcvt.hysteresis.io import save_compensator
+
+    from test_target_model_families import family_compensator
+
+    params = load_rig_params("as-built")
+    proc = subprocess.Popen([str(binary), "--port", "0", "--as-fast-as-asked"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
         address = proc.stdout.readline().split("listening on ")[1].split()[0]
-        out = tmp_path / "ratio-test"
-        options = [x for k, v in RATIO_TEST.items() for x in ("--option", f"{k}={v}")]
-        assert main(["acquire", "ratio-test", "--backend", "remote", "--address", address, "--out", str(out),
-                     "--quiet", *options]) == 0
+        echoes = []
+        for kind in ("preisach", "generalized"):
+            comp_path = tmp_path / f"{kind}.json"
+            inv = family_compensator(kind).inverse
+            save_compensator(comp_path, inv.forward, input_name="motor_angle_rad", input_unit="rad",
+                             output_name="sphere_angle_rad", output_unit="rad", valid_input_range=inv.valid_input_range)
+            out = tmp_path / f"cpa-{kind}"
+            options = ["--option", f"compensator={comp_path}", "--option", "motion_time_s=0.5"]
+            assert main(["acquire", "cpa", "--backend", "remote", "--address", address, "--out", str(out), "--quiet",
+                         *options]) == 0
+            ds = read_dataset(out)
+            assert ds.status == "complete"
+            step = ds.meta["rig"]["control_step"]
+            docs = make_plan("cpa", compensator=str(comp_path), motion_time_s=0.5).begin(
+                RigInfo(params.control_period_s, params.encoders, params))
+            # the echo is the hash of what the target holds: the packing of exactly these documents
+            assert step["runs"] == "target" and step["layout_sha256"] == layout_hash(pack_documents(docs))
+            assert step["documents_sha256"]["compensator"] == hashlib.sha256(
+                json.dumps(docs.compensator, allow_nan=False).encode()).hexdigest()
+            echoes.append(step["layout_sha256"])
+        assert echoes[0] != echoes[1]
+        assert proc.poll() is None  # the same process ran both
     finally:
         proc.terminate()
         proc.wait(5)
-    ds = read_dataset(out)
-    t = ds.data["t_s"].to_numpy()
-    assert ds.status == "complete" and ds.meta["rig"]["backend"] == "remote"
-    assert len(t) == round(make_plan("ratio-test", **RATIO_TEST).duration_s() * 1000) + 1
-    assert (np.abs(np.diff(t) - 0.001) < 1e-9).all()
-    assert not any(c.startswith("truth_") for c in ds.data.columns)  # a hardware target has no truth

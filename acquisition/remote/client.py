@@ -510,6 +510,8 @@ class RemoteTarget:
             raise RigError(f"RemoteTarget: target {self._address} rejected START: {ack.info['error']}")
         self._reset_run(int(ack.info.get("period", 0)))
         self._running = True
+        echoed = ack.info.get("documents")
+        self._echoed_documents = dict(echoed) if isinstance(echoed, dict) else None
         return self._k0
 
     def configure(self, documents: Any) -> int:
@@ -529,10 +531,26 @@ class RemoteTarget:
                 raise InvalidParameterError(
                     f"RemoteTarget.configure: the {name!r} model is a Python object without a JSON {doc_key} "
                     f"document; a remote target only receives documents (export it with `dhcvt fit ...` first)")
+        from dhcvt.acquisition.target.executor import TargetDocuments
+        from dhcvt.acquisition.target.layout import pack_documents
+
         for kind in ("control", "compensator", "friction"):
             doc = docs.get(kind)
             self.upload_document(kind, b"" if doc is None else json.dumps(doc, allow_nan=False).encode("utf-8"))
+        # the same documents packed into the control step's layout: what the target validates and runs
+        self.upload_document("layout", pack_documents(TargetDocuments.from_dict(docs)))
         return self.start()
+
+    @property
+    def control_step(self) -> dict[str, Any]:
+        """What the target said it runs: the sha256 of each document it loaded at START, as it echoed
+        them (``{"runs": "target", "documents_sha256": {...}, "layout_sha256": ...}``; the dataset
+        records this, not what the host sent)."""
+        echoed = getattr(self, "_echoed_documents", None)
+        if echoed is None:
+            return {"runs": "target", "documents_sha256": None, "layout_sha256": None,
+                    "note": "the target echoed no document hashes at START"}
+        return {"runs": "target", "documents_sha256": dict(echoed), "layout_sha256": echoed.get("layout")}
 
     def target(self) -> "RemoteTarget":
         """The set-point stream target of this backend (itself; ``SimRig.target()`` builds one)."""

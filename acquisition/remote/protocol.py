@@ -111,7 +111,8 @@ REJECT_NAMES = {REJECT_LATE: "late", REJECT_WINDOW: "beyond window", REJECT_MALF
 DOC_COMPENSATOR = 1
 DOC_FRICTION = 2
 DOC_CONTROL = 3
-DOC_KINDS = {"compensator": DOC_COMPENSATOR, "friction": DOC_FRICTION, "control": DOC_CONTROL}
+DOC_LAYOUT = 4  # the documents packed into the control step's binary layout (acquisition.target.layout)
+DOC_KINDS = {"compensator": DOC_COMPENSATOR, "friction": DOC_FRICTION, "control": DOC_CONTROL, "layout": DOC_LAYOUT}
 DOC_NAMES = {v: k for k, v in DOC_KINDS.items()}
 
 _ACK = struct.Struct("!BBHI")  # request type, state, fault code, JSON length

@@ -106,6 +106,20 @@ class _Session:
         self.uploads: dict[int, bytearray] = {}
 
 
+def _layout_problem(layout: bytes) -> str | None:
+    """The compiled step's validator's reason for refusing an uploaded layout (None: it can run).
+
+    Without a C compiler the executor runs the Python reference step from the JSON documents (which
+    it checks itself) and the layout is not what runs: nothing to validate here.
+    """
+    from dhcvt.acquisition.target import cstep
+
+    try:
+        return cstep.check_layout(layout)
+    except cstep.CompilerNotFoundError:
+        return None
+
+
 class TargetServer:
     """Serve a target executor over protocol version 2 (one client session at a time).
 
@@ -631,17 +645,27 @@ class TargetServer:
         parsed: dict[str, Any] = {}
         problem = None
         for kind, (raw, _) in sorted(self.documents.items()):
+            if kind == "layout":  # binary: validated by the compiled step's own checker below
+                continue
             try:
                 parsed[kind] = json.loads(raw.decode("utf-8"))
             except (UnicodeDecodeError, ValueError) as exc:
                 problem = f"document {kind!r} is not UTF-8 JSON ({exc})"
                 break
+        layout = self.documents.get("layout")
+        if problem is None and layout is not None:
+            problem = _layout_problem(layout[0])
         if problem is None:
             try:
                 docs = parsed if self._documents_builder is None else self._documents_builder(parsed)
                 s.executor.configure(docs)
             except Exception as exc:  # noqa: BLE001 - an invalid document: safe state, reported
                 problem = f"{type(exc).__name__}: {exc}"
+        running = getattr(s.executor, "control_step", None)
+        if problem is None and layout is not None and isinstance(running, dict) and running.get("layout_sha256"):
+            if running["layout_sha256"] != layout[1]:
+                problem = (f"layout: the uploaded layout (sha256 {layout[1][:12]}…) is not the packing of the uploaded "
+                           f"documents ({running['layout_sha256'][:12]}…)")
         if problem is not None:
             self._trip(s, P.FAULT_DOCUMENT, f"document: invalid parameter document: {problem}; target in its safe "
                                             "state")
@@ -660,7 +684,8 @@ class TargetServer:
             s.fault_period = -1
             s.state = P.STATE_RUNNING
             s.last_rx = time.monotonic()
-        return self._ack(s, P.MSG_START, seq, period=k0, lookahead_periods=s.lookahead)
+        echoed = {kind: digest for kind, (_, digest) in self.documents.items()}
+        return self._ack(s, P.MSG_START, seq, period=k0, lookahead_periods=s.lookahead, documents=echoed)
 
     def _on_upload(self, s: _Session, seq: int, up: P.UploadBody) -> bytes:
         kind = P.DOC_NAMES.get(up.kind)

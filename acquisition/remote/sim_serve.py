@@ -2,9 +2,12 @@
 
 What ``dhcvt serve-sim`` runs. Every session (HELLO) gets a fresh ``SimTarget`` with the served
 rig and seed, exactly as ``--backend sim`` builds it in process, so the target-side control is the
-same compiled code on both paths. The uploaded documents (``control``, ``compensator``,
+same compiled C step on both paths. The uploaded documents (``control``, ``compensator``,
 ``friction``: JSON) become the target's :class:`~acquisition.target.executor.TargetDocuments` at
-START; a missing control document or an invalid one is a ``document`` fault.
+START; the uploaded ``layout`` (the same documents packed by the host) is checked first by the C
+step's validator and must be the packing of those documents. A missing control document, an
+invalid one or a refused layout is a ``document`` fault; the START reply echoes the sha256 of every
+document loaded.
 """
 
 from __future__ import annotations
@@ -50,6 +53,11 @@ class ServedSimTarget:
 
     def configure(self, documents: Any) -> None:
         self._target.configure(documents)
+
+    @property
+    def control_step(self) -> dict[str, Any]:
+        """What runs the control (the compiled C step and the sha256 of its layout; SimTarget.control_step)."""
+        return self._target.control_step
 
     def run_block(self, setpoints: np.ndarray) -> np.ndarray:
         return self._target.run_block(setpoints)

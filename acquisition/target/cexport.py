@@ -69,6 +69,24 @@ def build_command(directory: str | os.PathLike[str], output: str, compiler: str 
     return [compiler, "-std=c99", "-O2", "-ffp-contract=off", "-I", d, *sources, "-o", output, "-lm"]
 
 
+#: The C reference target's own files (``acquisition/remote/c_target/``), built with the step's sources.
+REFERENCE_TARGET_SOURCES = ("dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "control_target.c", "hal_loopback.c")
+
+
+def reference_target_command(step_directory: str | os.PathLike[str], output: str, compiler: str = "cc") -> list[str]:
+    """The compiler command line of the C reference target: its endpoint, wire, loopback hardware stub
+    and ``control_target.c`` with the step's sources from :func:`write_target_c` (one binary, any
+    configuration: the layout is uploaded at START)."""
+    from importlib import resources
+
+    d = os.fspath(step_directory)
+    c_target = resources.files("dhcvt.acquisition.remote") / "c_target"
+    own = [str(c_target / n) for n in REFERENCE_TARGET_SOURCES]
+    step = [os.path.join(d, n) for n in SOURCES]
+    return [compiler, "-std=c99", "-O2", "-ffp-contract=off", "-I", d, "-I", str(c_target), *own, *step, "-o", output,
+            "-lm"]
+
+
 def replay(executable: str, layout_path: str, setpoints: np.ndarray, counts: np.ndarray, workdir: str) -> np.ndarray:
     """Run the C replay tool on a layout file and recorded set-points and counters; return its sample rows.
 
@@ -89,4 +107,4 @@ def replay(executable: str, layout_path: str, setpoints: np.ndarray, counts: np.
     return np.fromfile(out_path, dtype=SAMPLE_DTYPE)
 
 
-__all__ = ["LAYOUT_FILE", "build_command", "generate_target_c", "replay", "write_target_c"]
+__all__ = ["LAYOUT_FILE", "REFERENCE_TARGET_SOURCES", "build_command", "reference_target_command", "generate_target_c", "replay", "write_target_c"]

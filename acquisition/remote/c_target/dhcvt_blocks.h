@@ -15,26 +15,8 @@ enum { DRIVE_OFF = 0, DRIVE_TORQUE = 1, DRIVE_SPEED = 2, DRIVE_FRICTION_FF = 3 }
 #define SAMPLE_STATUS_SATURATED 2
 #define N_TRUTH 20
 
-#ifdef DHCVT_TARGET_CONTROL
-/* built with the exported target-side control: its row structs (the same layouts) */
+/* the row structs of the one control step (the same layouts) */
 #include "dhcvt_target.h"
-#else
-typedef struct {
-    int64_t period;
-    int32_t control_mode, drive_mode, flags, phase_index;
-    double motor_angle_ref_rad, ratio_ref, ref_blend, load_angle_ref_rad, load_accel_ref_rad_per_s2;
-    double drive_torque_Nm, flywheel_speed_ref_rad_per_s;
-} dhcvt_setpoint;
-
-typedef struct {
-    int64_t period, flywheel_counts, load_counts, motor_counts;
-    int32_t control_mode, drive_mode, phase_index, status;
-    double motor_torque_Nm, drive_torque_Nm, motor_angle_cmd_rad, ratio_desired, load_angle_ref_rad;
-    double servo_torque_Nm, flywheel_velocity_est_rad_per_s, load_velocity_est_rad_per_s;
-    double motor_velocity_est_rad_per_s, motor_angle_rad, load_angle_from_start_rad, ratio_measured;
-    double truth[N_TRUTH]; /* NaN: a real rig (and this stub) has no truth channels */
-} dhcvt_sample;
-#endif
 
 typedef struct {
     const char *name;

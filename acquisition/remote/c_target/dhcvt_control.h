@@ -1,16 +1,16 @@
 /* The target-side control step of the C reference target: one call per period, one state struct.
  *
- *   dhcvt_control_configure(st, control_json, len, err, errlen)  read the control document
- *        (acquisition.target.documents.control_document); 0, or -1 with a message naming the key;
+ *   dhcvt_control_configure(st, control_json, len, layout, layout_len, err, errlen)  load and
+ *        validate the uploaded layout (the documents packed by the host,
+ *        dhcvt.acquisition.target.layout); 0, or -1 with the validator's one-line reason;
  *   dhcvt_control_step(st, sp, counts, out)   the period's set-point and raw counters -> torques and
  *        the sample row; returns 0, or a fault code (FAULT_COMMAND: a set-point this control
  *        cannot follow; FAULT_INTERLOCK: an interlock tripped) with st->fault_text set;
  *   dhcvt_control_safe(st, reason)            enter the safe state (motor holds its angle with the
  *        document's safe torque bound, drive off); later steps keep it.
  *
- * control_minimal.c implements it with the report's servo form on the motor angle; the full
- * target-side control layers (servo, torque abstraction, ratio controller with compensator and
- * friction feed-forward) slot in behind the same four functions. */
+ * control_target.c implements it with the one compiled dhcvt control step (servo, torque
+ * abstraction, ratio controller with any compensator and the feed-forwards, interlocks). */
 #ifndef DHCVT_CONTROL_H
 #define DHCVT_CONTROL_H
 
@@ -34,7 +34,8 @@ typedef struct {
     char fault_text[256];
 } dhcvt_control;
 
-int dhcvt_control_configure(dhcvt_control *st, const char *control_json, size_t len, char *err, size_t errlen);
+int dhcvt_control_configure(dhcvt_control *st, const char *control_json, size_t len, const uint8_t *layout,
+                            size_t layout_len, char *err, size_t errlen);
 int dhcvt_control_step(dhcvt_control *st, const dhcvt_setpoint *sp, const int64_t counts[3], dhcvt_sample *out);
 void dhcvt_control_safe(dhcvt_control *st, const char *reason);
 

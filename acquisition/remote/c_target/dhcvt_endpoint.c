@@ -29,11 +29,7 @@
 #include "dhcvt_hal.h"
 #include "dhcvt_wire.h"
 
-#ifdef DHCVT_TARGET_CONTROL
-#define CONTROL_DESCRIPTION "exported target-side control layers (dhcvt export --target-c), control_target.c"
-#else
-#define CONTROL_DESCRIPTION "control_minimal.c (reference motor-angle servo)"
-#endif
+#define CONTROL_DESCRIPTION "the dhcvt control step (dhcvt_target.c) configured from the uploaded layout, control_target.c"
 
 #define SP_CAP_MAX 4096
 #define TM_CAP_MAX 8192
@@ -41,7 +37,7 @@
 #define ACK_CACHE 32
 #define ACK_MAX_BYTES 4096
 #define DOC_MAX_BYTES (512 * 1024)
-#define N_DOCS 3
+#define N_DOCS 4
 #define FAULT_LOG_MAX 4
 #define MAX_PERIODS_PER_PASS 100
 #define MAX_RESENDS_PER_PASS 8
@@ -49,7 +45,7 @@
 static const char *STATE_NAMES[] = {"idle", "armed", "running", "fault", "done"};
 static const char *FAULT_NAMES[] = {"none", "host_gone", "underrun", "rig", "overrun", "document",
                                     "command", "interlock", "telemetry_overflow"};
-static const char *DOC_NAMES[] = {"compensator", "friction", "control"};
+static const char *DOC_NAMES[] = {"compensator", "friction", "control", "layout"};
 
 typedef struct { int64_t first; int n; double at; } sent_block;
 typedef struct { uint32_t seq; size_t len; uint8_t data[ACK_MAX_BYTES]; int used; } cached_ack;
@@ -376,13 +372,32 @@ static void status_json(char *buf, size_t size) {
              T.telemetry_sent, T.telemetry_resent, T.setpoint_blocks, T.duplicate_blocks, T.late_blocks, T.overruns);
 }
 
+/* The sha256 of every document the run loads, as the START reply's "documents" object: the hashes
+ * of what this target validated and runs, computed here (the dataset records this echo). */
+static void documents_json(char *buf, size_t size) {
+    size_t o = 0;
+    int k, i;
+    uint8_t digest[32];
+    o += (size_t)snprintf(buf + o, size - o, "{");
+    for (k = 0; k < N_DOCS && o < size; ++k) {
+        char hex[65];
+        if (!T.doc_have[k]) continue;
+        dhcvt_sha256(T.docs[k], T.doc_len[k], digest);
+        for (i = 0; i < 32; ++i) snprintf(hex + 2 * i, 3, "%02x", digest[i]);
+        o += (size_t)snprintf(buf + o, size - o, "%s\"%s\":\"%s\"", o > 1 ? "," : "", DOC_NAMES[k], hex);
+    }
+    if (o < size) snprintf(buf + o, size - o, "}");
+}
+
 static void start_run(uint32_t seq, uint8_t *reply, size_t *reply_len) {
-    char err[300], json[700], esc[620];
-    const int ctl = 2;
-    if (dhcvt_control_configure(&T.ctl, T.doc_have[ctl] ? (const char *)T.docs[ctl] : NULL, T.doc_len[ctl], err,
+    char err[400], json[1000], esc[620], docs[400];
+    const int ctl = 2, lay = 3;
+    /* validate every document (the packed layout by dhcvt_layout_check) before the rig moves */
+    if (dhcvt_control_configure(&T.ctl, T.doc_have[ctl] ? (const char *)T.docs[ctl] : NULL, T.doc_len[ctl],
+                                T.doc_have[lay] ? T.docs[lay] : NULL, T.doc_have[lay] ? T.doc_len[lay] : 0, err,
                                 sizeof err) != 0) {
-        char text[400];
-        snprintf(text, sizeof text, "document: invalid parameter document: %s", err);
+        char text[460];
+        snprintf(text, sizeof text, "document: %s; target in its safe state", err);
         trip(FAULT_DOCUMENT, text);
         json_escape(esc, sizeof esc, T.fault_text);
         snprintf(json, sizeof json, "{\"error\":\"%s\",\"period\":%lld}", esc, (long long)T.k);
@@ -403,7 +418,8 @@ static void start_run(uint32_t seq, uint8_t *reply, size_t *reply_len) {
     T.state = STATE_RUNNING;
     T.last_rx = now_s();
     dhcvt_loopback_init(&T.rig, T.period_s); /* the stub rig starts at rest for every run */
-    snprintf(json, sizeof json, "{\"period\":0,\"lookahead_periods\":%d}", T.lookahead);
+    documents_json(docs, sizeof docs);
+    snprintf(json, sizeof json, "{\"period\":0,\"lookahead_periods\":%d,\"documents\":%s}", T.lookahead, docs);
     *reply_len = ack(reply, seq, MSG_START, json);
 }
 
@@ -423,7 +439,7 @@ static void on_upload(uint32_t seq, const uint8_t *p, size_t n, uint8_t *reply, 
     offset = get_be32(p + 21);
     chunk = n - (DHCVT_HEADER_BYTES + 41);
     if (kind < 1 || kind > N_DOCS) {
-        *reply_len = ack(reply, seq, MSG_UPLOAD, "{\"error\":\"UPLOAD document kind unknown; expected 1, 2 or 3\"}");
+        *reply_len = ack(reply, seq, MSG_UPLOAD, "{\"error\":\"UPLOAD document kind unknown; expected 1, 2, 3 or 4\"}");
         return;
     }
     k = kind - 1;
