@@ -9,10 +9,11 @@ Measured in the same run, best of ``--repeat``:
    one Python ``read/write/advance`` per 1 kHz period, as the run loop drives it;
 3. the same Python loop against a stub rig that does no physics (the loop's own overhead);
 4. the CPA plan (``acquisition.plans``, 10 s of table 5.1 then the motion phase) through the
-   in-memory driver with the control on the target: plan set-point blocks, the compiled control
-   step and the physics in one call per block (``acquisition.target``);
-5. the same plan on the old host-paced path (a Python plan step per 1 kHz period);
-6. the same through the run loop into a crash-safe dataset (CSV writer, host interlocks).
+   in-memory driver with the control on the target: plan set-point blocks, one C call per block
+   running the compiled control step and, through a compiled callback, the physics
+   (software in the loop, ``acquisition.target.cstep``);
+5. the same plan with the Python reference step (the definition, what runs without a compiler);
+6. the same as 4 through the run loop into a crash-safe dataset (CSV writer, host interlocks).
 
 It prints each real-time factor and the ratios between them, so the numbers can be compared
 across machines (absolute times drift on a shared machine).
@@ -54,16 +55,19 @@ def command_profile(n: int) -> tuple[np.ndarray, np.ndarray]:
     return motor_cmd_rad, drive_Nm
 
 
-class HostPacedRig:
-    """A SimRig seen without its target: the plans run on the old per-period host path."""
+class ReferenceStepRig:
+    """A SimRig whose target runs the Python reference step instead of the compiled one."""
 
     def __init__(self, rig: SimRig) -> None:
         self._rig = rig
-        self.control_period_s = rig.control_period_s
-        self.encoders = rig.encoders
-        self.parameters = rig.parameters
-        self.read, self.write, self.advance = rig.read, rig.write, rig.advance
-        self.enter_safe_state, self.describe, self.close = rig.enter_safe_state, rig.describe, rig.close
+
+    def target(self):
+        from dhcvt.acquisition.target.sim_target import SimTarget
+
+        return SimTarget(self._rig, force_reference=True)
+
+    def __getattr__(self, name: str):
+        return getattr(self._rig, name)
 
 
 class StubRig:
@@ -141,8 +145,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = [("physics alone (one kernel call)", t_phys), ("SimRig + PD (Python loop at 1 kHz)", t_rig),
             ("Python loop on a stub rig", t_stub)]
 
-    # 4./5. CPA plan through the in-memory driver: the control on the target (compiled, one call
-    # per block of set-points) against the old host-paced path (a Python plan step per period)
+    # 4./5. CPA plan through the in-memory driver: the compiled C step (one call per block of
+    # set-points, physics as a compiled callback) against the Python reference step
     from dhcvt.acquisition.plans import make_plan
     from dhcvt.acquisition.plans.driver import drive_plan
 
@@ -155,12 +159,12 @@ def main(argv: list[str] | None = None) -> None:
         return run
 
     new_rig = lambda: SimRig(params, encoder_noise=True, seed=1)  # noqa: E731
-    old_rig = lambda: HostPacedRig(SimRig(params, encoder_noise=True, seed=1))  # noqa: E731
+    old_rig = lambda: ReferenceStepRig(SimRig(params, encoder_noise=True, seed=1))  # noqa: E731
     cpa(new_rig)()  # compile / load the caches outside the timing
     t_cpa = best_of(args.repeat, cpa(new_rig))
     t_cpa_old = best_of(1, cpa(old_rig))
-    rows.append(("CPA via drive_plan, control on the target (blocks)", t_cpa))
-    rows.append(("CPA via drive_plan, old host-paced per-period path", t_cpa_old))
+    rows.append(("CPA via drive_plan, compiled C step (SIL)", t_cpa))
+    rows.append(("CPA via drive_plan, Python reference step", t_cpa_old))
 
     # 6. the same through the run loop into a crash-safe dataset (CSV writer, interlocks)
     import tempfile
@@ -184,8 +188,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  ratio physics-alone RTF / SimRig-loop RTF (cpu):   {c_rig / c_phys:6.1f}")
     print(f"  share of the SimRig loop spent outside the kernel: {1 - c_phys / c_rig:6.1%}")
     print(f"  stub-loop overhead / physics time (cpu):           {c_stub / c_phys:6.2f}")
-    print(f"  CPA target path RTF / old host-paced RTF (cpu):    {t_cpa_old[1] / t_cpa[1]:6.1f}")
-    print(f"  CPA target path RTF / old host-paced RTF (wall):   {t_cpa_old[0] / t_cpa[0]:6.1f}")
+    print(f"  CPA C step RTF / Python reference RTF (cpu):       {t_cpa_old[1] / t_cpa[1]:6.1f}")
+    print(f"  CPA C step RTF / Python reference RTF (wall):      {t_cpa_old[0] / t_cpa[0]:6.1f}")
     print(f"  CPA target path / physics alone (cpu):             {t_cpa[1] / c_phys:6.2f}")
 
 if __name__ == "__main__":

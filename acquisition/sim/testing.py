@@ -124,21 +124,3 @@ def triangle_profile(n_samples: int, amplitude: float, period_samples: int, *, o
     tri = np.where(ph < 0.25, 4 * ph, np.where(ph < 0.75, 2 - 4 * ph, 4 * ph - 4))
     scale = np.maximum(min_fraction, 1.0 - decay_per_period * k / period_samples)
     return offset + amplitude * scale * tri
-
-
-class HostPaced:
-    """A rig seen without its target (:meth:`SimRig.target`): plans then run on the host-paced path.
-
-    The run loop and the driver run a plan on a rig's target when it has one (the control in the
-    target, set-point blocks from the host). Wrapped in this, the same ``SimRig`` is driven the
-    other way, one ``read/step/write/advance`` per period on the host, as over the protocol-v1
-    remote link; tests compare that link against it.
-    """
-
-    def __init__(self, rig: object) -> None:
-        self._rig = rig
-
-    def __getattr__(self, name: str) -> object:
-        if name == "target":
-            raise AttributeError("HostPaced: the target is hidden (host-paced path)")
-        return getattr(self._rig, name)
