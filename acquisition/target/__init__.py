@@ -7,11 +7,15 @@
 * :mod:`~acquisition.target.documents` — the control parameter document built from a rig and a
   plan's tuning;
 * :mod:`~acquisition.target.reference` — the per-period control step in plain Python (the
-  definition);
-* :mod:`~acquisition.target.kernel` — the same step compiled (numba), with the simulator's physics
-  in the same call;
-* :mod:`~acquisition.target.sim_target` — the simulator as a target (``--backend sim``, serve-sim);
+  definition, and the oracle the compiled step is tested against);
+* ``c/`` — the one compiled form of that step: portable C99, no heap, one state struct, every
+  hysteresis family, configured at run time from a packed layout;
+* :mod:`~acquisition.target.layout` — the layout: the documents packed into one binary block;
+* :mod:`~acquisition.target.cstep` — the C step built on first use, cached, loaded with ctypes;
+* :mod:`~acquisition.target.sil_physics` — the simulator's physics as the C step's callback;
+* :mod:`~acquisition.target.sim_target` — the simulator as a target (``--backend sim``, serve-sim):
+  the simulator's physics driving the C step (software in the loop);
 * :mod:`~acquisition.target.host` — the host's block-rate loop (plan → set-points → target → samples);
-* :mod:`~acquisition.target.cexport` — the same step in C (``c/``) with the documents baked in;
+* :mod:`~acquisition.target.cexport` — the C step's sources and the documents' layout file for a C target;
 * :mod:`~acquisition.target.conformance` — checks any executor against the interface.
 """

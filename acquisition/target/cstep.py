@@ -1,8 +1,9 @@
 """The compiled control step, loaded in process: build on first use, cache, call through ctypes.
 
 The per-period control has one readable definition (:mod:`acquisition.target.reference`) and one
-compiled artefact: the portable C99 of ``c/`` (``dhcvt_target.c`` the step, ``dhcvt_compensator.c``
-every hysteresis family and its inverse, ``dhcvt_layout.c`` the layout check), configured at run
+compiled artefact: the portable C99 of ``c/`` (``dhcvt_target.c`` the step, ``dhcvt_layout.c`` the
+layout check) and of ``hysteresis/c/dhcvt_compensator.c`` (every hysteresis family and its inverse,
+the hysteresis package's one C form), configured at run
 time from a packed layout (:mod:`acquisition.target.layout`). The simulator runs that C step in
 process (:class:`acquisition.target.sim_target.SimTarget`), the C target on its hardware.
 
@@ -34,9 +35,11 @@ import numpy as np
 from dhcvt.acquisition.target import layout as L
 from dhcvt.acquisition.target.blocks import SAMPLE_DTYPE, SETPOINT_DTYPE, BlockError
 
-#: The C sources of the step (``c/``), compiled into one shared library.
+#: The C sources of the step (``c/``; the compensator's from the hysteresis package's ``c/``),
+#: compiled into one shared library.
 SOURCES = ("dhcvt_target.c", "dhcvt_compensator.c", "dhcvt_layout.c")
 HEADERS = ("dhcvt_target.h", "dhcvt_compensator.h", "dhcvt_layout.h")
+_HYSTERESIS_FILES = ("dhcvt_compensator.c", "dhcvt_compensator.h")
 CFLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared")
 _REASON_BYTES = 512
 
@@ -52,7 +55,9 @@ class LayoutError(BlockError):
 def source_files() -> dict[str, str]:
     """Every file the build needs: the shipped sources and the generated layout header."""
     folder = resources.files("dhcvt.acquisition.target") / "c"
-    files = {name: (folder / name).read_text(encoding="utf-8") for name in SOURCES + HEADERS}
+    comp_folder = resources.files("dhcvt.hysteresis") / "c"
+    files = {name: ((comp_folder if name in _HYSTERESIS_FILES else folder) / name).read_text(encoding="utf-8")
+             for name in SOURCES + HEADERS}
     files["dhcvt_target_layout.h"] = L.layout_header()
     return files
 

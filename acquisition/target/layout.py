@@ -33,10 +33,8 @@ MAGIC = b"DHCVTLAY"
 SCHEMA_VERSION = 1
 _HEADER = struct.Struct("<8s8I")
 
-#: Model families and inverses (``DHCVT_FAMILY_*``, ``DHCVT_INV_*``).
-FAMILY_NONE, FAMILY_CLASSICAL_PI, FAMILY_MODIFIED_PI, FAMILY_GENERALIZED_PI, FAMILY_KP_PREISACH = range(5)
+#: Model family names by code (``DHCVT_FAMILY_*``; the codes: hysteresis.codegen.FAMILY_*).
 FAMILY_NAMES = ("none", "classical PI", "modified PI", "generalized PI", "KP Preisach")
-INV_NONE, INV_ANALYTIC_PI, INV_ANALYTIC_GPI, INV_BRACKETING = range(4)
 
 # --- integer state ci ---------------------------------------------------------------------------
 # encoders: (last raw, count, offset) for flywheel, load, motor at 0..8
@@ -194,51 +192,21 @@ def pack_constants(documents: Any) -> tuple[np.ndarray, np.ndarray]:
     return ki, kf
 
 
-def family_of(forward: Any) -> int:
-    """The layout family code of a forward hysteresis model (``FAMILY_*``)."""
-    from dhcvt.hysteresis.generalized_parameters import GeneralizedPIParameters
-    from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters
-    from dhcvt.hysteresis.preisach_parameters import KPParameters
-
-    for kind, code in ((GeneralizedPIParameters, FAMILY_GENERALIZED_PI), (ModifiedPIParameters, FAMILY_MODIFIED_PI),
-                       (KPParameters, FAMILY_KP_PREISACH), (PIParameters, FAMILY_CLASSICAL_PI)):
-        if isinstance(forward, kind):
-            return code
-    raise ValueError(f"compensator: model {type(forward).__name__} has no layout family (expected a classical, "
-                     "modified or generalized PI or a KP Preisach model)")
-
-
 def compensator_block(compensator: Any) -> tuple[int, int, int, int, bytes]:
-    """(family, inverse, n_channels, n_envelope, bytes) of a :class:`hysteresis.inverse.Compensator`."""
-    from dhcvt.hysteresis.inverse import BracketingInverse, InverseGeneralizedPI, InversePrandtlIshlinskii
+    """(family, inverse, n_channels, n_envelope, bytes) of a :class:`hysteresis.inverse.Compensator`:
+    the configuration of the C compensator (:func:`hysteresis.codegen.compensator_arrays`), packed."""
+    from dhcvt.hysteresis.codegen import compensator_arrays
 
-    inv = compensator.inverse
-    fwd = inv.forward
-    family = family_of(fwd)
-    P = np.ascontiguousarray(fwd.channels(), dtype="<f8")
-    n = P.shape[1]
-    lo, hi = inv.valid_input_range
-    scalars = np.zeros(8)
-    scalars[0:3] = float(fwd.offset), lo, hi
-    parts = [scalars, P.ravel()]
-    if isinstance(inv, InversePrandtlIshlinskii):
-        inverse = INV_ANALYTIC_PI
-        parts.append(np.ascontiguousarray(inv._Q, dtype="<f8").ravel())
-    elif isinstance(inv, InverseGeneralizedPI):
-        inverse = INV_ANALYTIC_GPI
-        scalars[5:7] = inv._v_range
-        parts.append(np.ascontiguousarray(inv._Q, dtype="<f8").ravel())
-    elif isinstance(inv, BracketingInverse):
-        inverse = INV_BRACKETING
-        scalars[3:5] = inv.tolerance, inv._slope_ref
-    else:
-        raise ValueError(f"compensator: inverse {type(inv).__name__} has no layout form")
+    a = compensator_arrays(compensator.inverse)
+    parts = [a["scalars"], a["P"].ravel()]
+    if a["Q"] is not None:
+        parts.append(a["Q"].ravel())
     n_env = 0
-    if family == FAMILY_GENERALIZED_PI:
-        E = np.ascontiguousarray(fwd.envelope_array(), dtype="<f8").ravel()
-        n_env = E.size
-        parts.append(E)
-    return family, inverse, n, n_env, np.concatenate(parts).astype("<f8").tobytes()
+    if a["E"] is not None:
+        parts.append(a["E"].ravel())
+        n_env = a["E"].size
+    block = np.concatenate(parts).astype("<f8").tobytes()
+    return int(a["family"]), int(a["inverse"]), int(a["P"].shape[1]), n_env, block
 
 
 def pack(ki: np.ndarray, kf: np.ndarray, compensator: Any) -> bytes:

@@ -23,11 +23,14 @@ One period, given the raw counters at its start and its set-point row
 
 The layers are the host-side classes of :mod:`acquisition.control` (servo, torque abstraction,
 ratio controller, drill, encoders), driven exactly as the plans drove them when they ran on the
-host; so this step *is* the control the report describes, and the compiled step
-(:mod:`acquisition.target.kernel`) is tested against it bit for bit.
+host; so this step *is* the control the report describes. It is the one readable definition: the
+one compiled form (``c/dhcvt_target.c``, configured at run time from a packed layout,
+:mod:`acquisition.target.cstep`) follows it operation by operation and is tested against it, output
+by output, on recorded runs of every mode and every compensator family.
 
 This step accepts any compensator or friction object with the hook's shape (``step``/``reset``,
-``torque_Nm``), also ones no compiler knows: the simulator target falls back to it for those.
+``torque_Nm``), also ones with no layout form: the simulator target runs it for those, and when no
+C compiler is available.
 """
 
 from __future__ import annotations
@@ -68,7 +71,7 @@ from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S = 2.0
 
 
-#: Fault codes of the target (also the compiled step's).
+#: Fault codes of the target (also the compiled step's ``CI_FAULT``).
 FAULT_NONE, FAULT_NON_FINITE, FAULT_END_STOP, FAULT_OVERSPEED, FAULT_EXTERNAL, FAULT_PHYSICS = range(6)
 
 

@@ -19,6 +19,10 @@
  * thresholds, forward weights, inverse thresholds, inverse weights) for the analytic inverses;
  * E, 10 values (loading then unloading envelope a0..a4) for the generalized PI. No heap; the
  * caller owns the state. Compile with -ffp-contract=off and without -ffast-math.
+ *
+ * This is the one C form of the compensator: the target's control step links it (configured
+ * from the layout), and hysteresis.codegen (dhcvt export --c) writes it out with a compensator's
+ * parameters as static const arrays.
  */
 #ifndef DHCVT_COMPENSATOR_H
 #define DHCVT_COMPENSATOR_H
@@ -26,7 +30,9 @@
 #include <stdint.h>
 
 /* Largest number of channels (play operators, KP kernels) a state holds. */
+#ifndef DHCVT_COMP_MAX_CHANNELS
 #define DHCVT_COMP_MAX_CHANNELS 1024
+#endif
 
 enum { DHCVT_INV_NONE = 0, DHCVT_INV_ANALYTIC_PI = 1, DHCVT_INV_ANALYTIC_GPI = 2, DHCVT_INV_BRACKETING = 3 };
 
