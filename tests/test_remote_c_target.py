@@ -268,8 +268,9 @@ def test_one_c_target_runs_cpa_with_compensator_a_then_b_and_each_dataset_record
     from test_target_model_families import family_compensator
 
     params = load_rig_params("as-built")
-    proc = subprocess.Popen([str(binary), "--port", "0", "--as-fast-as-asked"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    # a generous watchdog: the test is about configurations and echoes, not host latency on a busy machine
+    proc = subprocess.Popen([str(binary), "--port", "0", "--as-fast-as-asked", "--watchdog-ms", "2000"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         address = proc.stdout.readline().split("listening on ")[1].split()[0]
         echoes = []
