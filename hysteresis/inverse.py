@@ -414,16 +414,8 @@ class Compensator:
         self.clamped = False
         self._z = np.empty(0)
         self.reset()
-        # warm the compiled kernels so the first control period is not a compile
-        self.step(self._z_output())
-        self.reset()
-
-    def _z_output(self) -> float:
-        # output at the current (resting) state: the forward model evaluated at its last input
-        return float(self.inverse.forward.evaluate(np.array([self._initial_input_clamped()]), self._z.copy())[0])
-
-    def _initial_input_clamped(self) -> float:
-        return min(max(self._initial_input, self._lo), self._hi)
+        # no warm-up: the kernels compile on the first step (a control loop on a target runs the
+        # C form of the compensator, so constructing one here must not cost a JIT compilation)
 
     def reset(self, input_value: float | None = None, state: np.ndarray | None = None) -> None:
         """Restart from a virgin plant at rest at ``input_value`` (input units; default: the
