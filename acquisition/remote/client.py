@@ -531,14 +531,19 @@ class RemoteTarget:
                 raise InvalidParameterError(
                     f"RemoteTarget.configure: the {name!r} model is a Python object without a JSON {doc_key} "
                     f"document; a remote target only receives documents (export it with `dhcvt fit ...` first)")
-        from dhcvt.acquisition.target.executor import TargetDocuments
+        from dhcvt.acquisition.target.executor import CONTROL_DOCUMENT_FORMAT, TargetDocuments
         from dhcvt.acquisition.target.layout import pack_documents
 
         for kind in ("control", "compensator", "friction"):
             doc = docs.get(kind)
             self.upload_document(kind, b"" if doc is None else json.dumps(doc, allow_nan=False).encode("utf-8"))
-        # the same documents packed into the control step's layout: what the target validates and runs
-        self.upload_document("layout", pack_documents(TargetDocuments.from_dict(docs)))
+        # the same documents packed into the control step's layout: what the target validates and
+        # runs (a transport test's own executor, with documents of its own format, gets none)
+        control = docs.get("control")
+        layout = b""
+        if isinstance(control, dict) and control.get("format") == CONTROL_DOCUMENT_FORMAT:
+            layout = pack_documents(TargetDocuments.from_dict(docs))
+        self.upload_document("layout", layout)
         return self.start()
 
     @property
