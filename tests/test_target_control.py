@@ -1,6 +1,6 @@
 """The control on the target: compiled step = plain-Python step, blocks, refusals, safe state.
 
-The compiled per-period step (``dhcvt.acquisition.target.kernel``) must equal the plain-Python
+The compiled per-period C step (``dhcvt.acquisition.target.cstep``) must equal the plain-Python
 reference step (``dhcvt.acquisition.target.reference``, the host-side control classes driven by
 set-points) on recorded inputs: the raw counters and set-points of a full CPA run (report table
 5.1) with the hysteresis compensator and the input-motor friction feed-forward switched on.

@@ -8,7 +8,8 @@ Steps (each writes under ``OUT``):
 2. ``fit/friction.json`` (:func:`ident.friction.fit_friction_datasets`) and
    ``fit/compensator.json`` (:func:`ident.hysteresis_fit.fit_hysteresis_datasets`), with figures;
 3. ``export/c/``: C source of the compensator (:func:`hysteresis.write_c`); ``export/target-c/``:
-   the target-side control in C with the compensator and friction documents baked in
+   the target-side control in C (the C the simulator runs) with the compensator and friction
+   documents packed into its layout file
    (:func:`acquisition.target.cexport.write_target_c`);
 4. ``validation/``: staircase and CPA runs with and without compensation, and with the ratio
    feedback on top of the compensator (report §6.2 rec. 1; ``ratio_feedback``)
@@ -202,7 +203,7 @@ def run_demo(
     log(f"  {comp_path}; C source: {', '.join(Path(p).name for p in c_files)}")
     target_c_dir = out / "export" / "target-c"
     write_target_c(target_c_dir, _cpa_documents(rig, comp_path, friction_path, conf["cpa"]))
-    log(f"  target-side control in C, compensator and friction baked in: {target_c_dir}")
+    log(f"  target-side control in C, compensator and friction in its layout file: {target_c_dir}")
 
     log("[4/5] validate: staircase and CPA, compensation off and on")
     val = run_validation(out / "validation", compensator=comp_path, friction=friction_path, backend=backend,
@@ -211,7 +212,7 @@ def run_demo(
 
     log("[5/5] report")
     report = write_report(out / "report.html", val, comp_path, friction_path, c_files, datasets=ds,
-                          extra_files=[(str(target_c_dir), "target-side control in C, compensator and friction baked in")],
+                          extra_files=[(str(target_c_dir), "target-side control in C, compensator and friction in its layout file")],
                           intro=f"dhcvt demo on the {backend} backend, rig {rig}, seed {seed}, profile {profile}: "
                                 "identification runs, friction and hysteresis fits on their encoder data, then "
                                 "the validation runs with compensation off and on.")
