@@ -279,7 +279,8 @@ class SimTarget:
     def describe(self) -> dict[str, Any]:
         d = self.rig.describe()
         d["target"] = "SimTarget"
-        d["control_step"] = self.control_step
+        if self._documents is not None:  # what runs is known once configured
+            d["control_step"] = self.control_step
         return d
 
     def close(self) -> None:
