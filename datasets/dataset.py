@@ -153,8 +153,10 @@ def column_unit(name: str) -> str | None:
 def validate_columns(columns: Sequence[str], *, where: str = DATA_FILE) -> None:
     """Check a column list against the format; raise :class:`DatasetError` if it breaks it.
 
-    Rules: ``t_s`` first; the three count columns present; names unique, made of letters,
-    digits and underscores; every other column declares a unit (:func:`column_unit`).
+    Rules: ``t_s`` first and at least one channel after it; names unique, made of letters,
+    digits and underscores; a ``_counts`` column is one of the encoder counters
+    (:data:`COUNT_COLUMNS`, each optional: a log carries the encoders it has); every other
+    column declares a unit (:func:`column_unit`).
     """
     columns = list(columns)
     if not columns or columns[0] != TIME_COLUMN:
@@ -169,11 +171,11 @@ def validate_columns(columns: Sequence[str], *, where: str = DATA_FILE) -> None:
         if name in seen:
             raise DatasetError(f"{where}: column {name!r} appears more than once")
         seen.add(name)
-    for name in COUNT_COLUMNS:
-        if name not in seen:
-            raise DatasetError(
-                f"{where}: column {name!r} missing; expected the raw counters {list(COUNT_COLUMNS)}"
-            )
+    if len(columns) < 2:
+        raise DatasetError(
+            f"{where}: only the column {TIME_COLUMN!r}; expected at least one channel (a counter "
+            f"{list(COUNT_COLUMNS)}, a speed, a torque, ...)"
+        )
     for name in columns[1:]:
         if name in COUNT_COLUMNS:
             continue
@@ -585,6 +587,8 @@ def _validate_meta(meta: Any, where: Path) -> None:
     if not isinstance(encoders, dict):
         raise bad("encoders", "an object keyed by encoder name", encoders)
     for name in ENCODER_NAMES:
+        if f"{name}{COUNT_SUFFIX}" not in columns and name not in encoders:
+            continue  # a log without this encoder
         spec = encoders.get(name)
         if not isinstance(spec, dict):
             raise bad(f"encoders.{name}", "an object with 'counts_per_rev' and 'counter_bits'", spec)
@@ -708,7 +712,6 @@ def _parse_data(raw: bytes, meta: Mapping[str, Any], data_path: Path) -> pd.Data
         raise DatasetError(f"{data_path}: header is not UTF-8 text; expected {columns}") from None
     if header == [""]:
         raise DatasetError(f"{data_path}: empty file; expected a header line {columns}")
-    validate_columns(header, where=str(data_path))
     if header != columns:
         missing = [c for c in columns if c not in header]
         extra = [c for c in header if c not in columns]
@@ -722,7 +725,9 @@ def _parse_data(raw: bytes, meta: Mapping[str, Any], data_path: Path) -> pd.Data
         raise DatasetError(
             f"{data_path}: {'; '.join(detail)}; expected the columns listed in {META_FILE} {columns}"
         )
-    bits = {f"{name}{COUNT_SUFFIX}": int(meta["encoders"][name]["counter_bits"]) for name in ENCODER_NAMES}
+    validate_columns(header, where=str(data_path))
+    bits = {f"{name}{COUNT_SUFFIX}": int(meta["encoders"][name]["counter_bits"]) for name in ENCODER_NAMES
+            if f"{name}{COUNT_SUFFIX}" in columns}
     count_cols = [c for c in columns if c in bits]
     dtypes: dict[str, Any] = {c: np.float64 for c in columns}
     for c in count_cols:

@@ -34,6 +34,7 @@ This module never reads a ``truth_`` column.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
@@ -44,7 +45,7 @@ from numpy.typing import ArrayLike
 
 from dhcvt.datasets.rig_description import require_rig_value
 from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
-from dhcvt.ident._fit_support import _angle, _column, _t95, _window_speed, _wls
+from dhcvt.ident._fit_support import _angle, _column, _t95, _wls
 from dhcvt.ident.coast_down_model import _e1_e2, coast_down_angle_rad
 from dhcvt.ident.friction_result import CoastDownFit, FrictionEstimate, FrictionFitWarning
 
@@ -56,6 +57,8 @@ ZERO_RATIO_TOLERANCE = 0.05
 #: Coasts whose slowest speed is above this fraction of the fastest cannot separate Coulomb from
 #: viscous friction reliably (the curvature of ω(t) carries the split): a warning says so.
 NARROW_SPEED_SPAN_FRACTION = 0.5
+#: Half window of the measured deceleration of an encoder coast (the fit-quality metric), s.
+ACCEL_HALF_WINDOW_ENCODER_S = 0.05
 #: ``phase_index`` of the coast in the ``spin-down`` plan.
 SPIN_DOWN_COAST_PHASE = 3
 
@@ -199,6 +202,158 @@ def fit_coast_down(
 
 
 
+def fit_coast_down_speed(
+    t_s: ArrayLike,
+    speed_rad_per_s: ArrayLike,
+    *,
+    inertia_kg_m2: float | None = None,
+    ratio: float = float("nan"),
+    run_index: int = -1,
+    source: str = "",
+) -> CoastDownFit:
+    """Fit the closed-form coast-down ω(t) = ω0·e^{−βt} − α·E1(t) to a measured speed.
+
+    For a log with a speed channel (tachometer, hall sensor) instead of an encoder: the same
+    model as :func:`fit_coast_down` (module docstring), fitted to ω on the actual time stamps.
+    For a given β it is linear in (ω0, α); β by the same bounded 1-D search (variable
+    projection). Leave dropouts out first (:func:`dhcvt.ident.speed_channel.speed_dropouts`).
+
+    Parameters
+    ----------
+    t_s : array_like, shape (n_samples,)
+        Sample times, s, strictly increasing (irregular spacing is fine).
+    speed_rad_per_s : array_like, shape (n_samples,)
+        Measured flywheel speed, rad/s, of one sign over the window.
+    inertia_kg_m2, ratio, run_index, source
+        As in :func:`fit_coast_down`.
+
+    Returns
+    -------
+    CoastDownFit
+        ``measured`` is ``'speed'``; ``residual_rms_rad_per_s`` the speed residual.
+
+    Raises
+    ------
+    IdentificationError
+        Fewer than 20 samples or a speed that changes sign.
+    InvalidParameterError
+        Bad shapes, NaN, time not increasing.
+    """
+    from scipy.optimize import minimize_scalar
+
+    t = np.asarray(t_s, dtype=float)
+    w = np.asarray(speed_rad_per_s, dtype=float)
+    if t.ndim != 1 or w.shape != t.shape:
+        raise InvalidParameterError(f"t_s and speed_rad_per_s must be 1-D of equal length, got {t.shape} and {w.shape}")
+    if t.size < 20:
+        raise IdentificationError(f"a coast-down fit needs at least 20 samples, got {t.size}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(w))):
+        raise InvalidParameterError("t_s or speed_rad_per_s contains NaN or infinite values")
+    if np.any(np.diff(t) <= 0):
+        raise InvalidParameterError("t_s must be strictly increasing")
+    direction = 1 if float(np.median(w)) >= 0 else -1
+    y = direction * w
+    if np.any(y <= 0):
+        raise IdentificationError("the flywheel speed changes sign or stops inside the coast-down window")
+    tau = t - t[0]
+    duration = float(tau[-1])
+
+    def linear(beta: float) -> tuple[np.ndarray, float]:
+        e1, _ = _e1_e2(tau, beta)
+        A = np.column_stack([np.exp(-beta * tau), -e1])
+        coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+        r = y - A @ coef
+        return coef, float(r @ r)
+
+    beta_max = 50.0 / duration
+    grid = np.concatenate(([0.0], np.geomspace(1e-4 / duration, beta_max, 60)))
+    rss = np.array([linear(b)[1] for b in grid])
+    k = int(np.argmin(rss))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    beta = float(grid[k])
+    if hi > lo:
+        res = minimize_scalar(lambda b: linear(b)[1], bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-9 * max(hi, 1.0)})
+        if res.fun <= rss[k]:
+            beta = float(res.x)
+    coef, rss_opt = linear(beta)
+    omega0, alpha = float(coef[0]), float(coef[1])
+    if beta >= 0.99 * beta_max:
+        warnings.warn(
+            f"coast-down fit {source or ''} ran into its bound on the viscous rate (β = {beta:.3g} 1/s, "
+            "bound 50/duration): the record does not look like a coast-down",
+            FrictionFitWarning,
+            stacklevel=2,
+        )
+    e1, _ = _e1_e2(tau, beta)
+    h = max(1e-6, 1e-4 * beta)
+    b_lo, b_hi = max(beta - h, 0.0), beta + h
+
+    def model(b: float) -> np.ndarray:
+        return omega0 * np.exp(-b * tau) - alpha * _e1_e2(tau, b)[0]
+
+    J = np.column_stack([np.exp(-beta * tau), -e1, (model(b_hi) - model(b_lo)) / (b_hi - b_lo)])
+    s2 = rss_opt / max(tau.size - 3, 1)
+    cov3 = s2 * np.linalg.pinv(J.T @ J)
+    cov = ((float(cov3[1, 1]), float(cov3[1, 2])), (float(cov3[2, 1]), float(cov3[2, 2])))
+    return CoastDownFit(
+        coulomb_decel_rad_per_s2=alpha,
+        viscous_rate_per_s=beta,
+        covariance=cov,
+        speed_start_rad_per_s=omega0,
+        speed_end_rad_per_s=float(model(beta)[-1]),
+        angle_start_rad=0.0,
+        t_start_s=float(t[0]),
+        t_end_s=float(t[-1]),
+        n_samples=int(t.size),
+        residual_rms_rad=float("nan"),
+        direction=direction,
+        ratio=float(ratio),
+        inertia_kg_m2=None if inertia_kg_m2 is None else float(inertia_kg_m2),
+        run_index=int(run_index),
+        source=str(source),
+        measured="speed",
+        residual_rms_rad_per_s=math.sqrt(rss_opt / tau.size),
+    )
+
+
+def deceleration_rms_fraction(
+    fit: CoastDownFit, t_s: np.ndarray, speed_rad_per_s: np.ndarray, half_window_s: float
+) -> float:
+    """How well the fitted torque reproduces the measured deceleration over a coast.
+
+    RMS of J·(−ω̇) − (C + V·ω) over the coast as a fraction of the mean of J·(−ω̇), with ω̇
+    the least-squares slope of the measured speed over ±``half_window_s`` on the actual time
+    stamps (:func:`dhcvt.ident.speed_channel.window_slope`). J cancels: the fraction is the same
+    whichever inertia scales the torques (and is defined without one).
+    """
+    from dhcvt.ident.speed_channel import window_slope
+
+    w = fit.direction * np.asarray(speed_rad_per_s, dtype=float)
+    decel = -window_slope(np.asarray(t_s, dtype=float), w, half_window_s)
+    model = fit.coulomb_decel_rad_per_s2 + fit.viscous_rate_per_s * w
+    ok = np.isfinite(decel)
+    mean = float(np.mean(decel[ok])) if ok.any() else float("nan")
+    return float(np.sqrt(np.mean((decel[ok] - model[ok]) ** 2)) / mean) if ok.any() and mean > 0 else float("nan")
+
+
+def _coast_ratio(ds: Any, sl: slice, th_f: np.ndarray | None) -> float:
+    """Measured ratio over a coast window: θ_load against θ_flywheel, a logged ratio, or 0.
+
+    The least-squares slope of θ_load against θ_flywheel uses every sample, so single-count
+    quantisation at the ends averages out. A log with neither the two encoders nor a
+    ``ratio_measured`` column has no load side measured: the coast is the input alone (r = 0).
+    """
+    if th_f is not None and "load_counts" in ds.data.columns:
+        th_l = _angle(ds, "load")
+        x = th_f[sl] - th_f[sl].mean()
+        sxx = float(x @ x)
+        return float(x @ (th_l[sl] - th_l[sl].mean()) / sxx) if sxx > 0 else float("nan")
+    if "ratio_measured" in ds.data.columns:
+        return float(np.mean(ds.data["ratio_measured"].to_numpy(dtype=float)[sl]))
+    return 0.0
+
+
 def coast_downs_of_dataset(
     ds: Any,
     *,
@@ -209,15 +364,20 @@ def coast_downs_of_dataset(
 
     The coasts are the plan's (rows with ``phase_index`` = 3) or, in a log without plan markers,
     those found from the signals (drive torque off, flywheel decelerating:
-    :func:`dhcvt.ident.segments.find_coasts`).
+    :func:`dhcvt.ident.segments.find_coasts`; never across a time gap between runs).
 
     Parameters
     ----------
     ds : dhcvt.datasets.dataset.Dataset
-        A spin-down dataset (columns ``t_s``, ``flywheel_counts``, ``load_counts``; ``phase_index``
-        or ``drive_torque_Nm``; ``run_index`` if present). Rig keys
+        A spin-down dataset: ``t_s`` and the flywheel as ``flywheel_counts`` (fitted on the
+        angle, :func:`fit_coast_down`) or as a speed channel ``flywheel_velocity_rad_per_s``
+        (fitted on the speed without its dropouts, :func:`fit_coast_down_speed`); the ratio from
+        ``load_counts`` or ``ratio_measured`` (without either the coast is the input alone);
+        ``phase_index`` or ``drive_torque_Nm`` if logged; ``run_index`` if present. Rig keys
         ``drive_train.flywheel_inertia_kg_m2`` (and ``load_inertia_kg_m2`` for coasts at r ≠ 0)
-        from ``meta.json`` or :func:`dhcvt.datasets.rig_description.apply_rig_description`.
+        from ``meta.json`` or :func:`dhcvt.datasets.rig_description.apply_rig_description`:
+        without the flywheel inertia the fits carry no inertia and give only the rates
+        α = F_c/J and β = F_v/J.
     min_speed_rad_per_s : float
         Only the part of a coast above this flywheel speed is fitted, rad/s.
     settle_s : float
@@ -226,22 +386,23 @@ def coast_downs_of_dataset(
     Returns
     -------
     list of CoastDownFit
-        With the measured ratio and effective inertia J_in + r²·J_load.
+        With the measured ratio, the effective inertia J_in + r²·J_load (or None) and the RMS
+        of the deceleration torque residual as a fraction of its mean.
     """
-    from dhcvt.ident.segments import find_coasts
+    from dhcvt.ident.segments import SPEED_CHANNEL_ACCEL_HALF_WINDOW_S, find_coasts
+    from dhcvt.ident.speed_channel import flywheel_speed, has_flywheel_encoder
 
     t = _column(ds, "t_s").astype(float)
     runs = ds.data["run_index"].to_numpy() if "run_index" in ds.data.columns else np.full(t.size, -1)
-    th_f = _angle(ds, "flywheel")
-    th_l = _angle(ds, "load")
-    dt = float(np.median(np.diff(t)))
-    speed = _window_speed(t, th_f, max(1, int(round(0.01 / dt))))
+    encoder = has_flywheel_encoder(ds)
+    th_f = _angle(ds, "flywheel") if encoder else None
+    speed, valid = flywheel_speed(ds, half_window_s=0.01)
+    decel_window_s = ACCEL_HALF_WINDOW_ENCODER_S if encoder else SPEED_CHANNEL_ACCEL_HALF_WINDOW_S
     segments = find_coasts(ds, min_speed_rad_per_s=min_speed_rad_per_s)
-    fits: list[CoastDownFit] = []
     windows = []
     for seg in segments:
-        start, stop = seg.start, seg.stop
-        start += int(math.ceil(settle_s / dt))
+        start = int(np.searchsorted(t, t[seg.start] + settle_s, side="left"))
+        stop = seg.stop
         if stop - start < 20:
             continue
         fast = np.abs(speed[start:stop]) >= min_speed_rad_per_s
@@ -251,35 +412,38 @@ def coast_downs_of_dataset(
         if end - start < 20:
             continue
         sl = slice(start, end)
-        # Ratio as the least-squares slope of θ_load against θ_flywheel over the window: every
-        # sample counts, so single-count quantisation at the ends averages out.
-        x = th_f[sl] - th_f[sl].mean()
-        sxx = float(x @ x)
-        ratio = float(x @ (th_l[sl] - th_l[sl].mean()) / sxx) if sxx > 0 else float("nan")
-        windows.append((sl, ratio))
+        windows.append((sl, _coast_ratio(ds, sl, th_f)))
     if not windows:
         return []
-    # The inertias are needed only now, and J_load only for coasts away from ratio zero.
-    j_in = require_rig_value(ds, "drive_train.flywheel_inertia_kg_m2", "coast-down rates → input friction torques")
+    # The inertias are needed only now, and J_load only for coasts away from ratio zero. Without
+    # the flywheel inertia the fits keep the rates α = F_c/J, β = F_v/J only.
     try:
-        j_load = require_rig_value(ds, "drive_train.load_inertia_kg_m2")
+        j_in: float | None = require_rig_value(
+            ds, "drive_train.flywheel_inertia_kg_m2", "coast-down rates → input friction torques")
     except DatasetError:
-        if any(abs(r) >= ZERO_RATIO_TOLERANCE for _, r in windows):
-            raise
-        j_load = 0.0  # every coast at r ≈ 0: r²·J_load is negligible
-    try:
-        j_load += require_rig_value(ds, "drive_train.fixed_hemisphere_inertia_kg_m2")
-    except DatasetError:
-        pass
+        j_in = None
+    j_load = 0.0
+    if j_in is not None:
+        try:
+            j_load = require_rig_value(ds, "drive_train.load_inertia_kg_m2")
+        except DatasetError:
+            if any(abs(r) >= ZERO_RATIO_TOLERANCE for _, r in windows):
+                raise
+        try:
+            j_load += require_rig_value(ds, "drive_train.fixed_hemisphere_inertia_kg_m2")
+        except DatasetError:
+            pass
     fits: list[CoastDownFit] = []
     for sl, ratio in windows:
-        j_eff = j_in + ratio * ratio * j_load
-        fits.append(
-            fit_coast_down(
-                t[sl], th_f[sl], inertia_kg_m2=j_eff, ratio=ratio, run_index=int(runs[sl.start]),
-                source=str(ds.path),
-            )
-        )
+        j_eff = None if j_in is None else j_in + ratio * ratio * j_load
+        common = {"inertia_kg_m2": j_eff, "ratio": ratio, "run_index": int(runs[sl.start]), "source": str(ds.path)}
+        if th_f is not None:
+            fit = fit_coast_down(t[sl], th_f[sl], **common)
+        else:
+            ok = valid[sl]
+            fit = fit_coast_down_speed(t[sl][ok], speed[sl][ok], **common)
+        fraction = deceleration_rms_fraction(fit, t[sl][valid[sl]], speed[sl][valid[sl]], decel_window_s)
+        fits.append(dataclasses.replace(fit, deceleration_rms_fraction=fraction))
     return fits
 
 

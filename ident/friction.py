@@ -22,6 +22,7 @@ This module never reads a ``truth_`` column.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import warnings
 from collections.abc import Iterable
@@ -43,7 +44,9 @@ from dhcvt.ident.friction_result import (
     FrictionEstimate,
     FrictionFitWarning,
     FrictionResult,
+    InertiaChoice,
     InertiaEstimate,
+    RateEstimate,
     SweepLevel,
 )
 from dhcvt.ident.reconfiguration_sweep import _reconfiguration_levels, _sweep_segments, fit_friction_sweep, windup_travel_rad
@@ -83,6 +86,7 @@ def fit_friction(
     sweep_velocity_tolerance: float = 0.1,
     sweep_bin_width_rad: float = 2.0,
     stribeck: bool = False,
+    inertia: str = "auto",
 ) -> FrictionResult:
     """Input, output and reconfiguration friction from ``spin-down`` and ``friction-sweep`` datasets.
 
@@ -105,14 +109,27 @@ def fit_friction(
         Motor-angle bin width for pairing the two directions, rad.
     stribeck : bool
         Fit a Stribeck term to the reconfiguration sweeps (≥ 5 velocities).
+    inertia : {'auto', 'rig', 'identified'}
+        The inertia that scales the coast-down rates into torques: the rig's (rig file or
+        dataset), the one identified from spin-ups with a logged drive torque
+        (:func:`fit_spin_up_inertia`), or ``'auto'``: identified where the datasets allow it,
+        else the rig's. The result's ``inertia_used`` says which, with the other beside it.
+        Without any inertia the input friction is given per unit inertia (``input_per_inertia``).
 
     Returns
     -------
     FrictionResult
+
+    Raises
+    ------
+    IdentificationError
+        ``inertia='identified'`` without a spin-up with a logged drive torque to identify it.
     """
     datasets = list(datasets)
     if not datasets:
         raise InvalidParameterError("fit_friction: no dataset given")
+    if inertia not in ("auto", "rig", "identified"):
+        raise InvalidParameterError(f"fit_friction: inertia is {inertia!r}; expected 'auto', 'rig' or 'identified'")
     coasts: list[CoastDownFit] = []
     segs: list[tuple[float, np.ndarray, np.ndarray]] = []
     sources = []
@@ -130,7 +147,9 @@ def fit_friction(
                 f"{ds.path}/meta.json: experiment {ds.experiment!r}; expected 'spin-down' or 'friction-sweep'"
             )
     inp = out = rec = None
-    inertia: InertiaEstimate | None = None
+    identified: InertiaEstimate | None = None
+    choice: InertiaChoice | None = None
+    per_inertia: RateEstimate | None = None
     levels: list[SweepLevel] = []
     gravity: list[tuple[float, float]] = []
     if any(ds.experiment == "spin-down" for ds in datasets):
@@ -140,8 +159,13 @@ def fit_friction(
                 "(the plan's phase_index 3 rows, or, without plan markers, stretches with the drive "
                 "torque off and the flywheel decelerating)"
             )
-        inp, out = fit_spin_downs(coasts)
-        inertia = fit_spin_up_inertia([ds for ds in datasets if ds.experiment == "spin-down"], coasts)
+        spin_downs = [ds for ds in datasets if ds.experiment == "spin-down"]
+        identified = fit_spin_up_inertia(spin_downs, coasts)
+        coasts, choice = _scale_coasts(coasts, spin_downs, identified, inertia)
+        if choice.source == "none":
+            per_inertia = _rates(coasts)
+        else:
+            inp, out = fit_spin_downs(coasts)
     if any(ds.experiment == "friction-sweep" for ds in datasets):
         levels, gravity = _reconfiguration_levels(segs, sweep_bin_width_rad)
         rec = fit_friction_sweep(levels, stribeck=stribeck)
@@ -153,8 +177,60 @@ def fit_friction(
         sweep_levels=tuple(levels),
         gravity_residual=tuple(gravity),
         sources=tuple(sources),
-        inertia=inertia,
+        inertia=identified,
+        inertia_used=choice,
+        input_per_inertia=per_inertia,
     )
+
+
+def _scale_coasts(
+    coasts: list[CoastDownFit], datasets: list[Any], identified: InertiaEstimate | None, mode: str
+) -> tuple[list[CoastDownFit], InertiaChoice]:
+    """The coasts with the inertia ``mode`` chooses (:func:`fit_friction`), and the choice."""
+    from dhcvt.datasets.rig_description import require_rig_value
+
+    rig_j: dict[str, float] = {}
+    for ds in datasets:
+        try:
+            rig_j[str(ds.path)] = require_rig_value(ds, "drive_train.flywheel_inertia_kg_m2")
+        except DatasetError:
+            pass
+    rig_value = next(iter(rig_j.values()), None)
+    id_value = None if identified is None else identified.input_inertia_kg_m2
+    if mode == "identified" and identified is None:
+        raise IdentificationError(
+            "--inertia identified: no spin-up with a logged drive torque ('drive_torque_Nm') and a coast at the "
+            "same ratio to identify the inertia from; use --inertia rig with drive_train.flywheel_inertia_kg_m2"
+        )
+    if identified is not None and mode != "rig":
+        reason = "identified from spin-ups with the logged drive torque" + (
+            " (--inertia identified)" if mode == "identified" else " (default where spin-ups allow it)")
+        scaled = []
+        for c in coasts:
+            j_load = identified.load_inertia_kg_m2
+            if j_load is None:  # the load side from the rig, where the rig gave it
+                j_rig = rig_j.get(c.source)
+                j_load_term = 0.0 if j_rig is None or c.inertia_kg_m2 is None else c.inertia_kg_m2 - j_rig
+            else:
+                j_load_term = c.ratio * c.ratio * j_load
+            scaled.append(dataclasses.replace(c, inertia_kg_m2=identified.input_inertia_kg_m2 + j_load_term))
+        return scaled, InertiaChoice("identified", id_value, rig_value, id_value, reason)
+    if all(c.inertia_kg_m2 is None for c in coasts):
+        return coasts, InertiaChoice(
+            "none", None, None, id_value,
+            "no flywheel inertia in the rig file or dataset and no spin-up with a logged drive torque: "
+            "only F_c/J and F_v/J are identified")
+    reason = "rig file or dataset (--inertia rig)" if mode == "rig" else (
+        "rig file or dataset: no spin-up with a logged drive torque to identify it from")
+    return coasts, InertiaChoice("rig", rig_value, rig_value, id_value, reason)
+
+
+def _rates(coasts: list[CoastDownFit]) -> RateEstimate:
+    """F_c/J and F_v/J over coasts without an inertia (WLS of :func:`fit_spin_downs` at J = 1)."""
+    unit = [dataclasses.replace(c, inertia_kg_m2=1.0) for c in coasts]
+    est, _ = fit_spin_downs(unit)
+    return RateEstimate(est.coulomb_torque_Nm, est.viscous_Nm_s_per_rad, est.coulomb_ci95, est.viscous_ci95,
+                        est.n_points)
 
 
 def fit_friction_datasets(

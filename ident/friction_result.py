@@ -162,6 +162,13 @@ class CoastDownFit:
         ``run_index`` of the spin-down plan (−1 if unknown).
     source : str
         Dataset path or label.
+    measured : str
+        ``'angle'`` (fitted on the encoder angle) or ``'speed'`` (on a speed channel).
+    residual_rms_rad_per_s : float or None
+        RMS speed residual of a ``'speed'`` fit, rad/s.
+    deceleration_rms_fraction : float or None
+        RMS of J·(−ω̇) − (C + V·ω) over the coast as a fraction of the mean J·(−ω̇), with ω̇
+        measured (:func:`dhcvt.ident.coast_down.deceleration_rms_fraction`).
     """
 
     coulomb_decel_rad_per_s2: float
@@ -179,6 +186,9 @@ class CoastDownFit:
     inertia_kg_m2: float | None = None
     run_index: int = -1
     source: str = ""
+    measured: str = "angle"
+    residual_rms_rad_per_s: float | None = None
+    deceleration_rms_fraction: float | None = None
 
     @property
     def coulomb_torque_Nm(self) -> float | None:
@@ -290,6 +300,89 @@ class InertiaEstimate:
 
 
 @dataclass(frozen=True)
+class RateEstimate:
+    """Friction per unit inertia, from coasts whose inertia is not known.
+
+    A coast-down alone identifies α = F_c/J and β = F_v/J (J·ω̇ = −F_c − F_v·ω): the torques
+    need J, from a rig file or from spin-ups with a logged drive torque.
+
+    Parameters
+    ----------
+    coulomb_decel_rad_per_s2 : float
+        F_c/J, rad/s².
+    viscous_rate_per_s : float
+        F_v/J, 1/s.
+    coulomb_ci95, viscous_ci95 : (float, float)
+        95 % intervals.
+    n_points : int
+        Coasts behind the estimate.
+    """
+
+    coulomb_decel_rad_per_s2: float
+    viscous_rate_per_s: float
+    coulomb_ci95: tuple[float, float]
+    viscous_ci95: tuple[float, float]
+    n_points: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "coulomb_decel_rad_per_s2": self.coulomb_decel_rad_per_s2,
+            "viscous_rate_per_s": self.viscous_rate_per_s,
+            "ci95": {"coulomb_decel_rad_per_s2": list(self.coulomb_ci95),
+                     "viscous_rate_per_s": list(self.viscous_ci95)},
+            "n_points": self.n_points,
+            "note": "no inertia known: only F_c/J and F_v/J are identified (F_c = J·α, F_v = J·β); give "
+                    "drive_train.flywheel_inertia_kg_m2 in a rig file or log spin-ups with the drive torque",
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "RateEstimate":
+        return cls(float(d["coulomb_decel_rad_per_s2"]), float(d["viscous_rate_per_s"]),
+                   _pair(d["ci95"]["coulomb_decel_rad_per_s2"]), _pair(d["ci95"]["viscous_rate_per_s"]),
+                   int(d["n_points"]))
+
+
+#: Where the inertia that scales the friction torques came from (``--inertia``).
+INERTIA_SOURCES = ("rig", "identified", "none")
+
+
+@dataclass(frozen=True)
+class InertiaChoice:
+    """Which inertia scaled the friction torques, with the other one beside it.
+
+    Parameters
+    ----------
+    source : str
+        ``'rig'`` (rig file or dataset), ``'identified'`` (spin-ups with a logged drive torque)
+        or ``'none'`` (neither: only F_c/J, F_v/J, :class:`RateEstimate`).
+    input_inertia_kg_m2 : float or None
+        J_in the torques were scaled with, kg·m².
+    rig_input_inertia_kg_m2, identified_input_inertia_kg_m2 : float or None
+        The rig's and the identified J_in, kg·m² (None where not available).
+    reason : str
+        Why this source (the ``--inertia`` choice, or what was missing).
+    """
+
+    source: str
+    input_inertia_kg_m2: float | None
+    rig_input_inertia_kg_m2: float | None
+    identified_input_inertia_kg_m2: float | None
+    reason: str
+
+    def __post_init__(self) -> None:
+        if self.source not in INERTIA_SOURCES:
+            raise InvalidParameterError(f"InertiaChoice.source must be one of {INERTIA_SOURCES}, got {self.source!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "InertiaChoice":
+        return cls(**{k: d[k] for k in ("source", "input_inertia_kg_m2", "rig_input_inertia_kg_m2",
+                                        "identified_input_inertia_kg_m2", "reason")})
+
+
+@dataclass(frozen=True)
 class FrictionResult:
     """Everything ``dhcvt fit friction DATASET...`` produces.
 
@@ -306,7 +399,11 @@ class FrictionResult:
         Datasets used.
     inertia : InertiaEstimate or None
         Identified from the spin-ups (``None`` without them or without the drill's no-load speed
-        in the rig parameters). The friction torques above use the rig parameters' inertias.
+        in the rig parameters).
+    inertia_used : InertiaChoice or None
+        Which inertia scaled the torques above (rig or identified), the other beside it.
+    input_per_inertia : RateEstimate or None
+        F_c/J and F_v/J of the input, when no inertia was known (``input`` is then None).
     """
 
     input: FrictionEstimate | None
@@ -317,6 +414,8 @@ class FrictionResult:
     gravity_residual: tuple[tuple[float, float], ...] = ()
     sources: tuple[str, ...] = ()
     inertia: InertiaEstimate | None = None
+    inertia_used: InertiaChoice | None = None
+    input_per_inertia: RateEstimate | None = None
 
     def to_json_dict(self) -> dict[str, Any]:
         """The friction document (``format`` ``dhcvt-friction``, version 1)."""
@@ -343,6 +442,8 @@ class FrictionResult:
             },
             "sources": list(self.sources),
             "inertia": None if self.inertia is None else self.inertia.to_dict(),
+            "inertia_used": None if self.inertia_used is None else self.inertia_used.to_dict(),
+            "input_per_inertia": None if self.input_per_inertia is None else self.input_per_inertia.to_dict(),
         }
 
     @classmethod
@@ -382,6 +483,9 @@ class FrictionResult:
             gravity_residual=tuple(zip(map(float, g["motor_angle_rad"]), map(float, g["torque_Nm"]))),
             sources=tuple(doc.get("sources", [])),
             inertia=None if doc.get("inertia") is None else InertiaEstimate.from_dict(doc["inertia"]),
+            inertia_used=None if doc.get("inertia_used") is None else InertiaChoice.from_dict(doc["inertia_used"]),
+            input_per_inertia=(None if doc.get("input_per_inertia") is None
+                               else RateEstimate.from_dict(doc["input_per_inertia"])),
         )
 
     def plot(self, path: str, **kwargs: Any) -> list[str]:

@@ -20,7 +20,12 @@ kind            found from the signals as                                       
 ==============  =====================================================================  ==============
 
 The thresholds are documented module constants; the flywheel speed for window selection is the
-angle difference over ±:data:`SPEED_HALF_WINDOW_S` (no differentiation of single counts).
+angle's slope over ±:data:`SPEED_HALF_WINDOW_S` (no differentiation of single counts) or, in a
+log with a speed channel instead of the encoder, that channel without its single-sample dropouts
+(:mod:`dhcvt.ident.speed_channel`). Every window is in time on the actual time stamps, so
+irregular sampling (2–100 ms, say) changes nothing. A log split into runs at its time gaps
+(``run_index``, written by the import's ``max_gap_s``) has no segment crossing from one run
+into the next.
 :func:`segments_of_dataset` picks the kinds that fit the dataset's experiment name (the column
 map's ``[experiment] name`` for imports) and says, per segment, whether it came from the plan's
 markers or from the signals. ``dhcvt datasets show`` lists them; the fit figures shade them.
@@ -35,8 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from dhcvt.ident._fit_support import _angle, _contiguous, _window_speed
+from dhcvt.ident._fit_support import _contiguous
 from dhcvt.ident.errors import DatasetError
+from dhcvt.ident.speed_channel import flywheel_speed, has_flywheel_encoder, window_mean, window_slope
 
 __all__ = [
     "DRIVE_ON_FRACTION",
@@ -54,6 +60,10 @@ DRIVE_ON_FRACTION = 0.05
 SPEED_HALF_WINDOW_S = 0.01
 #: Half window of the flywheel acceleration used without a drive torque column, s.
 ACCEL_HALF_WINDOW_S = 0.05
+#: The same for a speed channel (tachometer, hall sensor): noisier than an encoder angle, so the
+#: acceleration is averaged over a longer window; interruptions of a coast shorter than twice it
+#: are closed, s.
+SPEED_CHANNEL_ACCEL_HALF_WINDOW_S = 1.0
 #: Shortest coast, spin-up, step or sweep reported, s.
 MIN_SEGMENT_S = 0.2
 #: A reference counts as constant when it moves less than this fraction of its span per sample.
@@ -114,8 +124,35 @@ def _t(ds: Any) -> np.ndarray:
     return ds.data["t_s"].to_numpy(dtype=float)
 
 
-def _dt(t: np.ndarray) -> float:
-    return float(np.median(np.diff(t))) if t.size > 1 else 1.0
+def _runs(ds: Any) -> np.ndarray | None:
+    """The ``run_index`` of every sample (runs split at time gaps), or None."""
+    return ds.data["run_index"].to_numpy() if "run_index" in ds.data.columns else None
+
+
+def _ranges(ds: Any, mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) ranges where ``mask`` holds, split where ``run_index`` changes."""
+    runs = _runs(ds)
+    if runs is None:
+        return _contiguous(mask)
+    same = np.concatenate(([True], runs[1:] == runs[:-1]))
+    out = []
+    for a, b in _contiguous(mask):
+        cuts = [a, *(np.nonzero(~same[a + 1:b])[0] + a + 1).tolist(), b]
+        out += [(c0, c1) for c0, c1 in zip(cuts[:-1], cuts[1:], strict=True) if c1 > c0]
+    return out
+
+
+def _long(t: np.ndarray, a: int, b: int, min_duration_s: float) -> bool:
+    return b - a >= 2 and float(t[b - 1] - t[a]) >= min_duration_s
+
+
+def _close_short_gaps(ds: Any, t: np.ndarray, mask: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """``mask`` with False stretches shorter than ``max_gap_s`` between True ones set True."""
+    out = mask.copy()
+    for a, b in _ranges(ds, ~mask):
+        if a > 0 and b < mask.size and float(t[b] - t[a - 1]) <= max_gap_s:
+            out[a:b] = True
+    return out
 
 
 def _plan_segments(ds: Any, kind: str) -> list[Segment] | None:
@@ -132,9 +169,16 @@ def _plan_segments(ds: Any, kind: str) -> list[Segment] | None:
 
 
 def flywheel_speed_rad_per_s(ds: Any) -> np.ndarray:
-    """Flywheel speed for segment selection: angle difference over ±:data:`SPEED_HALF_WINDOW_S`."""
+    """Flywheel speed for segment selection (module docstring), rad/s."""
     t = _t(ds)
-    return _window_speed(t, _angle(ds, "flywheel"), max(1, int(round(SPEED_HALF_WINDOW_S / _dt(t)))))
+    speed, _ = flywheel_speed(ds, half_window_s=SPEED_HALF_WINDOW_S)
+    if not has_flywheel_encoder(ds):
+        speed = window_mean(t, speed, SPEED_HALF_WINDOW_S)
+    return speed
+
+
+def _accel_half_window_s(ds: Any) -> float:
+    return ACCEL_HALF_WINDOW_S if has_flywheel_encoder(ds) else SPEED_CHANNEL_ACCEL_HALF_WINDOW_S
 
 
 def _drive_on(ds: Any) -> np.ndarray | None:
@@ -148,10 +192,9 @@ def _drive_on(ds: Any) -> np.ndarray | None:
 
 
 def _acceleration_sign(ds: Any, speed: np.ndarray) -> np.ndarray:
-    """sign(ω)·ω̇ from the speed difference over ±:data:`ACCEL_HALF_WINDOW_S`."""
-    t = _t(ds)
-    acc = _window_speed(t, speed, max(1, int(round(ACCEL_HALF_WINDOW_S / _dt(t)))))
-    return np.sign(speed) * acc
+    """sign(ω)·ω̇ from the speed's slope over ±:func:`_accel_half_window_s` (in time)."""
+    acc = window_slope(_t(ds), speed, _accel_half_window_s(ds))
+    return np.sign(speed) * np.nan_to_num(acc)
 
 
 def find_spin_ups(ds: Any, *, min_duration_s: float = MIN_SEGMENT_S) -> list[Segment]:
@@ -164,29 +207,31 @@ def find_spin_ups(ds: Any, *, min_duration_s: float = MIN_SEGMENT_S) -> list[Seg
     if on is None:
         speed = flywheel_speed_rad_per_s(ds)
         on = _acceleration_sign(ds, speed) > 0
-    dt = _dt(t)
-    return [_seg("spin-up", t, a, b, "signals") for a, b in _contiguous(on) if (b - a) * dt >= min_duration_s]
+    return [_seg("spin-up", t, a, b, "signals") for a, b in _ranges(ds, on) if _long(t, a, b, min_duration_s)]
 
 
 def find_coasts(ds: Any, *, min_speed_rad_per_s: float = 2.0, min_duration_s: float = MIN_SEGMENT_S) -> list[Segment]:
     """Coast-downs: drive off, flywheel above ``min_speed_rad_per_s`` and decelerating.
 
     The coast is cut where the speed first falls below ``min_speed_rad_per_s`` (the fit's own
-    threshold, :data:`ident.coast_down.MIN_SPEED_DEFAULT_RAD_PER_S`). With plan markers the
-    plan's coast phase is returned as it is (the fit applies its own cuts).
+    threshold, :data:`ident.coast_down.MIN_SPEED_DEFAULT_RAD_PER_S`) and at every time gap
+    between runs. With plan markers the plan's coast phase is returned as it is (the fit
+    applies its own cuts).
     """
     plan = _plan_segments(ds, "coast")
     if plan is not None:
         return plan
     t = _t(ds)
-    dt = _dt(t)
     speed = flywheel_speed_rad_per_s(ds)
     on = _drive_on(ds)
-    off = ~on if on is not None else _acceleration_sign(ds, speed) < 0
+    if on is not None:
+        off = ~on
+    else:
+        off = _close_short_gaps(ds, t, _acceleration_sign(ds, speed) < 0, 2.0 * _accel_half_window_s(ds))
     fast = np.abs(speed) >= min_speed_rad_per_s
     out = []
-    for a, b in _contiguous(off & fast):
-        if (b - a) * dt < min_duration_s:
+    for a, b in _ranges(ds, off & fast):
+        if not _long(t, a, b, min_duration_s):
             continue
         w0, w1 = abs(float(speed[a])), abs(float(speed[b - 1]))
         if not w1 < 0.95 * w0:  # not decelerating: held by something else
@@ -233,7 +278,6 @@ def find_reference_segments(
             "reference to find the steps and sweeps of the experiment (map it under [columns.motor_angle_cmd_rad])"
         )
     t = _t(ds)
-    dt = _dt(t)
     x = ds.data[column].to_numpy(dtype=float)
     span = float(np.ptp(x)) if x.size else 0.0
     moving = np.abs(np.diff(x)) > REFERENCE_STILL_FRACTION * max(span, 1e-300)
@@ -241,15 +285,18 @@ def find_reference_segments(
     out = []
     prev_level: float | None = None
     in_step = np.zeros(x.size, dtype=bool)
-    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-        if b > a and (b - a) * dt >= min_hold_s:
+    runs = _runs(ds)
+    if runs is not None:  # a time gap ends a step or a sweep
+        bounds = np.union1d(bounds, np.nonzero(runs[1:] != runs[:-1])[0] + 1)
+    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        if b > a and _long(t, a, b, min_hold_s):
             level = float(x[a])
             direction = 0.0 if prev_level is None else float(np.sign(level - prev_level))
             prev_level = level
             in_step[a:b] = True
             out.append(_seg("step", t, a, b, "signals", level=level, direction=direction))
-    for a, b in _contiguous(~in_step):
-        if (b - a) * dt >= min_hold_s:
+    for a, b in _ranges(ds, ~in_step):
+        if _long(t, a, b, min_hold_s):
             out.append(_seg("sweep", t, a, b, "signals", low=float(x[a:b].min()), high=float(x[a:b].max())))
     return sorted(out, key=lambda s: s.start)
 

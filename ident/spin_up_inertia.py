@@ -2,8 +2,9 @@
 
 The drill's spin-ups give the inertias without CAD: τ_drive = J_k·(ω̇ + α_k + β_k·ω) with the
 coast rates α_k, β_k of the same ratio (:mod:`dhcvt.ident.coast_down`), and J_k = J_in +
-r_k²·J_load (:func:`fit_spin_up_inertia`, :class:`InertiaEstimate`). The friction torques are
-still scaled with the rig parameters' inertias; the identified ones are reported beside them.
+r_k²·J_load (:func:`fit_spin_up_inertia`, :class:`InertiaEstimate`). The friction fit scales
+its torques with the identified inertia where one is found (``--inertia identified``, the
+default where the datasets allow it) or the rig's (``--inertia rig``), the other beside it.
 
 This module never reads a ``truth_`` column.
 """
@@ -54,8 +55,11 @@ def fit_spin_up_inertia(
     Returns
     -------
     InertiaEstimate or None
-        None when no dataset has spin-ups, coasts at a matching ratio and the drive envelope
-        (``drive_torque_limit_Nm``, ``drive_no_load_speed_rad_per_s``) in its rig parameters.
+        None when no dataset has spin-ups with a logged ``drive_torque_Nm`` and coasts at a
+        matching ratio. With the drive envelope (``drive_torque_limit_Nm``,
+        ``drive_no_load_speed_rad_per_s``) in the rig parameters the logged command is limited by
+        it (the simulator's drill); without it the logged torque is taken as the torque applied
+        (a measured drive torque, or a current times its torque constant).
     """
     from dhcvt.ident.velocity import smooth_velocity
 
@@ -66,20 +70,19 @@ def fit_spin_up_inertia(
         params = ds.meta.get("rig", {}).get("parameters") or {}
         w_nl = params.get("drive_no_load_speed_rad_per_s")
         t_lim = params.get("drive_torque_limit_Nm")
-        if not all(isinstance(x, (int, float)) and x > 0 for x in (w_nl, t_lim)):
-            continue
-        if "drive_torque_Nm" not in ds.data.columns:
+        envelope = all(isinstance(x, (int, float)) and x > 0 for x in (w_nl, t_lim))
+        if "drive_torque_Nm" not in ds.data.columns or not {"flywheel_counts", "load_counts"} <= set(ds.data.columns):
             continue
         t = _column(ds, "t_s").astype(float)
         cmd = ds.data["drive_torque_Nm"].to_numpy(dtype=float)
         th_f = _angle(ds, "flywheel")
         th_l = _angle(ds, "load")
-        dt = float(np.median(np.diff(t)))
-        trim = int(math.ceil(trim_s / dt))
         mine = [c for c in coasts if c.source == str(ds.path)]
         for seg in find_spin_ups(ds):
             start, stop = seg.start, seg.stop
-            a, b = start + trim, stop - trim
+            # trimmed in time on the actual stamps (irregular sampling)
+            a = int(np.searchsorted(t, t[start] + trim_s, side="left"))
+            b = int(np.searchsorted(t, t[stop - 1] - trim_s, side="right"))
             if b - a < 30:
                 continue
             r = _ls_ratio(th_f[a:b], th_l[a:b])
@@ -97,8 +100,9 @@ def fit_spin_up_inertia(
             acc_mid = 0.5 * (acc[:-1] + acc[1:])
             # the drive source's envelope: the command arrives as commanded up to the available
             # torque, which falls linearly from the limit to zero at the no-load speed
-            avail = float(t_lim) * np.clip(1.0 - np.abs(w_mid) / float(w_nl), 0.0, 1.0)
-            tau = np.minimum(cmd[a:b - 1], avail)
+            tau = cmd[a:b - 1]
+            if envelope:
+                tau = np.minimum(tau, float(t_lim) * np.clip(1.0 - np.abs(w_mid) / float(w_nl), 0.0, 1.0))
             g = acc_mid + alpha + beta * w_mid
             gg = float(g @ g)
             if gg <= 0:

@@ -67,13 +67,21 @@ def test_bad_encoder_unit_is_named(tmp_path):
         load_log_map(path)
 
 
-def test_missing_encoder_table(tmp_path):
+def test_log_without_an_encoder_imports_and_the_fit_names_the_channel(tmp_path):
+    # A log carries the channels it has: without [encoders.flywheel] the dataset has no
+    # flywheel counter, and a step that needs the flywheel says which channel is missing.
+    from dhcvt.ident.coast_down import coast_downs_of_dataset
+
     text = _map_text()
     start = text.index("[encoders.flywheel]")
     end = text.index("[encoders.load]")
     path = _write_map(tmp_path, text[:start] + text[end:])
-    with pytest.raises(DatasetError, match=r"\[encoders.flywheel\] missing"):
-        load_log_map(path)
+    import_log(LOG, path, tmp_path / "ds")
+    ds = read_dataset(tmp_path / "ds")
+    assert "flywheel_counts" not in ds.data.columns and "flywheel" not in ds.meta["encoders"]
+    assert "load_counts" in ds.data.columns
+    with pytest.raises(DatasetError, match=r"'flywheel_counts' and 'flywheel_velocity_rad_per_s' missing"):
+        coast_downs_of_dataset(ds)
 
 
 def test_dataset_column_without_unit_is_rejected(tmp_path):
@@ -93,7 +101,7 @@ def test_time_scale_and_duplicates(tmp_path):
         '[columns.ratio_desired]\nsource = "r"\n'
     )
     strict = _write_map(tmp_path, base.format(dup=""))
-    with pytest.raises(DatasetError, match="'ms' is not strictly increasing at row 2"):
+    with pytest.raises(DatasetError, match="'ms' repeats at line 4 \\(0.001 then 0.001 s\\)"):
         import_log(log, strict, tmp_path / "a")
     (tmp_path / "keep.toml").write_text(base.format(dup='duplicate_times = "keep_last"'))
     import_log(log, tmp_path / "keep.toml", tmp_path / "b")
@@ -106,5 +114,11 @@ def test_time_scale_and_duplicates(tmp_path):
 def test_non_numeric_source_value(tmp_path):
     log = tmp_path / "log.csv"
     log.write_text(LOG.read_text().replace("0.003,35,", "0.003,x35,", 1))
-    with pytest.raises(DatasetError, match=r"row 3 is 'x35'; expected a finite number"):
-        import_log(log, MAP, tmp_path / "ds")
+    # skipped and recorded with its line number; --strict refuses it
+    with pytest.raises(DatasetError, match=r"1 malformed line\(s\) \(line 6: column '[^']+' is 'x35'; expected a number"):
+        import_log(log, MAP, tmp_path / "strict", strict=True)
+    meta = import_log(log, MAP, tmp_path / "ds")
+    assert meta["n_rows"] == 39
+    assert meta["import"]["skipped_lines"]["count"] == 1
+    assert meta["import"]["skipped_lines"]["lines"][0]["line"] == 6
+    assert 0.003 not in read_dataset(tmp_path / "ds").data["t_s"].tolist()

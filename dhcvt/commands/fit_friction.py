@@ -56,6 +56,10 @@ def register(parser: argparse.ArgumentParser) -> None:
     ds = parser.add_argument_group("datasets (spin-downs, friction sweeps)")
     ds.add_argument("--rig", metavar="FILE.toml",
                     help="partial rig file (inertias, encoders); its keys win over the datasets'")
+    ds.add_argument("--inertia", choices=("rig", "identified"), default=None,
+                    help="inertia that scales the coast-down rates into torques: the rig file's/dataset's, or "
+                    "identified from spin-ups with a logged drive torque (default: identified where the "
+                    "datasets allow it, else the rig's)")
     ds.add_argument("--min-speed-rad-per-s", type=float, default=None,
                     help="lowest flywheel speed used in coast-down fits (library default 2 rad/s)")
     ds.add_argument("--reconfiguration-stribeck", action="store_true",
@@ -158,6 +162,8 @@ def _run_datasets(args: argparse.Namespace) -> int:
     options: dict[str, Any] = {"stribeck": args.reconfiguration_stribeck}
     if args.min_speed_rad_per_s is not None:
         options["min_speed_rad_per_s"] = args.min_speed_rad_per_s
+    if args.inertia is not None:
+        options["inertia"] = args.inertia
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result, _ = fit_friction_datasets(args.datasets, args.out, figures=not args.no_figures, rig=args.rig,
@@ -167,6 +173,22 @@ def _run_datasets(args: argparse.Namespace) -> int:
         j = result.inertia
         load = "" if j.load_inertia_kg_m2 is None else f", load side {j.load_inertia_kg_m2:.5g} kg·m²"
         print(f"inertia from spin-ups: input {j.input_inertia_kg_m2:.5g} kg·m²{load}")
+    used = result.inertia_used
+    if used is not None:
+        def kgm2(x: float | None) -> str:
+            return "–" if x is None else f"{x:.5g} kg·m²"
+
+        print(f"torques scaled with the {used.source} inertia {kgm2(used.input_inertia_kg_m2)} "
+              f"(rig {kgm2(used.rig_input_inertia_kg_m2)}, identified {kgm2(used.identified_input_inertia_kg_m2)}): "
+              f"{used.reason}")
+    rates = result.input_per_inertia
+    if rates is not None:
+        print(f"input per unit inertia (no inertia known): F_c/J {rates.coulomb_decel_rad_per_s2:.5g} rad/s², "
+              f"F_v/J {rates.viscous_rate_per_s:.5g} 1/s over {rates.n_points} coast(s)")
+    for c in result.coast_downs:
+        if c.deceleration_rms_fraction is not None:
+            print(f"coast {c.t_start_s:.2f}–{c.t_end_s:.2f} s ({c.measured}): deceleration torque residual RMS "
+                  f"{100 * c.deceleration_rms_fraction:.3g} % of its mean")
     for name in ("input", "output", "reconfiguration"):
         est = getattr(result, name)
         if est is not None:
