@@ -64,6 +64,9 @@ ACCEL_HALF_WINDOW_S = 0.05
 #: acceleration is averaged over a longer window; interruptions of a coast shorter than twice it
 #: are closed, s.
 SPEED_CHANNEL_ACCEL_HALF_WINDOW_S = 1.0
+#: Without a drive torque column a coast starts at the last sample where the smoothed speed is
+#: within this fraction of its peak over the coast (a held speed before the coast is not one).
+PEAK_FRACTION = 0.01
 #: Shortest coast, spin-up, step or sweep reported, s.
 MIN_SEGMENT_S = 0.2
 #: A reference counts as constant when it moves less than this fraction of its span per sample.
@@ -229,8 +232,12 @@ def find_coasts(ds: Any, *, min_speed_rad_per_s: float = 2.0, min_duration_s: fl
     else:
         off = _close_short_gaps(ds, t, _acceleration_sign(ds, speed) < 0, 2.0 * _accel_half_window_s(ds))
     fast = np.abs(speed) >= min_speed_rad_per_s
+    smooth = np.abs(window_mean(t, speed, _accel_half_window_s(ds))) if on is None else None
     out = []
     for a, b in _ranges(ds, off & fast):
+        if smooth is not None:  # from the acceleration alone: the coast starts where the speed last peaks
+            peak = float(np.max(smooth[a:b]))
+            a = a + int(np.nonzero(smooth[a:b] >= (1.0 - PEAK_FRACTION) * peak)[0][-1])
         if not _long(t, a, b, min_duration_s):
             continue
         w0, w1 = abs(float(speed[a])), abs(float(speed[b - 1]))
