@@ -216,6 +216,11 @@ def _scale_coasts(
             scaled.append(dataclasses.replace(c, inertia_kg_m2=identified.input_inertia_kg_m2 + j_load_term))
         return scaled, InertiaChoice("identified", id_value, rig_value, id_value, reason)
     if all(c.inertia_kg_m2 is None for c in coasts):
+        if mode == "rig":
+            raise DatasetError(
+                f"{datasets[0].path}: rig key 'drive_train.flywheel_inertia_kg_m2' missing (--inertia rig: coast-down "
+                "rates → input friction torques); expected it in the dataset's meta.json rig parameters or in a rig "
+                "file given with --rig FILE.toml (as `[drive_train] flywheel_inertia_kg_m2 = ...`)")
         return coasts, InertiaChoice(
             "none", None, None, id_value,
             "no flywheel inertia in the rig file or dataset and no spin-up with a logged drive torque: "

@@ -86,10 +86,27 @@ def test_rig_file_wins_over_the_dataset_and_is_recorded(spin_down, tmp_path):
     wrong = tmp_path / "rig2.toml"
     wrong.write_text(f"[drive_train]\nflywheel_inertia_kg_m2 = {2 * F.J_F!r}\n")
     out = tmp_path / "friction2.json"
-    assert main(["fit", "friction", str(spin_down), "--rig", str(wrong), "--out", str(out), "--no-figures"]) == 0
+    assert main(["fit", "friction", str(spin_down), "--rig", str(wrong), "--inertia", "rig", "--out", str(out),
+                 "--no-figures"]) == 0
     doc = json.loads(out.read_text())
     assert abs(doc["input"]["coulomb_torque_Nm"] / (2 * F.FC_IN) - 1) < 0.02  # torque scales with J
     assert doc["rig"]["sources"][str(spin_down)]["drive_train.flywheel_inertia_kg_m2"] == f"--rig {wrong}"
+    assert doc["inertia_used"]["source"] == "rig" and doc["inertia_used"]["input_inertia_kg_m2"] == 2 * F.J_F
+
+
+def test_identified_inertia_corrects_a_wrong_rig_file(spin_down, tmp_path):
+    # The model's spin-ups log the drive torque: by default the torques are scaled with the
+    # inertia identified from them, so a rig file 100 % off no longer scales the friction.
+    wrong = tmp_path / "rig2.toml"
+    wrong.write_text(f"[drive_train]\nflywheel_inertia_kg_m2 = {2 * F.J_F!r}\n")
+    out = tmp_path / "friction3.json"
+    assert main(["fit", "friction", str(spin_down), "--rig", str(wrong), "--out", str(out), "--no-figures"]) == 0
+    doc = json.loads(out.read_text())
+    used = doc["inertia_used"]
+    assert used["source"] == "identified" and used["rig_input_inertia_kg_m2"] == 2 * F.J_F
+    assert abs(used["input_inertia_kg_m2"] / F.J_F - 1) < 0.02
+    assert abs(doc["input"]["coulomb_torque_Nm"] / F.FC_IN - 1) < 0.02
+    assert abs(doc["input"]["viscous_Nm_s_per_rad"] / F.FV_IN - 1) < 0.02
 
 
 def test_signals_sphere_angle_on_every_settled_step(staircase, tmp_path):
@@ -217,7 +234,8 @@ def _error(capsys, args):
 def test_errors_name_the_missing_column_or_rig_key(spin_down, staircase, cpa, tmp_path, capsys):
     t, ref, sim = F.spin_down()
     bare = _import(tmp_path, "bare", "spin-down", t, ref, sim, 4, rig=False)
-    msg = _error(capsys, ["fit", "friction", str(bare), "--out", str(tmp_path / "f.json")])
+    # without an inertia anywhere, --inertia rig names the key (by default the spin-ups give it)
+    msg = _error(capsys, ["fit", "friction", str(bare), "--inertia", "rig", "--out", str(tmp_path / "f.json")])
     assert "'drive_train.flywheel_inertia_kg_m2'" in msg and "--rig" in msg
     msg = _error(capsys, ["datasets", "signals", str(bare), "--out", str(tmp_path / "s.csv")])
     assert "'ratio_map.planetary_constant'" in msg

@@ -234,7 +234,14 @@ def test_missing_rig_parameter_is_named(tmp_path, rng):
         fit_friction([ds])
     ds0 = write(tmp_path, "sdr0", spin_down_frame(rng, speeds=(20.0,)), rig={"drive_train": {}})
     with pytest.raises(DatasetError, match="rig key 'drive_train.flywheel_inertia_kg_m2' missing"):
-        fit_friction([ds0])
+        fit_friction([ds0], inertia="rig")
+    # without --inertia rig the coasts still give what they identify: F_c/J and F_v/J
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FrictionFitWarning)
+        res = fit_friction([ds0])
+    assert res.input is None and res.inertia_used.source == "none"
+    assert res.input_per_inertia.coulomb_decel_rad_per_s2 > 0
+    assert FrictionResult.from_json_dict(res.to_json_dict()).input_per_inertia == res.input_per_inertia
 
 
 def test_wrong_experiment_is_named(tmp_path, rng):
