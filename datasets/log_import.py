@@ -530,7 +530,11 @@ def import_log(
         data[RUN_COLUMN] = cleaning.run_index
     out = pd.DataFrame(data)
     if spec.start_at_zero:
-        out[TIME_COLUMN] = out[TIME_COLUMN] - out[TIME_COLUMN].iloc[0]
+        t_first = float(out[TIME_COLUMN].iloc[0])
+        out[TIME_COLUMN] = out[TIME_COLUMN] - t_first
+        for gap in cleaning.gaps:  # in the dataset's time
+            gap["after_s"] -= t_first
+            gap["before_s"] -= t_first
     t_out = out[TIME_COLUMN].to_numpy()
     period = float(np.median(np.diff(t_out)))
     runs = []

@@ -64,9 +64,6 @@ ACCEL_HALF_WINDOW_S = 0.05
 #: acceleration is averaged over a longer window; interruptions of a coast shorter than twice it
 #: are closed, s.
 SPEED_CHANNEL_ACCEL_HALF_WINDOW_S = 1.0
-#: Without a drive torque column a coast starts at the last sample where the smoothed speed is
-#: within this fraction of its peak over the coast (a held speed before the coast is not one).
-PEAK_FRACTION = 0.01
 #: Shortest coast, spin-up, step or sweep reported, s.
 MIN_SEGMENT_S = 0.2
 #: A reference counts as constant when it moves less than this fraction of its span per sample.
@@ -152,8 +149,10 @@ def _long(t: np.ndarray, a: int, b: int, min_duration_s: float) -> bool:
 def _close_short_gaps(ds: Any, t: np.ndarray, mask: np.ndarray, max_gap_s: float) -> np.ndarray:
     """``mask`` with False stretches shorter than ``max_gap_s`` between True ones set True."""
     out = mask.copy()
+    runs = _runs(ds)
     for a, b in _ranges(ds, ~mask):
-        if a > 0 and b < mask.size and float(t[b] - t[a - 1]) <= max_gap_s:
+        if a > 0 and b < mask.size and float(t[b] - t[a - 1]) <= max_gap_s and (
+                runs is None or runs[a - 1] == runs[b]):
             out[a:b] = True
     return out
 
@@ -200,6 +199,22 @@ def _acceleration_sign(ds: Any, speed: np.ndarray) -> np.ndarray:
     return np.sign(speed) * np.nan_to_num(acc)
 
 
+def _coast_start(t: np.ndarray, speed: np.ndarray, smooth: np.ndarray, a: int, b: int, h: float) -> int:
+    """The last sample of [a, b) where the smoothed speed is within its noise of the peak.
+
+    A speed held before the coast (a drive still on, not logged) is no coast: the coast starts
+    where the smoothed speed last comes within 3 standard errors of its peak (the spread of the
+    speed about its smoothed value, robustly by the median absolute deviation, over the samples
+    of one ±h window).
+    """
+    resid = speed[a:b] - smooth[a:b]
+    sigma = 1.4826 * float(np.median(np.abs(resid - np.median(resid))))
+    per_window = max(1.0, (b - a) * 2.0 * h / max(float(t[b - 1] - t[a]), 1e-12))
+    tol = 3.0 * sigma / np.sqrt(per_window) + 1e-9 * float(np.max(smooth[a:b]))
+    peak = float(np.max(smooth[a:b]))
+    return a + int(np.nonzero(smooth[a:b] >= peak - tol)[0][-1])
+
+
 def find_spin_ups(ds: Any, *, min_duration_s: float = MIN_SEGMENT_S) -> list[Segment]:
     """Stretches with the drive torque on (module table), at least ``min_duration_s`` long."""
     plan = _plan_segments(ds, "spin-up")
@@ -227,17 +242,17 @@ def find_coasts(ds: Any, *, min_speed_rad_per_s: float = 2.0, min_duration_s: fl
     t = _t(ds)
     speed = flywheel_speed_rad_per_s(ds)
     on = _drive_on(ds)
-    if on is not None:
-        off = ~on
-    else:
-        off = _close_short_gaps(ds, t, _acceleration_sign(ds, speed) < 0, 2.0 * _accel_half_window_s(ds))
     fast = np.abs(speed) >= min_speed_rad_per_s
-    smooth = np.abs(window_mean(t, speed, _accel_half_window_s(ds))) if on is None else None
+    h = _accel_half_window_s(ds)
+    if on is not None:
+        coasting = ~on & fast
+    else:
+        coasting = _close_short_gaps(ds, t, (_acceleration_sign(ds, speed) < 0) & fast, 2.0 * h)
+    smooth = np.abs(window_mean(t, speed, h)) if on is None else None
     out = []
-    for a, b in _ranges(ds, off & fast):
+    for a, b in _ranges(ds, coasting):
         if smooth is not None:  # from the acceleration alone: the coast starts where the speed last peaks
-            peak = float(np.max(smooth[a:b]))
-            a = a + int(np.nonzero(smooth[a:b] >= (1.0 - PEAK_FRACTION) * peak)[0][-1])
+            a = _coast_start(t, np.abs(speed), smooth, a, b, h)
         if not _long(t, a, b, min_duration_s):
             continue
         w0, w1 = abs(float(speed[a])), abs(float(speed[b - 1]))
