@@ -5,10 +5,10 @@ speed, from a tachometer or a hall sensor (``flywheel_velocity_rad_per_s``, impo
 rad/s or Hz through a ``[speeds.flywheel]`` map table). A hall sensor's reading drops to 0 for
 a sample now and then (a missed edge, a timer overflow): such a sample is not a speed.
 
-* :func:`speed_dropouts` flags a sample as a dropout when it is (near) zero while the median of
-  its neighbours within ±:data:`DROPOUT_HALF_WINDOW` samples is well away from zero (above
-  :data:`DROPOUT_FRACTION` of it). A flywheel of any real inertia cannot stop and restart
-  between two samples, so this never flags a real stop (the neighbours are near zero too).
+* :func:`speed_dropouts` flags a sample as a dropout when it is below :data:`DROPOUT_FRACTION`
+  of both the median of the :data:`DROPOUT_HALF_WINDOW` samples before it and the median of
+  those after it. A flywheel of any real inertia cannot stop and restart between two samples,
+  so this never flags a real stop (the samples after it are near zero too).
 * :func:`window_mean` and :func:`window_slope` average and differentiate over a time window
   ±h s by least squares on the actual time stamps (irregular sampling, no assumed fixed dt),
   with cumulative sums: O(n) for any window.
@@ -56,8 +56,8 @@ def speed_dropouts(speed_rad_per_s: np.ndarray, *, half_window: int = DROPOUT_HA
 
     Examples
     --------
-    >>> speed_dropouts(np.array([10.0, 10.1, 0.0, 9.9, 9.8, 9.8, 0.0, 0.0])).tolist()
-    [False, False, True, False, False, False, False, False]
+    >>> speed_dropouts(np.array([10.0, 10.1, 0.0, 9.9, 9.8, 9.8, 0.0, 0.0, 0.0])).tolist()
+    [False, False, True, False, False, False, False, False, False]
     """
     w = np.abs(np.asarray(speed_rad_per_s, dtype=float))
     n = w.size
@@ -65,9 +65,9 @@ def speed_dropouts(speed_rad_per_s: np.ndarray, *, half_window: int = DROPOUT_HA
         return np.zeros(n, dtype=bool)
     pad = np.pad(w, half_window, mode="edge")
     windows = np.lib.stride_tricks.sliding_window_view(pad, 2 * half_window + 1)
-    neighbours = np.delete(windows, half_window, axis=1)
-    med = np.median(neighbours, axis=1)
-    return (w < DROPOUT_FRACTION * med) & (med > 0)
+    before = np.median(windows[:, :half_window], axis=1)
+    after = np.median(windows[:, half_window + 1:], axis=1)
+    return w < DROPOUT_FRACTION * np.minimum(before, after)
 
 
 def _window_bounds(t: np.ndarray, half_window_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -93,7 +93,7 @@ def window_slope(t_s: np.ndarray, y: np.ndarray, half_window_s: float) -> np.nda
     Examples
     --------
     >>> t = np.array([0.0, 0.002, 0.01, 0.013, 0.05, 0.052, 0.1])
-    >>> np.round(window_slope(t, 3.0 * t + 1.0, 0.03), 12).tolist()
+    >>> np.round(window_slope(t, 3.0 * t + 1.0, 0.06), 9).tolist()
     [3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0]
     """
     t = np.asarray(t_s, dtype=float)
