@@ -32,16 +32,6 @@ def _contiguous(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.nonzero(d == 1)[0].tolist(), np.nonzero(d == -1)[0].tolist()))
 
 
-def _window_speed(t: np.ndarray, th: np.ndarray, half_window: int) -> np.ndarray:
-    """Speed by the angle difference over ±half_window samples (for window selection only)."""
-    n = th.size
-    i_lo = np.clip(np.arange(n) - half_window, 0, n - 1)
-    i_hi = np.clip(np.arange(n) + half_window, 0, n - 1)
-    return (th[i_hi] - th[i_lo]) / np.maximum(t[i_hi] - t[i_lo], 1e-12)
-
-
-
-
 def _wls(X: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, float]:
     """WLS with covariance inflated by the Birge ratio; returns θ, cov, dof, residual RMS."""
     w = 1.0 / np.maximum(sigma, 1e-300)

@@ -114,18 +114,24 @@ def save_idim_figures(
     return [str(p_torque), str(p_fric)]
 
 
-def _coast_data(datasets: Sequence[Any], coast: Any) -> tuple[np.ndarray, np.ndarray] | None:
-    from dhcvt.ident.encoder import counts_to_angle_rad
+def _coast_data(datasets: Sequence[Any], coast: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(t, measured |speed|, fit residual) of one coast: the angle residual (rad) of an encoder
+    fit, the speed residual (rad/s) of a speed-channel fit (dropouts left out)."""
+    from dhcvt.ident.speed_channel import flywheel_speed, has_flywheel_encoder
 
     for ds in datasets:
         if str(ds.path) != coast.source:
             continue
         t = ds.data["t_s"].to_numpy(dtype=float)
         m = (t >= coast.t_start_s - 1e-12) & (t <= coast.t_end_s + 1e-12)
-        th = counts_to_angle_rad(
-            ds.data["flywheel_counts"].to_numpy(), ds.counts_per_rev("flywheel"), ds.counter_bits("flywheel")
-        )
-        return t[m], th[m]
+        speed, valid = flywheel_speed(ds, half_window_s=0.01)
+        if has_flywheel_encoder(ds):
+            from dhcvt.ident._fit_support import _angle
+
+            th = _angle(ds, "flywheel")
+            return t[m], np.abs(speed[m]), th[m] - coast.angle_rad(t[m])
+        m &= valid
+        return t[m], np.abs(speed[m]), speed[m] - coast.speed_rad_per_s(t[m])
     return None
 
 
@@ -191,26 +197,26 @@ def save_friction_figures(result: Any, out_path: str | Path, datasets: Sequence[
             color = f"C{i % 10}"
             data = _coast_data(datasets, c)
             t_fit = np.linspace(c.t_start_s, c.t_end_s, 200)
-            ax.plot(t_fit - c.t_start_s, np.abs(c.speed_rad_per_s(t_fit)), color=color, lw=1.2,
+            ax.plot(t_fit - c.t_start_s, np.abs(c.speed_rad_per_s(t_fit)), color="k", lw=1.0, zorder=3,
                     label=f"run {c.run_index}, r = {c.ratio:.2f}")
             if data is not None:
-                t, th = data
-                n = max(1, int(round(0.01 / max(float(np.median(np.diff(t))), 1e-9))))
-                if t.size > 2 * n:
-                    w = (th[2 * n:] - th[:-2 * n]) / (t[2 * n:] - t[:-2 * n])
-                    ax.plot(t[n:-n] - c.t_start_s, np.abs(w), ".", ms=1, color=color, alpha=0.4)
-                ax_r.plot(t - c.t_start_s, th - c.angle_rad(t), lw=0.6, color=color)
+                t, w, resid = data
+                ax.plot(t - c.t_start_s, w, ".", ms=1, color=color, alpha=0.4)
+                ax_r.plot(t - c.t_start_s, resid, lw=0.6, color=color,
+                          label="angle, rad" if c.measured == "angle" else "speed, rad/s")
         ax.set_xlabel("time since coast start [s]")
         ax.set_ylabel("|flywheel speed| [rad/s]")
-        ax.set_title("spin-downs: data (angle differences over 20 ms) and closed-form fits")
+        ax.set_title("spin-downs: measured speed (dots) and closed-form fits (lines)")
         ax.legend(loc="best", fontsize=7)
         fig.tight_layout()
         fig.savefig(p_spin, dpi=120)
         plt.close(fig)
         written.append(str(p_spin))
         ax_r.set_xlabel("time since coast start [s]")
-        ax_r.set_ylabel("angle residual [rad]")
-        ax_r.set_title("coast-down fit residuals (quantisation step 2π/counts_per_rev)")
+        ax_r.set_ylabel("residual [rad] or [rad/s]")
+        ax_r.set_title("coast-down fit residuals (encoder fits: angle, quantisation step 2π/counts_per_rev; "
+                       "speed-channel fits: speed)", fontsize=9)
+        ax_r.legend(loc="best", fontsize=7)
         fig_r.tight_layout()
         fig_r.savefig(p_resid, dpi=120)
         plt.close(fig_r)

@@ -23,7 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dhcvt.ident.errors import IdentificationError
-from dhcvt.ident._fit_support import _angle, _column, _contiguous, _t95, _window_speed, _wls
+from dhcvt.ident._fit_support import _angle, _column, _contiguous, _t95, _wls
+from dhcvt.ident.speed_channel import window_slope
 from dhcvt.ident.friction_result import FrictionEstimate, SweepLevel
 
 
@@ -85,7 +86,6 @@ def _sweep_segments(
     v_cmd = _column(ds, "motor_velocity_cmd_rad_per_s").astype(float)
     tau = _column(ds, "motor_torque_Nm").astype(float)
     th = _angle(ds, "motor")
-    dt = float(np.median(np.diff(t)))
     # Constant, non-zero commanded velocity (to a relative tolerance) over a stretch.
     nonzero = np.abs(v_cmd) > 1e-9
     same = np.zeros(t.size, dtype=bool)
@@ -96,11 +96,12 @@ def _sweep_segments(
         travel = np.abs(th[start:stop] - th[start])
         windup = windup_travel_rad(travel, tau[start:stop])
         skip_travel = max(skip_angle_rad, windup + 1.0 if windup > 0 else 0.0)
-        a = start + max(int(math.ceil(settle_s / dt)), int(np.searchsorted(travel, skip_travel)))
+        settled = int(np.searchsorted(t[start:stop], t[start] + settle_s, side="left"))  # in time, actual stamps
+        a = start + max(settled, int(np.searchsorted(travel, skip_travel)))
         if stop - a < 20:
             continue
         # measured velocity must follow the command (no saturation, no stick-slip)
-        w = _window_speed(t[a:stop], th[a:stop], max(1, int(round(0.02 / dt))))
+        w = window_slope(t[a:stop], th[a:stop], 0.02)
         ok = np.abs(w - v) <= velocity_tolerance * abs(v)
         if ok.mean() < 0.5:
             continue

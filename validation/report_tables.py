@@ -196,6 +196,14 @@ def assumed_inertias(doc: Mapping[str, Any]) -> dict[str, float] | None:
     return None
 
 
+def _scaling_note(used: Any) -> str:
+    """Which inertia scaled the friction torques (the friction document's ``inertia_used``)."""
+    if isinstance(used, Mapping) and used.get("source") == "identified":
+        return ("The friction torques above are scaled with the identified input inertia "
+                f"({format_value(float(used['input_inertia_kg_m2']))} kg·m²); the assumed one is beside it.")
+    return "The friction torques above are scaled with the assumed inertias (the rig parameters)."
+
+
 def inertia_table(doc: Mapping[str, Any], assumed: Mapping[str, float] | None = None) -> Table | None:
     """Inertias identified from the drill's spin-ups beside the ones the friction fit assumed."""
     inertia = doc.get("inertia")
@@ -225,7 +233,7 @@ def inertia_table(doc: Mapping[str, Any], assumed: Mapping[str, float] | None = 
     notes = (
         f"From {inertia.get('n_spin_ups', 0)} spin-ups, τ_drive = J·(ω̇ + α + β·ω) with J = J_in + r²·J_load; "
         f"relative residual {format_value(100.0 * float(inertia.get('relative_error', float('nan'))))} %. "
-        "The friction torques above are scaled with the assumed inertias (the rig parameters).",
+        _scaling_note(doc.get("inertia_used")),
     )
     return Table(("inertia", "identified, kg·m²", "assumed, kg·m²", "difference, %"), tuple(rows), notes=notes)
 
