@@ -285,6 +285,13 @@ def fit_coast_down_speed(
             FrictionFitWarning,
             stacklevel=2,
         )
+    if beta == 0.0:
+        warnings.warn(
+            f"coast-down fit {source or ''} put the viscous rate at its bound 0: the deceleration does not grow "
+            "with the speed over this coast (a Coulomb + viscous law with F_v >= 0 cannot follow it)",
+            FrictionFitWarning,
+            stacklevel=2,
+        )
     e1, _ = _e1_e2(tau, beta)
     h = max(1e-6, 1e-4 * beta)
     b_lo, b_hi = max(beta - h, 0.0), beta + h

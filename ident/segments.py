@@ -64,6 +64,9 @@ ACCEL_HALF_WINDOW_S = 0.05
 #: acceleration is averaged over a longer window; interruptions of a coast shorter than twice it
 #: are closed, s.
 SPEED_CHANNEL_ACCEL_HALF_WINDOW_S = 1.0
+#: The speed peak that starts a coast found without a drive torque column is searched on the
+#: speed smoothed over this fraction of the acceleration window (a sharper start).
+PEAK_HALF_WINDOW_FRACTION = 0.2
 #: Shortest coast, spin-up, step or sweep reported, s.
 MIN_SEGMENT_S = 0.2
 #: A reference counts as constant when it moves less than this fraction of its span per sample.
@@ -248,11 +251,11 @@ def find_coasts(ds: Any, *, min_speed_rad_per_s: float = 2.0, min_duration_s: fl
         coasting = ~on & fast
     else:
         coasting = _close_short_gaps(ds, t, (_acceleration_sign(ds, speed) < 0) & fast, 2.0 * h)
-    smooth = np.abs(window_mean(t, speed, h)) if on is None else None
+    smooth = np.abs(window_mean(t, speed, PEAK_HALF_WINDOW_FRACTION * h)) if on is None else None
     out = []
     for a, b in _ranges(ds, coasting):
         if smooth is not None:  # from the acceleration alone: the coast starts where the speed last peaks
-            a = _coast_start(t, np.abs(speed), smooth, a, b, h)
+            a = _coast_start(t, np.abs(speed), smooth, a, b, PEAK_HALF_WINDOW_FRACTION * h)
         if not _long(t, a, b, min_duration_s):
             continue
         w0, w1 = abs(float(speed[a])), abs(float(speed[b - 1]))

@@ -9,6 +9,9 @@ a sample now and then (a missed edge, a timer overflow): such a sample is not a 
   of both the median of the :data:`DROPOUT_HALF_WINDOW` samples before it and the median of
   those after it. A flywheel of any real inertia cannot stop and restart between two samples,
   so this never flags a real stop (the samples after it are near zero too).
+* :func:`stale_readings` flags a reading repeated bit for bit more than :data:`STALE_REPEATS`
+  times in a row at a non-zero speed: a hall sensor's period counter that times out holds its
+  last value while the flywheel keeps slowing (every repeat after the first is flagged).
 * :func:`window_mean` and :func:`window_slope` average and differentiate over a time window
   ±h s by least squares on the actual time stamps (irregular sampling, no assumed fixed dt),
   with cumulative sums: O(n) for any window.
@@ -34,6 +37,7 @@ __all__ = [
     "flywheel_speed",
     "has_flywheel_encoder",
     "speed_dropouts",
+    "stale_readings",
     "window_mean",
     "window_slope",
 ]
@@ -44,6 +48,8 @@ SPEED_CHANNEL = "flywheel_velocity_rad_per_s"
 DROPOUT_HALF_WINDOW = 3
 #: A sample below this fraction of its neighbours' median |speed| is a dropout.
 DROPOUT_FRACTION = 0.2
+#: More identical non-zero readings in a row than this are a held (stale) reading.
+STALE_REPEATS = 25
 
 
 def has_flywheel_encoder(ds: Any) -> bool:
@@ -68,6 +74,27 @@ def speed_dropouts(speed_rad_per_s: np.ndarray, *, half_window: int = DROPOUT_HA
     before = np.median(windows[:, :half_window], axis=1)
     after = np.median(windows[:, half_window + 1:], axis=1)
     return w < DROPOUT_FRACTION * np.minimum(before, after)
+
+
+def stale_readings(speed_rad_per_s: np.ndarray, *, repeats: int = STALE_REPEATS) -> np.ndarray:
+    """Readings a sensor held (module docstring), shape (n_samples,).
+
+    Examples
+    --------
+    >>> w = np.array([5.0, 4.0] + [3.0] * 4 + [0.0] * 4)
+    >>> stale_readings(w, repeats=3).astype(int).tolist()
+    [0, 0, 0, 1, 1, 1, 0, 0, 0, 0]
+    """
+    w = np.asarray(speed_rad_per_s, dtype=float)
+    out = np.zeros(w.size, dtype=bool)
+    if w.size == 0:
+        return out
+    change = np.concatenate(([True], w[1:] != w[:-1], [True]))
+    starts = np.nonzero(change)[0]
+    for a, b in zip(starts[:-1], starts[1:], strict=True):
+        if b - a > repeats and w[a] != 0.0:
+            out[a + 1:b] = True
+    return out
 
 
 def _window_bounds(t: np.ndarray, half_window_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -113,8 +140,9 @@ def flywheel_speed(ds: Any, *, half_window_s: float) -> tuple[np.ndarray, np.nda
     """Flywheel speed (rad/s) for segment selection, and the mask of samples that measure it.
 
     From the encoder: the angle's least-squares slope over ±``half_window_s`` (every sample
-    valid). From a speed channel: the channel with its dropouts (:func:`speed_dropouts`)
-    replaced by linear interpolation in time, and marked invalid.
+    valid). From a speed channel: the channel with its dropouts (:func:`speed_dropouts`) and
+    held readings (:func:`stale_readings`) replaced by linear interpolation in time, and marked
+    invalid.
 
     Raises
     ------
@@ -126,7 +154,7 @@ def flywheel_speed(ds: Any, *, half_window_s: float) -> tuple[np.ndarray, np.nda
         return window_slope(t, _angle(ds, "flywheel"), half_window_s), np.ones(t.size, dtype=bool)
     if SPEED_CHANNEL in ds.data.columns:
         w = ds.data[SPEED_CHANNEL].to_numpy(dtype=float)
-        valid = ~speed_dropouts(w)
+        valid = ~(speed_dropouts(w) | stale_readings(w))
         if valid.sum() >= 2 and not valid.all():
             w = w.copy()
             w[~valid] = np.interp(t[~valid], t[valid], w[valid])

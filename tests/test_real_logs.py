@@ -153,6 +153,19 @@ def test_rpm_dropouts_to_zero_are_left_out(tmp_path, rng):
     assert fit.viscous_Nm_s_per_rad == pytest.approx(FV_NM_S_PER_RAD, rel=0.02)
 
 
+def test_a_held_hall_reading_at_the_end_is_not_fitted(tmp_path, rng):
+    """A hall sensor that times out holds its last rpm while the flywheel keeps slowing."""
+    t, w = _coast(rng, 200.0, lo_s=0.02, hi_s=0.02)
+    held = t > 150.0
+    w_logged = np.where(held, w[np.argmax(held)], w)
+    log = write_log(tmp_path / "held.txt", dyno_lines(t, w_logged), crlf=False)
+    import_log(log, MAP, tmp_path / "ds", rig=rig_file(tmp_path))
+    (fit,) = coast_downs_of_dataset(read_dataset(tmp_path / "ds"))
+    assert fit.coulomb_torque_Nm == pytest.approx(FC_NM, rel=0.02)
+    assert fit.viscous_Nm_s_per_rad == pytest.approx(FV_NM_S_PER_RAD, rel=0.02)
+    assert fit.deceleration_rms_fraction < 0.05
+
+
 def test_time_gap_splits_the_log_into_runs_no_coast_crosses(tmp_path, rng):
     """Two coasts, the logger stalled 600 s between them (dropped, as in the real logs)."""
     t1, w1 = _coast(rng, 50.0, 40.0, lo_s=0.01, hi_s=0.01)
