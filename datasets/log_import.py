@@ -405,7 +405,8 @@ def _clean_times(t_s: np.ndarray, lines: np.ndarray, spec: LogMap, log_path: Pat
         what = "repeats" if t_s[k] == last else "goes back"
         if spec.backward_times == "drop" and what == "goes back":
             keep[k] = False
-            dropped.append((int(lines[k]), f"time {float(t_s[k])!r} s {what} (previous {float(last)!r} s; backward_times drop)"))
+            dropped.append((int(lines[k]), f"time {float(t_s[k])!r} s {what} "
+                                           f"(previous {float(last)!r} s; backward_times drop)"))
             continue
         hint = ("set [source] duplicate_times = 'keep_last'" if what == "repeats"
                 else "set [source] backward_times = 'drop'")
@@ -521,7 +522,8 @@ def import_log(
         counts = np.rint(x if per_rev == 0.0 else x * cpr / per_rev).astype(np.int64)
         data[f"{name}_counts"] = np.mod(counts, np.int64(1) << bits)
     for name, sp in spec.speeds:
-        data[SPEED_COLUMN.format(name=name)] = table.columns[sources[f"speed {name}"]][keep] * sp.scale * SPEED_UNITS[sp.unit]
+        rad_per_s = sp.scale * SPEED_UNITS[sp.unit]
+        data[SPEED_COLUMN.format(name=name)] = table.columns[sources[f"speed {name}"]][keep] * rad_per_s
     for col in spec.columns:
         data[col.name] = table.columns[sources[f"column {col.name}"]][keep] * col.scale + col.offset
     if cleaning.run_index is not None:

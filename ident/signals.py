@@ -17,7 +17,10 @@ column                              how
                                     the ratio is
 ==================================  ==================================================================
 
-for the encoders flywheel, load and motor. The ratio map comes from the dataset's rig parameters
+for the encoders flywheel, load and motor that the log has (a logged speed channel
+``<enc>_velocity_rad_per_s`` passes through for an encoder it lacks; a logged ``ratio_measured``
+or ``sphere_angle_rad`` is used as measured when the two encoders are not both there; a column
+nothing gives is left out). The ratio map comes from the dataset's rig parameters
 or a ``--rig`` file (:func:`dhcvt.datasets.rig_description.apply_rig_description`); an imported
 log without it gets an error naming the missing key.
 """
@@ -61,8 +64,8 @@ def dataset_signals(ds: Any, *, ratio_window_s: float = 0.1, velocities: bool = 
     Returns
     -------
     pandas.DataFrame
-        Columns :data:`SIGNAL_COLUMNS` (without the velocities when ``velocities`` is False);
-        NaN where a value is not measurable.
+        Columns :data:`SIGNAL_COLUMNS` that the log allows (without the velocities when
+        ``velocities`` is False); NaN where a value is not measurable.
     """
     ds = ds.without_truth()
     data = ds.data
@@ -70,18 +73,34 @@ def dataset_signals(ds: Any, *, ratio_window_s: float = 0.1, velocities: bool = 
     out: dict[str, np.ndarray] = {"t_s": t}
     angles = {}
     for name in ("flywheel", "load", "motor"):
+        if f"{name}_counts" not in data.columns:
+            continue  # a log without this encoder: a logged speed passes through below
         a = counts_to_angle_rad(data[f"{name}_counts"].to_numpy(), ds.counts_per_rev(name), ds.counter_bits(name))
         angles[name] = a - a[0]
         out[f"{name}_angle_rad"] = angles[name]
     if velocities:
         for name in ("flywheel", "load", "motor"):
-            out[f"{name}_velocity_rad_per_s"] = smooth_velocity(t, angles[name], ds.counts_per_rev(name))[1]
-    ratio = experimental_ratio(t, angles["flywheel"], angles["load"], window_s=ratio_window_s)
-    rmap = ratio_map_of_dataset(ds)
-    phi = rmap.sphere_angle_rad(ratio)
-    out["ratio_measured"] = ratio
-    out["sphere_angle_rad"] = phi
-    out["sphere_angle_deg"] = np.degrees(phi)
+            if name in angles:
+                out[f"{name}_velocity_rad_per_s"] = smooth_velocity(t, angles[name], ds.counts_per_rev(name))[1]
+            elif f"{name}_velocity_rad_per_s" in data.columns:  # a speed channel, as logged
+                out[f"{name}_velocity_rad_per_s"] = data[f"{name}_velocity_rad_per_s"].to_numpy(dtype=float)
+    if "flywheel" in angles and "load" in angles:
+        ratio = experimental_ratio(t, angles["flywheel"], angles["load"], window_s=ratio_window_s)
+    elif "ratio_measured" in data.columns:  # measured directly
+        ratio = data["ratio_measured"].to_numpy(dtype=float)
+    else:
+        ratio = None
+    if ratio is not None:
+        out["ratio_measured"] = ratio
+    if "sphere_angle_rad" in data.columns:  # a potentiometer on the sphere
+        phi = data["sphere_angle_rad"].to_numpy(dtype=float)
+    elif ratio is not None:
+        phi = ratio_map_of_dataset(ds).sphere_angle_rad(ratio)
+    else:
+        phi = None
+    if phi is not None:
+        out["sphere_angle_rad"] = phi
+        out["sphere_angle_deg"] = np.degrees(phi)
     return pd.DataFrame({c: out[c] for c in SIGNAL_COLUMNS if c in out})
 
 

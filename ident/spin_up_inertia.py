@@ -31,6 +31,54 @@ def _ls_ratio(th_f: np.ndarray, th_l: np.ndarray) -> float:
     return float(x @ (th_l - th_l.mean()) / sxx) if sxx > 0 else float("nan")
 
 
+def _speed_channel_spin_ups(
+    ds: Any, coasts: Sequence[CoastDownFit], trim_s: float, ratio_match: float,
+    envelope: tuple[float, float] | None,
+) -> list[tuple[float, float, float, float, float]]:
+    """Per spin-up (J, σ_J, r, Σres², Στ²) of a log with a speed channel instead of the encoders.
+
+    The spin-up equation integrated from the window's start, so the noisy speed is never
+    differentiated (trapezoids on the actual time stamps):
+    ∫τ dt = J·[(ω − ω_a) + α·(t − t_a) + β·∫ω dt] + c, with c absorbing the error of ω_a.
+    The ratio is the logged ``ratio_measured`` or, without one, 0 (the flywheel alone).
+    """
+    from dhcvt.ident.coast_down import _coast_ratio
+    from dhcvt.ident.speed_channel import flywheel_speed
+
+    t_all = _column(ds, "t_s").astype(float)
+    w_all, valid = flywheel_speed(ds, half_window_s=0.01)
+    tau_all = ds.data["drive_torque_Nm"].to_numpy(dtype=float)
+    out = []
+    for seg in find_spin_ups(ds):
+        a = int(np.searchsorted(t_all, t_all[seg.start] + trim_s, side="left"))
+        b = int(np.searchsorted(t_all, t_all[seg.stop - 1] - trim_s, side="right"))
+        keep = np.nonzero(valid[a:b])[0] + a
+        if keep.size < 30:
+            continue
+        r = _coast_ratio(ds, slice(a, b), None)
+        match = [c for c in coasts if abs(c.ratio - r) <= ratio_match]
+        if not match:
+            continue
+        alpha = float(np.mean([c.coulomb_decel_rad_per_s2 for c in match]))
+        beta = float(np.mean([c.viscous_rate_per_s for c in match]))
+        t, w, tau = t_all[keep], np.abs(w_all[keep]), tau_all[keep]
+        if envelope is not None:
+            t_lim, w_nl = envelope
+            tau = np.minimum(tau, t_lim * np.clip(1.0 - w / w_nl, 0.0, 1.0))
+
+        def integral(y: np.ndarray, t: np.ndarray = t) -> np.ndarray:
+            return np.concatenate(([0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))))
+
+        Y = integral(tau)
+        G = (w - w[0]) + alpha * (t - t[0]) + beta * integral(w)
+        X = np.column_stack([G, np.ones_like(G)])
+        coef, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        res = Y - X @ coef
+        cov = float(res @ res) / max(res.size - 2, 1) * np.linalg.pinv(X.T @ X)
+        out.append((float(coef[0]), math.sqrt(max(float(cov[0, 0]), 0.0)), r, float(res @ res), float(Y @ Y)))
+    return out
+
+
 def fit_spin_up_inertia(
     datasets: Sequence[Any],
     coasts: Sequence[CoastDownFit],
@@ -44,7 +92,9 @@ def fit_spin_up_inertia(
     ----------
     datasets : sequence of ident.dataset.Dataset
         Spin-down datasets (``phase_index`` 2 rows with ``drive_torque_Nm`` > 0, or, without plan
-        markers, the drive-on stretches of :func:`dhcvt.ident.segments.find_spin_ups`).
+        markers, the drive-on stretches of :func:`dhcvt.ident.segments.find_spin_ups`), with the
+        flywheel and load encoders (ω, ω̇ from the smoother) or a flywheel speed channel (the
+        integrated equation, :func:`_speed_channel_spin_ups`).
     coasts : sequence of CoastDownFit
         Their coast-down fits (rates α, β per ratio).
     trim_s : float
@@ -71,7 +121,17 @@ def fit_spin_up_inertia(
         w_nl = params.get("drive_no_load_speed_rad_per_s")
         t_lim = params.get("drive_torque_limit_Nm")
         envelope = all(isinstance(x, (int, float)) and x > 0 for x in (w_nl, t_lim))
-        if "drive_torque_Nm" not in ds.data.columns or not {"flywheel_counts", "load_counts"} <= set(ds.data.columns):
+        if "drive_torque_Nm" not in ds.data.columns:
+            continue
+        if not {"flywheel_counts", "load_counts"} <= set(ds.data.columns):
+            for j, sj, rj, res2, tq2 in _speed_channel_spin_ups(
+                    ds, [c for c in coasts if c.source == str(ds.path)], trim_s, ratio_match,
+                    (float(t_lim), float(w_nl)) if envelope else None):
+                J_k.append(j)
+                s_k.append(sj)
+                r_k.append(rj)
+                resid2 += res2
+                tau2 += tq2
             continue
         t = _column(ds, "t_s").astype(float)
         cmd = ds.data["drive_torque_Nm"].to_numpy(dtype=float)

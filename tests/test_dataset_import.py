@@ -115,7 +115,8 @@ def test_non_numeric_source_value(tmp_path):
     log = tmp_path / "log.csv"
     log.write_text(LOG.read_text().replace("0.003,35,", "0.003,x35,", 1))
     # skipped and recorded with its line number; --strict refuses it
-    with pytest.raises(DatasetError, match=r"1 malformed line\(s\) \(line 6: column '[^']+' is 'x35'; expected a number"):
+    expected = r"1 malformed line\(s\) \(line 6: column '[^']+' is 'x35'; expected a number"
+    with pytest.raises(DatasetError, match=expected):
         import_log(log, MAP, tmp_path / "strict", strict=True)
     meta = import_log(log, MAP, tmp_path / "ds")
     assert meta["n_rows"] == 39

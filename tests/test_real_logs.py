@@ -213,6 +213,36 @@ def test_no_flywheel_inertia_gives_rates_and_says_so(tmp_path, rng, capsys):
     assert "F_c/J" in rates["note"]
 
 
+def test_inertia_identified_from_a_speed_channel_and_a_current(tmp_path, rng):
+    """A spin-up by a known torque (logged as a motor current, torque constant in the map), then a
+    coast; the rig file's inertia is 20 % off. Closed form of the spin-up at constant torque τ:
+    ω(t) = ω∞ + (ω0 − ω∞)·e^(−F_v·t/J), ω∞ = (τ − F_c)/F_v."""
+    kt_nm_per_a, tau_nm = 0.25, 0.5
+    t_up = irregular_times_s(rng, 60.0, 0.005, 0.03)
+    w_inf = (tau_nm - FC_NM) / FV_NM_S_PER_RAD
+    w_up = w_inf + (1.0 - w_inf) * np.exp(-FV_NM_S_PER_RAD * t_up / J_KG_M2)
+    t_down = irregular_times_s(rng, 300.0, 0.005, 0.03)[1:]
+    w_down = omega_closed_form(t_down, float(w_up[-1]))
+    t = np.concatenate((t_up, t_up[-1] + t_down))
+    w = np.concatenate((w_up, w_down)) + 0.02 * rng.standard_normal(t.size)
+    lines = dyno_lines(t, w)
+    current = np.where(t <= t_up[-1], tau_nm / kt_nm_per_a, 0.0)
+    lines = [f"{ln.split()[0]} {a:.2f} " + " ".join(ln.split()[2:]) for ln, a in zip(lines, current, strict=True)]
+    log = write_log(tmp_path / "spin-up.txt", lines, crlf=True)
+    mapping = tmp_path / "map.toml"
+    mapping.write_text(MAP.read_text() + f'\n[columns.drive_torque_Nm]\nsource = "motor_current"\nscale = {kt_nm_per_a}\n')
+    import_log(log, mapping, tmp_path / "ds", rig=rig_file(tmp_path, 1.2 * J_KG_M2))
+    out = tmp_path / "f.json"
+    assert main(["fit", "friction", str(tmp_path / "ds"), "--no-figures", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    used = doc["inertia_used"]
+    assert used["source"] == "identified"
+    assert used["rig_input_inertia_kg_m2"] == pytest.approx(1.2 * J_KG_M2)
+    assert used["input_inertia_kg_m2"] == pytest.approx(J_KG_M2, rel=0.02)
+    assert doc["input"]["coulomb_torque_Nm"] == pytest.approx(FC_NM, rel=0.02)
+    assert doc["input"]["viscous_Nm_s_per_rad"] == pytest.approx(FV_NM_S_PER_RAD, rel=0.02)
+
+
 def test_backward_and_repeated_time_stamps_as_the_map_says(tmp_path, rng):
     t, w = _coast(rng, 2.0, lo_s=0.01, hi_s=0.01)
     lines = dyno_lines(t, w)

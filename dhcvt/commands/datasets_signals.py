@@ -32,6 +32,10 @@ def run(args: argparse.Namespace) -> int:
     frame = write_signals(ds, args.out, **options)
     used = ds.meta["rig"]["parameter_sources"]
     rm = {k: v for k, v in used.items() if k.startswith("ratio_map.")}
+    if "ratio_measured" not in frame.columns:
+        print(f"{args.out}: {len(frame)} rows, columns {list(frame.columns)} (no ratio: the log has neither the "
+              "flywheel and load encoders nor a ratio_measured column)")
+        return 0
     print(f"{args.out}: {len(frame)} rows, {frame['ratio_measured'].notna().sum()} with a measured ratio"
           + (f"; ratio map from {sorted(set(rm.values()))}" if rm else "; ratio map: report defaults"))
     return 0
