@@ -233,7 +233,7 @@ def inertia_table(doc: Mapping[str, Any], assumed: Mapping[str, float] | None = 
     notes = (
         f"From {inertia.get('n_spin_ups', 0)} spin-ups, τ_drive = J·(ω̇ + α + β·ω) with J = J_in + r²·J_load; "
         f"relative residual {format_value(100.0 * float(inertia.get('relative_error', float('nan'))))} %. "
-        _scaling_note(doc.get("inertia_used")),
+        + _scaling_note(doc.get("inertia_used")),
     )
     return Table(("inertia", "identified, kg·m²", "assumed, kg·m²", "difference, %"), tuple(rows), notes=notes)
 
