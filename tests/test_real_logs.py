@@ -281,6 +281,7 @@ REAL_LOGS = {
 
 
 @pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:coast-down fit .* viscous rate at its bound 0")  # the hub log: see below
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/real-logs/flywheel-spindown/ not present")
 @pytest.mark.parametrize("name", sorted(REAL_LOGS))
 def test_real_log_imports_and_fits(name, tmp_path):
@@ -292,8 +293,9 @@ def test_real_log_imports_and_fits(name, tmp_path):
     assert len(coasts) == n_coasts
     fits = coast_downs_of_dataset(ds)
     assert len(fits) == n_coasts and all(f.speed_start_rad_per_s > 2.0 for f in fits)
-    if inertia is None:
+    if inertia is None:  # the hub's deceleration rises as it slows: F_v/J sits at 0, the fit warns
         assert all(f.inertia_kg_m2 is None for f in fits)
+        assert all(f.coulomb_decel_rad_per_s2 > 0 and f.deceleration_rms_fraction < 0.25 for f in fits)
     else:
         for f in fits:  # the fitted torque reproduces the measured deceleration over the coast
             assert f.coulomb_torque_Nm > 0 and f.viscous_Nm_s_per_rad > 0
