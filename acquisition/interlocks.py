@@ -1,4 +1,4 @@
-"""Safety interlocks checked by the run loop every control period.
+"""Safety interlocks: the limits, and the host's checks of the target's sample blocks.
 
 Each check raises :class:`~acquisition.errors.InterlockTripped` with a reason that starts with
 the interlock's name (``"interlock <name>: ..."``), one of :data:`INTERLOCK_NAMES`:
@@ -24,20 +24,22 @@ the interlock's name (``"interlock <name>: ..."``), one of :data:`INTERLOCK_NAME
 ``non_finite``
     A NaN or infinite time, truth value, command or logged value.
 
-The safe state that follows a trip is the rig's (:meth:`acquisition.rig.Rig.enter_safe_state`):
-drive torque off and the reconfiguration motor unpowered.
+End stop, overspeed and non-finite commands are tripped by the target within the period (the
+control step, :mod:`acquisition.target.reference`, with the limits of its control document); the
+host checks each sample block it receives (:class:`BlockInterlocks`: period counter, torque
+limit, non-finite, frozen counters). The safe state that follows a trip is the target's, then the
+rig's (:meth:`acquisition.rig.Rig.enter_safe_state`): drive torque off and the reconfiguration
+motor holding or unpowered.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 from dhcvt.acquisition.errors import InterlockTripped, InvalidParameterError
-from dhcvt.acquisition.rig import RigCommand, RigSample
 from dhcvt.ident.kinematics import (
     FIXED_RATIO_DEFAULT,
     MOTOR_TO_SPHERE_REDUCTION_DEFAULT,
@@ -200,293 +202,7 @@ class InterlockLimits:
         return cls(**dict(d))
 
 
-def _finite(value: Any) -> bool:
-    try:
-        return math.isfinite(value)
-    except TypeError:
-        return False
-
-
-class Interlocks:
-    """Stateful per-cycle checker (one per run).
-
-    Parameters
-    ----------
-    limits : InterlockLimits
-    encoders : mapping
-        ``EncoderSpec`` by name (``'flywheel'``, ``'load'``, ``'motor'``).
-    control_period_s : float
-        Control period, s.
-
-    Notes
-    -----
-    Call :meth:`check_sample` on every sample before the plan sees it and
-    :meth:`check_step` on the plan's output before it reaches the rig. The estimates
-    (:attr:`flywheel_speed_rad_per_s`, :attr:`sphere_angle_rad`, :attr:`ratio`) are available
-    for display after each :meth:`check_sample`.
-    """
-
-    def __init__(self, limits: InterlockLimits, encoders: Mapping[str, Any], control_period_s: float) -> None:
-        self.limits = limits
-        self.encoders = encoders
-        self.control_period_s = float(control_period_s)
-        if not (math.isfinite(self.control_period_s) and self.control_period_s > 0):
-            raise InvalidParameterError(f"Interlocks: control_period_s must be finite and > 0, got {control_period_s!r}")
-        for name in ("flywheel", "load", "motor"):
-            if name not in encoders:
-                raise InvalidParameterError(f"Interlocks: encoder {name!r} missing; expected flywheel, load and motor")
-        self._ratio_map = limits.ratio_map
-        self._m2s = limits.motor_to_sphere
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget all history (start of a run)."""
-        lim = self.limits
-        self._last_t_s: float | None = None
-        # raw and unwrapped counts of (flywheel, load, motor), set by the first sample
-        self._counters: tuple[int, int, int, int, int, int] = (0, 0, 0, 0, 0, 0)
-        self._fly_hist: deque[tuple[float, int]] = deque(maxlen=lim.speed_window_periods + 1)
-        self._motor_torque_cmd_Nm = 0.0
-        self._drive_torque_cmd_Nm = 0.0
-        self._frozen: dict[str, tuple[int | None, float | None]] = {}
-        self._frozen_motor: tuple[int | None, float | None] = (None, None)  # (unwrapped count, since t_s)
-        self.flywheel_speed_rad_per_s = 0.0
-        self.motor_angle_rad = 0.0
-        self.sphere_angle_rad = self._m2s.sphere_angle_at_motor_zero_rad
-        # Per-cycle constants, computed once so that each check is a plain float comparison
-        # (the expressions are the same as in the checks, so the results are bit-identical).
-        enc = self.encoders
-        self._modulus = tuple(1 << int(enc[name].counter_bits) for name in ("flywheel", "load", "motor"))
-        self._max_gap_s = lim.max_time_gap_periods * self.control_period_s
-        self._two_pi = 2.0 * math.pi
-        self._motor_cpr = enc["motor"].counts_per_rev
-        self._flywheel_cpr = enc["flywheel"].counts_per_rev
-        self._motor_push_Nm = lim.frozen_torque_fraction * lim.motor_torque_limit_Nm
-        self._drive_push_Nm = (
-            None if lim.drive_torque_limit_Nm is None else lim.frozen_torque_fraction * lim.drive_torque_limit_Nm
-        )
-        self._motor_cmd_max_Nm = lim.motor_torque_limit_Nm * (1.0 + 1e-9)
-        self._drive_cmd_max_Nm = (
-            math.inf if lim.drive_torque_limit_Nm is None else lim.drive_torque_limit_Nm * (1.0 + 1e-9)
-        )
-
-    @property
-    def ratio(self) -> float:
-        """Ratio r(φ) of the latest estimated sphere angle (eq. 5.1, φ clipped into (0, π/2)).
-
-        Computed on demand (it is for display and trip messages only).
-        """
-        lim = self.limits
-        rfr2 = lim.fixed_ratio**2
-        phi_c = min(max(self.sphere_angle_rad, 1e-6), math.pi / 2 - 1e-6)
-        return (-rfr2 * (1.0 + lim.planetary_constant) + lim.planetary_constant * math.tan(phi_c)) / rfr2
-
-    # -- helpers -----------------------------------------------------------------------------
-
-    def _validated(self, sample: RigSample | None) -> tuple[float, int, int, int]:
-        """Full validation of a sample that the fast path did not accept.
-
-        Raises the watchdog / non_finite trip for a missing or malformed sample; otherwise
-        returns ``(t_s, flywheel, load, motor)`` with the counts as ints.
-        """
-        if sample is None:
-            raise InterlockTripped("interlock watchdog: sample missing (rig.read() returned None)")
-        t_s = getattr(sample, "t_s", None)
-        if t_s is None:
-            raise InterlockTripped("interlock watchdog: sample missing its time t_s")
-        if not _finite(t_s):
-            raise InterlockTripped(f"interlock non_finite: sample time t_s is {t_s!r}")
-        counts = []
-        for name, modulus in zip(("flywheel", "load", "motor"), self._modulus):
-            raw = getattr(sample, f"{name}_counts", None)
-            if raw is None:
-                raise InterlockTripped(f"interlock watchdog: sample at t_s={t_s:.6f} missing {name}_counts")
-            if isinstance(raw, float):
-                if not math.isfinite(raw):
-                    raise InterlockTripped(f"interlock non_finite: {name}_counts is {raw!r} at t_s={t_s:.6f}")
-                if raw != int(raw):
-                    raise InterlockTripped(f"interlock watchdog: {name}_counts is {raw!r}, not an integer count")
-            raw_int = int(raw)
-            if not 0 <= raw_int < modulus:
-                raise InterlockTripped(
-                    f"interlock watchdog: {name}_counts is {raw_int}, outside the counter range [0, {modulus})"
-                )
-            counts.append(raw_int)
-        return t_s, counts[0], counts[1], counts[2]
-
-    # -- checks ------------------------------------------------------------------------------
-
-    def check_sample(self, sample: RigSample | None) -> None:
-        """Check one sensor sample; raise :class:`InterlockTripped` if any interlock trips.
-
-        Every interlock is evaluated on every call. A well-formed sample (float finite time,
-        int counts within the counter range) takes a fast path of plain comparisons; anything
-        else goes through the full validation, which names what is wrong.
-        """
-        try:
-            t_s = sample.t_s  # type: ignore[union-attr]
-            fly_raw = sample.flywheel_counts  # type: ignore[union-attr]
-            load_raw = sample.load_counts  # type: ignore[union-attr]
-            motor_raw = sample.motor_counts  # type: ignore[union-attr]
-        except AttributeError:
-            fly_raw = None
-        mod_f, mod_l, mod_m = self._modulus
-        if not (
-            type(fly_raw) is int and type(load_raw) is int and type(motor_raw) is int and type(t_s) is float
-            and t_s - t_s == 0.0  # finite (inf - inf and NaN are NaN)
-            and 0 <= fly_raw < mod_f and 0 <= load_raw < mod_l and 0 <= motor_raw < mod_m
-        ):
-            t_s, fly_raw, load_raw, motor_raw = self._validated(sample)
-        truth = getattr(sample, "truth", None)
-        if truth:
-            # one sum per cycle (a sum of finite floats overflows only above 1e308, which
-            # merely sends it to the per-value check); find the culprit only on a trip
-            try:
-                finite = math.isfinite(sum(truth.values(), 0.0))
-            except (TypeError, ValueError, OverflowError, AttributeError):
-                finite = False
-            if not finite:
-                for key, value in truth.items():
-                    if not _finite(value):
-                        raise InterlockTripped(
-                            f"interlock non_finite: truth value {key!r} is {value!r} at t_s={t_s:.6f}"
-                        )
-        last_t_s = self._last_t_s
-        if last_t_s is not None:
-            dt = t_s - last_t_s
-            if dt <= 0:
-                raise InterlockTripped(
-                    f"interlock watchdog: time not advancing (t_s {last_t_s:.6f} then {t_s:.6f})"
-                )
-            if dt > self._max_gap_s:
-                lim = self.limits
-                raise InterlockTripped(
-                    f"interlock watchdog: sample missing: t_s jumped {dt:.6f} s from {last_t_s:.6f} "
-                    f"(more than {lim.max_time_gap_periods} control periods of {self.control_period_s} s)"
-                )
-            # unwrap the counters (shortest signed step modulo the counter range); the state
-            # (raw, unwrapped) of the three counters lives in one tuple
-            prev_f, prev_l, prev_m, fly, load, motor = self._counters
-            delta = (motor_raw - prev_m) % mod_m
-            motor += delta - mod_m if delta >= mod_m >> 1 else delta
-            delta = (fly_raw - prev_f) % mod_f
-            fly += delta - mod_f if delta >= mod_f >> 1 else delta
-            delta = (load_raw - prev_l) % mod_l
-            load += delta - mod_l if delta >= mod_l >> 1 else delta
-        else:  # first sample: two's complement start
-            motor = motor_raw - mod_m if motor_raw >= mod_m >> 1 else motor_raw
-            fly = fly_raw - mod_f if fly_raw >= mod_f >> 1 else fly_raw
-            load = load_raw - mod_l if load_raw >= mod_l >> 1 else load_raw
-        self._counters = (fly_raw, load_raw, motor_raw, fly, load, motor)
-        self._last_t_s = t_s = float(t_s)
-
-        # end stops from the motor encoder through the nominal kinematics (plain-float form of
-        # MotorToSphere.sphere_angle_rad, appendix A.2)
-        lim = self.limits
-        self.motor_angle_rad = motor_angle_rad = self._two_pi * motor / self._motor_cpr
-        phi = lim.sphere_angle_at_motor_zero_rad + motor_angle_rad / lim.motor_to_sphere_reduction
-        self.sphere_angle_rad = phi
-        if phi < lim.sphere_angle_min_rad or phi > lim.sphere_angle_max_rad:
-            side, stop = ("lower", lim.sphere_angle_min_rad) if phi < lim.sphere_angle_min_rad else ("upper", lim.sphere_angle_max_rad)
-            raise InterlockTripped(
-                f"interlock end_stop: estimated sphere angle {math.degrees(phi):.2f}° beyond the {side} end stop "
-                f"{math.degrees(stop):.2f}° (motor angle {motor_angle_rad:.3f} rad, ratio {self.ratio:.3f}, "
-                f"t_s={t_s:.6f})"
-            )
-
-        # flywheel overspeed from a windowed finite difference of the counter
-        hist = self._fly_hist
-        hist.append((t_s, fly))
-        if len(hist) >= 2:
-            t0, c0 = hist[0]
-            self.flywheel_speed_rad_per_s = self._two_pi * (fly - c0) / self._flywheel_cpr / (t_s - t0)
-        if abs(self.flywheel_speed_rad_per_s) > lim.max_flywheel_speed_rad_per_s:
-            raise InterlockTripped(
-                f"interlock overspeed: flywheel speed {self.flywheel_speed_rad_per_s:.2f} rad/s above the limit "
-                f"{lim.max_flywheel_speed_rad_per_s:.2f} rad/s (t_s={t_s:.6f})"
-            )
-
-        # a counter frozen while its actuator is commanded to move: the motor counter against
-        # the motor torque limit, the flywheel counter against the drive torque limit (if set)
-        # (the motor check inline: it runs every cycle; same logic as _check_frozen)
-        if abs(self._motor_torque_cmd_Nm) >= self._motor_push_Nm:
-            last, since = self._frozen_motor
-            if last != motor:
-                self._frozen_motor = (motor, t_s)
-            elif since is None:
-                self._frozen_motor = (motor, t_s)
-            elif t_s - since >= lim.frozen_counter_timeout_s:
-                raise InterlockTripped(
-                    f"interlock watchdog: motor counter frozen at {motor_raw} for {t_s - since:.3f} s while "
-                    f"{self._motor_torque_cmd_Nm:.4f} N·m is commanded (t_s={t_s:.6f})"
-                )
-        else:
-            self._frozen_motor = (motor, None)
-        if self._drive_push_Nm is not None:
-            self._check_frozen("flywheel", fly, self._drive_torque_cmd_Nm, self._drive_push_Nm, fly_raw, t_s)
-
-    def _check_frozen(
-        self, name: str, unwrapped: int, torque_Nm: float, push_Nm: float, raw: int, t_s: float
-    ) -> None:
-        """Watchdog on a counter frozen while ``|torque_Nm| >= push_Nm`` (fraction · limit)."""
-        pushing = abs(torque_Nm) >= push_Nm
-        last, since = self._frozen.get(name, (None, None))
-        if pushing and last == unwrapped:
-            if since is None:
-                self._frozen[name] = (unwrapped, t_s)
-            elif t_s - since >= self.limits.frozen_counter_timeout_s:
-                raise InterlockTripped(
-                    f"interlock watchdog: {name} counter frozen at {raw} for {t_s - since:.3f} s while "
-                    f"{torque_Nm:.4f} N·m is commanded (t_s={t_s:.6f})"
-                )
-        else:
-            self._frozen[name] = (unwrapped, t_s if pushing else None)
-
-    def check_step(self, command: RigCommand, logged: Sequence[float] = (), names: Sequence[str] = ()) -> None:
-        """Check a command (and the plan's logged values) before it reaches the rig."""
-        try:
-            motor_Nm = command.motor_torque_Nm
-            drive_Nm = command.drive_torque_Nm
-        except AttributeError:
-            motor_Nm = drive_Nm = None
-        if not (
-            type(motor_Nm) is float and type(drive_Nm) is float
-            and motor_Nm - motor_Nm == 0.0 and drive_Nm - drive_Nm == 0.0  # finite
-            and abs(motor_Nm) <= self._motor_cmd_max_Nm and abs(drive_Nm) <= self._drive_cmd_max_Nm
-        ):
-            self._check_command_slow(command)
-        try:
-            finite = math.isfinite(sum(logged, 0.0))
-        except (TypeError, ValueError, OverflowError):
-            finite = False
-        if not finite:
-            for i, value in enumerate(logged):
-                if not _finite(value):
-                    label = names[i] if i < len(names) else f"#{i}"
-                    raise InterlockTripped(f"interlock non_finite: logged command channel {label!r} is {value!r}")
-        self._motor_torque_cmd_Nm = float(command.motor_torque_Nm)
-        self._drive_torque_cmd_Nm = float(command.drive_torque_Nm)
-
-    def _check_command_slow(self, command: RigCommand) -> None:
-        """Full command check for commands the fast path did not accept (names what trips)."""
-        lim = self.limits
-        for field_name in ("motor_torque_Nm", "drive_torque_Nm"):
-            value = getattr(command, field_name, None)
-            if not _finite(value):
-                raise InterlockTripped(f"interlock non_finite: commanded {field_name} is {value!r}")
-        if abs(command.motor_torque_Nm) > self._motor_cmd_max_Nm:
-            raise InterlockTripped(
-                f"interlock torque_limit: commanded motor torque {command.motor_torque_Nm:.4f} N·m exceeds the "
-                f"limit {lim.motor_torque_limit_Nm:.4f} N·m"
-            )
-        if lim.drive_torque_limit_Nm is not None and abs(command.drive_torque_Nm) > self._drive_cmd_max_Nm:
-            raise InterlockTripped(
-                f"interlock torque_limit: commanded drive torque {command.drive_torque_Nm:.4f} N·m exceeds the "
-                f"limit {lim.drive_torque_limit_Nm:.4f} N·m"
-            )
-
-
-__all__ = ["INTERLOCK_NAMES", "InterlockLimits", "Interlocks"]
+__all__ = ["INTERLOCK_NAMES", "BlockInterlocks", "InterlockLimits", "check_sample_block"]
 
 
 def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_period: int,

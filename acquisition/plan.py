@@ -1,9 +1,10 @@
-"""The experiment-plan interface: what the run loop drives at the control rate.
+"""The experiment-plan interface: what the run loop streams to the target at block rate.
 
-A plan is a small state machine that sees only the rig interface: each control period it gets
-the latest :class:`~acquisition.rig.RigSample` and returns the actuator command for the period,
-the values of its logged command channels (``motor_angle_cmd_rad``, ``ratio_desired``, ...) and
-whether it has finished. Plans run unchanged on the simulator and on hardware.
+A plan says what the control layers on the target should follow (:class:`StreamPlan`): it makes
+set-point blocks ahead, keyed by target period, reacts to the sample blocks the target returns,
+and names its logged command channels (``motor_angle_cmd_rad``, ``ratio_desired``, ...). The
+control itself runs on the target every period. Plans run unchanged on the simulator and on
+hardware.
 """
 
 from __future__ import annotations
@@ -12,19 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
-from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
-
-
-@dataclass(frozen=True)
-class PlanStep:
-    """What a plan returns for one control period.
-
-    ``logged`` has one value per name in :meth:`Plan.command_columns`, in that order.
-    """
-
-    command: RigCommand
-    logged: tuple[float, ...]
-    done: bool = False
+from dhcvt.acquisition.rig import EncoderSpec
 
 
 @dataclass(frozen=True)
@@ -56,10 +45,6 @@ class Plan(Protocol):
 
     def start(self, rig: RigInfo) -> None:
         """Reset internal state before the first period."""
-        ...
-
-    def step(self, sample: RigSample) -> PlanStep:
-        """Command for the period that starts at ``sample.t_s``."""
         ...
 
 

@@ -1,16 +1,17 @@
 """The run loop: drive a plan on a rig at the control rate, with interlocks, into a dataset.
 
-One control period (see :mod:`acquisition.rig`)::
+The control runs on a target executor (:mod:`acquisition.target.executor`: the compiled control
+step in process beside the simulator, or a remote target), every period on the target's clock; the
+loop runs at block rate only (:func:`acquisition.target.host.stream_plan`)::
 
-    sample = rig.read()                 # sensors at the start of the period
-    interlocks.check_sample(sample)     # end stops, overspeed, watchdog, non-finite
-    step = plan.step(sample)            # command + logged channels (+ done)
-    interlocks.check_step(step...)      # torque limit, non-finite
-    writer.append(row)                  # t_s, raw counts, logged commands, truth_*
-    rig.write(step.command); rig.advance()
+    documents = plan.begin(rig_info, limits)       # control, compensator, friction documents
+    setpoints = plan.setpoints(first_period, n)    # a block of set-points, made ahead
+    samples = target.run_block(setpoints)          # the target runs the control and the rig
+    interlocks.check(samples, logged)              # period counter, torque limit, non-finite, frozen
+    writer.append_block(rows)                      # t_s, raw counts, logged commands, truth_*
 
-On the simulator ``advance()`` integrates as fast as it can; on hardware it waits for the next
-tick, so the loop runs in real time without sleeping itself.
+The target trips end stops, overspeed and non-finite commands itself, within the period. Nothing
+on the host runs per control period.
 
 Failure handling: when an interlock trips, on Ctrl-C (``KeyboardInterrupt``, also raised for
 SIGTERM while the loop runs in the main thread) or on any exception, the loop calls
@@ -23,7 +24,6 @@ also ends in the safe state.
 from __future__ import annotations
 
 import math
-import operator
 import signal
 import threading
 import time
@@ -36,7 +36,7 @@ import numpy as np
 
 from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 from dhcvt.acquisition.errors import InterlockTripped
-from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
+from dhcvt.acquisition.interlocks import InterlockLimits
 from dhcvt.acquisition.plan import Plan, RigInfo
 from dhcvt.acquisition.progress import ProgressBar
 from dhcvt.acquisition.rig import SAFE_COMMAND, Rig
@@ -88,20 +88,6 @@ class RunResult:
         d = dict(d)
         d["path"] = Path(d["path"])
         return cls(**d)
-
-
-_NO_TRUTH: Mapping[str, float] = {}
-
-
-def _live_values(interlocks: Interlocks) -> dict[str, float]:
-    """The progress bar's live values: the interlocks' ratio and flywheel speed estimates."""
-    return {"ratio_est": interlocks.ratio, "flywheel_rad_per_s": interlocks.flywheel_speed_rad_per_s}
-
-
-def _record_last(bar: ProgressBar, first_t_s: float, last_t_s: float, interlocks: Interlocks) -> None:
-    """Give the bar the last logged period (it is updated only every 64 periods in the loop)."""
-    if math.isfinite(first_t_s) and math.isfinite(last_t_s):
-        bar.record(last_t_s - first_t_s, _live_values(interlocks))
 
 
 def _enter_safe_state(rig: Rig) -> str | None:
@@ -275,8 +261,9 @@ def run_plan(
 
     Notes
     -----
-    The row of the period in which the plan returns ``done`` is logged, but its command is
-    not sent: the rig goes straight to its safe state.
+    The rig must provide a target executor (``rig.target()``) and the plan must be a set-point
+    stream plan (:class:`acquisition.plan.StreamPlan`); the last period logged is the plan's
+    ``end_period``, after which the target goes to its safe state.
 
     Returns
     -------
@@ -286,147 +273,27 @@ def run_plan(
 
     Raises
     ------
+    TypeError
+        The rig has no target executor, or the plan is not a set-point stream plan.
     KeyboardInterrupt
         Re-raised after the safe state and closing the dataset ``aborted``.
     Exception
         Any error of the rig or the plan, re-raised likewise.
     """
     make_target = getattr(rig, "target", None)
-    if callable(make_target) and callable(getattr(plan, "begin", None)):
-        return _run_stream(rig, make_target(), plan, out_dir, progress=progress, limits=limits,
-                           flush_interval_s=flush_interval_s, max_duration_s=max_duration_s,
-                           progress_stream=progress_stream, extra_meta=extra_meta, truth_channels=truth_channels)
-    wall_start_s = time.monotonic()
-    period_s = float(rig.control_period_s)
-    duration_s = _run_duration_s(plan, max_duration_s)
-    max_periods = int(math.ceil(duration_s / period_s - 1e-9)) + 1
-    writer: DatasetWriter | None = None
-    bar: ProgressBar | None = None
-    first_t_s = last_t_s = math.nan
-    with _SigtermAsInterrupt() as sigterm:
-        try:
-            if limits is None:
-                limits = InterlockLimits.from_rig_params(rig.parameters)
-            interlocks = Interlocks(limits, rig.encoders, period_s)
-            plan.start(RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=rig.parameters))
-            command_columns = tuple(plan.command_columns())
-            description = dict(rig.describe())
-            sample = rig.read()
-            available = tuple(getattr(sample, "truth", None) or {}) if sample is not None else ()
-            truth_keys = _truth_keys(available, truth_channels)
-            columns = _dataset_columns(plan.name, command_columns, truth_keys)
-            meta_extra = {"interlock_limits": limits.to_dict(), "planned_duration_s": duration_s}
-            if extra_meta:
-                meta_extra.update(extra_meta)
-            new_writer = _new_writer(out_dir, columns, plan, rig, description, flush_interval_s, meta_extra)
-            writer = new_writer.open()  # only an opened writer is ever closed below
-            if progress:
-                bar = ProgressBar(duration_s, stream=progress_stream, label=plan.name)
-            n_logged = len(command_columns)
-            reason: str | None = None
-            # The hot loop: bound methods and constants hoisted out of it (see the module
-            # docstring for one period). The truth values are picked with one itemgetter call.
-            check_sample, check_step = interlocks.check_sample, interlocks.check_step
-            plan_step, append = plan.step, writer.append
-            rig_read, rig_write, rig_advance = rig.read, rig.write, rig.advance
-            n_truth = len(truth_keys)
-            pick_truth = operator.itemgetter(*truth_keys) if n_truth else None
-            last_period = max_periods - 1
-            for k in range(max_periods):
-                check_sample(sample)
-                t_s = sample.t_s
-                if type(t_s) is not float:
-                    t_s = float(t_s)
-                if k == 0:
-                    first_t_s = t_s
-                step = plan_step(sample)
-                logged = step.logged
-                if type(logged) is not tuple:
-                    logged = tuple(logged)
-                if len(logged) != n_logged:
-                    raise ValueError(
-                        f"plan {plan.name!r} returned {len(logged)} logged values; expected {n_logged} for "
-                        f"command_columns {list(command_columns)}"
-                    )
-                command = step.command
-                check_step(command, logged, command_columns)
-                if n_truth:
-                    try:
-                        truth_values = pick_truth(sample.truth or _NO_TRUTH)
-                    except KeyError as exc:
-                        raise InterlockTripped(
-                            f"interlock watchdog: sample at t_s={t_s:.6f} missing truth channel {exc.args[0]!r}"
-                        ) from None
-                    if n_truth == 1:
-                        truth_values = (truth_values,)
-                    append((t_s, int(sample.flywheel_counts), int(sample.load_counts),
-                            int(sample.motor_counts), *logged, *truth_values))
-                else:
-                    append((t_s, int(sample.flywheel_counts), int(sample.load_counts),
-                            int(sample.motor_counts), *logged))
-                last_t_s = t_s
-                if bar is not None and not k & 63 and bar.due():  # a wall clock read every 64 periods
-                    bar.update(t_s - first_t_s, _live_values(interlocks))
-                if step.done:
-                    break
-                if k == last_period:
-                    reason = f"planned duration {duration_s} s reached (plan did not signal done)"
-                    break
-                rig_write(command)
-                rig_advance()
-                sample = rig_read()
-            if bar is not None:
-                bar.record(last_t_s - first_t_s, _live_values(interlocks))
-            sigterm.closing = True
-            safe_error = _enter_safe_state(rig)
-            meta = writer.close(STATUS_COMPLETE, reason if safe_error is None else f"{reason or 'complete'}; {safe_error}")
-            status, interlock = STATUS_COMPLETE, None
-        except InterlockTripped as exc:
-            sigterm.closing = True
-            safe_error = _enter_safe_state(rig)
-            reason = exc.reason + (f"; {safe_error}" if safe_error else "")
-            interlock = exc.reason.split(":", 1)[0].removeprefix("interlock ").strip() if exc.reason.startswith("interlock ") else None
-            if writer is None:
-                raise
-            meta = writer.close(STATUS_ABORTED, reason)
-            status = STATUS_ABORTED
-            if bar is not None:
-                _record_last(bar, first_t_s, last_t_s, interlocks)
-        except KeyboardInterrupt as exc:
-            sigterm.closing = True
-            safe_error = _enter_safe_state(rig)
-            what = f"signal {signal.Signals(sigterm.received).name}" if sigterm.received else "Ctrl-C (KeyboardInterrupt)"
-            if writer is not None:
-                writer.close(STATUS_ABORTED, f"interrupted: {what}" + (f"; {safe_error}" if safe_error else ""))
-            if bar is not None:
-                _record_last(bar, first_t_s, last_t_s, interlocks)
-                bar.close(f"{plan.name}: aborted: interrupted")
-            raise exc
-        except BaseException as exc:
-            sigterm.closing = True
-            safe_error = _enter_safe_state(rig)
-            if writer is not None:
-                writer.close(
-                    STATUS_ABORTED,
-                    f"error: {type(exc).__name__}: {exc}" + (f"; {safe_error}" if safe_error else ""),
-                )
-            if bar is not None:
-                _record_last(bar, first_t_s, last_t_s, interlocks)
-                bar.close(f"{plan.name}: aborted: {type(exc).__name__}")
-            raise
-    if bar is not None:
-        bar.close(f"{plan.name}: {status}" + (f": {meta['reason']}" if status != STATUS_COMPLETE else ""),
-                  finished=status == STATUS_COMPLETE)
-    run_time_s = (last_t_s - first_t_s) if math.isfinite(last_t_s) and math.isfinite(first_t_s) else 0.0
-    return RunResult(
-        path=Path(out_dir),
-        status=status,
-        reason=meta.get("reason"),
-        n_rows=int(meta["n_rows"]),
-        run_time_s=float(run_time_s),
-        wall_time_s=time.monotonic() - wall_start_s,
-        interlock=interlock,
-    )
+    if not callable(make_target):
+        raise TypeError(
+            f"run_plan: rig {type(rig).__name__} has no target(): the control runs on a target executor "
+            "(acquisition.target.executor), which the rig must provide"
+        )
+    if not callable(getattr(plan, "begin", None)):
+        raise TypeError(
+            f"run_plan: plan {getattr(plan, 'name', type(plan).__name__)!r} is not a set-point stream plan "
+            "(acquisition.plan.StreamPlan: begin, setpoints, observe, logged, end_period)"
+        )
+    return _run_stream(rig, make_target(), plan, out_dir, progress=progress, limits=limits,
+                       flush_interval_s=flush_interval_s, max_duration_s=max_duration_s,
+                       progress_stream=progress_stream, extra_meta=extra_meta, truth_channels=truth_channels)
 
 
 def _target_safe_state(target: Any, rig: Rig, reason: str) -> str | None:

@@ -7,7 +7,7 @@ Rows are those of a CPA run on SimRig (as-built, seed 0; every truth channel log
 CLI does, or none with ``--no-truth``, as on a real rig). Each variant writes them with a
 :class:`~dhcvt.datasets.writer.DatasetWriter` to a temporary directory, flush interval 0.25 s:
 
-1. ``append`` row by row (the host-paced loop), formatted at flush by the ``%`` template (the
+1. ``append`` row by row, formatted at flush by the ``%`` template (the
    baseline), and ``append_block`` of ``--block`` rows as a float array (the block-rate loop);
 2. the same two with the writer of ``--kernel-rev`` (``datasets/writer.py`` and the compiled
    ``datasets/_csv_kernel.py`` read with ``git show`` into a temporary package), which formatted

@@ -28,7 +28,7 @@ def _killed_run(path: Path, n_rows: int = 20) -> None:
 
 def test_ls_lists_status_experiment_and_rows(tmp_path, capsys):
     run_plan(FakeRig(), ConstantPlan(duration_s=0.1), tmp_path / "a", progress=False)
-    run_plan(FakeRig(), ConstantPlan(duration_s=0.5, misbehave=(0.05, "motor_torque"), value=0.9),
+    run_plan(FakeRig(faults={"motor_torque": 0.05}, fault_value=0.9), ConstantPlan(duration_s=0.5),
              tmp_path / "b", progress=False)
     _killed_run(tmp_path / "c")
     (tmp_path / "d").mkdir()

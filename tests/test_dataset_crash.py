@@ -1,6 +1,6 @@
 """Crash safety with real processes: SIGKILL at random points, SIGTERM and SIGINT.
 
-A child process runs the real run loop and writer on the fake rig (a 3600 s plan that never
+A child process runs the real run loop and writer on the fake rig's target (a 3600 s plan that never
 finishes in the test) and prints the run time its plan has reached. After the kill:
 
 * ``meta.json`` exists and says ``running`` (nothing closed it);
@@ -35,16 +35,15 @@ signal.signal(signal.SIGINT, signal.default_int_handler)
 from dhcvt.acquisition.run_loop import run_plan
 from test_runloop_fakes import ConstantPlan, FakeRig
 
-def report(sample):
-    k = round(sample.t_s * 1000)
-    if k % 50 == 0:
-        sys.stdout.write(f"t={sample.t_s!r}\n")
-        sys.stdout.flush()
+def report(samples):
+    # the first period of the block: every row before it has been handed to the writer
+    sys.stdout.write(f"t={int(samples['period'][0]) * 0.001!r}\n")
+    sys.stdout.flush()
 
 out = sys.argv[1]
 sys.stdout.write("ready\n"); sys.stdout.flush()
 try:
-    run_plan(FakeRig(), ConstantPlan(duration_s=3600.0, drive_torque_Nm=0.001, on_step=report), out,
+    run_plan(FakeRig(), ConstantPlan(duration_s=3600.0, drive_torque_Nm=0.001, on_block=report), out,
              progress=False, flush_interval_s=0.25)
 except KeyboardInterrupt:
     sys.exit(130)

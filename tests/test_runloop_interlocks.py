@@ -1,8 +1,11 @@
-"""Each interlock trips on a fake rig; the rig ends in its safe state before the dataset closes.
+"""The host's interlocks on the target's sample blocks, and a target's own trip, on the fake target.
 
-Limits of the fake rig (tests/test_runloop_fakes.py): flywheel overspeed 100 rad/s, motor
-torque 0.5 N·m, end stops 15°…65° of sphere angle through the nominal reduction 201.57
-(ident.kinematics, appendix A.2), φ₀ = 49.92° at motor angle 0.
+The target trips end stops, overspeed and non-finite commands itself within the period (the
+simulator's target: tests/test_runloop_sim.py, tests/test_target_control.py); the host checks
+every block it receives (:class:`acquisition.interlocks.BlockInterlocks`). Either way the target,
+then the rig, ends in its safe state before the dataset closes. Limits of the fake rig
+(tests/test_runloop_fakes.py): motor torque 0.5 N·m, drive torque 1.0 N·m, frozen counter 0.5 s
+at ≥ 0.8 of the torque limit.
 """
 
 from __future__ import annotations
@@ -11,9 +14,8 @@ import math
 
 import pytest
 
-from dhcvt.acquisition.errors import InterlockTripped
-from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
-from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
+from dhcvt.acquisition.interlocks import InterlockLimits
+from dhcvt.acquisition.rig import RigCommand
 from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.datasets.dataset import read_dataset
 from test_runloop_fakes import ConstantPlan, FakeParams, FakeRig
@@ -34,88 +36,46 @@ def _assert_tripped(rig, result, ds, interlock, words):
     assert ds.reason.startswith(f"interlock {interlock}:"), ds.reason
     for word in words:
         assert word in ds.reason, (word, ds.reason)
-    # safe state entered, and entered while the dataset was still open (i.e. first)
+    # safe state entered (the target's, then the rig's) while the dataset was still open
+    assert rig.target_safe_reasons and rig.target_safe_reasons[0].startswith(f"interlock {interlock}")
     assert rig.safe_state_calls >= 1
     assert rig.meta_status_at_safe_state == "running"
     assert rig.commands[-1] == RigCommand(0.0, 0.0)
 
 
-def test_end_stop_upper_trips(tmp_path):
-    # 0.4 N·m → 200 rad/s motor → sphere +0.99 rad/s: leaves 65° (0.2635 rad above φ₀) after ≈0.27 s
-    rig, result, ds = _run(tmp_path, duration_s=1.0, motor_torque_Nm=0.4)
-    _assert_tripped(rig, result, ds, "end_stop", ["upper end stop", "65.00°"])
-    t_trip = ds.data["t_s"].iloc[-1]
-    assert 0.2 < t_trip < 0.35
+def test_a_target_trip_ends_the_run_at_the_tripping_period(tmp_path):
+    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"trip": 0.123}}, duration_s=1.0)
+    _assert_tripped(rig, result, ds, "end_stop", ["fake end stop at period 123"])
+    assert ds.data["t_s"].iloc[-1] == pytest.approx(0.123, abs=1e-9)  # up to and including it
+    assert len(ds.data) == 124
 
 
-def test_end_stop_lower_trips(tmp_path):
-    rig, result, ds = _run(tmp_path, duration_s=1.0, motor_torque_Nm=-0.4)
-    _assert_tripped(rig, result, ds, "end_stop", ["lower end stop", "15.00°"])
+def test_motor_torque_above_the_limit_trips(tmp_path):
+    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"motor_torque": 0.1}, "fault_value": 0.6},
+                           duration_s=0.5)
+    _assert_tripped(rig, result, ds, "torque_limit", ["motor torque 0.6 N·m above 0.5 N·m", "period 100"])
+    # the block holding the offending period is not logged: the rows end before its block
+    assert len(ds.data) == 100
 
 
-def test_end_stop_from_negative_start_counts(tmp_path):
-    # motor starts just below the lower stop: counts wrap to 2**32 - n and must read as negative
-    reduction = 35.0 * 28.22 / 4.9
-    phi0 = math.atan((0 + (30.25 / 31.413) ** 2 * (1 + 28.15 / 7.925)) / (28.15 / 7.925))
-    start = (math.radians(14.9) - phi0) * reduction
-    rig, result, ds = _run(tmp_path, rig_kwargs={"motor_angle0_rad": start}, duration_s=0.2)
-    _assert_tripped(rig, result, ds, "end_stop", ["lower end stop"])
+def test_drive_torque_limit_trips(tmp_path):
+    rig, result, ds = _run(tmp_path, duration_s=0.5, drive_torque_Nm=1.2)
+    _assert_tripped(rig, result, ds, "torque_limit", ["drive torque 1.2 N·m above 1 N·m", "period 0"])
     assert len(ds.data) == 0
 
 
-def test_overspeed_trips(tmp_path):
-    # 0.5 N·m on 0.01 kg·m² → 50 rad/s² from 90 rad/s: passes 100 rad/s after ≈0.2 s
-    rig, result, ds = _run(tmp_path, rig_kwargs={"flywheel_speed0_rad_per_s": 90.0},
-                           duration_s=1.0, drive_torque_Nm=0.5)
-    _assert_tripped(rig, result, ds, "overspeed", ["flywheel speed", "100.00 rad/s"])
-    assert 0.15 < ds.data["t_s"].iloc[-1] < 0.3
-
-
-def test_no_false_overspeed_when_counter_wraps(tmp_path):
-    # 16-bit flywheel counter (wraps every 2**16/2000 rev ≈ 206 rad) at 95 rad/s for 3 s
-    rig, result, ds = _run(tmp_path, rig_kwargs={"flywheel_speed0_rad_per_s": 95.0, "flywheel_bits": 16},
-                           duration_s=3.0)
-    assert result.status == "complete", result.reason
-    counts = ds.data["flywheel_counts"].to_numpy()
-    assert (counts[1:] < counts[:-1]).any()  # the counter did wrap
-
-
-def test_motor_torque_limit_trips(tmp_path):
-    rig, result, ds = _run(tmp_path, duration_s=0.5, misbehave=(0.1, "motor_torque"), value=0.6)
-    _assert_tripped(rig, result, ds, "torque_limit", ["0.6000 N·m", "limit 0.5000 N·m"])
-    # the offending command never reached the rig
-    assert all(abs(c.motor_torque_Nm) <= 0.5 for c in rig.commands)
-    assert ds.data["t_s"].iloc[-1] == pytest.approx(0.099, abs=1e-9)
-
-
-def test_watchdog_time_not_advancing(tmp_path):
-    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_time": 0.05}}, duration_s=0.5)
-    _assert_tripped(rig, result, ds, "watchdog", ["time not advancing"])
-
-
-def test_watchdog_sample_gap(tmp_path):
-    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"skip_time": 0.05}}, duration_s=0.5)
-    _assert_tripped(rig, result, ds, "watchdog", ["sample missing", "jumped"])
-
-
-def test_watchdog_sample_none(tmp_path):
-    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"none_sample": 0.05}}, duration_s=0.5)
-    _assert_tripped(rig, result, ds, "watchdog", ["sample missing"])
-
-
-def test_watchdog_truth_channel_disappears(tmp_path):
-    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"drop_truth_key": 0.05}}, duration_s=0.5)
-    _assert_tripped(rig, result, ds, "watchdog", ["truth channel 'motor_angle_rad'"])
+def test_a_missing_period_trips_the_watchdog(tmp_path):
+    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"skip_period": 0.07}}, duration_s=0.5)
+    _assert_tripped(rig, result, ds, "watchdog", ["sample missing", "jumped from 69 to 71"])
 
 
 def test_watchdog_motor_counter_frozen_while_commanded(tmp_path):
     # 0.45 N·m ≥ 0.8 · 0.5 N·m counts as "commanded to move"; the counter freezes at 0.1 s and
-    # the watchdog allows 0.5 s, so it trips at ≈0.6 s. (A frozen counter also freezes the
-    # end-stop estimate: without the watchdog the motor would run into the stop unseen.)
-    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_motor_counts": 0.1}},
-                           duration_s=2.0, motor_torque_Nm=0.45)
+    # the watchdog allows 0.5 s, so it trips at ≈0.6 s (the rows end with the block before).
+    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_motor_counts": 0.1}, "motor_torque_Nm": 0.45},
+                           duration_s=2.0)
     _assert_tripped(rig, result, ds, "watchdog", ["motor counter frozen"])
-    assert 0.55 < ds.data["t_s"].iloc[-1] < 0.65
+    assert 0.5 < ds.data["t_s"].iloc[-1] < 0.65
 
 
 def test_watchdog_flywheel_counter_frozen_while_driven(tmp_path):
@@ -123,35 +83,23 @@ def test_watchdog_flywheel_counter_frozen_while_driven(tmp_path):
     rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_flywheel_counts": 0.2}},
                            duration_s=2.0, drive_torque_Nm=0.9)
     _assert_tripped(rig, result, ds, "watchdog", ["flywheel counter frozen", "0.9000 N·m"])
-    assert 0.65 < ds.data["t_s"].iloc[-1] < 0.75
-
-
-def test_drive_torque_limit_trips(tmp_path):
-    rig, result, ds = _run(tmp_path, duration_s=0.5, drive_torque_Nm=1.2)
-    _assert_tripped(rig, result, ds, "torque_limit", ["drive torque 1.2000 N·m", "limit 1.0000 N·m"])
-    assert len(ds.data) == 0 and rig.commands == [RigCommand(0.0, 0.0)]
+    assert 0.6 < ds.data["t_s"].iloc[-1] < 0.75
 
 
 def test_small_torque_with_frozen_counter_does_not_trip(tmp_path):
-    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_motor_counts": 0.0}},
-                           duration_s=1.0, motor_torque_Nm=0.1)
+    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"freeze_motor_counts": 0.0}, "motor_torque_Nm": 0.1},
+                           duration_s=1.0)
     assert result.status == "complete", result.reason
 
 
-def test_non_finite_truth_trips(tmp_path):
-    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"nan_truth": 0.05}}, duration_s=0.5)
-    _assert_tripped(rig, result, ds, "non_finite", ["truth value 'motor_angle_rad'", "nan"])
-
-
-def test_non_finite_command_trips(tmp_path):
-    rig, result, ds = _run(tmp_path, duration_s=0.5, misbehave=(0.05, "nan_torque"))
-    _assert_tripped(rig, result, ds, "non_finite", ["motor_torque_Nm", "nan"])
-    assert all(math.isfinite(c.motor_torque_Nm) for c in rig.commands)
+def test_non_finite_torque_trips(tmp_path):
+    rig, result, ds = _run(tmp_path, rig_kwargs={"faults": {"nan_torque": 0.05}}, duration_s=0.5)
+    _assert_tripped(rig, result, ds, "non_finite", ["motor_torque_Nm = nan", "period 50"])
 
 
 def test_non_finite_logged_value_trips(tmp_path):
     rig, result, ds = _run(tmp_path, duration_s=0.5, misbehave=(0.05, "nan_logged"))
-    _assert_tripped(rig, result, ds, "non_finite", ["'ratio_desired'", "inf"])
+    _assert_tripped(rig, result, ds, "non_finite", ["ratio_desired = inf", "period 50"])
 
 
 def test_limits_from_rig_params_and_overrides():
@@ -180,11 +128,3 @@ def test_limits_validate(field, value):
     kwargs = {"motor_torque_limit_Nm": 0.5, "max_flywheel_speed_rad_per_s": 100.0, field: value}
     with pytest.raises(ValueError, match=field.split("_rad")[0] if field.startswith("sphere") else field):
         InterlockLimits(**kwargs)
-
-
-def test_counts_outside_counter_range_trip():
-    limits = InterlockLimits(motor_torque_limit_Nm=0.5, max_flywheel_speed_rad_per_s=100.0)
-    enc = {n: EncoderSpec(2000, 16) for n in ("flywheel", "load", "motor")}
-    checker = Interlocks(limits, enc, 0.001)
-    with pytest.raises(InterlockTripped, match="outside the counter range"):
-        checker.check_sample(RigSample(0.0, 1 << 16, 0, 0))

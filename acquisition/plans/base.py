@@ -7,13 +7,12 @@ and set them (``dhcvt acquire PLAN --option KEY=VALUE``; string values are conve
 ``flywheel_speed_rad_per_s``, ``ratio_min``/``ratio_max``, ``rate_per_s``, ``settle_s``,
 ``dwell_s``, ``compensator``, ``ratio_feedback``, ``ratio_feedback_crossover_rad_per_s``) are documented once, in :data:`SHARED_OPTIONS`.
 
-:class:`ControlledPlan` does what every plan needs each control period:
-
-1. raw counters → unwrapped angles → velocity estimates (:class:`~acquisition.control.EncoderChannel`
-   arithmetic, the three channels merged in :class:`~acquisition.control.encoders.EncoderTriple`);
-2. the plan's own logic (:meth:`ControlledPlan.control`) picks a desired ratio *or* a motor angle
-   command, and a drive torque;
-3. the :class:`~acquisition.control.RatioController` turns that into the motor torque.
+:class:`ControlledPlan` makes a plan a set-point stream (:class:`acquisition.plan.StreamPlan`):
+the control layers (encoders → velocity estimates, the plan's mode, the
+:class:`~acquisition.control.RatioController`, the drive) run on the target every period
+(:mod:`acquisition.target`); the plan makes set-point blocks ahead, keyed by target period
+(:meth:`ControlledPlan.setpoints`), reacts to the sample blocks at block rate
+(:meth:`ControlledPlan.observe`) and names the logged columns (:meth:`ControlledPlan.logged`).
 
 Logged command columns (always, in this order)::
 
@@ -36,10 +35,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
-from dhcvt.acquisition.control.encoders import EncoderTriple
-from dhcvt.acquisition.plan import PlanStep, RigInfo
-from dhcvt.acquisition.rig import RigCommand, RigSample
+from dhcvt.acquisition.control import RatioController
+from dhcvt.acquisition.plan import RigInfo
 from dhcvt.hysteresis.errors import InvalidParameterError
 
 BASE_COLUMNS = (
@@ -334,26 +331,12 @@ def smoothstep_array(x: np.ndarray) -> np.ndarray:
     return np.where(x >= 1.0, 1.0, out)
 
 
-@dataclass(slots=True)
-class ControlDecision:
-    """What a plan's :meth:`ControlledPlan.control` decides for one period.
-
-    Exactly one of ``ratio_desired`` and ``motor_angle_cmd_rad`` is set.
-    """
-
-    ratio_desired: float | None = None
-    motor_angle_cmd_rad: float | None = None
-    drive_torque_Nm: float = 0.0
-    phase_index: int = 0
-    extra: tuple[float, ...] = ()
-    done: bool = False
-
-
 class ControlledPlan:
-    """Base class: encoders → plan logic → ratio controller → :class:`PlanStep`.
+    """Base class of the set-point stream plans (module docstring).
 
     Subclasses set ``name``, ``options_class``, ``extra_columns`` and implement
-    :meth:`duration_s`, :meth:`control` and optionally :meth:`on_start`.
+    :meth:`duration_s`, :meth:`fill_setpoints` and optionally :meth:`on_start`, :meth:`on_begin`,
+    :meth:`observe` and :meth:`extra_logged`.
     """
 
     name: ClassVar[str] = ""
@@ -393,126 +376,23 @@ class ControlledPlan:
         self.dt_s = float(rig.control_period_s)
         params = rig.parameters
         self.rig_params = params
-        self.channels = {name: EncoderChannel(spec, self.dt_s) for name, spec in rig.encoders.items()}
         self.controller = self.make_ratio_controller(params)
         limit = float(getattr(params, "drive_torque_limit_Nm", DEFAULT_DRIVE_TORQUE_LIMIT_NM))
         self.drive_torque_limit_Nm = limit
-        self.drill = FlywheelDrive(FlywheelDriveParams(torque_limit_Nm=limit), self.dt_s)
         self.ratio_min = float(getattr(params, "ratio_min", -3.5))
         self.ratio_max = float(getattr(params, "ratio_max", 3.5))
-        # The channels give the specifications and filter gains; the per-period updates run in
-        # the merged EncoderTriple (same arithmetic), so the channel objects' own state stays at
-        # its reset values: read the plan's *_angle_rad / *_velocity_rad_per_s attributes.
-        channels = self.channels
-        self.encoders = EncoderTriple(channels["flywheel"], channels["load"], channels["motor"])
-        self._t0: float | None = None
-        self._first_step = True
         self.on_start()
         # duration_s() depends on the options (and what __init__/on_start built) only: evaluate
         # the end test's bound once (the same expression the test used to evaluate each period).
         self._end_t_s = self.duration_s() - 0.5 * self.dt_s
 
-    def step(self, sample: RigSample) -> PlanStep:
-        """One control period: encoders → :meth:`control` → ratio controller → :class:`PlanStep`.
-
-        Written for the 1 kHz loop (one merged encoder update, the controller's tuple-returning
-        :meth:`~acquisition.control.RatioController.step_values`, no output objects in between);
-        every value is computed by the same operations, in the same order, as the plain
-        formulation (tests/test_plans_step_reference.py keeps one for comparison).
-        """
-        t0 = self._t0
-        if t0 is None:
-            t0 = self._t0 = float(sample.t_s)
-        t = float(sample.t_s) - t0
-        self.t_s = t
-        (
-            self.flywheel_angle_rad,
-            w_f,
-            self.load_angle_rad,
-            w_l,
-            motor_angle_rad,
-            self.motor_velocity_rad_per_s,
-        ) = self.encoders.update(sample.flywheel_counts, sample.load_counts, sample.motor_counts)
-        self.flywheel_velocity_rad_per_s = w_f
-        self.load_velocity_rad_per_s = w_l
-        self.motor_angle_rad = motor_angle_rad
-        if self._first_step:
-            # Counters start anywhere (a real rig's do, and the simulator's read noise can put the
-            # first reading at -1 count): plans that log angles measure them from here, as the
-            # dataset metrics do (ident.validation_metrics).
-            self.initial_load_angle_rad = self.load_angle_rad
-            self.initial_flywheel_angle_rad = self.flywheel_angle_rad
-            self.initial_motor_angle_rad = motor_angle_rad
-            self.initial_ratio = float(
-                self.rig_params.ratio_map.ratio(self.rig_params.motor_to_sphere.sphere_angle_rad(motor_angle_rad))
-            )
-            # The compensator starts virgin where the motor rests (see the ratio-controller hook).
-            self.controller.reset(motor_angle_rad)
-            self._first_step = False
-        decision = self.control(t)
-        motor_cmd = decision.motor_angle_cmd_rad
-        if motor_cmd is not None:
-            motor_torque, motor_cmd, _, ratio_desired, _, _ = self.controller.track_values(motor_cmd, motor_angle_rad)
-        else:
-            motor_torque, motor_cmd, _, ratio_desired, _, _ = self.controller.step_values(
-                decision.ratio_desired, motor_angle_rad
-            )
-        limit = self.drive_torque_limit_Nm
-        drive = float(decision.drive_torque_Nm)
-        drive = -limit if -limit > drive else drive  # min(max(drive, -limit), limit), bit for bit
-        drive = limit if limit < drive else drive
-        # measured_ratio(), inline (eq. 5.2)
-        measured = 0.0 if abs(w_f) < MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S else w_l / w_f
-        logged = (
-            motor_cmd,
-            ratio_desired,
-            drive,
-            motor_torque,
-            float(decision.phase_index),
-            measured,
-            w_f,
-            w_l,
-        ) + tuple(map(float, decision.extra))
-        done = bool(decision.done) or t >= self._end_t_s
-        return PlanStep(RigCommand(motor_torque, drive), logged, done)
-
     # -- for subclasses ------------------------------------------------------------------------
-    _first_step = True
-
-    @property
-    def load_angle_from_start_rad(self) -> float:
-        """Load encoder angle relative to the plan's first sample, rad."""
-        return self.load_angle_rad - self.initial_load_angle_rad
-
     def on_start(self) -> None:
         """Reset the subclass's state (called at the end of :meth:`start`)."""
-
-    def control(self, t_s: float) -> ControlDecision:  # pragma: no cover - abstract
-        raise NotImplementedError
 
     def make_ratio_controller(self, params: Any) -> RatioController:
         """The ratio controller for this rig (subclasses may plug in a compensator)."""
         return RatioController.from_rig(params, self.dt_s)
-
-    def measured_ratio(self) -> float:
-        """ω_load/ω_flywheel from the velocity estimates (eq. 5.2), 0 when the flywheel is slow."""
-        w = self.flywheel_velocity_rad_per_s
-        if abs(w) < MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S:
-            return 0.0
-        return self.load_velocity_rad_per_s / w
-
-    def soft_init_ratio(self, t_s: float, init_time_s: float, target_ratio: float) -> float:
-        """Soft initialisation (report §5.3): smoothstep from the start ratio to the target."""
-        if init_time_s <= 0.0:
-            return target_ratio
-        w = smoothstep(t_s / init_time_s)
-        return (1.0 - w) * self.initial_ratio + w * target_ratio
-
-    def drill_torque_Nm(self, target_velocity_rad_per_s: float) -> float:
-        """Drive torque holding the flywheel at a target speed (push only)."""
-        if target_velocity_rad_per_s == 0.0:
-            return 0.0
-        return self.drill.torque_Nm(target_velocity_rad_per_s, self.flywheel_velocity_rad_per_s)
 
     # -- set-point stream: the target-side path ------------------------------------------------
     # The control layers run on the target (acquisition.target); the plan says what they should
@@ -533,7 +413,7 @@ class ControlledPlan:
         return self.target_documents()
 
     def _last_period(self, end_t_s: float) -> int:
-        """First period k with k·dt ≥ end_t_s (the old per-period end test, ``t >= end``)."""
+        """First period k with k·dt ≥ end_t_s (the end test ``t >= end``)."""
         dt = self.dt_s
         k = max(int(math.ceil(end_t_s / dt)), 0)
         while k > 0 and (k - 1) * dt >= end_t_s:
@@ -736,23 +616,6 @@ class ScheduledRatioPlan(ControlledPlan):
 
     def duration_s(self) -> float:
         return self.schedule.end_s + float(getattr(self.options, "settle_s", 0.0))
-
-    def control(self, t_s: float) -> ControlDecision:
-        o = self.options
-        init = float(o.init_time_s)
-        target_speed = float(o.flywheel_speed_rad_per_s)
-        if t_s < init:
-            r = self.soft_init_ratio(t_s, init, self.schedule(init))
-            phase = 0
-        else:
-            r = self.schedule(t_s)
-            phase = 1
-        return ControlDecision(
-            ratio_desired=r,
-            drive_torque_Nm=self.drill_torque_Nm(target_speed),
-            phase_index=phase,
-            extra=(target_speed,),
-        )
 
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
         """Soft initialisation then the schedule, in ratio mode; the drill on the target."""

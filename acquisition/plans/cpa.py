@@ -118,7 +118,6 @@ from dhcvt.acquisition.control import (
     CoulombViscousFeedForward,
     RatioController,
     RatioControllerParams,
-    ServoPD,
     StrokeProfile,
     TorqueAbstraction,
     TorqueAbstractionParams,
@@ -126,12 +125,10 @@ from dhcvt.acquisition.control import (
 )
 from dhcvt.acquisition.control.servo import rule_of_thumb_pd
 from dhcvt.acquisition.plans.base import (
-    ControlDecision,
     ControlledPlan,
     PlanOptions,
     check_nonnegative,
     check_positive,
-    smoothstep,
     smoothstep_array,
 )
 from dhcvt.hysteresis.errors import InvalidParameterError
@@ -474,7 +471,6 @@ class CPAPlan(ControlledPlan):
             self.servo_params = rule_of_thumb_pd(o.servo_crossover_rad_per_s, self.servo_inertia_kg_m2, o.servo_beta)
         else:
             self.servo_params = self._servo_manual
-        self.servo = ServoPD(self.servo_params, self.dt_s, torque_limit_Nm=None)
         self.abstraction = TorqueAbstraction(
             TorqueAbstractionParams.from_rig(
                 self.rig_params,
@@ -484,62 +480,6 @@ class CPAPlan(ControlledPlan):
             ),
             self.dt_s,
         )
-        self._motion_started = False
-        self._load_origin_rad = 0.0
-        self._servo_integral_Nm = 0.0
-
-    def _init_ratio(self, t_s: float) -> float:
-        o = self.options
-        half = 0.5 * o.init_time_s
-        peak = o.init_peak_ratio
-        if t_s < half:
-            w = smoothstep(t_s / half)
-            return (1.0 - w) * self.initial_ratio + w * peak
-        return (1.0 - smoothstep((t_s - half) / half)) * peak
-
-    def control(self, t_s: float) -> ControlDecision:
-        o = self.options
-        flag = 0.0 if self.compensator is None else 1.0
-        if t_s < o.init_time_s:
-            return ControlDecision(ratio_desired=self._init_ratio(t_s), phase_index=0,
-                                   extra=(self.load_angle_from_start_rad, 0.0, 0.0, flag))
-        if t_s < o.spin_up_start_s:
-            return ControlDecision(ratio_desired=0.0, phase_index=1, extra=(self.load_angle_from_start_rad, 0.0, 0.0, flag))
-        if t_s < o.motion_start_s:
-            target = o.flywheel_speed_rad_per_s
-            return ControlDecision(ratio_desired=0.0, drive_torque_Nm=self.drill_torque_Nm(target), phase_index=2,
-                                   extra=(self.load_angle_from_start_rad, 0.0, target, flag))
-        if not self._motion_started:
-            self._motion_started = True
-            self._load_origin_rad = self.load_angle_from_start_rad
-            self.servo.reset()
-            self.abstraction.reset(0.0)
-            self._servo_integral_Nm = 0.0
-            if o.motion_ratio_bandwidth_rad_per_s != o.ratio_bandwidth_rad_per_s:
-                self.controller.retune(self._ratio_params(o.motion_ratio_bandwidth_rad_per_s))
-        t_motion = t_s - o.motion_start_s
-        ref_position_rad, _, ref_acceleration_rad_per_s2 = self.profile.sample(t_motion)
-        ref = self._load_origin_rad + ref_position_rad
-        error = ref - (self.load_angle_rad - self.initial_load_angle_rad)  # load_angle_from_start_rad
-        tau = self.servo.step(error) + self._servo_integral_Nm
-        if o.servo_acceleration_feedforward:
-            tau += self.servo_inertia_kg_m2 * ref_acceleration_rad_per_s2
-        limit = o.servo_torque_limit_Nm
-        if o.servo_integral_time_s is not None and not (abs(tau) >= limit and error * tau > 0):
-            self._servo_integral_Nm += (
-                self.servo_params.proportional_gain_Nm_per_rad * error * self.dt_s / o.servo_integral_time_s
-            )
-        tau = min(max(tau, -limit), limit)
-        r = self.abstraction.step(tau, self.flywheel_velocity_rad_per_s)
-        drive = 0.0
-        if self.input_friction is not None:
-            drive = float(self.input_friction.torque_Nm(self.flywheel_velocity_rad_per_s))
-        w_f = self.flywheel_velocity_rad_per_s
-        if self.output_friction is not None and abs(w_f) >= o.min_flywheel_speed_rad_per_s:
-            w_l = self.load_velocity_rad_per_s
-            drive += float(self.output_friction.torque_Nm(w_l)) * w_l / w_f
-        return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=3, extra=(ref, tau, 0.0, flag))
-
 
     # -- set-point stream --------------------------------------------------------------------
     def plan_compensator(self) -> tuple[Any, Any]:

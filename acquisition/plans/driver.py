@@ -1,4 +1,4 @@
-"""A minimal plan driver: read → step → write → advance, results in memory.
+"""A minimal plan driver: set-point blocks to the rig's target, sample blocks back, in memory.
 
 For tests, notebooks and quick looks. It has no interlocks, no dataset file and no progress bar:
 ``acquisition.run_loop.run_plan`` is the production loop. On any exception the rig is put in its
@@ -28,37 +28,13 @@ def drive_plan(rig: Any, plan: Any, *, max_duration_s: float | None = None) -> p
     max_duration_s : float | None
         Stop after this much run time, s (None: the plan's ``duration_s()`` plus one period).
     """
-    dt = float(rig.control_period_s)
     make_target = getattr(rig, "target", None)
-    if callable(make_target) and callable(getattr(plan, "begin", None)):
-        return _drive_stream(rig, make_target(), plan, max_duration_s)
-    plan.start(RigInfo(control_period_s=dt, encoders=rig.encoders, parameters=rig.parameters))
-    limit = plan.duration_s() + dt if max_duration_s is None else float(max_duration_s)
-    n_max = int(round(limit / dt))
-    columns = tuple(plan.command_columns())
-    rows: list[tuple] = []
-    truth_keys: tuple[str, ...] | None = None
-    try:
-        for _ in range(n_max):
-            sample = rig.read()
-            step = plan.step(sample)
-            rig.write(step.command)
-            if truth_keys is None:
-                truth_keys = tuple(sample.truth)
-            rows.append(
-                (sample.t_s, sample.flywheel_counts, sample.load_counts, sample.motor_counts)
-                + tuple(step.logged)
-                + tuple(float(sample.truth.get(k, float("nan"))) for k in truth_keys)
-            )
-            if step.done:
-                break
-            rig.advance()
-    except BaseException:
-        rig.enter_safe_state()
-        raise
-    names = ("t_s", "flywheel_counts", "load_counts", "motor_counts") + columns
-    names += tuple(f"truth_{k}" for k in (truth_keys or ()))
-    return pd.DataFrame.from_records(rows, columns=list(names))
+    if not callable(make_target) or not callable(getattr(plan, "begin", None)):
+        raise TypeError(
+            f"drive_plan: needs a rig with a target executor (rig.target()) and a set-point stream plan "
+            f"(acquisition.plan.StreamPlan); got {type(rig).__name__} and {type(plan).__name__}"
+        )
+    return _drive_stream(rig, make_target(), plan, max_duration_s)
 
 
 def _drive_stream(rig: Any, target: Any, plan: Any, max_duration_s: float | None) -> pd.DataFrame:

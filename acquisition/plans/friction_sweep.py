@@ -28,7 +28,6 @@ from typing import Any, ClassVar
 from dhcvt.acquisition.control import RatioController
 from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.acquisition.plans.base import (
-    ControlDecision,
     ControlledPlan,
     PlanOptions,
     RatioSchedule,
@@ -36,7 +35,6 @@ from dhcvt.acquisition.plans.base import (
     check_nonnegative,
     check_positive,
     check_ratio,
-    smoothstep,
     smoothstep_array,
 )
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
@@ -104,17 +102,6 @@ class FrictionSweepPlan(ControlledPlan):
 
     def on_start(self) -> None:
         self._build(self.rig_params.ratio_map, self.rig_params.motor_to_sphere)
-
-    def control(self, t_s: float) -> ControlDecision:
-        o = self.options
-        drive = self.drill_torque_Nm(o.flywheel_speed_rad_per_s)
-        if t_s < o.init_time_s:
-            w = smoothstep(t_s / o.init_time_s) if o.init_time_s > 0 else 1.0
-            cmd = (1.0 - w) * self.initial_motor_angle_rad + w * self.motor_low_rad
-            return ControlDecision(motor_angle_cmd_rad=cmd, drive_torque_Nm=drive, phase_index=0, extra=(0.0,))
-        cmd = self.schedule(t_s)
-        velocity = self.schedule.slope_per_s(t_s)
-        return ControlDecision(motor_angle_cmd_rad=cmd, drive_torque_Nm=drive, phase_index=1, extra=(velocity,))
 
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
         """Soft move from the resting motor angle to the low end, then the velocity schedule."""

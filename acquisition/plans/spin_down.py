@@ -18,7 +18,6 @@ Examples
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from dataclasses import dataclass
@@ -27,7 +26,6 @@ from typing import ClassVar
 from dhcvt.acquisition.control import CPA_FLYWHEEL_SPEED_RAD_PER_S
 from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.acquisition.plans.base import (
-    ControlDecision,
     ControlledPlan,
     PlanOptions,
     check_nonnegative,
@@ -115,63 +113,12 @@ class SpinDownPlan(ControlledPlan):
         self._ratio_from = o.ratios[0]
         self._above_since: float | None = None
 
-    def _enter(self, state: str, t_s: float) -> None:
-        self._state = state
-        self._t_state = t_s
-        self._above_since = None
-
-    def control(self, t_s: float) -> ControlDecision:
-        o = self.options
-        if t_s < o.init_time_s:
-            r = self.soft_init_ratio(t_s, o.init_time_s, o.ratios[0])
-            return ControlDecision(ratio_desired=r, phase_index=0, extra=(0.0, 0.0))
-        ratio, speed = self._runs[self._run]
-        elapsed = t_s - self._t_state
-        w = self.flywheel_velocity_rad_per_s
-        run = float(self._run)
-        if self._state == "settle":
-            travel = abs(ratio - self._ratio_from) / o.ratio_rate_per_s
-            if elapsed < travel:
-                r = self._ratio_from + math.copysign(elapsed * o.ratio_rate_per_s, ratio - self._ratio_from)
-                return ControlDecision(ratio_desired=r, phase_index=1, extra=(0.0, run))
-            if elapsed >= travel + o.ratio_settle_s:
-                self._enter("spin-up", t_s)
-            return ControlDecision(ratio_desired=ratio, phase_index=1, extra=(0.0, run))
-        if self._state == "spin-up":
-            if w >= (1.0 - o.speed_tolerance_fraction) * speed:
-                if self._above_since is None:
-                    self._above_since = t_s
-            else:
-                self._above_since = None
-            reached = self._above_since is not None and t_s - self._above_since >= o.speed_hold_s
-            if reached or elapsed >= o.spin_up_timeout_s:
-                self._enter("coast", t_s)
-                return ControlDecision(ratio_desired=ratio, phase_index=3, extra=(0.0, run))
-            return ControlDecision(ratio_desired=ratio, drive_torque_Nm=self.drill_torque_Nm(speed),
-                                   phase_index=2, extra=(speed, run))
-        if self._state == "coast":
-            if abs(w) < o.stop_speed_rad_per_s or elapsed >= o.coast_timeout_s:
-                self._enter("rest", t_s)
-            return ControlDecision(ratio_desired=ratio, phase_index=3, extra=(0.0, run))
-        # rest
-        if elapsed >= o.rest_s:
-            if self._run + 1 >= len(self._runs):
-                return ControlDecision(ratio_desired=ratio, phase_index=4, extra=(0.0, run), done=True)
-            self._run += 1
-            next_ratio = self._runs[self._run][0]
-            if next_ratio != ratio:
-                self._ratio_from = ratio
-                self._enter("settle", t_s)
-            else:
-                self._enter("spin-up", t_s)
-        return ControlDecision(ratio_desired=ratio, phase_index=4, extra=(0.0, run))
-
     # -- set-point stream ---------------------------------------------------------------------
     # Ratio changes, rests and the timeouts are set-points made ahead; "speed reached" and
     # "flywheel stopped" are found on the host at block rate in the sample blocks (the flywheel
     # velocity estimate the target reports), and the next state starts at the first period not
     # yet sent: a spin-up then holds its speed, and a stopped flywheel rests, up to one
-    # look-ahead longer than on a host-paced loop.
+    # look-ahead longer than the reaction itself.
 
     def on_begin(self) -> None:
         n = self.end_period + 2

@@ -24,14 +24,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from collections import deque
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from dhcvt.acquisition.control import RatioController
 from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.acquisition.plans.base import (
-    ControlDecision,
     ControlledPlan,
     PlanOptions,
     check_nonnegative,
@@ -115,86 +113,12 @@ class StaircasePlan(ControlledPlan):
         transitions = sum(abs(b - a) for a, b in zip(self.levels, self.levels[1:])) / o.transition_rate_per_s
         return o.init_time_s + transitions + len(self.levels) * o.max_hold_s
 
-    def on_start(self) -> None:
-        self._level = 0
-        self._from = self.levels[0]
-        self._t_level = self.options.init_time_s  # time the current level's transition began
-        self._hold_start: float | None = self.options.init_time_s
-        # the settling window: sample times (s) and measured ratios, oldest first
-        self._window_t_s: deque[float] = deque()
-        self._window_ratios: deque[float] = deque()
-        self._settled_flag = 0.0
-        self._finished = False
-
-    def _settled(self, t_s: float) -> bool:
-        """Mean of the measured ratio over the window's second half vs its first half.
-
-        Comparing means, not the raw spread, keeps the encoder-velocity noise of ω_l/ω_f (a few
-        hundredths at large ratios) from hiding a ratio that has stopped moving.
-        """
-        o = self.options
-        times = self._window_t_s
-        if not times or t_s - times[0] < o.settle_window_s - 1.5 * self.dt_s:
-            return False
-        values = list(self._window_ratios)
-        half = len(values) // 2
-        first = sum(values[:half]) / half
-        second = sum(values[half:]) / (len(values) - half)
-        return abs(second - first) < o.settle_tolerance
-
-    def control(self, t_s: float) -> ControlDecision:
-        o = self.options
-        drive = self.drill_torque_Nm(o.flywheel_speed_rad_per_s)
-        if t_s < o.init_time_s:
-            r = self.soft_init_ratio(t_s, o.init_time_s, self.levels[0])
-            return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=0, extra=(0.0, 0.0))
-        target = self.levels[self._level]
-        if self._hold_start is None:  # in transition
-            dist = abs(target - self._from)
-            elapsed = t_s - self._t_level
-            if elapsed * o.transition_rate_per_s >= dist:
-                self._hold_start = t_s
-                self._window_t_s.clear()
-                self._window_ratios.clear()
-                r = target
-            else:
-                r = self._from + math.copysign(elapsed * o.transition_rate_per_s, target - self._from)
-                return ControlDecision(ratio_desired=r, drive_torque_Nm=drive, phase_index=1,
-                                       extra=(float(self._level), 0.0))
-        # holding
-        times, ratios = self._window_t_s, self._window_ratios
-        times.append(t_s)
-        ratios.append(self.measured_ratio())
-        while times and t_s - times[0] > o.settle_window_s:
-            times.popleft()
-            ratios.popleft()
-        held = t_s - self._hold_start
-        steady = None  # _settled(t_s), evaluated at most once (the window does not change below)
-        if held >= o.min_hold_s:
-            steady = self._settled(t_s)
-        settled = held >= o.min_hold_s and steady
-        if settled or held >= o.max_hold_s:
-            finished = self._level
-            done = finished + 1 >= len(self.levels)
-            if not done:
-                self._from = target
-                self._level += 1
-                self._t_level = t_s
-                self._hold_start = None
-            return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
-                                   extra=(float(finished), 1.0 if settled else 0.0), done=done)
-        if held >= o.settle_window_s and steady is None:
-            steady = self._settled(t_s)
-        steady_now = held >= o.settle_window_s and steady
-        return ControlDecision(ratio_desired=target, drive_torque_Nm=drive, phase_index=2,
-                               extra=(float(self._level), 1.0 if steady_now else 0.0))
-
     # -- set-point stream ---------------------------------------------------------------------
     # The levels and ramps are set-points; the settling test runs on the host at block rate on
     # the measured ratio of the sample blocks (the same test as above, over the same window).
     # A level that settles is left at the first period not yet sent (in-process: the next
     # block); a level that does not is left after max_hold_s, decided when the set-points are
-    # made. So a settled level is held up to one look-ahead longer than on a host-paced loop.
+    # made. So a settled level is held up to one look-ahead longer than it took to settle.
 
     def plan_compensator(self) -> tuple[Any, Any]:
         from dhcvt.acquisition.plans.cpa import _compensator_document
