@@ -23,7 +23,7 @@ _SIGNATURE = types.int32(types.CPointer(types.float64), types.float64, types.flo
                          types.CPointer(types.float64))
 
 
-@cfunc(_SIGNATURE, cache=True)
+@cfunc(_SIGNATURE, cache=True, error_model="numpy")
 def physics_period(context, motor_torque_Nm, drive_torque_Nm, row, obs_ptr):  # pragma: no cover - compiled
     """One control period of physics; writes the next observation (3 counts, 20 truth values)."""
     head = carray(context, _HEADER)
