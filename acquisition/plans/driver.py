@@ -40,7 +40,7 @@ def drive_plan(rig: Any, plan: Any, *, max_duration_s: float | None = None) -> p
 def _drive_stream(rig: Any, target: Any, plan: Any, max_duration_s: float | None) -> pd.DataFrame:
     """The set-point stream path: the control runs in the target, the plan at block rate."""
     from dhcvt.acquisition.target.blocks import TRUTH_FIELDS
-    from dhcvt.acquisition.target.host import TargetFaultError, stream_plan
+    from dhcvt.acquisition.target.host import IN_MEMORY_BLOCK_PERIODS, TargetFaultError, stream_plan
 
     dt = float(rig.control_period_s)
     info = RigInfo(control_period_s=dt, encoders=rig.encoders, parameters=rig.parameters)
@@ -54,7 +54,9 @@ def _drive_stream(rig: Any, target: Any, plan: Any, max_duration_s: float | None
     n = 0
     try:
         try:
-            for setpoints, samples in stream_plan(target, plan, info, max_periods=max_periods):
+            block_periods = None if getattr(plan, "reactive", True) else IN_MEMORY_BLOCK_PERIODS
+            for setpoints, samples in stream_plan(target, plan, info, max_periods=max_periods,
+                                                  block_periods=block_periods):
                 m = samples.shape[0]
                 if n + m > values.shape[0]:  # the run's length is known after begin(): one allocation
                     cap = max(int(plan.end_period) + 1, n + m)

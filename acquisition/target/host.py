@@ -30,6 +30,9 @@ from dhcvt.acquisition.target.blocks import SETPOINT_DTYPE
 #: (``plan.reactive``; 50 ms at 1 kHz: its reactions lag by at most this) and of one that does not.
 DEFAULT_BLOCK_PERIODS = 50
 NON_REACTIVE_BLOCK_PERIODS = 1000
+#: Periods per set-point block of a plan that does not react, run in memory (``drive_plan``: no
+#: dataset to keep crash-safe, so fewer, longer calls into the compiled step).
+IN_MEMORY_BLOCK_PERIODS = 10000
 
 
 class TargetFaultError(InterlockTripped):

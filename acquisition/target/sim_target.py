@@ -182,16 +182,19 @@ class SimTarget:
         rig = self.rig
         if not rig._noisy:
             return np.zeros((n, 3))
-        out = np.empty((n, 3))
-        i = 0
-        while i < n:
-            if rig._noise_pos >= rig._noise_block.shape[0]:
-                rig._noise_block = rig._params.encoder_noise_std_counts * rig._rng.standard_normal((1024, 3))
-                rig._noise_pos = 0
-            take = min(n - i, rig._noise_block.shape[0] - rig._noise_pos)
-            out[i: i + take] = rig._noise_block[rig._noise_pos: rig._noise_pos + take]
-            rig._noise_pos += take
-            i += take
+        # the rest of the current 1024-row draw, then as many new draws as needed in one call (the
+        # generator's stream is the same as drawing them one by one)
+        block, pos = rig._noise_block, rig._noise_pos
+        have = block.shape[0] - pos
+        if n <= have:
+            rig._noise_pos = pos + n
+            return block[pos: pos + n].copy()
+        rows = 1024
+        k = -(-(n - have) // rows)
+        fresh = rig._params.encoder_noise_std_counts * rig._rng.standard_normal((k * rows, 3))
+        out = np.concatenate([block[pos:], fresh[: n - have]])
+        rig._noise_block = fresh[(k - 1) * rows:]
+        rig._noise_pos = n - have - (k - 1) * rows
         return out
 
     def run_block(self, setpoints: np.ndarray) -> np.ndarray:
