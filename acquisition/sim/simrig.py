@@ -111,9 +111,10 @@ class SimRig:
         s[ph.S_MOTOR_ANGLE] = (phi - p[ph.P_PHI0]) * p[ph.P_N]
         # friction holds the gravity residual (as far as it can): sigma0*z = tau_res
         g = (1.0 + p[ph.P_AGAIN] * math.sin(phi)) * p[ph.P_FS]
-        tres = float(ph.gravity_residual_at_lever(p, phi))
+        # once per reset, so the kernels' plain-Python form (same formula): no compilation for it
+        tres = float(ph.gravity_residual_at_lever.py_func(p, phi))
         s[ph.S_LUGRE_Z] = max(-g, min(g, tres)) / p[ph.P_S0]
-        r = float(ph.ratio_of_sphere_angle(p, phi))
+        r = float(ph.ratio_of_sphere_angle.py_func(p, phi))
         s[ph.S_RATIO] = r
         s[ph.S_FLYWHEEL_VEL] = self._initial_wf
         s[ph.S_HEMI_VEL] = r * self._initial_wf
