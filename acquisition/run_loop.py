@@ -433,6 +433,18 @@ def _target_safe_state(target: Any, rig: Rig, reason: str) -> str | None:
     return "; ".join(errors) or None
 
 
+def _record_target_run(writer: DatasetWriter | None, rig: Rig) -> None:
+    """The target's end-of-run report (its counters and period timing) into the dataset's meta,
+    key ``target_run``; a rig without one (the in-process simulator) adds nothing. Never raises."""
+    summary = getattr(rig, "run_summary", None)
+    if writer is None or writer.meta is None or not callable(summary):
+        return
+    try:
+        writer.meta["target_run"] = dict(summary())
+    except Exception as exc:  # noqa: BLE001 - the dataset is closed whatever the link does
+        writer.meta["target_run"] = {"error": f"{type(exc).__name__}: {exc}"}
+
+
 def _run_stream(
     rig: Rig,
     target: Any,
@@ -527,6 +539,7 @@ def _run_stream(
                 bar.record(last_t_s - first_t_s, live)
             sigterm.closing = True
             safe_error = _target_safe_state(target, rig, "run complete")
+            _record_target_run(writer, rig)
             meta = writer.close(STATUS_COMPLETE, reason if safe_error is None else f"{reason or 'complete'}; {safe_error}")
             status, interlock = STATUS_COMPLETE, None
         except InterlockTripped as exc:
@@ -536,6 +549,7 @@ def _run_stream(
             interlock = exc.reason.split(":", 1)[0].removeprefix("interlock ").strip() if exc.reason.startswith("interlock ") else None
             if writer is None:
                 raise
+            _record_target_run(writer, rig)
             meta = writer.close(STATUS_ABORTED, reason)
             status = STATUS_ABORTED
             if bar is not None and math.isfinite(last_t_s):

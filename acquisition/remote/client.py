@@ -751,6 +751,20 @@ class RemoteTarget:
         """The target's STATUS: state, fault, periods, buffer fills, documents, counters."""
         return dict(self._request(P.MSG_STATUS).info)
 
+    def run_summary(self) -> dict[str, Any]:
+        """What the dataset records of the target's side of the run (``meta.json`` ``target_run``).
+
+        ``stats``: the target's counters (periods, telemetry, refused datagrams: ``foreign``,
+        ``foreign_address``, ``busy``, authentication ``auth_failed`` / ``replayed``), ``timing``:
+        its period timing (wake-up latency and execution time p50/p99/max, overruns) when it
+        measures it, and ``link``: this host's link counters.
+        """
+        st = self.status()
+        out: dict[str, Any] = {"stats": dict(st.get("stats") or {}), "link": dict(self.link_stats)}
+        if isinstance(st.get("timing"), Mapping):
+            out["timing"] = dict(st["timing"])
+        return out
+
     def upload_document(self, kind: str, document: bytes | str) -> str:
         """Upload a document (loaded by the target at START); returns its sha256 (hex) as acknowledged.
 

@@ -137,6 +137,9 @@ class TargetServer:
         Resend unacknowledged telemetry after this long, s.
     identity : str, optional
         Target identity reported in the handshake.
+    allow_takeover : bool
+        Let a HELLO from another host address or port replace a live session (default False: it
+        is refused as busy until the session has ended, PROTOCOL.md "One host at a time").
     """
 
     def __init__(
@@ -153,6 +156,7 @@ class TargetServer:
         block_periods: int = BLOCK_PERIODS_DEFAULT,
         retransmit_s: float = RETRANSMIT_DEFAULT_S,
         identity: str | None = None,
+        allow_takeover: bool = False,
     ) -> None:
         if telemetry_s is None:
             telemetry_s = TELEMETRY_DEPTH_FACTOR * lookahead_s
@@ -174,6 +178,7 @@ class TargetServer:
         self.block_periods = int(block_periods)
         self.retransmit_s = float(retransmit_s)
         self._identity = identity
+        self.allow_takeover = bool(allow_takeover)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 21)
@@ -187,7 +192,8 @@ class TargetServer:
         self.documents: dict[str, tuple[bytes, str]] = {}
         self.fault_log: list[str] = []
         self.stats = dict.fromkeys(
-            ("datagrams", "malformed", "foreign", "refused", "sessions", "setpoint_blocks", "duplicate_blocks",
+            ("datagrams", "malformed", "foreign", "foreign_address", "busy", "refused", "sessions",
+             "setpoint_blocks", "duplicate_blocks",
              "late_blocks", "window_blocks", "telemetry_sent", "telemetry_resent", "periods_executed",
              "underrun_periods", "overruns", "host_gone", "faults"), 0)
 
@@ -536,6 +542,8 @@ class TargetServer:
         s = self._s
         if s is None or h.session != s.session or addr != s.peer:
             self.stats["foreign"] += 1
+            if s is not None and h.session == s.session:
+                self.stats["foreign_address"] += 1  # the live session's id from another host: never applied
             self._refuse(addr, h.session, (
                 f"session {h.session} from {addr[0]}:{addr[1]} is not the target's open session (closed, superseded "
                 "by another HELLO, or never opened); send HELLO"))
@@ -584,6 +592,13 @@ class TargetServer:
             self._refuse(addr, 0, "HELLO with session 0; expected a non-zero session id")
             return
         s = self._s
+        if s is not None and addr != s.peer and not self.allow_takeover and self._session_live(s):
+            self.stats["busy"] += 1
+            self._refuse(addr, h.session, (
+                f"busy: the target serves a session of host {s.peer[0]}:{s.peer[1]}; a HELLO from "
+                f"{addr[0]}:{addr[1]} is refused until that session ends (BYE, or its host silent for "
+                f"{1000.0 * (self.lookahead_s + self.watchdog_s):.0f} ms with the rig in its safe state)"))
+            return
         if s is None or not (h.session == s.session and addr == s.peer):
             try:
                 self._new_session(h.session, addr, body.info)
@@ -594,6 +609,12 @@ class TargetServer:
             self._sock.sendto(self._hello_ack, addr)
         except OSError:
             pass
+
+    def _session_live(self, s: _Session) -> bool:
+        """A session stays its host's until BYE or the host-gone watchdog: not running (the rig
+        safe) and its host silent for longer than the look-ahead plus the watchdog."""
+        silent_s = time.monotonic() - s.last_rx
+        return s.state == P.STATE_RUNNING or silent_s <= self.lookahead_s + self.watchdog_s
 
     def _ack(self, s: _Session, msg_type: int, seq: int, **info: Any) -> bytes:
         return P.encode_ack(s.session, seq, msg_type, s.state, s.fault, info)

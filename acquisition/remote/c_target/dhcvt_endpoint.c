@@ -8,6 +8,7 @@
  * invalid document, a set-point the control refuses, an interlock.
  *
  * Usage: dhcvt_reference_target [--port N] [--lookahead-ms MS] [--watchdog-ms MS] [--as-fast-as-asked] [--once]
+ *                               [--allow-takeover]
  * Prints "dhcvt_reference_target: listening on 127.0.0.1:PORT" (flushed) once it serves; --once exits after
  * the first session ends (BYE). */
 #define _POSIX_C_SOURCE 200809L
@@ -56,7 +57,7 @@ typedef struct { uint32_t seq; size_t len; uint8_t data[ACK_MAX_BYTES]; int used
 
 typedef struct {
     /* configuration */
-    int realtime, once, lookahead, sp_cap, tm_cap, block;
+    int realtime, once, lookahead, sp_cap, tm_cap, block, allow_takeover;
     double watchdog_s, retransmit_s, period_s;
     /* link */
     int sock, has_peer;
@@ -73,6 +74,7 @@ typedef struct {
     uint32_t underruns, late_blocks;
     /* counters */
     unsigned long periods_executed, telemetry_sent, telemetry_resent, duplicate_blocks, setpoint_blocks, overruns;
+    unsigned long foreign, foreign_address, busy; /* refused: other session or address; HELLO while busy */
     /* buffers */
     dhcvt_setpoint sp_buf[SP_CAP_MAX];
     unsigned char sp_have[SP_CAP_MAX];
@@ -368,12 +370,14 @@ static void status_json(char *buf, size_t size) {
              "\"telemetry_fill\":%lld,\"telemetry_ack\":%lld,\"underrun_periods\":%u,\"late_blocks\":%u,"
              "\"clock_started\":%s,\"safe_state\":%s,\"mode\":\"%s\",\"watchdog_ms\":%.0f,"
              "\"stats\":{\"sessions\":%d,\"periods_executed\":%lu,\"telemetry_sent\":%lu,\"telemetry_resent\":%lu,"
-             "\"setpoint_blocks\":%lu,\"duplicate_blocks\":%lu,\"late_blocks\":%u,\"overruns\":%lu}}",
+             "\"setpoint_blocks\":%lu,\"duplicate_blocks\":%lu,\"late_blocks\":%u,\"overruns\":%lu,"
+             "\"foreign\":%lu,\"foreign_address\":%lu,\"busy\":%lu}}",
              STATE_NAMES[T.state], FAULT_NAMES[T.fault], text, (long long)T.fault_period, log, (long long)T.k,
              (long long)T.k0, (long long)T.through, (long long)(T.through - T.k), (long long)(T.k - T.tm_ack),
              (long long)T.tm_ack, T.underruns, T.late_blocks, T.clock_started ? "true" : "false", safe,
              T.realtime ? "real-time" : "as-fast-as-asked", 1000.0 * T.watchdog_s, T.sessions, T.periods_executed,
-             T.telemetry_sent, T.telemetry_resent, T.setpoint_blocks, T.duplicate_blocks, T.late_blocks, T.overruns);
+             T.telemetry_sent, T.telemetry_resent, T.setpoint_blocks, T.duplicate_blocks, T.late_blocks, T.overruns,
+             T.foreign, T.foreign_address, T.busy);
 }
 
 static void start_run(uint32_t seq, uint8_t *reply, size_t *reply_len) {
@@ -633,6 +637,17 @@ static void on_setpoints(const dhcvt_header *h, const uint8_t *p, size_t n) {
     if (!(T.realtime && T.clock_started)) send_peer(T.out, telemetry(T.out, T.k, 0));
 }
 
+/* --- one host at a time ----------------------------------------------------------------- */
+static int same_peer(const struct sockaddr_in *from) {
+    return from->sin_addr.s_addr == T.peer.sin_addr.s_addr && from->sin_port == T.peer.sin_port;
+}
+
+/* A session is its host's until BYE or the host-gone watchdog: not running (the rig safe) and the
+ * host silent for longer than the look-ahead plus the watchdog. */
+static int session_live(void) {
+    return T.state == STATE_RUNNING || now_s() - T.last_rx <= (double)T.lookahead * T.period_s + T.watchdog_s;
+}
+
 /* --- handshake --------------------------------------------------------------------------- */
 static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const struct sockaddr_in *from) {
     static char sp_desc[2048], sm_desc[4096], json[9000];
@@ -651,8 +666,19 @@ static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const st
         send_refuse(from, 0, "HELLO with session 0; expected a non-zero session id");
         return;
     }
-    if (!(T.has_peer && h->session == T.session && from->sin_addr.s_addr == T.peer.sin_addr.s_addr &&
-          from->sin_port == T.peer.sin_port)) {
+    if (T.has_peer && !same_peer(from) && !T.allow_takeover && session_live()) {
+        char text[400], a[INET_ADDRSTRLEN], b[INET_ADDRSTRLEN];
+        T.busy++;
+        inet_ntop(AF_INET, &T.peer.sin_addr, a, sizeof a);
+        inet_ntop(AF_INET, &from->sin_addr, b, sizeof b);
+        snprintf(text, sizeof text, "busy: the target serves a session of host %s:%u; a HELLO from %s:%u is refused "
+                 "until that session ends (BYE, or its host silent for %.0f ms with the rig in its safe state)", a,
+                 ntohs(T.peer.sin_port), b, ntohs(from->sin_port),
+                 1000.0 * ((double)T.lookahead * T.period_s + T.watchdog_s));
+        send_refuse(from, h->session, text);
+        return;
+    }
+    if (!(T.has_peer && h->session == T.session && same_peer(from))) {
         int i;
         dhcvt_control_safe(&T.ctl, "superseded by a new session");
         memset(&T.ctl, 0, sizeof T.ctl);
@@ -699,8 +725,9 @@ static void handle(const uint8_t *p, size_t n, const struct sockaddr_in *from) {
         on_hello(&h, p, n, from);
         return;
     }
-    if (!T.has_peer || h.session != T.session || from->sin_port != T.peer.sin_port ||
-        from->sin_addr.s_addr != T.peer.sin_addr.s_addr) {
+    if (!T.has_peer || h.session != T.session || !same_peer(from)) {
+        T.foreign++;
+        if (T.has_peer && h.session == T.session) T.foreign_address++; /* never applied */
         send_refuse(from, h.session, "not the target's open session (closed, superseded or never opened); send HELLO");
         return;
     }
@@ -724,9 +751,10 @@ int main(int argc, char **argv) {
         else if (!strcmp(argv[i], "--watchdog-ms") && i + 1 < argc) watchdog_ms = atof(argv[++i]);
         else if (!strcmp(argv[i], "--as-fast-as-asked")) T.realtime = 0;
         else if (!strcmp(argv[i], "--once")) T.once = 1;
+        else if (!strcmp(argv[i], "--allow-takeover")) T.allow_takeover = 1;
         else {
             fprintf(stderr, "dhcvt_reference_target: unknown argument %s; expected --port N, --lookahead-ms MS, "
-                            "--watchdog-ms MS, --as-fast-as-asked, --once\n", argv[i]);
+                            "--watchdog-ms MS, --as-fast-as-asked, --once, --allow-takeover\n", argv[i]);
             return 2;
         }
     }
