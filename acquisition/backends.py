@@ -21,7 +21,8 @@ from dhcvt.hysteresis.errors import InvalidParameterError
 BACKEND_NAMES = ("sim", "remote")
 
 
-def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str | None = None) -> Rig:
+def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str | None = None,
+             key_file: str | None = None) -> Rig:
     """Build a rig backend.
 
     Parameters
@@ -35,6 +36,9 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
         Seed of the simulator's noise (ignored by hardware).
     address : str, optional
         Network address of a remote target (``'remote'`` only).
+    key_file : str, optional
+        Pre-shared key file of a remote target that authenticates its datagrams (``'remote'``
+        only; :func:`acquisition.remote.auth.load_key`).
 
     Returns
     -------
@@ -61,7 +65,12 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
         from dhcvt.acquisition.remote import RemoteTarget
         from dhcvt.acquisition.rig_params import load_rig_params
 
-        return RemoteTarget(address, rig_params=load_rig_params(rig))
+        key = None
+        if key_file is not None:
+            from dhcvt.acquisition.remote.auth import load_key
+
+            key = load_key(key_file)
+        return RemoteTarget(address, rig_params=load_rig_params(rig), key=key)
     raise InvalidParameterError(f"backend {backend!r} unknown; expected one of {list(BACKEND_NAMES)}")
 
 

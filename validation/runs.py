@@ -253,6 +253,7 @@ def run_validation(
     rig: str = "as-built",
     seed: int = 0,
     address: str | None = None,
+    key_file: str | None = None,
     runs: Sequence[ValidationRun] | None = None,
     staircase_options: Mapping[str, Any] | None = None,
     cpa_options: Mapping[str, Any] | None = None,
@@ -272,7 +273,7 @@ def run_validation(
         Compensator document (``dhcvt fit hysteresis``).
     friction : path-like, optional
         Friction document (``dhcvt fit friction``) for the input-motor feed-forward.
-    backend, rig, seed, address
+    backend, rig, seed, address, key_file
         As for ``dhcvt acquire``; every run uses the same seed.
     runs : sequence of ValidationRun, optional
         Default :func:`default_runs`.
@@ -308,7 +309,7 @@ def run_validation(
     for run in chosen:
         if on_run is not None:
             on_run(run.label)
-        rig_obj = make_rig(backend, rig=rig, seed=seed, address=address)
+        rig_obj = make_rig(backend, rig=rig, seed=seed, address=address, key_file=key_file)
         try:
             plan = make_plan(run.plan, **dict(run.options))
             path = out / "datasets" / run.label

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.remote import auth
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.rig import EncoderSpec
 from dhcvt.hysteresis.errors import InvalidParameterError
@@ -117,6 +118,11 @@ class RemoteTarget:
     rig_params : RigParams, optional
         Rig parameters to assume when the target's handshake carries none (a hardware target that
         knows its period and encoders but not the rig's model; the dataset records which).
+    key : bytes, optional
+        Pre-shared key (:func:`acquisition.remote.auth.load_key`, ``--key-file``): every datagram
+        is sealed with an HMAC-SHA256 tag and a counter; a datagram from the target that does not
+        verify or repeats a counter is dropped and counted (``link_stats['auth_failed']``,
+        ``['replayed']``).
 
     Raises
     ------
@@ -139,8 +145,13 @@ class RemoteTarget:
         rows_per_datagram: int = ROWS_PER_DATAGRAM_DEFAULT,
         protocol_version: int = P.PROTOCOL_VERSION,
         rig_params: Any = None,
+        key: bytes | None = None,
     ) -> None:
         self._host_params = rig_params
+        self._key = None if key is None else bytes(key)
+        self._sealer = None if key is None else auth.Sealer(self._key, auth.HOST_TO_TARGET)
+        self._replay = auth.ReplayWindow()
+        self._plain_refuse: str | None = None
         for name, value in (("timeout_s", timeout_s), ("retransmit_s", retransmit_s),
                             ("connect_timeout_s", connect_timeout_s)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -160,7 +171,8 @@ class RemoteTarget:
         self._connected = False
         self.link_stats: dict[str, int] = dict.fromkeys(
             ("telemetry_received", "duplicate_telemetry", "samples_received", "setpoint_datagrams",
-             "setpoint_resent", "rejected_late", "rejected_other", "retransmits", "malformed", "foreign"), 0)
+             "setpoint_resent", "rejected_late", "rejected_other", "retransmits", "malformed", "foreign",
+             "auth_failed", "replayed"), 0)
         self.rejects: list[str] = []
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -211,6 +223,9 @@ class RemoteTarget:
                                    f"client speaks version {version}")
                 _, ack = P.decode(data)
             if ack is None and time.monotonic() >= deadline:
+                if self._plain_refuse is not None:
+                    raise RigError(f"RemoteTarget: target {self._address} did not authenticate this host: "
+                                   f"{self._plain_refuse} (an unauthenticated REFUSE)")
                 raise RigError(f"RemoteTarget: no handshake answer from {self._address} within {timeout_s} s "
                                "(is `dhcvt serve-sim` or the target running there?)")
         info = ack.info
@@ -322,7 +337,7 @@ class RemoteTarget:
     # --- transport ----------------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
         try:
-            self._sock.send(data)
+            self._sock.send(data if self._sealer is None else self._sealer.seal(data))
         except ConnectionRefusedError:
             raise self._refused() from None
         except BlockingIOError:
@@ -338,10 +353,14 @@ class RemoteTarget:
                         "not listening any more)")
 
     def _recv_until(self, deadline: float) -> bytes | None:
-        """One datagram, or ``None`` when ``deadline`` (monotonic s) passes first."""
+        """One datagram (authenticated, with a key), or ``None`` when ``deadline`` (monotonic s) passes first."""
         while True:
             try:
-                return self._sock.recv(65535)
+                data = self._sock.recv(65535)
+                opened = self._open(data)
+                if opened is not None:
+                    return opened
+                continue
             except (BlockingIOError, InterruptedError):
                 pass
             except ConnectionRefusedError:
@@ -355,6 +374,30 @@ class RemoteTarget:
                 select.select([self._sock], [], [], wait)
             except (OSError, ValueError) as exc:
                 raise RigError(f"RemoteTarget: waiting on target {self._address} failed: {exc}") from None
+
+    def _open(self, data: bytes) -> bytes | None:
+        """The datagram as the protocol decodes it, or None when it is dropped (with a key: a tag
+        that does not verify, a replayed counter)."""
+        if self._key is None:
+            if auth.is_authenticated(data):
+                raise RigError(f"RemoteTarget: target {self._address} authenticates its datagrams (HMAC-SHA256); "
+                               "give this host the target's key file (--key-file)")
+            return data
+        try:
+            inner, counter = auth.open_datagram(data, self._key, auth.TARGET_TO_HOST)
+        except auth.AuthError:
+            self.link_stats["auth_failed"] += 1
+            try:
+                h, body = P.decode(data)
+                if h.msg_type == P.MSG_REFUSE and h.session == self._session:
+                    self._plain_refuse = body.text
+            except P.ProtocolError:
+                pass
+            return None
+        if not self._replay.accept(counter):
+            self.link_stats["replayed"] += 1
+            return None
+        return inner
 
     def _dispatch(self, data: bytes) -> None:
         try:

@@ -6,7 +6,9 @@ unpacks them. Every datagram is one :data:`HEADER` (network byte order) followed
 its type. Set-point and sample *rows* travel as the numpy structured dtypes the target announces
 in its handshake (:func:`dtype_to_wire` / :func:`dtype_from_wire`; every field little-endian, as
 the description says). A decoder never trusts a length: a short, long or malformed datagram
-raises :class:`ProtocolError` naming the message type and what was expected.
+raises :class:`ProtocolError` naming the message type and what was expected. The optional
+authentication trailer (header flag bit 15, counter and HMAC-SHA256 tag) is added and removed
+around these messages by :mod:`acquisition.remote.auth`.
 
 Examples
 --------

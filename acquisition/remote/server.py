@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from dhcvt.acquisition.remote import auth
 from dhcvt.acquisition.remote import protocol as P
 
 WATCHDOG_DEFAULT_S = 0.1
@@ -102,6 +103,7 @@ class _Session:
         self.underrun_periods = 0
         self.late_blocks = 0
         self.tx_seq = 0
+        self.replay = auth.ReplayWindow()
         self.acks: OrderedDict[int, bytes] = OrderedDict()
         self.uploads: dict[int, bytearray] = {}
 
@@ -140,6 +142,10 @@ class TargetServer:
     allow_takeover : bool
         Let a HELLO from another host address or port replace a live session (default False: it
         is refused as busy until the session has ended, PROTOCOL.md "One host at a time").
+    key : bytes, optional
+        Pre-shared key (:func:`acquisition.remote.auth.load_key`): every datagram carries an
+        HMAC-SHA256 tag and a counter; one that does not verify or repeats a counter is dropped
+        and counted (``auth_failed``, ``replayed``), never applied (PROTOCOL.md "Authentication").
     """
 
     def __init__(
@@ -157,6 +163,7 @@ class TargetServer:
         retransmit_s: float = RETRANSMIT_DEFAULT_S,
         identity: str | None = None,
         allow_takeover: bool = False,
+        key: bytes | None = None,
     ) -> None:
         if telemetry_s is None:
             telemetry_s = TELEMETRY_DEPTH_FACTOR * lookahead_s
@@ -179,6 +186,9 @@ class TargetServer:
         self.retransmit_s = float(retransmit_s)
         self._identity = identity
         self.allow_takeover = bool(allow_takeover)
+        self._key = None if key is None else bytes(key)
+        self._sealer = None if key is None else auth.Sealer(self._key, auth.TARGET_TO_HOST)
+        self._last_hello_counter = -1
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 21)
@@ -192,8 +202,8 @@ class TargetServer:
         self.documents: dict[str, tuple[bytes, str]] = {}
         self.fault_log: list[str] = []
         self.stats = dict.fromkeys(
-            ("datagrams", "malformed", "foreign", "foreign_address", "busy", "refused", "sessions",
-             "setpoint_blocks", "duplicate_blocks",
+            ("datagrams", "malformed", "foreign", "foreign_address", "busy", "auth_failed", "replayed", "refused",
+             "sessions",             "setpoint_blocks", "duplicate_blocks",
              "late_blocks", "window_blocks", "telemetry_sent", "telemetry_resent", "periods_executed",
              "underrun_periods", "overruns", "host_gone", "faults"), 0)
 
@@ -288,7 +298,7 @@ class TargetServer:
                     except OSError:
                         break  # ICMP error of an earlier send to a vanished client
                     self.stats["datagrams"] += 1
-                    self._handle(data, addr)
+                    self._receive(data, addr)
             s = self._s
             if s is None:
                 continue
@@ -477,7 +487,7 @@ class TargetServer:
         if s is None:
             return
         try:
-            self._sock.sendto(data, s.peer)
+            self._sendto(data, s.peer)
         except OSError:
             pass  # the host will time out or reconnect; nothing to do on the target side
 
@@ -524,20 +534,53 @@ class TargetServer:
         self.stats["sessions"] += 1
 
     # --- messages -----------------------------------------------------------------------------
-    def _refuse(self, addr: tuple[str, int], session: int, text: str) -> None:
+    def _sendto(self, data: bytes, addr: tuple[str, int]) -> None:
+        self._sock.sendto(data if self._sealer is None else self._sealer.seal(data), addr)
+
+    def _refuse(self, addr: tuple[str, int], session: int, text: str, *, plain: bool = False) -> None:
+        """REFUSE to ``addr``; ``plain``: without a tag (to a host whose datagram did not verify)."""
+        data = P.encode_refuse(session, text)
         try:
-            self._sock.sendto(P.encode_refuse(session, text), addr)
+            if plain:
+                self._sock.sendto(data, addr)
+            else:
+                self._sendto(data, addr)
         except OSError:
             pass
 
-    def _handle(self, data: bytes, addr: tuple[str, int]) -> None:
+    def _receive(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Authenticate (with a key), then :meth:`_handle`; a datagram that does not verify is
+        dropped and counted, and a HELLO among them answered with a plain REFUSE saying why."""
+        counter = None
+        if self._key is not None or auth.is_authenticated(data):
+            try:
+                if self._key is None:
+                    raise auth.AuthError("unexpected", "this target has no key (serve-sim without --key-file) but "
+                                                       "the host sends authenticated datagrams")
+                data, counter = auth.open_datagram(data, self._key, auth.HOST_TO_TARGET)
+            except auth.AuthError as exc:
+                self.stats["auth_failed"] += 1
+                try:
+                    h = P.decode_header(data)
+                except P.ProtocolError:
+                    return
+                if h.msg_type == P.MSG_HELLO:
+                    why = {"unauthenticated": "authentication required: this target has a key (--key-file) and the "
+                                              "host's HELLO carries no tag; give the host the same --key-file",
+                           "bad_tag": "authentication failed: the HELLO's tag does not verify with the target's key "
+                                      "(--key-file differs)"}.get(exc.reason, str(exc))
+                    self._refuse(addr, h.session, why, plain=True)
+                return
+        self._handle(data, addr, counter)
+
+    def _handle(self, data: bytes, addr: tuple[str, int], counter: int | None = None) -> None:
         try:
             h = P.decode_header(data)
         except P.ProtocolError:
             self.stats["malformed"] += 1
             return
         if h.msg_type == P.MSG_HELLO:
-            self._on_hello(h, data, addr)
+            self._on_hello(h, data, addr, counter)
             return
         s = self._s
         if s is None or h.session != s.session or addr != s.peer:
@@ -547,6 +590,9 @@ class TargetServer:
             self._refuse(addr, h.session, (
                 f"session {h.session} from {addr[0]}:{addr[1]} is not the target's open session (closed, superseded "
                 "by another HELLO, or never opened); send HELLO"))
+            return
+        if counter is not None and not s.replay.accept(counter):
+            self.stats["replayed"] += 1  # a counter seen before: dropped, never applied
             return
         s.last_rx = time.monotonic()
         try:
@@ -574,7 +620,7 @@ class TargetServer:
         else:
             self.stats["malformed"] += 1
 
-    def _on_hello(self, h: P.Header, data: bytes, addr: tuple[str, int]) -> None:
+    def _on_hello(self, h: P.Header, data: bytes, addr: tuple[str, int], counter: int | None = None) -> None:
         if h.version != P.PROTOCOL_VERSION:
             self.stats["refused"] += 1
             extra = (" (version 1 sent one command per 1 ms period from the host; version 2 streams set-point "
@@ -599,14 +645,24 @@ class TargetServer:
                 f"{addr[0]}:{addr[1]} is refused until that session ends (BYE, or its host silent for "
                 f"{1000.0 * (self.lookahead_s + self.watchdog_s):.0f} ms with the rig in its safe state)"))
             return
-        if s is None or not (h.session == s.session and addr == s.peer):
+        same = s is not None and h.session == s.session and addr == s.peer
+        if counter is not None:
+            # a resent HELLO of the session is in its window; a new session's HELLO must be newer than
+            # every earlier one (an old HELLO replayed never opens a session)
+            if not (s.replay.accept(counter) if same and s is not None else counter > self._last_hello_counter):
+                self.stats["replayed"] += 1
+                return
+            self._last_hello_counter = max(self._last_hello_counter, counter)
+        if not same:
             try:
                 self._new_session(h.session, addr, body.info)
             except Exception as exc:  # noqa: BLE001 - report why no target could be built
                 self._refuse(addr, h.session, f"the target could not start a session: {type(exc).__name__}: {exc}")
                 return
+            if counter is not None and self._s is not None:
+                self._s.replay.accept(counter)
         try:
-            self._sock.sendto(self._hello_ack, addr)
+            self._sendto(self._hello_ack, addr)
         except OSError:
             pass
 

@@ -47,6 +47,8 @@ def register(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=None, help="simulator noise seed (default: the backend's, 0)")
     parser.add_argument("--address", default=None, help="network address of a remote target")
+    parser.add_argument("--key-file", default=None, metavar="FILE",
+                        help="pre-shared key of a remote target that authenticates every datagram (HMAC-SHA256)")
     parser.add_argument("--out", required=True, metavar="DIR", help="new dataset directory")
     parser.add_argument(
         "--option", action="append", default=[], metavar="KEY=VALUE",
@@ -93,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
 
     plan = make_plan(args.plan, **parse_options(args.option))
     parse_truth(args.truth)  # reject a bad --truth before building the rig
-    rig_kwargs = {"address": args.address}
+    rig_kwargs = {"address": args.address, "key_file": args.key_file}
     if args.rig is not None:
         rig_kwargs["rig"] = args.rig
     if args.seed is not None:

@@ -35,6 +35,9 @@ def register(parser: argparse.ArgumentParser) -> None:
                              "telemetry buffer holds twice as much)")
     parser.add_argument("--watchdog-ms", type=float, default=1000.0 * WATCHDOG_DEFAULT_S,
                         help="host-gone watchdog after the set-point buffer runs dry, ms (default: %(default)g)")
+    parser.add_argument("--key-file", default=None, metavar="FILE",
+                        help="pre-shared key: every datagram carries an HMAC-SHA256 tag and a counter; others are "
+                             "dropped (the host gives the same --key-file)")
     parser.add_argument("--allow-takeover", action="store_true",
                         help="let a HELLO from another host address or port replace a live session (default: "
                              "refused as busy until the session ends by BYE or the host-gone watchdog)")
@@ -50,9 +53,15 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameterError(f"--watchdog-ms {args.watchdog_ms}: expected a value in (0, 60000]")
     if not 1.0 <= args.lookahead_ms <= 60000.0:
         raise InvalidParameterError(f"--lookahead-ms {args.lookahead_ms}: expected a value in [1, 60000]")
+    from dhcvt.acquisition.remote.auth import load_key, warn_if_exposed
+
+    key = None if args.key_file is None else load_key(args.key_file)
+    warning = warn_if_exposed(args.host, key)
+    if warning:
+        print(f"dhcvt serve-sim: {warning}", file=sys.stderr, flush=True)
     server = sim_target_server(rig=args.rig, seed=args.seed, host=args.host, port=args.port, realtime=args.realtime,
                                watchdog_s=args.watchdog_ms / 1000.0, lookahead_s=args.lookahead_ms / 1000.0,
-                               allow_takeover=args.allow_takeover)
+                               allow_takeover=args.allow_takeover, key=key)
     mode = "real-time" if args.realtime else "as fast as asked"
     print(f"dhcvt serve-sim: listening on {server.address_text} (protocol v2, {mode}, rig {args.rig}, seed "
           f"{args.seed}, look-ahead {args.lookahead_ms:g} ms, watchdog {args.watchdog_ms:g} ms)", flush=True)

@@ -33,6 +33,8 @@ def register(parser: argparse.ArgumentParser) -> None:
                         help="simulator rig parameters (default: as-built)")
     parser.add_argument("--seed", type=int, default=0, help="simulator noise seed, the same for every run (default: 0)")
     parser.add_argument("--address", help="HOST:PORT of a remote real-time target")
+    parser.add_argument("--key-file", metavar="FILE",
+                        help="pre-shared key of a remote target that authenticates every datagram (HMAC-SHA256)")
     parser.add_argument("--staircase-option", action="append", metavar="KEY=VALUE",
                         help="staircase plan option (repeatable), e.g. ratio_min=-2")
     parser.add_argument("--cpa-option", action="append", metavar="KEY=VALUE",
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
     result = run_validation(
         args.out, compensator=args.compensator, friction=args.friction, backend=args.backend, rig=args.rig,
-        seed=args.seed, address=args.address,
+        seed=args.seed, address=args.address, key_file=args.key_file,
         staircase_options=_options(args.staircase_option, "--staircase-option"),
         cpa_options=_options(args.cpa_option, "--cpa-option"), ratio_feedback=args.ratio_feedback,
         progress=not args.quiet, on_run=lambda label: print(label, flush=True),

@@ -25,6 +25,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "dhcvt_auth.h"
 #include "dhcvt_blocks.h"
 #include "dhcvt_control.h"
 #include "dhcvt_hal.h"
@@ -75,6 +76,13 @@ typedef struct {
     /* counters */
     unsigned long periods_executed, telemetry_sent, telemetry_resent, duplicate_blocks, setpoint_blocks, overruns;
     unsigned long foreign, foreign_address, busy; /* refused: other session or address; HELLO while busy */
+    unsigned long auth_failed, replayed;          /* dropped: tag missing or wrong; counter seen before */
+    /* authentication (--key-file): key, this side's counter, the session's replay window */
+    uint8_t key[DHCVT_KEY_MAX_BYTES];
+    size_t key_len;
+    uint64_t tx_counter, last_hello_counter;
+    int have_hello_counter;
+    dhcvt_replay_window replay;
     /* buffers */
     dhcvt_setpoint sp_buf[SP_CAP_MAX];
     unsigned char sp_have[SP_CAP_MAX];
@@ -103,8 +111,19 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-static void send_to(const struct sockaddr_in *to, const uint8_t *data, size_t n) {
+static void send_raw(const struct sockaddr_in *to, const uint8_t *data, size_t n) {
     if (sendto(T.sock, data, n, 0, (const struct sockaddr *)to, sizeof *to) < 0) { /* the host times out */ }
+}
+
+/* Every datagram to a host goes out here: sealed with the key's tag when the target has one. */
+static void send_to(const struct sockaddr_in *to, const uint8_t *data, size_t n) {
+    static uint8_t sealed[DHCVT_MAX_DATAGRAM + 64 + DHCVT_TRAILER_BYTES];
+    if (T.key_len == 0 || n > DHCVT_MAX_DATAGRAM + 64) {
+        send_raw(to, data, n);
+        return;
+    }
+    memcpy(sealed, data, n);
+    send_raw(to, sealed, dhcvt_seal(T.key, T.key_len, DHCVT_DIR_TARGET_TO_HOST, T.tx_counter++, sealed, n));
 }
 
 static void send_peer(const uint8_t *data, size_t n) {
@@ -135,7 +154,7 @@ static size_t text_message(uint8_t *p, uint8_t type, uint32_t seq, const uint8_t
     return n + len;
 }
 
-static void send_refuse(const struct sockaddr_in *to, uint32_t session, const char *text) {
+static void send_refuse_as(const struct sockaddr_in *to, uint32_t session, const char *text, int plain) {
     uint8_t buf[4200];
     size_t n = put_header(buf, MSG_REFUSE, 0, session, 0), len = strlen(text);
     if (len > 4000) len = 4000;
@@ -143,7 +162,12 @@ static void send_refuse(const struct sockaddr_in *to, uint32_t session, const ch
     put_be32(buf + n, (uint32_t)len);
     n += 4;
     memcpy(buf + n, text, len);
-    send_to(to, buf, n + len);
+    if (plain) send_raw(to, buf, n + len);
+    else send_to(to, buf, n + len);
+}
+
+static void send_refuse(const struct sockaddr_in *to, uint32_t session, const char *text) {
+    send_refuse_as(to, session, text, 0);
 }
 
 static void send_fault(void) {
@@ -371,13 +395,14 @@ static void status_json(char *buf, size_t size) {
              "\"clock_started\":%s,\"safe_state\":%s,\"mode\":\"%s\",\"watchdog_ms\":%.0f,"
              "\"stats\":{\"sessions\":%d,\"periods_executed\":%lu,\"telemetry_sent\":%lu,\"telemetry_resent\":%lu,"
              "\"setpoint_blocks\":%lu,\"duplicate_blocks\":%lu,\"late_blocks\":%u,\"overruns\":%lu,"
-             "\"foreign\":%lu,\"foreign_address\":%lu,\"busy\":%lu}}",
+             "\"foreign\":%lu,\"foreign_address\":%lu,\"busy\":%lu,\"auth_failed\":%lu,\"replayed\":%lu},"
+             "\"authenticated\":%s}",
              STATE_NAMES[T.state], FAULT_NAMES[T.fault], text, (long long)T.fault_period, log, (long long)T.k,
              (long long)T.k0, (long long)T.through, (long long)(T.through - T.k), (long long)(T.k - T.tm_ack),
              (long long)T.tm_ack, T.underruns, T.late_blocks, T.clock_started ? "true" : "false", safe,
              T.realtime ? "real-time" : "as-fast-as-asked", 1000.0 * T.watchdog_s, T.sessions, T.periods_executed,
              T.telemetry_sent, T.telemetry_resent, T.setpoint_blocks, T.duplicate_blocks, T.late_blocks, T.overruns,
-             T.foreign, T.foreign_address, T.busy);
+             T.foreign, T.foreign_address, T.busy, T.auth_failed, T.replayed, T.key_len ? "true" : "false");
 }
 
 static void start_run(uint32_t seq, uint8_t *reply, size_t *reply_len) {
@@ -649,7 +674,8 @@ static int session_live(void) {
 }
 
 /* --- handshake --------------------------------------------------------------------------- */
-static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const struct sockaddr_in *from) {
+static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const struct sockaddr_in *from,
+                     const uint64_t *counter) {
     static char sp_desc[2048], sm_desc[4096], json[9000];
     uint8_t buf[9200];
     size_t o;
@@ -678,8 +704,22 @@ static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const st
         send_refuse(from, h->session, text);
         return;
     }
+    if (counter != NULL) {
+        /* a resent HELLO of the session is in its window; a new session's HELLO must be newer than every
+         * earlier one (an old HELLO replayed never opens a session) */
+        int same = T.has_peer && h->session == T.session && same_peer(from);
+        if (same ? !dhcvt_replay_accept(&T.replay, *counter)
+                 : (T.have_hello_counter && *counter <= T.last_hello_counter)) {
+            T.replayed++;
+            return;
+        }
+        if (!T.have_hello_counter || *counter > T.last_hello_counter) T.last_hello_counter = *counter;
+        T.have_hello_counter = 1;
+    }
     if (!(T.has_peer && h->session == T.session && same_peer(from))) {
         int i;
+        memset(&T.replay, 0, sizeof T.replay);
+        if (counter != NULL) dhcvt_replay_accept(&T.replay, *counter);
         dhcvt_control_safe(&T.ctl, "superseded by a new session");
         memset(&T.ctl, 0, sizeof T.ctl);
         T.peer = *from;
@@ -718,17 +758,45 @@ static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const st
     send_to(from, buf, o + strlen(json));
 }
 
-static void handle(const uint8_t *p, size_t n, const struct sockaddr_in *from) {
+/* Authenticate (with a key): 0 and the datagram opened in place, or -1 when it is dropped (counted;
+ * a HELLO among them gets a plain REFUSE saying why). */
+static int authenticate(uint8_t *p, size_t *n, const struct sockaddr_in *from, uint64_t *counter) {
     dhcvt_header h;
+    int r;
+    if (T.key_len == 0 && !(*n >= DHCVT_HEADER_BYTES && (get_be16(p + 6) & DHCVT_FLAG_AUTHENTICATED))) return 0;
+    r = T.key_len ? dhcvt_open(T.key, T.key_len, DHCVT_DIR_HOST_TO_TARGET, p, n, counter) : DHCVT_AUTH_BAD_TAG;
+    if (r == DHCVT_AUTH_OK) return 0;
+    T.auth_failed++;
+    if (get_header(p, *n, &h) == 0 && h.type == MSG_HELLO) {
+        send_refuse_as(from, h.session,
+                       T.key_len == 0 ? "this target has no key (started without --key-file) but the host sends "
+                                        "authenticated datagrams"
+                       : r == DHCVT_AUTH_UNAUTHENTICATED ? "authentication required: this target has a key "
+                                                           "(--key-file) and the host's HELLO carries no tag; give the "
+                                                           "host the same --key-file"
+                       : "authentication failed: the HELLO's tag does not verify with the target's key (--key-file "
+                         "differs)", 1);
+    }
+    return -1;
+}
+
+static void handle(uint8_t *p, size_t n, const struct sockaddr_in *from) {
+    dhcvt_header h;
+    uint64_t counter = 0;
+    if (authenticate(p, &n, from, &counter) != 0) return;
     if (get_header(p, n, &h) != 0) return;
     if (h.type == MSG_HELLO) {
-        on_hello(&h, p, n, from);
+        on_hello(&h, p, n, from, T.key_len ? &counter : NULL);
         return;
     }
     if (!T.has_peer || h.session != T.session || !same_peer(from)) {
         T.foreign++;
         if (T.has_peer && h.session == T.session) T.foreign_address++; /* never applied */
         send_refuse(from, h.session, "not the target's open session (closed, superseded or never opened); send HELLO");
+        return;
+    }
+    if (T.key_len && !dhcvt_replay_accept(&T.replay, counter)) {
+        T.replayed++; /* a counter seen before: dropped, never applied */
         return;
     }
     if (h.version != DHCVT_PROTOCOL_VERSION) return;
@@ -739,6 +807,8 @@ static void handle(const uint8_t *p, size_t n, const struct sockaddr_in *from) {
 
 int main(int argc, char **argv) {
     int port = 0, i, had_session = 0;
+    const char *key_file = NULL, *bind_host = "127.0.0.1";
+    struct timespec wall;
     double lookahead_ms = 500.0, watchdog_ms = 100.0;
     struct sockaddr_in addr;
     socklen_t alen = sizeof addr;
@@ -752,9 +822,11 @@ int main(int argc, char **argv) {
         else if (!strcmp(argv[i], "--as-fast-as-asked")) T.realtime = 0;
         else if (!strcmp(argv[i], "--once")) T.once = 1;
         else if (!strcmp(argv[i], "--allow-takeover")) T.allow_takeover = 1;
+        else if (!strcmp(argv[i], "--key-file") && i + 1 < argc) key_file = argv[++i];
+        else if (!strcmp(argv[i], "--host") && i + 1 < argc) bind_host = argv[++i];
         else {
             fprintf(stderr, "dhcvt_reference_target: unknown argument %s; expected --port N, --lookahead-ms MS, "
-                            "--watchdog-ms MS, --as-fast-as-asked, --once, --allow-takeover\n", argv[i]);
+                            "--watchdog-ms MS, --as-fast-as-asked, --once, --allow-takeover, --key-file FILE, --host ADDR\n", argv[i]);
             return 2;
         }
     }
@@ -775,15 +847,33 @@ int main(int argc, char **argv) {
     T.sock = socket(AF_INET, SOCK_DGRAM, 0);
     memset(&addr, 0, sizeof addr);
     addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (key_file != NULL) {
+        char err[400];
+        if (dhcvt_load_key(key_file, T.key, &T.key_len, err, sizeof err) != 0) {
+            fprintf(stderr, "dhcvt_reference_target: %s\n", err);
+            return 2;
+        }
+    }
+    clock_gettime(CLOCK_REALTIME, &wall); /* counters start at the wall clock in microseconds */
+    T.tx_counter = (uint64_t)wall.tv_sec * 1000000u + (uint64_t)wall.tv_nsec / 1000u;
+    if (inet_pton(AF_INET, bind_host, &addr.sin_addr) != 1) {
+        fprintf(stderr, "dhcvt_reference_target: --host %s: expected an IPv4 address such as 127.0.0.1\n", bind_host);
+        return 2;
+    }
     addr.sin_port = htons((uint16_t)port);
     if (T.sock < 0 || bind(T.sock, (struct sockaddr *)&addr, sizeof addr) != 0 ||
         getsockname(T.sock, (struct sockaddr *)&addr, &alen) != 0) {
-        fprintf(stderr, "dhcvt_reference_target: cannot bind UDP 127.0.0.1:%d: %s\n", port, strerror(errno));
+        fprintf(stderr, "dhcvt_reference_target: cannot bind UDP %s:%d: %s\n", bind_host, port, strerror(errno));
         return 1;
     }
-    printf("dhcvt_reference_target: listening on 127.0.0.1:%u (protocol v2, %s, look-ahead %d periods, watchdog %.0f ms)\n",
-           ntohs(addr.sin_port), T.realtime ? "real-time" : "as fast as asked", T.lookahead, watchdog_ms);
+    if (T.key_len == 0 && (ntohl(addr.sin_addr.s_addr) >> 24) != 127) {
+        printf("dhcvt_reference_target: warning: listening on %s without a key: any machine that reaches this port "
+               "can send datagrams (only the session's host address and port are accepted); give --key-file on a "
+               "shared network\n", bind_host);
+    }
+    printf("dhcvt_reference_target: listening on %s:%u (protocol v2, %s, look-ahead %d periods, watchdog %.0f ms, %s)\n",
+           bind_host, ntohs(addr.sin_port), T.realtime ? "real-time" : "as fast as asked", T.lookahead, watchdog_ms,
+           T.key_len ? "HMAC-SHA256 authentication" : "no authentication");
     fflush(stdout);
     for (;;) {
         fd_set rd;
