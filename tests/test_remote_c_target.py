@@ -29,7 +29,12 @@ from dhcvt.acquisition.target.blocks import (
 from dhcvt.acquisition.target.documents import control_document
 
 C_DIR = Path(__file__).resolve().parents[1] / "acquisition" / "remote" / "c_target"
-SOURCES = ["dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "control_minimal.c", "hal_loopback.c"]
+#: The endpoint's files beside its control step (authentication; the real-time loop is added by name).
+ENDPOINT_EXTRA = tuple(p.name for p in sorted(C_DIR.glob("dhcvt_*.c")) if p.name not in (
+    "dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c"))
+SOURCES = ["dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "control_minimal.c", "hal_loopback.c",
+           *ENDPOINT_EXTRA]
+LIBS = ["-lm", "-lpthread"]
 CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler on this system")
@@ -39,7 +44,7 @@ pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler on this system
 def binary(tmp_path_factory):
     out = tmp_path_factory.mktemp("c_target") / "dhcvt_reference_target"
     cmd = [CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-o", str(out),
-           *(str(C_DIR / s) for s in SOURCES), "-lm"]
+           *(str(C_DIR / s) for s in SOURCES), *LIBS]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     return out
@@ -193,8 +198,8 @@ def exported_binary(tmp_path_factory):
     d = work / "control"
     cmd = [CC, "-std=c99", "-Wall", "-Wextra", "-pedantic", "-O2", "-ffp-contract=off", "-DDHCVT_TARGET_CONTROL",
            "-I", str(d), *(str(C_DIR / s) for s in ("dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c",
-                                                   "control_target.c", "hal_loopback.c")),
-           *(str(d / s) for s in ("dhcvt_target.c", "dhcvt_target_params.c", "dhcvt_comp.c")), "-o", str(out), "-lm"]
+                                                   "control_target.c", "hal_loopback.c", *ENDPOINT_EXTRA)),
+           *(str(d / s) for s in ("dhcvt_target.c", "dhcvt_target_params.c", "dhcvt_comp.c")), "-o", str(out), *LIBS]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     return out, documents
@@ -256,8 +261,9 @@ def test_c_target_completes_a_plan_from_the_command_line(tmp_path):
     binary = tmp_path / "dhcvt_reference_target"
     cmd = [CC, "-std=c99", "-O2", "-ffp-contract=off", "-DDHCVT_TARGET_CONTROL", "-I", str(d),
            *(str(C_DIR / s) for s in ("dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "control_target.c",
-                                      "hal_loopback.c")),
-           *(str(d / s) for s in ("dhcvt_target.c", "dhcvt_target_params.c", "dhcvt_comp.c")), "-o", str(binary), "-lm"]
+                                      "hal_loopback.c", *ENDPOINT_EXTRA)),
+           *(str(d / s) for s in ("dhcvt_target.c", "dhcvt_target_params.c", "dhcvt_comp.c")), "-o", str(binary),
+           *LIBS]
     subprocess.run(cmd, check=True, capture_output=True, timeout=120)
     proc = subprocess.Popen([str(binary), "--port", "0", "--once", "--as-fast-as-asked"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
