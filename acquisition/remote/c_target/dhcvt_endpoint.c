@@ -8,7 +8,9 @@
  * invalid document, a set-point the control refuses, an interlock.
  *
  * Usage: dhcvt_reference_target [--port N] [--lookahead-ms MS] [--watchdog-ms MS] [--as-fast-as-asked] [--once]
- *                               [--allow-takeover]
+ *                               [--allow-takeover] [--key-file FILE] [--host ADDR] [--rt-priority N] [--no-mlock]
+ * The periods run in their own thread on absolute times of CLOCK_MONOTONIC (SCHED_FIFO priority 80 and
+ * locked memory when permitted), the socket in another (dhcvt_rt_linux.c); build with -lpthread.
  * Prints "dhcvt_reference_target: listening on 127.0.0.1:PORT" (flushed) once it serves; --once exits after
  * the first session ends (BYE). */
 #define _POSIX_C_SOURCE 200809L
@@ -20,7 +22,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/select.h>
 #include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
@@ -29,6 +30,7 @@
 #include "dhcvt_blocks.h"
 #include "dhcvt_control.h"
 #include "dhcvt_hal.h"
+#include "dhcvt_rt.h"
 #include "dhcvt_wire.h"
 
 #ifdef DHCVT_TARGET_CONTROL
@@ -58,7 +60,8 @@ typedef struct { uint32_t seq; size_t len; uint8_t data[ACK_MAX_BYTES]; int used
 
 typedef struct {
     /* configuration */
-    int realtime, once, lookahead, sp_cap, tm_cap, block, allow_takeover;
+    int realtime, once, lookahead, sp_cap, tm_cap, block, allow_takeover, had_session;
+    dhcvt_rt_config rt; /* the real-time loop: period thread, network thread (dhcvt_rt_linux.c) */
     double watchdog_s, retransmit_s, period_s;
     /* link */
     int sock, has_peer;
@@ -111,8 +114,9 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* Socket I/O is the network thread's (dhcvt_rt_linux.c): a datagram to send goes into its queue. */
 static void send_raw(const struct sockaddr_in *to, const uint8_t *data, size_t n) {
-    if (sendto(T.sock, data, n, 0, (const struct sockaddr *)to, sizeof *to) < 0) { /* the host times out */ }
+    dhcvt_rt_send(to, data, n);
 }
 
 /* Every datagram to a host goes out here: sealed with the key's tag when the target has one. */
@@ -271,7 +275,7 @@ static void execute(double now) {
                 return;
             }
         }
-        due = T.k0 + (int64_t)((now - T.t0) / T.period_s) + 1 - T.k;
+        due = T.k0 + (int64_t)((now - T.t0) / T.period_s + 1e-6) + 1 - T.k; /* now: a period's scheduled start */
         if (due > MAX_PERIODS_PER_PASS) T.overruns++;
     } else {
         due = T.through - T.k;
@@ -372,9 +376,10 @@ static size_t ack(uint8_t *p, uint32_t seq, uint8_t req_type, const char *json) 
 }
 
 static void status_json(char *buf, size_t size) {
-    char text[1100], log[FAULT_LOG_MAX * 1100 + 8], safe[600];
+    char text[1100], log[FAULT_LOG_MAX * 1100 + 8], safe[600], timing[700];
     int i, o = 0;
     json_escape(text, sizeof text, T.fault_text);
+    dhcvt_rt_timing_json(timing, sizeof timing);
     log[0] = '\0';
     for (i = 0; i < T.n_fault_log; ++i) {
         char esc[1100];
@@ -396,13 +401,13 @@ static void status_json(char *buf, size_t size) {
              "\"stats\":{\"sessions\":%d,\"periods_executed\":%lu,\"telemetry_sent\":%lu,\"telemetry_resent\":%lu,"
              "\"setpoint_blocks\":%lu,\"duplicate_blocks\":%lu,\"late_blocks\":%u,\"overruns\":%lu,"
              "\"foreign\":%lu,\"foreign_address\":%lu,\"busy\":%lu,\"auth_failed\":%lu,\"replayed\":%lu},"
-             "\"authenticated\":%s}",
+             "\"authenticated\":%s,\"timing\":%s}",
              STATE_NAMES[T.state], FAULT_NAMES[T.fault], text, (long long)T.fault_period, log, (long long)T.k,
              (long long)T.k0, (long long)T.through, (long long)(T.through - T.k), (long long)(T.k - T.tm_ack),
              (long long)T.tm_ack, T.underruns, T.late_blocks, T.clock_started ? "true" : "false", safe,
              T.realtime ? "real-time" : "as-fast-as-asked", 1000.0 * T.watchdog_s, T.sessions, T.periods_executed,
              T.telemetry_sent, T.telemetry_resent, T.setpoint_blocks, T.duplicate_blocks, T.late_blocks, T.overruns,
-             T.foreign, T.foreign_address, T.busy, T.auth_failed, T.replayed, T.key_len ? "true" : "false");
+             T.foreign, T.foreign_address, T.busy, T.auth_failed, T.replayed, T.key_len ? "true" : "false", timing);
 }
 
 static void start_run(uint32_t seq, uint8_t *reply, size_t *reply_len) {
@@ -594,7 +599,7 @@ static int same_as_held(int64_t first, int n, const uint8_t *rows, int row_bytes
 static void on_setpoints(const dhcvt_header *h, const uint8_t *p, size_t n) {
     int row_bytes = dhcvt_row_bytes(DHCVT_SETPOINT_FIELDS, DHCVT_N_SETPOINT_FIELDS), rows, i;
     int64_t first, ack_period;
-    char text[300];
+    char text[600];
     const uint8_t *data = p + DHCVT_HEADER_BYTES + 20;
     if (n < DHCVT_HEADER_BYTES + 20) return;
     first = (int64_t)get_be64(p + 16);
@@ -805,16 +810,34 @@ static void handle(uint8_t *p, size_t n, const struct sockaddr_in *from) {
     else if (h.type >= MSG_ARM && h.type <= MSG_BYE) on_request(&h, p, n);
 }
 
+/* --- the real-time loop's hooks (all on the period thread, dhcvt_rt.h) --------------------- */
+static void on_datagram(uint8_t *p, size_t n, const struct sockaddr_in *from) {
+    handle(p, n, from);
+    if (T.has_peer) T.had_session = 1;
+}
+
+static void on_pass(double scheduled_s) {
+    if (T.state == STATE_RUNNING) execute(scheduled_s);
+    hold_safe(scheduled_s);
+    if (T.has_peer) send_telemetry(now_s());
+    check_watchdog(now_s());
+}
+
+static int measuring(void) { return T.state == STATE_RUNNING && T.clock_started && T.realtime; }
+
+static int finished(void) { return T.once && T.had_session && !T.has_peer; }
+
 int main(int argc, char **argv) {
-    int port = 0, i, had_session = 0;
+    int port = 0, i;
     const char *key_file = NULL, *bind_host = "127.0.0.1";
     struct timespec wall;
     double lookahead_ms = 500.0, watchdog_ms = 100.0;
     struct sockaddr_in addr;
     socklen_t alen = sizeof addr;
-    static uint8_t in[65536];
     memset(&T, 0, sizeof T);
     T.realtime = 1;
+    T.rt.fifo_priority = 80;
+    T.rt.lock_memory = 1;
     for (i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--port") && i + 1 < argc) port = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--lookahead-ms") && i + 1 < argc) lookahead_ms = atof(argv[++i]);
@@ -824,9 +847,12 @@ int main(int argc, char **argv) {
         else if (!strcmp(argv[i], "--allow-takeover")) T.allow_takeover = 1;
         else if (!strcmp(argv[i], "--key-file") && i + 1 < argc) key_file = argv[++i];
         else if (!strcmp(argv[i], "--host") && i + 1 < argc) bind_host = argv[++i];
+        else if (!strcmp(argv[i], "--rt-priority") && i + 1 < argc) T.rt.fifo_priority = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--no-mlock")) T.rt.lock_memory = 0;
         else {
             fprintf(stderr, "dhcvt_reference_target: unknown argument %s; expected --port N, --lookahead-ms MS, "
-                            "--watchdog-ms MS, --as-fast-as-asked, --once, --allow-takeover, --key-file FILE, --host ADDR\n", argv[i]);
+                            "--watchdog-ms MS, --as-fast-as-asked, --once, --allow-takeover, --key-file FILE, --host ADDR, "
+                            "--rt-priority N (SCHED_FIFO, 0: normal scheduling), --no-mlock\n", argv[i]);
             return 2;
         }
     }
@@ -866,51 +892,26 @@ int main(int argc, char **argv) {
         fprintf(stderr, "dhcvt_reference_target: cannot bind UDP %s:%d: %s\n", bind_host, port, strerror(errno));
         return 1;
     }
+    printf("dhcvt_reference_target: listening on %s:%u (protocol v2, %s, look-ahead %d periods, watchdog %.0f ms, %s)\n",
+           bind_host, ntohs(addr.sin_port), T.realtime ? "real-time" : "as fast as asked", T.lookahead, watchdog_ms,
+           T.key_len ? "HMAC-SHA256 authentication" : "no authentication");
+    fflush(stdout); /* the first line: a launcher waits for it */
     if (T.key_len == 0 && (ntohl(addr.sin_addr.s_addr) >> 24) != 127) {
         printf("dhcvt_reference_target: warning: listening on %s without a key: any machine that reaches this port "
                "can send datagrams (only the session's host address and port are accepted); give --key-file on a "
                "shared network\n", bind_host);
     }
-    printf("dhcvt_reference_target: listening on %s:%u (protocol v2, %s, look-ahead %d periods, watchdog %.0f ms, %s)\n",
-           bind_host, ntohs(addr.sin_port), T.realtime ? "real-time" : "as fast as asked", T.lookahead, watchdog_ms,
-           T.key_len ? "HMAC-SHA256 authentication" : "no authentication");
+    dhcvt_rt_prepare(&T.rt);
     fflush(stdout);
-    for (;;) {
-        fd_set rd;
-        struct timeval tv;
-        double now = now_s(), timeout = 0.02;
-        int r;
-        if (T.state == STATE_RUNNING && T.clock_started && T.realtime) {
-            double due_at = T.t0 + (double)(T.k - T.k0 + 1) * T.period_s;
-            timeout = due_at - now < timeout ? (due_at - now > 0 ? due_at - now : 0.0) : timeout;
-        } else if (T.state == STATE_RUNNING && !T.realtime && T.through > T.k) {
-            timeout = 0.0;
-        } else if (T.state == STATE_FAULT && T.clock_started) {
-            timeout = T.period_s;
-        }
-        FD_ZERO(&rd);
-        FD_SET(T.sock, &rd);
-        tv.tv_sec = 0;
-        tv.tv_usec = (long)(timeout * 1e6);
-        r = select(T.sock + 1, &rd, NULL, NULL, &tv);
-        if (r < 0 && errno != EINTR) break;
-        if (r > 0) {
-            int burst;
-            for (burst = 0; burst < 512; ++burst) {
-                struct sockaddr_in from;
-                socklen_t flen = sizeof from;
-                ssize_t got = recvfrom(T.sock, in, sizeof in, MSG_DONTWAIT, (struct sockaddr *)&from, &flen);
-                if (got < 0) break;
-                handle(in, (size_t)got, &from);
-                if (T.has_peer) had_session = 1;
-            }
-        }
-        now = now_s();
-        if (T.state == STATE_RUNNING) execute(now);
-        hold_safe(now);
-        if (T.has_peer) send_telemetry(now);
-        check_watchdog(now);
-        if (T.once && had_session && !T.has_peer) break;
+    T.rt.sock = T.sock;
+    T.rt.period_s = T.period_s;
+    T.rt.on_datagram = on_datagram;
+    T.rt.on_pass = on_pass;
+    T.rt.measuring = measuring;
+    T.rt.finished = finished;
+    if (dhcvt_rt_run(&T.rt) != 0) {
+        fprintf(stderr, "dhcvt_reference_target: cannot start the period and network threads\n");
+        return 1;
     }
     close(T.sock);
     printf("dhcvt_reference_target: stopped after %d session(s), %lu periods\n", T.sessions, T.periods_executed);
