@@ -21,7 +21,7 @@ from dhcvt.hysteresis.errors import InvalidParameterError
 BACKEND_NAMES = ("sim", "remote")
 
 
-def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str | None = None,
+def make_rig(backend: str, *, rig: str | None = None, seed: int = 0, address: str | None = None,
              key_file: str | None = None) -> Rig:
     """Build a rig backend.
 
@@ -29,9 +29,12 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
     ----------
     backend : {'sim', 'remote'}
         Which backend.
-    rig : str
+    rig : str, optional
         Rig parameter set: ``'as-built'``, ``'as-simulated'`` or a path to a TOML file (see
-        ``acquisition.rig_params.load_rig_params``).
+        ``acquisition.rig_params.load_rig_params``). The simulator's default is ``'as-built'``; a
+        remote target without it takes the parameters from its handshake, or records them as
+        unknown (the control documents are then built from ``'as-built'``, never recorded as the
+        rig's parameters).
     seed : int
         Seed of the simulator's noise (ignored by hardware).
     address : str, optional
@@ -55,7 +58,7 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
         from dhcvt.acquisition.rig_params import load_rig_params
         from dhcvt.acquisition.sim import SimRig
 
-        return SimRig(load_rig_params(rig), seed=seed)
+        return SimRig(load_rig_params(rig or "as-built"), seed=seed)
     if backend == "remote":
         if not address:
             raise RigError(
@@ -70,7 +73,8 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
             from dhcvt.acquisition.remote.auth import load_key
 
             key = load_key(key_file)
-        return RemoteTarget(address, rig_params=load_rig_params(rig), key=key)
+        return RemoteTarget(address, rig_params=None if rig is None else load_rig_params(rig), key=key,
+                            control_parameters=load_rig_params("as-built"))
     raise InvalidParameterError(f"backend {backend!r} unknown; expected one of {list(BACKEND_NAMES)}")
 
 

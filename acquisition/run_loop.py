@@ -482,9 +482,12 @@ def _run_stream(
     live = {"ratio_est": 0.0, "flywheel_rad_per_s": 0.0}
     with _SigtermAsInterrupt() as sigterm:
         try:
+            # a remote target whose rig parameters are unknown: the control documents come from the host's
+            # assumption (control_parameters), the dataset records the parameters as unknown
+            control_params = getattr(rig, "control_parameters", None) or rig.parameters
             if limits is None:
-                limits = InterlockLimits.from_rig_params(rig.parameters)
-            info = RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=rig.parameters)
+                limits = InterlockLimits.from_rig_params(control_params)
+            info = RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=control_params)
             command_columns = tuple(plan.command_columns())
             description = dict(rig.describe())
             available = tuple(getattr(target, "truth_channels", ()))  # the simulator's; none on hardware

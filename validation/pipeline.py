@@ -270,11 +270,17 @@ def write_report(
     files += list(extra_files)
     for label, path in (datasets or {}).items():
         files.append((path, f"identification dataset ({label})"))
+    target_runs = {}
     for label, path in (doc.get("datasets") or {}).items():
         files.append((path, f"validation dataset ({label})"))
+        meta_path = Path(path) / "meta.json"
+        run = _read_json(meta_path).get("target_run") if meta_path.is_file() else None
+        if isinstance(run, Mapping):
+            target_runs[label] = run
     return write_html_report(
         target, title=REPORT_TITLE, metrics=doc["runs"], checks=doc["checks"], figures=figures,
         friction=friction, selection=selection, output_unit=output_unit, files=files, intro=intro,
+        target_runs=target_runs,
     )
 
 

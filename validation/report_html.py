@@ -33,6 +33,7 @@ from dhcvt.validation.report_tables import (
     metrics_table,
     model_choice_table,
     summary_table_rows,
+    target_run_table,
 )
 
 __all__ = ["FIGURE_CAPTIONS", "SUMMARY_ROWS", "figure_caption", "format_value", "summary_table_rows",
@@ -218,6 +219,7 @@ def write_html_report(
     assumed_inertia: Mapping[str, float] | None = None,
     files: Sequence[tuple[str | os.PathLike[str], str]] = (),
     intro: str = "",
+    target_runs: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """Write the report; return its path.
 
@@ -243,6 +245,9 @@ def write_html_report(
         Files to link (relative to the report) in the last section.
     intro : str
         A paragraph under the title.
+    target_runs : mapping label → ``target_run``, optional
+        What a real-time target reported of each run (the datasets' ``meta.json``): period timing
+        and refused datagrams, one table.
     """
     target = Path(path)
     base = target.parent
@@ -258,6 +263,9 @@ def write_html_report(
         inertia = inertia_table(friction, assumed_inertia)
         if inertia is not None:
             sections.append(("inertia", "Inertias: identified and assumed", render_table(inertia)))
+    timing = target_run_table(target_runs or {})
+    if timing is not None:
+        sections.append(("target", "Target timing and refused datagrams", render_table(timing)))
     if selection is not None:
         sections.append(("model-choice", "Hysteresis model choice (held-out data)",
                          render_table(model_choice_table(selection, output_unit=output_unit))))

@@ -36,6 +36,7 @@ __all__ = [
     "metrics_table",
     "model_choice_table",
     "summary_table_rows",
+    "target_run_table",
 ]
 
 #: (metric key, label, unit, scale) of the metrics table, in order.
@@ -116,6 +117,28 @@ def metrics_table(metrics: Mapping[str, Mapping[str, Any]]) -> Table:
         if any(key in metrics[r] for r in labels):
             top.append([text, ""] + [flag(r, key) for r in labels])
     return Table(tuple(header), tuple(tuple(r) for r in top + rows))
+
+
+def target_run_table(target_runs: Mapping[str, Mapping[str, Any]]) -> Table | None:
+    """Per run on a real-time target: its period timing (wake-up latency p99/max, execution max,
+    overruns, scheduling) and the datagrams it refused; None when no run reports one."""
+    rows = []
+    for label, run in target_runs.items():
+        timing, stats = run.get("timing") or {}, run.get("stats") or {}
+        if not timing and not stats:
+            continue
+        lat, ex = timing.get("wake_latency_us") or {}, timing.get("execution_us") or {}
+        sched = ("SCHED_FIFO" if timing.get("sched_fifo") else "normal") if timing else "–"
+        refused = sum(int(stats.get(k, 0)) for k in ("busy", "foreign", "auth_failed", "replayed"))
+        rows.append((label, str(timing.get("periods", "–")), str(timing.get("overruns", "–")),
+                     str(lat.get("p99", "–")), str(lat.get("max", "–")), str(ex.get("max", "–")), sched,
+                     str(refused)))
+    if not rows:
+        return None
+    return Table(("run", "periods", "overruns", "wake-up p99 (µs)", "wake-up max (µs)", "execution max (µs)",
+                  "scheduling", "datagrams refused"), tuple(rows),
+                 notes=("Measured by the target on its own clock for every period of the run (wake-up latency: "
+                        "woken − scheduled start; overrun: a period's work ended after the next period's start).",))
 
 
 def checks_table(checks: Sequence[Mapping[str, Any]]) -> Table:

@@ -116,8 +116,14 @@ class RemoteTarget:
     protocol_version : int
         Version announced in HELLO (only tests set another one).
     rig_params : RigParams, optional
-        Rig parameters to assume when the target's handshake carries none (a hardware target that
-        knows its period and encoders but not the rig's model; the dataset records which).
+        The rig's parameters when the target's handshake carries none (a hardware target that
+        knows its period and encoders but not the rig's model): the host's ``--rig FILE.toml``.
+        Without them the dataset records the rig parameters as unknown (``parameters_from:
+        'unknown'``) and the control documents are built from :attr:`control_parameters`.
+    control_parameters : RigParams, optional
+        What the control documents (kinematics, gains, limits) are built from when neither the
+        handshake nor ``rig_params`` gives the rig's parameters (default: none; the run loop then
+        needs ``rig_params``). Never recorded as the rig's parameters.
     key : bytes, optional
         Pre-shared key (:func:`acquisition.remote.auth.load_key`, ``--key-file``): every datagram
         is sealed with an HMAC-SHA256 tag and a counter; a datagram from the target that does not
@@ -146,8 +152,10 @@ class RemoteTarget:
         protocol_version: int = P.PROTOCOL_VERSION,
         rig_params: Any = None,
         key: bytes | None = None,
+        control_parameters: Any = None,
     ) -> None:
         self._host_params = rig_params
+        self._control_params = control_parameters
         self._key = None if key is None else bytes(key)
         self._sealer = None if key is None else auth.Sealer(self._key, auth.HOST_TO_TARGET)
         self._replay = auth.ReplayWindow()
@@ -250,8 +258,9 @@ class RemoteTarget:
             except (KeyError, TypeError, ValueError) as exc:
                 raise RigError(f"{src}: rig parameters invalid: {exc}") from None
         self.parameters_from = "target"
-        if self._params is None and self._host_params is not None:
-            self._params, self.parameters_from = self._host_params, "host"
+        if self._params is None:
+            self._params = self._host_params
+            self.parameters_from = "host" if self._host_params is not None else "unknown"
         encoders = info.get("encoders")
         if isinstance(encoders, Mapping):
             self._encoders = {str(k): EncoderSpec(int(v["counts_per_rev"]), int(v["counter_bits"]))
@@ -275,6 +284,12 @@ class RemoteTarget:
     @property
     def encoders(self) -> Mapping[str, EncoderSpec]:
         return self._encoders
+
+    @property
+    def control_parameters(self) -> Any:
+        """What the control documents are built from: the rig's parameters when known (handshake or
+        ``--rig``), else the ``control_parameters`` given (never recorded as the rig's)."""
+        return self._params if self._params is not None else self._control_params
 
     @property
     def parameters(self) -> Any:
@@ -854,6 +869,8 @@ class RemoteTarget:
             "target": dict(info.get("describe") or {}),
             "parameters_from": self.parameters_from,
         }
+        if self._params is None and self._control_params is not None:
+            d["control_parameters_from"] = str(getattr(self._control_params, "name", "host default"))
         if self._params is not None:
             d["parameter_hash"] = self._params.parameter_hash()
             d["parameters"] = self._params.to_dict()
@@ -876,6 +893,29 @@ class RemoteTarget:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def describe_target_run(summary: Mapping[str, Any]) -> list[str]:
+    """Lines on a dataset's ``target_run`` (:meth:`RemoteTarget.run_summary`): the target's period
+    timing and the datagrams it refused or dropped."""
+    lines = []
+    timing = summary.get("timing")
+    if isinstance(timing, Mapping) and timing.get("periods"):
+        lat, ex = timing.get("wake_latency_us", {}), timing.get("execution_us", {})
+        sched = (f"SCHED_FIFO priority {timing.get('priority')}" if timing.get("sched_fifo")
+                 else "normal scheduling") + (", memory locked" if timing.get("memory_locked") else "")
+        lines.append(f"periods {timing['periods']}, overruns {timing.get('overruns')}; wake-up latency p50 "
+                     f"{lat.get('p50')} µs, p99 {lat.get('p99')} µs, max {lat.get('max')} µs; execution p50 "
+                     f"{ex.get('p50')} µs, p99 {ex.get('p99')} µs, max {ex.get('max')} µs ({sched})")
+    stats = summary.get("stats")
+    if isinstance(stats, Mapping):
+        lines.append("refused: " + ", ".join(f"{stats.get(k, 0)} {what}" for k, what in (
+            ("busy", "HELLO from another host (busy)"), ("foreign", "of another session or address"),
+            ("foreign_address", "with the live session id from another address"),
+            ("auth_failed", "failing authentication"), ("replayed", "replayed"))))
+    if summary.get("error"):
+        lines.append(f"not reported: {summary['error']}")
+    return lines
 
 
 def stream_setpoints(target: RemoteTarget, setpoints: np.ndarray, *, poll_s: float = 0.002,
@@ -904,5 +944,5 @@ def stream_setpoints(target: RemoteTarget, setpoints: np.ndarray, *, poll_s: flo
     return np.concatenate(chunks) if chunks else np.zeros(0, target.sample_dtype)
 
 
-__all__ = ["RETRANSMIT_DEFAULT_S", "RemoteTarget", "TIMEOUT_DEFAULT_S", "TargetFaultError", "parse_address",
-           "stream_setpoints"]
+__all__ = ["RETRANSMIT_DEFAULT_S", "RemoteTarget", "TIMEOUT_DEFAULT_S", "TargetFaultError", "describe_target_run",
+           "parse_address", "stream_setpoints"]

@@ -44,8 +44,13 @@ def run(args: argparse.Namespace) -> int:
                                     for n, e in meta["encoders"].items()),
         "checksum     " + ("not yet written (run did not finish; 'dhcvt datasets recover' closes it)"
                            if incomplete else f"sha256 {meta['data_sha256']} OK"),
-        "columns",
     ]
+    target_run = meta.get("target_run")
+    if isinstance(target_run, dict):
+        from dhcvt.acquisition.remote.client import describe_target_run
+
+        lines += [f"target       {line}" for line in describe_target_run(target_run)]
+    lines.append("columns")
     for name in ds.data.columns:
         lines.append(f"  {name:<40} {column_unit(name)}")
     params = meta["rig"].get("parameters")
