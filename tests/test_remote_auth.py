@@ -17,14 +17,14 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from c_reference_target import C_DIR, CC, TargetProcesses, build_target
+from remote_toy import ToyAxis, ramp_setpoints
+
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.remote import auth
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.remote.client import RemoteTarget, stream_setpoints
 from dhcvt.acquisition.remote.server import TargetServer
-from remote_toy import ToyAxis, ramp_setpoints
 
 KEY = bytes.fromhex("8f3a" * 16)
 OTHER_KEY = bytes.fromhex("11" * 32)

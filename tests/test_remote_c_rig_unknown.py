@@ -12,8 +12,8 @@ from __future__ import annotations
 import json
 
 import pytest
-
 from c_reference_target import CC, TargetProcesses, build_target
+
 from dhcvt.acquisition.interlocks import InterlockLimits
 from dhcvt.acquisition.plan import RigInfo
 from dhcvt.acquisition.plans import make_plan

@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from c_reference_target import CC, TargetProcesses, build_target
+from test_target_control import _compensator
+
 from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward
 from dhcvt.acquisition.interlocks import InterlockLimits
 from dhcvt.acquisition.plan import RigInfo
@@ -23,7 +24,6 @@ from dhcvt.acquisition.remote.client import RemoteTarget
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.datasets.dataset import read_dataset
-from test_target_control import _compensator
 
 pytestmark = [pytest.mark.skipif(CC is None, reason="no C compiler on this system"), pytest.mark.slow]
 

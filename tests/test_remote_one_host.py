@@ -15,13 +15,13 @@ import time
 
 import numpy as np
 import pytest
-
 from c_reference_target import CC, TargetProcesses, build_target
+from remote_toy import ToyAxis, ramp_setpoints
+
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.remote.client import RemoteTarget, stream_setpoints
 from dhcvt.acquisition.remote.server import TargetServer
-from remote_toy import ToyAxis, ramp_setpoints
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,8 @@
  * no page fault lands in a period. A thread that wakes more than 100 periods late (the process was
  * stopped) restarts its grid at the current time, counted as an overrun.
  *
- * Network thread: poll(2) on the socket with a 1 ms time-out; every datagram received goes into the
+ * Network thread (SCHED_FIFO 10 below the period thread when permitted): poll(2) on the socket with a
+ * 1 ms time-out; every datagram received goes into the
  * receive queue, every queued datagram out with sendto(2). Both queues are lock-free single-producer/
  * single-consumer rings (one index written by each side, acquire/release ordering); a full queue
  * drops the datagram and counts it (the protocol's retransmission covers it, as for a lost datagram).
@@ -220,25 +221,39 @@ void dhcvt_rt_prepare(dhcvt_rt_config *cfg) {
     }
 }
 
+/* pthread_create with SCHED_FIFO at priority; the error number (0: created). */
+static int create_fifo(pthread_t *t, void *(*fn)(void *), int priority) {
+    pthread_attr_t attr;
+    struct sched_param sp;
+    int err;
+    memset(&sp, 0, sizeof sp);
+    sp.sched_priority = priority;
+    pthread_attr_init(&attr);
+    pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
+    pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
+    pthread_attr_setschedparam(&attr, &sp);
+    err = pthread_create(t, &attr, fn, NULL);
+    pthread_attr_destroy(&attr);
+    return err;
+}
+
 int dhcvt_rt_run(dhcvt_rt_config *cfg) {
     pthread_t period, net;
-    pthread_attr_t attr;
-    int err = -1;
+    int err = -1, net_priority = cfg->fifo_priority > 10 ? cfg->fifo_priority - 10 : 1;
     CFG = cfg;
-    if (pthread_create(&net, NULL, network_thread, NULL) != 0) return -1;
+    /* the network thread below the period thread but above normal work, so that set-points reach the
+     * period thread on a loaded machine (as a NIC's interrupt thread on a real-time kernel) */
+    if (cfg->fifo_priority <= 0 || create_fifo(&net, network_thread, net_priority) != 0) {
+        if (pthread_create(&net, NULL, network_thread, NULL) != 0) return -1;
+        net_priority = 0;
+    }
     if (cfg->fifo_priority > 0) {
-        struct sched_param sp;
-        memset(&sp, 0, sizeof sp);
-        sp.sched_priority = cfg->fifo_priority;
-        pthread_attr_init(&attr);
-        pthread_attr_setinheritsched(&attr, PTHREAD_EXPLICIT_SCHED);
-        pthread_attr_setschedpolicy(&attr, SCHED_FIFO);
-        pthread_attr_setschedparam(&attr, &sp);
-        err = pthread_create(&period, &attr, period_thread, NULL);
-        pthread_attr_destroy(&attr);
+        err = create_fifo(&period, period_thread, cfg->fifo_priority);
         if (err == 0) {
             FIFO_ACTIVE = 1;
-            printf("dhcvt_reference_target: period thread SCHED_FIFO priority %d\n", cfg->fifo_priority);
+            printf("dhcvt_reference_target: period thread SCHED_FIFO priority %d, network thread ", cfg->fifo_priority);
+            if (net_priority) printf("SCHED_FIFO priority %d\n", net_priority);
+            else printf("normal scheduling\n");
         } else {
             printf("dhcvt_reference_target: SCHED_FIFO not permitted (%s): the period thread runs with normal "
                    "scheduling\n", strerror(err));
