@@ -40,6 +40,23 @@ def build_target(work: Path, documents: object) -> Path:
     return out
 
 
+_DEFAULT: dict[int, tuple[Path, object]] = {}
+
+
+def default_target(tmp_path_factory: object) -> tuple[Path, object]:
+    """The target built with the as-built rig's control document (once per test session) and its
+    documents."""
+    key = id(tmp_path_factory)
+    if key not in _DEFAULT:
+        from dhcvt.acquisition.rig_params import load_rig_params
+        from dhcvt.acquisition.target.documents import control_document
+        from dhcvt.acquisition.target.executor import TargetDocuments
+
+        documents = TargetDocuments(control=control_document(load_rig_params("as-built")))
+        _DEFAULT[key] = (build_target(tmp_path_factory.mktemp("c_default"), documents), documents)  # type: ignore[attr-defined]
+    return _DEFAULT[key]
+
+
 class TargetProcesses:
     """Started targets (each: ``start(*args)`` → ``'127.0.0.1:PORT'``); :meth:`stop_all` ends them."""
 
@@ -71,3 +88,60 @@ class TargetProcesses:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(5)
+
+
+def ratio_setpoints(n: int) -> object:
+    """A ratio set-point ramp to r = 1 over 1 s, drive off: a plan the target's control follows."""
+    import numpy as np
+
+    from dhcvt.acquisition.target.blocks import DRIVE_OFF, MODE_RATIO, setpoint_block
+
+    sp = setpoint_block(0, n)
+    sp["control_mode"] = MODE_RATIO
+    sp["drive_mode"] = DRIVE_OFF
+    sp["ratio_ref"] = 1.0
+    sp["ref_blend"] = np.minimum(1.0, np.arange(n) / 1000.0)
+    return sp
+
+
+class Launcher:
+    """Targets on loopback for the transport tests: ``launcher('python' | 'c', key=..., allow_takeover=...)``
+    → (address, set-points of 1.5 s, control document or None). ``'python'`` is ``serve-sim``'s
+    server around the toy target (tests/remote_toy.py), ``'c'`` the C reference target; a key is
+    written to a key file for the C target. :meth:`close` stops them all."""
+
+    def __init__(self, tmp_path_factory: object) -> None:
+        self.tmp_path_factory = tmp_path_factory
+        self.servers: list[object] = []
+        self.procs: list[TargetProcesses] = []
+
+    def __call__(self, kind: str, *, key: bytes | None = None, allow_takeover: bool = False):
+        if kind == "python":
+            from remote_toy import ToyAxis, ramp_setpoints
+
+            from dhcvt.acquisition.remote.server import TargetServer
+
+            server = TargetServer(ToyAxis, realtime=True, allow_takeover=allow_takeover, key=key).start()
+            self.servers.append(server)
+            return server.address_text, ramp_setpoints(1500), None
+        import json
+
+        import pytest
+
+        if CC is None:
+            pytest.skip("no C compiler on this system")
+        binary, documents = default_target(self.tmp_path_factory)
+        p = TargetProcesses(binary)
+        self.procs.append(p)
+        args = ["--allow-takeover"] if allow_takeover else []
+        if key is not None:
+            f = self.tmp_path_factory.mktemp("key") / "target.key"  # type: ignore[attr-defined]
+            f.write_text(key.hex() + "\n")
+            args += ["--key-file", str(f)]
+        return p.start(*args), ratio_setpoints(1500), json.dumps(documents.control)  # type: ignore[attr-defined]
+
+    def close(self) -> None:
+        for server in self.servers:
+            server.stop()  # type: ignore[attr-defined]
+        for p in self.procs:
+            p.stop_all()

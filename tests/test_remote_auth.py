@@ -12,19 +12,16 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-import json
 import subprocess
 
 import numpy as np
 import pytest
-from c_reference_target import C_DIR, CC, TargetProcesses, build_target
-from remote_toy import ToyAxis, ramp_setpoints
+from c_reference_target import C_DIR, CC, Launcher
 
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.remote import auth
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.remote.client import RemoteTarget, stream_setpoints
-from dhcvt.acquisition.remote.server import TargetServer
 
 KEY = bytes.fromhex("8f3a" * 16)
 OTHER_KEY = bytes.fromhex("11" * 32)
@@ -128,46 +125,11 @@ def test_listening_beyond_loopback_without_a_key_warns():
     assert "without a key" in auth.warn_if_exposed("0.0.0.0", None)
 
 
-@pytest.fixture(scope="module")
-def c_binary(tmp_path_factory):
-    if CC is None:
-        pytest.skip("no C compiler on this system")
-    from dhcvt.acquisition.rig_params import load_rig_params
-    from dhcvt.acquisition.target.documents import control_document
-    from dhcvt.acquisition.target.executor import TargetDocuments
-
-    documents = TargetDocuments(control=control_document(load_rig_params("as-built")))
-    return build_target(tmp_path_factory.mktemp("c_auth"), documents), documents
-
-
 @pytest.fixture
-def keyed(request, tmp_path):
-    """``keyed(kind, key)`` → (address, set-points, control document or None), listening on loopback."""
-    servers: list[TargetServer] = []
-    procs: list[TargetProcesses] = []
-
-    def make(kind: str, key: bytes | None):
-        if kind == "python":
-            server = TargetServer(ToyAxis, realtime=True, key=key).start()
-            servers.append(server)
-            return server.address_text, ramp_setpoints(1500), None
-        from test_remote_one_host import ratio_setpoints
-
-        binary, documents = request.getfixturevalue("c_binary")
-        p = TargetProcesses(binary)
-        procs.append(p)
-        args = []
-        if key is not None:
-            f = tmp_path / "target.key"
-            f.write_text(key.hex() + "\n")
-            args = ["--key-file", str(f)]
-        return p.start(*args), ratio_setpoints(1500), json.dumps(documents.control)
-
-    yield make
-    for server in servers:
-        server.stop()
-    for p in procs:
-        p.stop_all()
+def keyed(tmp_path_factory):
+    launcher = Launcher(tmp_path_factory)
+    yield lambda kind, key: launcher(kind, key=key)
+    launcher.close()
 
 
 @pytest.mark.parametrize("kind", ["python", "c"])

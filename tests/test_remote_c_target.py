@@ -24,7 +24,12 @@ from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError, stre
 from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.target.blocks import (
-    MODE_LOAD_ANGLE, MODE_MOTOR_ANGLE, MODE_RATIO, SAMPLE_DTYPE, SETPOINT_DTYPE, setpoint_block,
+    MODE_LOAD_ANGLE,
+    MODE_MOTOR_ANGLE,
+    MODE_RATIO,
+    SAMPLE_DTYPE,
+    SETPOINT_DTYPE,
+    setpoint_block,
 )
 from dhcvt.acquisition.target.documents import control_document
 
@@ -52,24 +57,11 @@ def binary(tmp_path_factory):
 
 @pytest.fixture
 def c_target(binary):
-    procs = []
+    from c_reference_target import TargetProcesses
 
-    def start(*args):
-        proc = subprocess.Popen([str(binary), "--port", "0", "--once", *args], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
-        procs.append(proc)
-        line = proc.stdout.readline()
-        assert "listening on" in line, line + proc.stderr.read()
-        return line.split("listening on ")[1].split()[0]
-
-    yield start
-    for proc in procs:
-        if proc.poll() is None:
-            proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    procs = TargetProcesses(binary)
+    yield lambda *args: procs.start("--once", *args)
+    procs.stop_all()
 
 
 @pytest.fixture(scope="module")

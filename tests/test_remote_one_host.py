@@ -9,66 +9,23 @@ rules hold in ``serve-sim``'s server (Python, the toy target) and in the C refer
 
 from __future__ import annotations
 
-import json
 import socket
 import time
 
 import numpy as np
 import pytest
-from c_reference_target import CC, TargetProcesses, build_target
-from remote_toy import ToyAxis, ramp_setpoints
+from c_reference_target import Launcher
 
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.remote.client import RemoteTarget, stream_setpoints
-from dhcvt.acquisition.remote.server import TargetServer
-
-
-@pytest.fixture(scope="module")
-def c_binary(tmp_path_factory):
-    if CC is None:
-        pytest.skip("no C compiler on this system")
-    from dhcvt.acquisition.rig_params import load_rig_params
-    from dhcvt.acquisition.target.documents import control_document
-    from dhcvt.acquisition.target.executor import TargetDocuments
-
-    documents = TargetDocuments(control=control_document(load_rig_params("as-built")))
-    return build_target(tmp_path_factory.mktemp("c_one_host"), documents), documents
 
 
 @pytest.fixture
-def launch(request):
-    """``launch(kind, allow_takeover)`` → (address, setpoints, control document or None)."""
-    servers: list[TargetServer] = []
-    procs: list[TargetProcesses] = []
-
-    def make(kind: str, allow_takeover: bool = False):
-        if kind == "python":
-            server = TargetServer(ToyAxis, realtime=True, allow_takeover=allow_takeover).start()
-            servers.append(server)
-            return server.address_text, ramp_setpoints(1500), None
-        binary, documents = request.getfixturevalue("c_binary")
-        p = TargetProcesses(binary)
-        procs.append(p)
-        address = p.start(*(["--allow-takeover"] if allow_takeover else []))
-        return address, ratio_setpoints(1500), json.dumps(documents.control)
-
-    yield make
-    for server in servers:
-        server.stop()
-    for p in procs:
-        p.stop_all()
-
-
-def ratio_setpoints(n: int) -> np.ndarray:
-    from dhcvt.acquisition.target.blocks import DRIVE_OFF, MODE_RATIO, setpoint_block
-
-    sp = setpoint_block(0, n)
-    sp["control_mode"] = MODE_RATIO
-    sp["drive_mode"] = DRIVE_OFF
-    sp["ratio_ref"] = 1.0
-    sp["ref_blend"] = np.minimum(1.0, np.arange(n) / 1000.0)
-    return sp
+def launch(tmp_path_factory):
+    launcher = Launcher(tmp_path_factory)
+    yield launcher
+    launcher.close()
 
 
 class Intruder:

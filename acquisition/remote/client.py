@@ -185,6 +185,7 @@ class RemoteTarget:
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 22)  # a full one drops datagrams
             self._sock.connect((self._host, self._port))  # so ICMP "port unreachable" surfaces as an error
         except OSError as exc:
             raise RigError(f"RemoteTarget: cannot open UDP to {self._address}: {exc}") from None

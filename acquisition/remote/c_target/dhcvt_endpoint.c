@@ -871,6 +871,11 @@ int main(int argc, char **argv) {
     dhcvt_loopback_init(&T.rig, T.period_s);
     T.hal = dhcvt_loopback_hal(&T.rig);
     T.sock = socket(AF_INET, SOCK_DGRAM, 0);
+    if (T.sock >= 0) { /* room for a burst of telemetry and the host's blocks (as serve-sim) */
+        int bytes = 1 << 21;
+        setsockopt(T.sock, SOL_SOCKET, SO_SNDBUF, &bytes, sizeof bytes);
+        setsockopt(T.sock, SOL_SOCKET, SO_RCVBUF, &bytes, sizeof bytes);
+    }
     memset(&addr, 0, sizeof addr);
     addr.sin_family = AF_INET;
     if (key_file != NULL) {

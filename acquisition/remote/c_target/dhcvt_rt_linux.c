@@ -11,8 +11,9 @@
  * stopped) restarts its grid at the current time, counted as an overrun.
  *
  * Network thread (SCHED_FIFO 10 below the period thread when permitted): poll(2) on the socket with a
- * 1 ms time-out; every datagram received goes into the
- * receive queue, every queued datagram out with sendto(2). Both queues are lock-free single-producer/
+ * 1 ms time-out; every datagram received goes into the receive queue, every queued datagram out with
+ * sendto(2) without blocking (a full socket send buffer keeps it queued until POLLOUT: a blocked send
+ * would stop the receiving too). Both queues are lock-free single-producer/
  * single-consumer rings (one index written by each side, acquire/release ordering); a full queue
  * drops the datagram and counts it (the protocol's retransmission covers it, as for a lost datagram).
  *
@@ -179,11 +180,11 @@ static void *network_thread(void *arg) {
     struct pollfd pfd;
     (void)arg;
     pfd.fd = CFG->sock;
-    pfd.events = POLLIN;
     while (!__atomic_load_n(&STOP, __ATOMIC_ACQUIRE)) {
         slot_t *s;
         int burst;
-        if (poll(&pfd, 1, 1) > 0) {
+        pfd.events = (short)(POLLIN | (spsc_front(&TX) != NULL ? POLLOUT : 0));
+        if (poll(&pfd, 1, 1) > 0 && (pfd.revents & POLLIN)) {
             for (burst = 0; burst < QUEUE_SLOTS; ++burst) {
                 socklen_t alen = sizeof(struct sockaddr_in);
                 static uint8_t sink[SLOT_BYTES];
@@ -198,11 +199,11 @@ static void *network_thread(void *arg) {
                 }
             }
         }
-        while ((s = spsc_front(&TX)) != NULL) {
-            if (sendto(CFG->sock, s->data, s->n, 0, (const struct sockaddr *)&s->addr, sizeof s->addr) < 0) {
-                /* the host times out or retransmits */
-            }
-            spsc_pop(&TX);
+        while ((s = spsc_front(&TX)) != NULL) { /* never blocks: a full send buffer waits for POLLOUT */
+            if (sendto(CFG->sock, s->data, s->n, MSG_DONTWAIT, (const struct sockaddr *)&s->addr, sizeof s->addr) < 0 &&
+                (errno == EAGAIN || errno == EWOULDBLOCK || errno == ENOBUFS))
+                break;
+            spsc_pop(&TX); /* sent, or refused for good (the host times out or retransmits) */
         }
     }
     return NULL;
