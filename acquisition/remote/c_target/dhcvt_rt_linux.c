@@ -201,7 +201,7 @@ static void *network_thread(void *arg) {
         }
         while ((s = spsc_front(&TX)) != NULL) { /* never blocks: a full send buffer waits for POLLOUT */
             if (sendto(CFG->sock, s->data, s->n, MSG_DONTWAIT, (const struct sockaddr *)&s->addr, sizeof s->addr) < 0 &&
-                (errno == EAGAIN || errno == EWOULDBLOCK || errno == ENOBUFS))
+                (errno == EAGAIN || errno == EWOULDBLOCK))
                 break;
             spsc_pop(&TX); /* sent, or refused for good (the host times out or retransmits) */
         }
