@@ -369,6 +369,18 @@ def _target_safe_state(target: Any, rig: Rig, reason: str) -> str | None:
     return "; ".join(errors) or None
 
 
+def _record_target_run(writer: DatasetWriter | None, rig: Rig) -> None:
+    """The target's end-of-run report (its counters and period timing) into the dataset's meta,
+    key ``target_run``; a rig without one (the in-process simulator) adds nothing. Never raises."""
+    summary = getattr(rig, "run_summary", None)
+    if writer is None or writer.meta is None or not callable(summary):
+        return
+    try:
+        writer.meta["target_run"] = dict(summary())
+    except Exception as exc:  # noqa: BLE001 - the dataset is closed whatever the link does
+        writer.meta["target_run"] = {"error": f"{type(exc).__name__}: {exc}"}
+
+
 def _run_stream(
     rig: Rig,
     target: Any,
@@ -406,9 +418,12 @@ def _run_stream(
     live = {"ratio_est": 0.0, "flywheel_rad_per_s": 0.0}
     with _SigtermAsInterrupt() as sigterm:
         try:
+            # a remote target whose rig parameters are unknown: the control documents come from the host's
+            # assumption (control_parameters), the dataset records the parameters as unknown
+            control_params = getattr(rig, "control_parameters", None) or rig.parameters
             if limits is None:
-                limits = InterlockLimits.from_rig_params(rig.parameters)
-            info = RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=rig.parameters)
+                limits = InterlockLimits.from_rig_params(control_params)
+            info = RigInfo(control_period_s=period_s, encoders=rig.encoders, parameters=control_params)
             command_columns = tuple(plan.command_columns())
             description = dict(rig.describe())
             available = tuple(getattr(target, "truth_channels", ()))  # the simulator's; none on hardware
@@ -464,6 +479,7 @@ def _run_stream(
                 bar.record(last_t_s - first_t_s, live)
             sigterm.closing = True
             safe_error = _target_safe_state(target, rig, "run complete")
+            _record_target_run(writer, rig)
             meta = writer.close(STATUS_COMPLETE, reason if safe_error is None else f"{reason or 'complete'}; {safe_error}")
             status, interlock = STATUS_COMPLETE, None
         except InterlockTripped as exc:
@@ -473,6 +489,7 @@ def _run_stream(
             interlock = exc.reason.split(":", 1)[0].removeprefix("interlock ").strip() if exc.reason.startswith("interlock ") else None
             if writer is None:
                 raise
+            _record_target_run(writer, rig)
             meta = writer.close(STATUS_ABORTED, reason)
             status = STATUS_ABORTED
             if bar is not None and math.isfinite(last_t_s):

@@ -54,24 +54,11 @@ def binary(tmp_path_factory):
 
 @pytest.fixture
 def c_target(binary):
-    procs = []
+    from c_reference_target import TargetProcesses
 
-    def start(*args):
-        proc = subprocess.Popen([str(binary), "--port", "0", "--once", *args], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
-        procs.append(proc)
-        line = proc.stdout.readline()
-        assert "listening on" in line, line + proc.stderr.read()
-        return line.split("listening on ")[1].split()[0]
-
-    yield start
-    for proc in procs:
-        if proc.poll() is None:
-            proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    procs = TargetProcesses(binary)
+    yield lambda *args: procs.start("--once", *args)
+    procs.stop_all()
 
 
 @pytest.fixture(scope="module")

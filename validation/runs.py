@@ -284,6 +284,7 @@ def run_validation(
     rig: str = "as-built",
     seed: int = 0,
     address: str | None = None,
+    key_file: str | None = None,
     runs: Sequence[ValidationRun] | None = None,
     staircase_options: Mapping[str, Any] | None = None,
     cpa_options: Mapping[str, Any] | None = None,
@@ -304,7 +305,7 @@ def run_validation(
         Compensator document (``dhcvt fit hysteresis``).
     friction : path-like, optional
         Friction document (``dhcvt fit friction``) for the input-motor feed-forward.
-    backend, rig, seed, address
+    backend, rig, seed, address, key_file
         As for ``dhcvt acquire``; every run uses the same seed.
     runs : sequence of ValidationRun, optional
         Default :func:`default_runs`.
@@ -342,7 +343,7 @@ def run_validation(
     datasets: dict[str, str] = {}
     statuses: dict[str, str] = {}
     for index, run in enumerate(chosen):
-        rig_obj = make_rig(backend, rig=rig, seed=seed, address=address)
+        rig_obj = make_rig(backend, rig=rig, seed=seed, address=address, key_file=key_file)
         try:
             if check_space and index == 0:
                 _require_validation_space(out, chosen, rig_obj, truth_channels)

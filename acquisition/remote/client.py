@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from dhcvt.acquisition.errors import RigError
+from dhcvt.acquisition.remote import auth
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.rig import EncoderSpec
 from dhcvt.hysteresis.errors import InvalidParameterError
@@ -115,8 +116,19 @@ class RemoteTarget:
     protocol_version : int
         Version announced in HELLO (only tests set another one).
     rig_params : RigParams, optional
-        Rig parameters to assume when the target's handshake carries none (a hardware target that
-        knows its period and encoders but not the rig's model; the dataset records which).
+        The rig's parameters when the target's handshake carries none (a hardware target that
+        knows its period and encoders but not the rig's model): the host's ``--rig FILE.toml``.
+        Without them the dataset records the rig parameters as unknown (``parameters_from:
+        'unknown'``) and the control documents are built from :attr:`control_parameters`.
+    control_parameters : RigParams, optional
+        What the control documents (kinematics, gains, limits) are built from when neither the
+        handshake nor ``rig_params`` gives the rig's parameters (default: none; the run loop then
+        needs ``rig_params``). Never recorded as the rig's parameters.
+    key : bytes, optional
+        Pre-shared key (:func:`acquisition.remote.auth.load_key`, ``--key-file``): every datagram
+        is sealed with an HMAC-SHA256 tag and a counter; a datagram from the target that does not
+        verify or repeats a counter is dropped and counted (``link_stats['auth_failed']``,
+        ``['replayed']``).
 
     Raises
     ------
@@ -139,8 +151,15 @@ class RemoteTarget:
         rows_per_datagram: int = ROWS_PER_DATAGRAM_DEFAULT,
         protocol_version: int = P.PROTOCOL_VERSION,
         rig_params: Any = None,
+        key: bytes | None = None,
+        control_parameters: Any = None,
     ) -> None:
         self._host_params = rig_params
+        self._control_params = control_parameters
+        self._key = None if key is None else bytes(key)
+        self._sealer = None if key is None else auth.Sealer(self._key, auth.HOST_TO_TARGET)
+        self._replay = auth.ReplayWindow()
+        self._plain_refuse: str | None = None
         for name, value in (("timeout_s", timeout_s), ("retransmit_s", retransmit_s),
                             ("connect_timeout_s", connect_timeout_s)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -160,11 +179,13 @@ class RemoteTarget:
         self._connected = False
         self.link_stats: dict[str, int] = dict.fromkeys(
             ("telemetry_received", "duplicate_telemetry", "samples_received", "setpoint_datagrams",
-             "setpoint_resent", "rejected_late", "rejected_other", "retransmits", "malformed", "foreign"), 0)
+             "setpoint_resent", "rejected_late", "rejected_other", "retransmits", "malformed", "foreign",
+             "auth_failed", "replayed"), 0)
         self.rejects: list[str] = []
         try:
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 22)  # a full one drops datagrams
             self._sock.connect((self._host, self._port))  # so ICMP "port unreachable" surfaces as an error
         except OSError as exc:
             raise RigError(f"RemoteTarget: cannot open UDP to {self._address}: {exc}") from None
@@ -211,6 +232,9 @@ class RemoteTarget:
                                    f"client speaks version {version}")
                 _, ack = P.decode(data)
             if ack is None and time.monotonic() >= deadline:
+                if self._plain_refuse is not None:
+                    raise RigError(f"RemoteTarget: target {self._address} did not authenticate this host: "
+                                   f"{self._plain_refuse} (an unauthenticated REFUSE)")
                 raise RigError(f"RemoteTarget: no handshake answer from {self._address} within {timeout_s} s "
                                "(is `dhcvt serve-sim` or the target running there?)")
         info = ack.info
@@ -235,8 +259,9 @@ class RemoteTarget:
             except (KeyError, TypeError, ValueError) as exc:
                 raise RigError(f"{src}: rig parameters invalid: {exc}") from None
         self.parameters_from = "target"
-        if self._params is None and self._host_params is not None:
-            self._params, self.parameters_from = self._host_params, "host"
+        if self._params is None:
+            self._params = self._host_params
+            self.parameters_from = "host" if self._host_params is not None else "unknown"
         encoders = info.get("encoders")
         if isinstance(encoders, Mapping):
             self._encoders = {str(k): EncoderSpec(int(v["counts_per_rev"]), int(v["counter_bits"]))
@@ -260,6 +285,12 @@ class RemoteTarget:
     @property
     def encoders(self) -> Mapping[str, EncoderSpec]:
         return self._encoders
+
+    @property
+    def control_parameters(self) -> Any:
+        """What the control documents are built from: the rig's parameters when known (handshake or
+        ``--rig``), else the ``control_parameters`` given (never recorded as the rig's)."""
+        return self._params if self._params is not None else self._control_params
 
     @property
     def parameters(self) -> Any:
@@ -322,7 +353,7 @@ class RemoteTarget:
     # --- transport ----------------------------------------------------------------------------
     def _send(self, data: bytes) -> None:
         try:
-            self._sock.send(data)
+            self._sock.send(data if self._sealer is None else self._sealer.seal(data))
         except ConnectionRefusedError:
             raise self._refused() from None
         except BlockingIOError:
@@ -338,10 +369,14 @@ class RemoteTarget:
                         "not listening any more)")
 
     def _recv_until(self, deadline: float) -> bytes | None:
-        """One datagram, or ``None`` when ``deadline`` (monotonic s) passes first."""
+        """One datagram (authenticated, with a key), or ``None`` when ``deadline`` (monotonic s) passes first."""
         while True:
             try:
-                return self._sock.recv(65535)
+                data = self._sock.recv(65535)
+                opened = self._open(data)
+                if opened is not None:
+                    return opened
+                continue
             except (BlockingIOError, InterruptedError):
                 pass
             except ConnectionRefusedError:
@@ -355,6 +390,30 @@ class RemoteTarget:
                 select.select([self._sock], [], [], wait)
             except (OSError, ValueError) as exc:
                 raise RigError(f"RemoteTarget: waiting on target {self._address} failed: {exc}") from None
+
+    def _open(self, data: bytes) -> bytes | None:
+        """The datagram as the protocol decodes it, or None when it is dropped (with a key: a tag
+        that does not verify, a replayed counter)."""
+        if self._key is None:
+            if auth.is_authenticated(data):
+                raise RigError(f"RemoteTarget: target {self._address} authenticates its datagrams (HMAC-SHA256); "
+                               "give this host the target's key file (--key-file)")
+            return data
+        try:
+            inner, counter = auth.open_datagram(data, self._key, auth.TARGET_TO_HOST)
+        except auth.AuthError:
+            self.link_stats["auth_failed"] += 1
+            try:
+                h, body = P.decode(data)
+                if h.msg_type == P.MSG_REFUSE and h.session == self._session:
+                    self._plain_refuse = body.text
+            except P.ProtocolError:
+                pass
+            return None
+        if not self._replay.accept(counter):
+            self.link_stats["replayed"] += 1
+            return None
+        return inner
 
     def _dispatch(self, data: bytes) -> None:
         try:
@@ -774,6 +833,20 @@ class RemoteTarget:
         """The target's STATUS: state, fault, periods, buffer fills, documents, counters."""
         return dict(self._request(P.MSG_STATUS).info)
 
+    def run_summary(self) -> dict[str, Any]:
+        """What the dataset records of the target's side of the run (``meta.json`` ``target_run``).
+
+        ``stats``: the target's counters (periods, telemetry, refused datagrams: ``foreign``,
+        ``foreign_address``, ``busy``, authentication ``auth_failed`` / ``replayed``), ``timing``:
+        its period timing (wake-up latency and execution time p50/p99/max, overruns) when it
+        measures it, and ``link``: this host's link counters.
+        """
+        st = self.status()
+        out: dict[str, Any] = {"stats": dict(st.get("stats") or {}), "link": dict(self.link_stats)}
+        if isinstance(st.get("timing"), Mapping):
+            out["timing"] = dict(st["timing"])
+        return out
+
     def upload_document(self, kind: str, document: bytes | str) -> str:
         """Upload a document (loaded by the target at START); returns its sha256 (hex) as acknowledged.
 
@@ -820,6 +893,8 @@ class RemoteTarget:
             "target": dict(info.get("describe") or {}),
             "parameters_from": self.parameters_from,
         }
+        if self._params is None and self._control_params is not None:
+            d["control_parameters_from"] = str(getattr(self._control_params, "name", "host default"))
         if self._params is not None:
             d["parameter_hash"] = self._params.parameter_hash()
             d["parameters"] = self._params.to_dict()
@@ -842,6 +917,29 @@ class RemoteTarget:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def describe_target_run(summary: Mapping[str, Any]) -> list[str]:
+    """Lines on a dataset's ``target_run`` (:meth:`RemoteTarget.run_summary`): the target's period
+    timing and the datagrams it refused or dropped."""
+    lines = []
+    timing = summary.get("timing")
+    if isinstance(timing, Mapping) and timing.get("periods"):
+        lat, ex = timing.get("wake_latency_us", {}), timing.get("execution_us", {})
+        sched = (f"SCHED_FIFO priority {timing.get('priority')}" if timing.get("sched_fifo")
+                 else "normal scheduling") + (", memory locked" if timing.get("memory_locked") else "")
+        lines.append(f"periods {timing['periods']}, overruns {timing.get('overruns')}; wake-up latency p50 "
+                     f"{lat.get('p50')} µs, p99 {lat.get('p99')} µs, max {lat.get('max')} µs; execution p50 "
+                     f"{ex.get('p50')} µs, p99 {ex.get('p99')} µs, max {ex.get('max')} µs ({sched})")
+    stats = summary.get("stats")
+    if isinstance(stats, Mapping):
+        lines.append("refused: " + ", ".join(f"{stats.get(k, 0)} {what}" for k, what in (
+            ("busy", "HELLO from another host (busy)"), ("foreign", "of another session or address"),
+            ("foreign_address", "with the live session id from another address"),
+            ("auth_failed", "failing authentication"), ("replayed", "replayed"))))
+    if summary.get("error"):
+        lines.append(f"not reported: {summary['error']}")
+    return lines
 
 
 def stream_setpoints(target: RemoteTarget, setpoints: np.ndarray, *, poll_s: float = 0.002,
@@ -870,5 +968,5 @@ def stream_setpoints(target: RemoteTarget, setpoints: np.ndarray, *, poll_s: flo
     return np.concatenate(chunks) if chunks else np.zeros(0, target.sample_dtype)
 
 
-__all__ = ["RETRANSMIT_DEFAULT_S", "RemoteTarget", "TIMEOUT_DEFAULT_S", "TargetFaultError", "parse_address",
-           "stream_setpoints"]
+__all__ = ["RETRANSMIT_DEFAULT_S", "RemoteTarget", "TIMEOUT_DEFAULT_S", "TargetFaultError", "describe_target_run",
+           "parse_address", "stream_setpoints"]

@@ -70,7 +70,10 @@ def build_command(directory: str | os.PathLike[str], output: str, compiler: str 
 
 
 #: The C reference target's own files (``acquisition/remote/c_target/``), built with the step's sources.
-REFERENCE_TARGET_SOURCES = ("dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "control_target.c", "hal_loopback.c")
+#: The endpoint (protocol, wire format, rows, authentication, real-time loop), its control adapter and the
+#: loopback stub rig.
+REFERENCE_TARGET_SOURCES = ("dhcvt_endpoint.c", "dhcvt_wire.c", "dhcvt_blocks.c", "dhcvt_auth.c", "dhcvt_rt_linux.c",
+                            "control_target.c", "hal_loopback.c")
 
 
 def reference_target_command(step_directory: str | os.PathLike[str], output: str, compiler: str = "cc") -> list[str]:
@@ -84,7 +87,7 @@ def reference_target_command(step_directory: str | os.PathLike[str], output: str
     own = [str(c_target / n) for n in REFERENCE_TARGET_SOURCES]
     step = [os.path.join(d, n) for n in SOURCES]
     return [compiler, "-std=c99", "-O2", "-ffp-contract=off", "-I", d, "-I", str(c_target), *own, *step, "-o", output,
-            "-lm"]
+            "-lm", "-lpthread"]
 
 
 def replay(executable: str, layout_path: str, setpoints: np.ndarray, counts: np.ndarray, workdir: str) -> np.ndarray:

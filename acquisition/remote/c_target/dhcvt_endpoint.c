@@ -8,6 +8,9 @@
  * invalid document, a set-point the control refuses, an interlock.
  *
  * Usage: dhcvt_reference_target [--port N] [--lookahead-ms MS] [--watchdog-ms MS] [--as-fast-as-asked] [--once]
+ *                               [--allow-takeover] [--key-file FILE] [--host ADDR] [--rt-priority N] [--no-mlock]
+ * The periods run in their own thread on absolute times of CLOCK_MONOTONIC (SCHED_FIFO priority 80 and
+ * locked memory when permitted), the socket in another (dhcvt_rt_linux.c); build with -lpthread.
  * Prints "dhcvt_reference_target: listening on 127.0.0.1:PORT" (flushed) once it serves; --once exits after
  * the first session ends (BYE). */
 #define _POSIX_C_SOURCE 200809L
@@ -19,14 +22,15 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/select.h>
 #include <sys/socket.h>
 #include <time.h>
 #include <unistd.h>
 
+#include "dhcvt_auth.h"
 #include "dhcvt_blocks.h"
 #include "dhcvt_control.h"
 #include "dhcvt_hal.h"
+#include "dhcvt_rt.h"
 #include "dhcvt_wire.h"
 
 #define CONTROL_DESCRIPTION "the dhcvt control step (dhcvt_target.c) configured from the uploaded layout, control_target.c"
@@ -52,7 +56,8 @@ typedef struct { uint32_t seq; size_t len; uint8_t data[ACK_MAX_BYTES]; int used
 
 typedef struct {
     /* configuration */
-    int realtime, once, lookahead, sp_cap, tm_cap, block;
+    int realtime, once, lookahead, sp_cap, tm_cap, block, allow_takeover, had_session;
+    dhcvt_rt_config rt; /* the real-time loop: period thread, network thread (dhcvt_rt_linux.c) */
     double watchdog_s, retransmit_s, period_s;
     /* link */
     int sock, has_peer;
@@ -69,6 +74,14 @@ typedef struct {
     uint32_t underruns, late_blocks;
     /* counters */
     unsigned long periods_executed, telemetry_sent, telemetry_resent, duplicate_blocks, setpoint_blocks, overruns;
+    unsigned long foreign, foreign_address, busy; /* refused: other session or address; HELLO while busy */
+    unsigned long auth_failed, replayed;          /* dropped: tag missing or wrong; counter seen before */
+    /* authentication (--key-file): key, this side's counter, the session's replay window */
+    uint8_t key[DHCVT_KEY_MAX_BYTES];
+    size_t key_len;
+    uint64_t tx_counter, last_hello_counter;
+    int have_hello_counter;
+    dhcvt_replay_window replay;
     /* buffers */
     dhcvt_setpoint sp_buf[SP_CAP_MAX];
     unsigned char sp_have[SP_CAP_MAX];
@@ -97,8 +110,20 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* Socket I/O is the network thread's (dhcvt_rt_linux.c): a datagram to send goes into its queue. */
+static void send_raw(const struct sockaddr_in *to, const uint8_t *data, size_t n) {
+    dhcvt_rt_send(to, data, n);
+}
+
+/* Every datagram to a host goes out here: sealed with the key's tag when the target has one. */
 static void send_to(const struct sockaddr_in *to, const uint8_t *data, size_t n) {
-    if (sendto(T.sock, data, n, 0, (const struct sockaddr *)to, sizeof *to) < 0) { /* the host times out */ }
+    static uint8_t sealed[DHCVT_MAX_DATAGRAM + 64 + DHCVT_TRAILER_BYTES];
+    if (T.key_len == 0 || n > DHCVT_MAX_DATAGRAM + 64) {
+        send_raw(to, data, n);
+        return;
+    }
+    memcpy(sealed, data, n);
+    send_raw(to, sealed, dhcvt_seal(T.key, T.key_len, DHCVT_DIR_TARGET_TO_HOST, T.tx_counter++, sealed, n));
 }
 
 static void send_peer(const uint8_t *data, size_t n) {
@@ -129,7 +154,7 @@ static size_t text_message(uint8_t *p, uint8_t type, uint32_t seq, const uint8_t
     return n + len;
 }
 
-static void send_refuse(const struct sockaddr_in *to, uint32_t session, const char *text) {
+static void send_refuse_as(const struct sockaddr_in *to, uint32_t session, const char *text, int plain) {
     uint8_t buf[4200];
     size_t n = put_header(buf, MSG_REFUSE, 0, session, 0), len = strlen(text);
     if (len > 4000) len = 4000;
@@ -137,7 +162,12 @@ static void send_refuse(const struct sockaddr_in *to, uint32_t session, const ch
     put_be32(buf + n, (uint32_t)len);
     n += 4;
     memcpy(buf + n, text, len);
-    send_to(to, buf, n + len);
+    if (plain) send_raw(to, buf, n + len);
+    else send_to(to, buf, n + len);
+}
+
+static void send_refuse(const struct sockaddr_in *to, uint32_t session, const char *text) {
+    send_refuse_as(to, session, text, 0);
 }
 
 static void send_fault(void) {
@@ -241,7 +271,7 @@ static void execute(double now) {
                 return;
             }
         }
-        due = T.k0 + (int64_t)((now - T.t0) / T.period_s) + 1 - T.k;
+        due = T.k0 + (int64_t)((now - T.t0) / T.period_s + 1e-6) + 1 - T.k; /* now: a period's scheduled start */
         if (due > MAX_PERIODS_PER_PASS) T.overruns++;
     } else {
         due = T.through - T.k;
@@ -342,9 +372,10 @@ static size_t ack(uint8_t *p, uint32_t seq, uint8_t req_type, const char *json) 
 }
 
 static void status_json(char *buf, size_t size) {
-    char text[1100], log[FAULT_LOG_MAX * 1100 + 8], safe[600];
+    char text[1100], log[FAULT_LOG_MAX * 1100 + 8], safe[600], timing[700];
     int i, o = 0;
     json_escape(text, sizeof text, T.fault_text);
+    dhcvt_rt_timing_json(timing, sizeof timing);
     log[0] = '\0';
     for (i = 0; i < T.n_fault_log; ++i) {
         char esc[1100];
@@ -364,12 +395,15 @@ static void status_json(char *buf, size_t size) {
              "\"telemetry_fill\":%lld,\"telemetry_ack\":%lld,\"underrun_periods\":%u,\"late_blocks\":%u,"
              "\"clock_started\":%s,\"safe_state\":%s,\"mode\":\"%s\",\"watchdog_ms\":%.0f,"
              "\"stats\":{\"sessions\":%d,\"periods_executed\":%lu,\"telemetry_sent\":%lu,\"telemetry_resent\":%lu,"
-             "\"setpoint_blocks\":%lu,\"duplicate_blocks\":%lu,\"late_blocks\":%u,\"overruns\":%lu}}",
+             "\"setpoint_blocks\":%lu,\"duplicate_blocks\":%lu,\"late_blocks\":%u,\"overruns\":%lu,"
+             "\"foreign\":%lu,\"foreign_address\":%lu,\"busy\":%lu,\"auth_failed\":%lu,\"replayed\":%lu},"
+             "\"authenticated\":%s,\"timing\":%s}",
              STATE_NAMES[T.state], FAULT_NAMES[T.fault], text, (long long)T.fault_period, log, (long long)T.k,
              (long long)T.k0, (long long)T.through, (long long)(T.through - T.k), (long long)(T.k - T.tm_ack),
              (long long)T.tm_ack, T.underruns, T.late_blocks, T.clock_started ? "true" : "false", safe,
              T.realtime ? "real-time" : "as-fast-as-asked", 1000.0 * T.watchdog_s, T.sessions, T.periods_executed,
-             T.telemetry_sent, T.telemetry_resent, T.setpoint_blocks, T.duplicate_blocks, T.late_blocks, T.overruns);
+             T.telemetry_sent, T.telemetry_resent, T.setpoint_blocks, T.duplicate_blocks, T.late_blocks, T.overruns,
+             T.foreign, T.foreign_address, T.busy, T.auth_failed, T.replayed, T.key_len ? "true" : "false", timing);
 }
 
 /* The sha256 of every document the run loads, as the START reply's "documents" object: the hashes
@@ -581,7 +615,7 @@ static int same_as_held(int64_t first, int n, const uint8_t *rows, int row_bytes
 static void on_setpoints(const dhcvt_header *h, const uint8_t *p, size_t n) {
     int row_bytes = dhcvt_row_bytes(DHCVT_SETPOINT_FIELDS, DHCVT_N_SETPOINT_FIELDS), rows, i;
     int64_t first, ack_period;
-    char text[300];
+    char text[600];
     const uint8_t *data = p + DHCVT_HEADER_BYTES + 20;
     if (n < DHCVT_HEADER_BYTES + 20) return;
     first = (int64_t)get_be64(p + 16);
@@ -649,8 +683,20 @@ static void on_setpoints(const dhcvt_header *h, const uint8_t *p, size_t n) {
     if (!(T.realtime && T.clock_started)) send_peer(T.out, telemetry(T.out, T.k, 0));
 }
 
+/* --- one host at a time ----------------------------------------------------------------- */
+static int same_peer(const struct sockaddr_in *from) {
+    return from->sin_addr.s_addr == T.peer.sin_addr.s_addr && from->sin_port == T.peer.sin_port;
+}
+
+/* A session is its host's until BYE or the host-gone watchdog: not running (the rig safe) and the
+ * host silent for longer than the look-ahead plus the watchdog. */
+static int session_live(void) {
+    return T.state == STATE_RUNNING || now_s() - T.last_rx <= (double)T.lookahead * T.period_s + T.watchdog_s;
+}
+
 /* --- handshake --------------------------------------------------------------------------- */
-static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const struct sockaddr_in *from) {
+static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const struct sockaddr_in *from,
+                     const uint64_t *counter) {
     static char sp_desc[2048], sm_desc[4096], json[9000];
     uint8_t buf[9200];
     size_t o;
@@ -667,9 +713,34 @@ static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const st
         send_refuse(from, 0, "HELLO with session 0; expected a non-zero session id");
         return;
     }
-    if (!(T.has_peer && h->session == T.session && from->sin_addr.s_addr == T.peer.sin_addr.s_addr &&
-          from->sin_port == T.peer.sin_port)) {
+    if (T.has_peer && !same_peer(from) && !T.allow_takeover && session_live()) {
+        char text[400], a[INET_ADDRSTRLEN], b[INET_ADDRSTRLEN];
+        T.busy++;
+        inet_ntop(AF_INET, &T.peer.sin_addr, a, sizeof a);
+        inet_ntop(AF_INET, &from->sin_addr, b, sizeof b);
+        snprintf(text, sizeof text, "busy: the target serves a session of host %s:%u; a HELLO from %s:%u is refused "
+                 "until that session ends (BYE, or its host silent for %.0f ms with the rig in its safe state)", a,
+                 ntohs(T.peer.sin_port), b, ntohs(from->sin_port),
+                 1000.0 * ((double)T.lookahead * T.period_s + T.watchdog_s));
+        send_refuse(from, h->session, text);
+        return;
+    }
+    if (counter != NULL) {
+        /* a resent HELLO of the session is in its window; a new session's HELLO must be newer than every
+         * earlier one (an old HELLO replayed never opens a session) */
+        int same = T.has_peer && h->session == T.session && same_peer(from);
+        if (same ? !dhcvt_replay_accept(&T.replay, *counter)
+                 : (T.have_hello_counter && *counter <= T.last_hello_counter)) {
+            T.replayed++;
+            return;
+        }
+        if (!T.have_hello_counter || *counter > T.last_hello_counter) T.last_hello_counter = *counter;
+        T.have_hello_counter = 1;
+    }
+    if (!(T.has_peer && h->session == T.session && same_peer(from))) {
         int i;
+        memset(&T.replay, 0, sizeof T.replay);
+        if (counter != NULL) dhcvt_replay_accept(&T.replay, *counter);
         dhcvt_control_safe(&T.ctl, "superseded by a new session");
         memset(&T.ctl, 0, sizeof T.ctl);
         T.peer = *from;
@@ -708,16 +779,45 @@ static void on_hello(const dhcvt_header *h, const uint8_t *p, size_t n, const st
     send_to(from, buf, o + strlen(json));
 }
 
-static void handle(const uint8_t *p, size_t n, const struct sockaddr_in *from) {
+/* Authenticate (with a key): 0 and the datagram opened in place, or -1 when it is dropped (counted;
+ * a HELLO among them gets a plain REFUSE saying why). */
+static int authenticate(uint8_t *p, size_t *n, const struct sockaddr_in *from, uint64_t *counter) {
     dhcvt_header h;
+    int r;
+    if (T.key_len == 0 && !(*n >= DHCVT_HEADER_BYTES && (get_be16(p + 6) & DHCVT_FLAG_AUTHENTICATED))) return 0;
+    r = T.key_len ? dhcvt_open(T.key, T.key_len, DHCVT_DIR_HOST_TO_TARGET, p, n, counter) : DHCVT_AUTH_BAD_TAG;
+    if (r == DHCVT_AUTH_OK) return 0;
+    T.auth_failed++;
+    if (get_header(p, *n, &h) == 0 && h.type == MSG_HELLO) {
+        send_refuse_as(from, h.session,
+                       T.key_len == 0 ? "this target has no key (started without --key-file) but the host sends "
+                                        "authenticated datagrams"
+                       : r == DHCVT_AUTH_UNAUTHENTICATED ? "authentication required: this target has a key "
+                                                           "(--key-file) and the host's HELLO carries no tag; give the "
+                                                           "host the same --key-file"
+                       : "authentication failed: the HELLO's tag does not verify with the target's key (--key-file "
+                         "differs)", 1);
+    }
+    return -1;
+}
+
+static void handle(uint8_t *p, size_t n, const struct sockaddr_in *from) {
+    dhcvt_header h;
+    uint64_t counter = 0;
+    if (authenticate(p, &n, from, &counter) != 0) return;
     if (get_header(p, n, &h) != 0) return;
     if (h.type == MSG_HELLO) {
-        on_hello(&h, p, n, from);
+        on_hello(&h, p, n, from, T.key_len ? &counter : NULL);
         return;
     }
-    if (!T.has_peer || h.session != T.session || from->sin_port != T.peer.sin_port ||
-        from->sin_addr.s_addr != T.peer.sin_addr.s_addr) {
+    if (!T.has_peer || h.session != T.session || !same_peer(from)) {
+        T.foreign++;
+        if (T.has_peer && h.session == T.session) T.foreign_address++; /* never applied */
         send_refuse(from, h.session, "not the target's open session (closed, superseded or never opened); send HELLO");
+        return;
+    }
+    if (T.key_len && !dhcvt_replay_accept(&T.replay, counter)) {
+        T.replayed++; /* a counter seen before: dropped, never applied */
         return;
     }
     if (h.version != DHCVT_PROTOCOL_VERSION) return;
@@ -726,23 +826,49 @@ static void handle(const uint8_t *p, size_t n, const struct sockaddr_in *from) {
     else if (h.type >= MSG_ARM && h.type <= MSG_BYE) on_request(&h, p, n);
 }
 
+/* --- the real-time loop's hooks (all on the period thread, dhcvt_rt.h) --------------------- */
+static void on_datagram(uint8_t *p, size_t n, const struct sockaddr_in *from) {
+    handle(p, n, from);
+    if (T.has_peer) T.had_session = 1;
+}
+
+static void on_pass(double scheduled_s) {
+    if (T.state == STATE_RUNNING) execute(scheduled_s);
+    hold_safe(scheduled_s);
+    if (T.has_peer) send_telemetry(now_s());
+    check_watchdog(now_s());
+}
+
+static int measuring(void) { return T.state == STATE_RUNNING && T.clock_started && T.realtime; }
+
+static int finished(void) { return T.once && T.had_session && !T.has_peer; }
+
 int main(int argc, char **argv) {
-    int port = 0, i, had_session = 0;
+    int port = 0, i;
+    const char *key_file = NULL, *bind_host = "127.0.0.1";
+    struct timespec wall;
     double lookahead_ms = 500.0, watchdog_ms = 100.0;
     struct sockaddr_in addr;
     socklen_t alen = sizeof addr;
-    static uint8_t in[65536];
     memset(&T, 0, sizeof T);
     T.realtime = 1;
+    T.rt.fifo_priority = 80;
+    T.rt.lock_memory = 1;
     for (i = 1; i < argc; ++i) {
         if (!strcmp(argv[i], "--port") && i + 1 < argc) port = atoi(argv[++i]);
         else if (!strcmp(argv[i], "--lookahead-ms") && i + 1 < argc) lookahead_ms = atof(argv[++i]);
         else if (!strcmp(argv[i], "--watchdog-ms") && i + 1 < argc) watchdog_ms = atof(argv[++i]);
         else if (!strcmp(argv[i], "--as-fast-as-asked")) T.realtime = 0;
         else if (!strcmp(argv[i], "--once")) T.once = 1;
+        else if (!strcmp(argv[i], "--allow-takeover")) T.allow_takeover = 1;
+        else if (!strcmp(argv[i], "--key-file") && i + 1 < argc) key_file = argv[++i];
+        else if (!strcmp(argv[i], "--host") && i + 1 < argc) bind_host = argv[++i];
+        else if (!strcmp(argv[i], "--rt-priority") && i + 1 < argc) T.rt.fifo_priority = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--no-mlock")) T.rt.lock_memory = 0;
         else {
             fprintf(stderr, "dhcvt_reference_target: unknown argument %s; expected --port N, --lookahead-ms MS, "
-                            "--watchdog-ms MS, --as-fast-as-asked, --once\n", argv[i]);
+                            "--watchdog-ms MS, --as-fast-as-asked, --once, --allow-takeover, --key-file FILE, --host ADDR, "
+                            "--rt-priority N (SCHED_FIFO, 0: normal scheduling), --no-mlock\n", argv[i]);
             return 2;
         }
     }
@@ -761,54 +887,52 @@ int main(int argc, char **argv) {
     dhcvt_loopback_init(&T.rig, T.period_s);
     T.hal = dhcvt_loopback_hal(&T.rig);
     T.sock = socket(AF_INET, SOCK_DGRAM, 0);
+    if (T.sock >= 0) { /* room for a burst of telemetry and the host's blocks (as serve-sim) */
+        int bytes = 1 << 21;
+        setsockopt(T.sock, SOL_SOCKET, SO_SNDBUF, &bytes, sizeof bytes);
+        setsockopt(T.sock, SOL_SOCKET, SO_RCVBUF, &bytes, sizeof bytes);
+    }
     memset(&addr, 0, sizeof addr);
     addr.sin_family = AF_INET;
-    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (key_file != NULL) {
+        char err[400];
+        if (dhcvt_load_key(key_file, T.key, &T.key_len, err, sizeof err) != 0) {
+            fprintf(stderr, "dhcvt_reference_target: %s\n", err);
+            return 2;
+        }
+    }
+    clock_gettime(CLOCK_REALTIME, &wall); /* counters start at the wall clock in microseconds */
+    T.tx_counter = (uint64_t)wall.tv_sec * 1000000u + (uint64_t)wall.tv_nsec / 1000u;
+    if (inet_pton(AF_INET, bind_host, &addr.sin_addr) != 1) {
+        fprintf(stderr, "dhcvt_reference_target: --host %s: expected an IPv4 address such as 127.0.0.1\n", bind_host);
+        return 2;
+    }
     addr.sin_port = htons((uint16_t)port);
     if (T.sock < 0 || bind(T.sock, (struct sockaddr *)&addr, sizeof addr) != 0 ||
         getsockname(T.sock, (struct sockaddr *)&addr, &alen) != 0) {
-        fprintf(stderr, "dhcvt_reference_target: cannot bind UDP 127.0.0.1:%d: %s\n", port, strerror(errno));
+        fprintf(stderr, "dhcvt_reference_target: cannot bind UDP %s:%d: %s\n", bind_host, port, strerror(errno));
         return 1;
     }
-    printf("dhcvt_reference_target: listening on 127.0.0.1:%u (protocol v2, %s, look-ahead %d periods, watchdog %.0f ms)\n",
-           ntohs(addr.sin_port), T.realtime ? "real-time" : "as fast as asked", T.lookahead, watchdog_ms);
+    printf("dhcvt_reference_target: listening on %s:%u (protocol v2, %s, look-ahead %d periods, watchdog %.0f ms, %s)\n",
+           bind_host, ntohs(addr.sin_port), T.realtime ? "real-time" : "as fast as asked", T.lookahead, watchdog_ms,
+           T.key_len ? "HMAC-SHA256 authentication" : "no authentication");
+    fflush(stdout); /* the first line: a launcher waits for it */
+    if (T.key_len == 0 && (ntohl(addr.sin_addr.s_addr) >> 24) != 127) {
+        printf("dhcvt_reference_target: warning: listening on %s without a key: any machine that reaches this port "
+               "can send datagrams (only the session's host address and port are accepted); give --key-file on a "
+               "shared network\n", bind_host);
+    }
+    dhcvt_rt_prepare(&T.rt);
     fflush(stdout);
-    for (;;) {
-        fd_set rd;
-        struct timeval tv;
-        double now = now_s(), timeout = 0.02;
-        int r;
-        if (T.state == STATE_RUNNING && T.clock_started && T.realtime) {
-            double due_at = T.t0 + (double)(T.k - T.k0 + 1) * T.period_s;
-            timeout = due_at - now < timeout ? (due_at - now > 0 ? due_at - now : 0.0) : timeout;
-        } else if (T.state == STATE_RUNNING && !T.realtime && T.through > T.k) {
-            timeout = 0.0;
-        } else if (T.state == STATE_FAULT && T.clock_started) {
-            timeout = T.period_s;
-        }
-        FD_ZERO(&rd);
-        FD_SET(T.sock, &rd);
-        tv.tv_sec = 0;
-        tv.tv_usec = (long)(timeout * 1e6);
-        r = select(T.sock + 1, &rd, NULL, NULL, &tv);
-        if (r < 0 && errno != EINTR) break;
-        if (r > 0) {
-            int burst;
-            for (burst = 0; burst < 512; ++burst) {
-                struct sockaddr_in from;
-                socklen_t flen = sizeof from;
-                ssize_t got = recvfrom(T.sock, in, sizeof in, MSG_DONTWAIT, (struct sockaddr *)&from, &flen);
-                if (got < 0) break;
-                handle(in, (size_t)got, &from);
-                if (T.has_peer) had_session = 1;
-            }
-        }
-        now = now_s();
-        if (T.state == STATE_RUNNING) execute(now);
-        hold_safe(now);
-        if (T.has_peer) send_telemetry(now);
-        check_watchdog(now);
-        if (T.once && had_session && !T.has_peer) break;
+    T.rt.sock = T.sock;
+    T.rt.period_s = T.period_s;
+    T.rt.on_datagram = on_datagram;
+    T.rt.on_pass = on_pass;
+    T.rt.measuring = measuring;
+    T.rt.finished = finished;
+    if (dhcvt_rt_run(&T.rt) != 0) {
+        fprintf(stderr, "dhcvt_reference_target: cannot start the period and network threads\n");
+        return 1;
     }
     close(T.sock);
     printf("dhcvt_reference_target: stopped after %d session(s), %lu periods\n", T.sessions, T.periods_executed);
