@@ -41,10 +41,11 @@ from . import play as _k
 from .checks import check_representable
 from .envelope import Envelope
 from .errors import InvalidParameterError
+from .experiments import check_start_state, experiment_bounds
+from .experiments import start_state as start_state_of
 from .generalized_parameters import GeneralizedPIParameters
 from .inverse import BracketingInverse, InverseGeneralizedPI
-from .metrics import fit_metrics
-from .models import ConvergenceWarning, _bounded_solve, _chunk_for, _PIEstimator, _record_starts
+from .models import ConvergenceWarning, _bounded_solve, _chunk_for, _PIEstimator, _record_starts, _sample_weight
 
 __all__ = ["GeneralizedPrandtlIshlinskii"]
 
@@ -59,31 +60,39 @@ def _tanh_shape(k: float, b: float, g: float = 1.0, d: float = 0.0) -> Envelope:
 
 
 def _gpi_normal_equations(
-    x: np.ndarray, yn: np.ndarray, params: GeneralizedPIParameters, starts: np.ndarray
+    x: np.ndarray,
+    yn: np.ndarray,
+    params: GeneralizedPIParameters,
+    starts: np.ndarray,
+    start_state: str = "virgin",
+    weight: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """(AᵀA, Aᵀy, yᵀy) of ``yn ≈ o + sum_c w_c z_c`` (last unknown: the offset), by chunks;
-    the state restarts virgin at ``starts``."""
+    """(AᵀWA, AᵀWy, yᵀWy) of ``yn ≈ o + sum_c w_c z_c`` (last unknown: the offset), by chunks;
+    every record starts from ``start_state`` at ``starts``; samples of weight 0 are run, not fitted."""
     P = params.channels()
     E = params.envelope_array()
     m = P.shape[1]
     G = np.zeros((m + 1, m + 1))
     b = np.zeros(m + 1)
+    yy = 0.0
     chunk = _chunk_for(m)
-    bounds = [0] + [int(i) for i in starts] + [x.size]
-    for a, e in zip(bounds[:-1], bounds[1:]):
-        z = params.virgin_state(float(x[a]))
+    for a, e in experiment_bounds(x.size, starts):
+        z = start_state_of(params, x[a:e], start_state)
         for start in range(a, e, chunk):
             stop = min(start + chunk, e)
             F = _k._gpi_channel_matrix(x[start:stop], P, E, z)
             ys = yn[start:stop]
-            G[:m, :m] += F.T @ F
-            colsum = F.sum(axis=0)
+            ws = np.ones(stop - start) if weight is None else weight[start:stop]
+            Fw = F * ws[:, None]
+            G[:m, :m] += F.T @ Fw
+            colsum = Fw.sum(axis=0)
             G[:m, m] += colsum
             G[m, :m] += colsum
-            G[m, m] += F.shape[0]
-            b[:m] += F.T @ ys
-            b[m] += ys.sum()
-    return G, b, float(yn @ yn)
+            G[m, m] += float(ws.sum())
+            b[:m] += Fw.T @ ys
+            b[m] += float(ws @ ys)
+            yy += float(ys @ (ws * ys))
+    return G, b, yy
 
 
 class GeneralizedPrandtlIshlinskii(_PIEstimator):
@@ -187,9 +196,12 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
         lower[0] = slope_n / m
         return lower
 
-    def _inner(self, theta, x, yn, starts, slope_n):
+    def _inner(
+        self, theta: np.ndarray, x: np.ndarray, yn: np.ndarray, starts: np.ndarray, slope_n: float,
+        weight: np.ndarray | None = None,
+    ) -> tuple[float, np.ndarray, GeneralizedPIParameters]:
         template = self._template(theta, x)
-        G, b, yy = _gpi_normal_equations(x, yn, template, starts)
+        G, b, yy = _gpi_normal_equations(x, yn, template, starts, self.start_state_, weight)
         full = _bounded_solve(G, b, self._lower(template, slope_n), float(self.ridge))
         sse = max(yy - 2.0 * float(b @ full) + float(full @ G @ full), 0.0)
         return sse, full, template
@@ -210,7 +222,14 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
 
     # --- estimator API ----------------------------------------------------------------------
     def fit(
-        self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None, record_starts: Sequence[int] | None = None
+        self,
+        u: np.ndarray,
+        y: np.ndarray,
+        *,
+        t_s: np.ndarray | None = None,
+        record_starts: Sequence[int] | None = None,
+        start_state: str = "virgin",
+        sample_weight: np.ndarray | None = None,
     ) -> GeneralizedPrandtlIshlinskii:
         """Fit to input ``u`` and output ``y`` (both shape (n_samples,)); arguments and checks as
         :meth:`PrandtlIshlinskii.fit <hysteresis.PrandtlIshlinskii.fit>`."""
@@ -222,10 +241,13 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
             report.enforce(self.check)
             self.representability_ = report
         starts = _record_starts(record_starts, u_arr.size)
+        self.start_state_ = check_start_state(start_state)
+        weight = _sample_weight(sample_weight, u_arr.size)
+        wts = np.ones(u_arr.size) if weight is None else weight
         centre = 0.5 * (float(u_arr.max()) + float(u_arr.min()))
         scale = 0.5 * float(np.ptp(u_arr))
-        y_mean = float(y_arr.mean())
-        y_scale = float(y_arr.std()) or 1.0
+        y_mean = float(np.average(y_arr, weights=wts))
+        y_scale = float(np.sqrt(np.average((y_arr - y_mean) ** 2, weights=wts))) or 1.0
         x = (u_arr - centre) / scale
         yn = (y_arr - y_mean) / y_scale
         min_slope = self.min_slope
@@ -236,6 +258,9 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
         # envelope search on a decimated record (every k-th sample keeps the input sequence)
         stride = max(1, math.ceil(x.size / int(self.max_search_samples)))
         xs, ys = x[::stride], yn[::stride]
+        ws = None if weight is None else weight[::stride]
+        if ws is not None and np.count_nonzero(ws) == 0:
+            ws = None
         starts_s = np.unique((starts + stride - 1) // stride)
         starts_s = starts_s[(starts_s > 0) & (starts_s < xs.size)]
         n_eval = 0
@@ -245,7 +270,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
             n_eval += 1
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
-                return self._inner(np.asarray(theta, dtype=float), xs, ys, starts_s, slope_n)[0]
+                return self._inner(np.asarray(theta, dtype=float), xs, ys, starts_s, slope_n, ws)[0]
 
         theta = np.zeros(0)
         if self.envelope == "tanh":
@@ -262,7 +287,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
             theta = self._search(objective, start, bounds)
         search_sse = objective(theta) if theta.size else float("nan")
 
-        sse, full, template = self._inner(theta, x, yn, starts, slope_n)
+        sse, full, template = self._inner(theta, x, yn, starts, slope_n, weight)
         m = template.n_operators
         w = full[:m] * y_scale
         offset = y_mean + y_scale * float(full[m])
@@ -277,9 +302,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
             "n_evaluations": n_eval,
             "search_stride": stride,
         }
-        y_hat = self.predict(u_arr, record_starts=starts)
-        self.fit_metrics_ = fit_metrics(y_arr, y_hat)
-        self.final_state_ = self.state_after(u_arr, record_starts=starts)
+        self._fit_summary(u_arr, y_arr, starts, weight)
         return self
 
     @staticmethod

@@ -31,6 +31,8 @@ from scipy.optimize import lsq_linear, minimize, nnls
 from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.checks import check_representable
 from dhcvt.hysteresis.errors import InvalidParameterError, NotFittedError
+from dhcvt.hysteresis.experiments import check_start_state, experiment_bounds
+from dhcvt.hysteresis.experiments import start_state as start_state_of
 from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InversePrandtlIshlinskii
 from dhcvt.hysteresis.metrics import FitMetrics, fit_metrics
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
@@ -52,48 +54,60 @@ class ConvergenceWarning(UserWarning):
 
 
 def _normal_equations(
-    u: np.ndarray, y: np.ndarray, P: np.ndarray, z0: np.ndarray, starts: np.ndarray | None = None
+    u: np.ndarray,
+    y: np.ndarray,
+    P: np.ndarray,
+    z_starts: Sequence[np.ndarray],
+    starts: np.ndarray | None = None,
+    weight: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float, float]]:
-    """Normal equations (AᵀA, Aᵀy) of ``y ≈ o + sum_c w_c v_c`` in normalised units.
+    """Normal equations (AᵀWA, AᵀWy) of ``y ≈ o + sum_c w_c v_c`` in normalised units.
 
     The input is centred and scaled to unit half-span, the output standardised (for
     conditioning); the last unknown is the offset. Accumulated by chunks of samples, so a
     600 000-sample record needs no large design matrix. ``starts`` (sorted sample indices
-    > 0): the state restarts virgin at rest there (independent records).
+    > 0): an independent record begins there, from the state ``z_starts[k]`` (physical units,
+    one per record, :func:`hysteresis.experiments.start_state`). ``weight`` (>= 0 per sample,
+    default 1): a sample of weight 0 is run (its input moves the state) but not fitted.
     """
     centre = 0.5 * (float(u.max()) + float(u.min()))
     scale = 0.5 * float(np.ptp(u)) or 1.0
-    y_mean = float(y.mean())
-    y_scale = float(y.std()) or 1.0
+    wts = np.ones(u.size) if weight is None else weight
+    y_mean = float(np.average(y, weights=wts))
+    y_scale = float(np.sqrt(np.average((y - y_mean) ** 2, weights=wts))) or 1.0
     Pn = P.copy()
     for row in (0, 1, 5, 6, 7):
         Pn[row] = (P[row] - centre) / scale
     Pn[2] = P[2] / scale
     x = (u - centre) / scale
     yn = (y - y_mean) / y_scale
-    z = (z0 - centre) / scale
     plain = bool(np.all(P[4] == 0) and np.all(np.isneginf(P[5])) and np.all(np.isposinf(P[7])))
     m = P.shape[1]
     G = np.zeros((m + 1, m + 1))
     b = np.zeros(m + 1)
-    bounds = [0] + ([] if starts is None else [int(i) for i in starts]) + [x.size]
-    pieces = []
+    edges = [0] + ([] if starts is None else [int(i) for i in starts]) + [x.size]
     chunk = _chunk_for(m)
-    for a, e in zip(bounds[:-1], bounds[1:]):
-        pieces.extend((i, min(i + chunk, e), i == a) for i in range(a, e, chunk))
-    for start, stop, restart in pieces:
-        if restart and start > 0:
-            z = (np.clip(u[start], P[0] + P[2], P[1] - P[2]) - centre) / scale  # virgin at rest at u[start] (plays centred, within their window)
-        xs = x[start:stop]
-        F = _k._channel_matrix(xs, Pn, z) if plain else _k._gchannel_matrix(xs, Pn, z)
-        ys = yn[start:stop]
-        G[:m, :m] += F.T @ F
-        colsum = F.sum(axis=0)
-        G[:m, m] += colsum
-        G[m, :m] += colsum
-        G[m, m] += F.shape[0]
-        b[:m] += F.T @ ys
-        b[m] += ys.sum()
+    for k, (a, e) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+        z = (np.asarray(z_starts[k], dtype=float) - centre) / scale
+        for start in range(a, e, chunk):
+            stop = min(start + chunk, e)
+            xs = x[start:stop]
+            F = _k._channel_matrix(xs, Pn, z) if plain else _k._gchannel_matrix(xs, Pn, z)
+            ws = wts[start:stop]
+            if weight is not None:
+                keep = ws > 0
+                F, ws = F[keep], ws[keep]
+                ys = yn[start:stop][keep]
+            else:
+                ys = yn[start:stop]
+            Fw = F * ws[:, None]
+            G[:m, :m] += F.T @ Fw
+            colsum = Fw.sum(axis=0)
+            G[:m, m] += colsum
+            G[m, :m] += colsum
+            G[m, m] += float(ws.sum())
+            b[:m] += Fw.T @ ys
+            b[m] += float(ws @ ys)
     return G, b, (centre, scale, y_mean, y_scale)
 
 
@@ -184,6 +198,18 @@ def _record_starts(record_starts: Sequence[int] | None, n: int) -> np.ndarray:
     return arr
 
 
+def _sample_weight(sample_weight: np.ndarray | None, n: int) -> np.ndarray | None:
+    """Validated per-sample weights (>= 0, some > 0), or None for all ones."""
+    if sample_weight is None:
+        return None
+    w = np.asarray(sample_weight, dtype=float)
+    if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise InvalidParameterError(f"sample_weight: expected {n} finite values >= 0, got shape {w.shape}")
+    if np.count_nonzero(w) < 10:
+        raise InvalidParameterError(f"sample_weight: expected at least 10 samples of weight > 0, got {np.count_nonzero(w)}")
+    return w
+
+
 def _threshold_grid(spec: object, n: int, u: np.ndarray, r_max: float, name: str) -> np.ndarray:
     """n thresholds in (0, r_max] (excluding 0) by the rule ``spec``."""
     if isinstance(spec, str):
@@ -238,14 +264,25 @@ class _PIEstimator:
 
     # --- estimator API --------------------------------------------------------------------
     def fit(
-        self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None, record_starts: Sequence[int] | None = None
+        self,
+        u: np.ndarray,
+        y: np.ndarray,
+        *,
+        t_s: np.ndarray | None = None,
+        record_starts: Sequence[int] | None = None,
+        start_state: str = "virgin",
+        sample_weight: np.ndarray | None = None,
     ) -> _PIEstimator:
         """Fit to input ``u`` and output ``y`` (both shape (n_samples,)).
 
         ``t_s`` (s), if given, is used only by the representability check's rate test.
         ``record_starts``: sample indices where an independent record begins (several
         experiments concatenated); the model state restarts virgin at rest there instead of
-        treating the jump between records as an input move.
+        treating the jump between records as an input move. ``start_state``: the state every
+        record starts from, ``'virgin'`` or ``'settled'`` (after a first cycle over the record's
+        input range, :mod:`hysteresis.experiments`); predictions use it too unless told
+        otherwise. ``sample_weight`` (shape (n_samples,), >= 0): samples of weight 0 move the
+        model state but are not fitted (held-out stretches of a record in cross-validation).
         Raises :class:`UnrepresentableDataError` (``check='raise'``) when the data show a
         non-monotone branch, a butterfly or inverted loop; warns on rate dependence.
         """
@@ -255,22 +292,28 @@ class _PIEstimator:
             report = check_representable(u_arr, y_arr, t_s=t_s)
             report.enforce(self.check)
             self.representability_ = report
+        self.start_state_ = check_start_state(start_state)
+        weight = _sample_weight(sample_weight, u_arr.size)
         template = self._structure(u_arr)
         P = template.channels()
-        z0 = template.virgin_state(float(u_arr[0]))
         min_slope = self.min_slope
         if min_slope is None:
             min_slope = 1e-3 * max(float(np.ptp(y_arr)), 1e-300) / float(np.ptp(u_arr))
         starts = _record_starts(record_starts, u_arr.size)
-        G, b, norm = _normal_equations(u_arr, y_arr, P, z0, starts)
+        z_starts = [start_state_of(template, u_arr[a:e], start_state) for a, e in experiment_bounds(u_arr.size, starts)]
+        G, b, norm = _normal_equations(u_arr, y_arr, P, z_starts, starts, weight)
         full = self._solve(template, G, b, norm, float(min_slope))
         w, offset = _to_physical(full, P, norm)
         self.parameters_ = self._build(template, w, offset)
         self.input_range_ = (float(u_arr.min()), float(u_arr.max()))
-        y_hat = self.predict(u_arr, record_starts=starts)
-        self.fit_metrics_ = fit_metrics(y_arr, y_hat)
-        self.final_state_ = self.state_after(u_arr, record_starts=starts)
+        self._fit_summary(u_arr, y_arr, starts, weight)
         return self
+
+    def _fit_summary(self, u: np.ndarray, y: np.ndarray, starts: np.ndarray, weight: np.ndarray | None) -> None:
+        """``fit_metrics_`` (on the fitted samples) and ``final_state_``."""
+        y_hat, self.final_state_ = self._run(u, None, starts)
+        fitted = slice(None) if weight is None else weight > 0
+        self.fit_metrics_ = fit_metrics(y[fitted], y_hat[fitted])
 
     def _check_hyperparameters(self) -> None:
         if self.check not in ("raise", "warn", "ignore"):
@@ -291,29 +334,37 @@ class _PIEstimator:
             return params.virgin_state(float(u[0]) if u.size else 0.0)
         return as_state(params, initial_state)
 
-    def _run(self, u: np.ndarray, initial_state: object, record_starts: Sequence[int] | None) -> tuple[np.ndarray, np.ndarray]:
+    def _run(
+        self, u: np.ndarray, initial_state: object, record_starts: Sequence[int] | None, start_state: str | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         params = self._fitted()
         u_arr = _as_signal(u, "u")
-        z = self._state(params, u_arr, initial_state)
+        how = check_start_state(getattr(self, "start_state_", "virgin") if start_state is None else start_state)
         starts = _record_starts(record_starts, u_arr.size)
-        bounds = [0] + [int(i) for i in starts] + [u_arr.size]
+        z = self._state(params, u_arr, initial_state)
         parts = []
-        for a, e in zip(bounds[:-1], bounds[1:]):
-            if a > 0:
-                z = params.virgin_state(float(u_arr[a]))
+        for a, e in experiment_bounds(u_arr.size, starts):
+            if a > 0 or (initial_state is None and how != "virgin"):
+                z = start_state_of(params, u_arr[a:e], how)
             parts.append(params.evaluate(u_arr[a:e], z))
         return (np.concatenate(parts) if parts else np.zeros(0)), z
 
     def predict(
-        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+        self,
+        u: np.ndarray,
+        initial_state: np.ndarray | None = None,
+        *,
+        record_starts: Sequence[int] | None = None,
+        start_state: str | None = None,
     ) -> np.ndarray:
         """Model output for input ``u`` (shape (n_samples,)).
 
         ``initial_state`` (shape (n_states,), input units): play outputs before the first
-        sample; default the virgin state at rest at ``u[0]``. ``record_starts``: see
-        :meth:`fit` (later records start virgin).
+        sample; default the start state of the fit (virgin at rest at ``u[0]`` unless fitted
+        with ``start_state='settled'``). ``record_starts``: see :meth:`fit` (every later record
+        starts from ``start_state``, default the fit's).
         """
-        return self._run(u, initial_state, record_starts)[0]
+        return self._run(u, initial_state, record_starts, start_state)[0]
 
     def state_after(
         self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
