@@ -1,9 +1,41 @@
-"""Model choice on held-out data: which family, how many operators, which threshold range.
+"""Model choice by cross-validation: which family, how many operators, which threshold range.
 
-Every candidate is scored on a held-out tail by its RMS error *and* its maximum error (the
-worst case is where an experiment fails; report §6.2). The reference is the candidate whose
-worse relative standing, :math:`\\max(\\mathrm{RMSE}_i/\\min \\mathrm{RMSE},\\ \\max_i/\\min \\max)`, is smallest;
-a smaller model is preferred only when both its errors are within tolerance of the reference's.
+A model is chosen to predict, and to be inverted, on trajectories it was not fitted on. Every
+candidate is therefore scored on held-out parts of the data (:mod:`hysteresis.folds`): each
+experiment in turn when there are two or more (leave one experiment out), else blocks of the
+record between input reversals, so that minor loops are held out too, or blocks of steps for a
+short staircase. Scores are the RMS error *and* the maximum error over all held-out samples (the
+worst case is where an experiment fails; report §6.2), each also as a fraction of the output
+span of the experiment it belongs to (so loops of different amplitude count alike).
+
+A held-out experiment whose input leaves the range of the experiments fitted (by more than
+:data:`EXTRAPOLATION_TOLERANCE` of that range) asks the model to extrapolate, which no family
+here does; such folds are scored and shown but do not decide, unless every fold extrapolates.
+
+The reference is the candidate whose worse relative standing,
+:math:`\\max(\\mathrm{RMS}_i/\\min \\mathrm{RMS},\\ \\max_i/\\min \\max)` (errors as % of span), is
+smallest; a smaller model is preferred only when both its errors are within tolerance of the
+reference's. A candidate the data cannot determine is shown, not ranked: a Preisach density
+needs first-order reversal curves, i.e. input reversals at most levels of its grid
+(Mayergoyz 1991, ch. 1; Tan, Venkataraman & Krishnaprasad 2001); with reversals at fewer than
+half of its levels the KP family is reported as undetermined.
+
+What each family can and cannot predict, from the studies in the tests (independent laws
+written there: a rate-independent Bouc-Wen law, and backlash in series with a smooth
+asymmetric saturating element; loops at five amplitudes, fitted on the smallest and the
+largest, the three between predicted):
+
+* classical PI: a single odd-symmetric loop shape, the Masing rule; predicts loops of other
+  amplitudes of a Masing-like law from one major loop (its initial loading curve fixes every
+  weight), but not an asymmetric law nor an output offset that changes with the amplitude;
+* modified PI (monotone input function + input-dependent stop density): asymmetric loops and
+  offsets, loop width varying along the input; with few density knots it interpolates between
+  amplitudes, with many it needs reversals at the input levels of each knot;
+* generalized PI (tanh envelopes, optionally asymmetric): saturating loops whose width shrinks
+  at the ends; the asymmetric form fits a loop whose span is several times larger on one side;
+  its few envelope parameters make it the most robust between amplitudes;
+* KP Preisach: any wiping-out, congruent-minor-loop law, but only where the data hold reversal
+  curves; fitted on two amplitudes it has no information on the cells between them.
 """
 
 from __future__ import annotations
@@ -21,10 +53,15 @@ from dhcvt.hysteresis.metrics import fit_metrics
 from dhcvt.hysteresis.models import ModifiedPrandtlIshlinskii, PrandtlIshlinskii
 from dhcvt.hysteresis.play import _as_signal
 
+from .experiments import check_start_state, experiment_bounds
+from .folds import DEFAULT_N_BLOCKS, Fold, record_folds, reversal_indices
 from .generalized import GeneralizedPrandtlIshlinskii
 from .preisach import KrasnoselskiiPokrovskii
 
-__all__ = ["Candidate", "CandidateResult", "ModelSelection", "select_model", "default_candidates"]
+__all__ = ["Candidate", "CandidateResult", "FoldScore", "ModelSelection", "select_model", "default_candidates"]
+
+#: A held-out experiment's input may leave the fitted range by this fraction of it.
+EXTRAPOLATION_TOLERANCE = 0.02
 
 _CLASSES = {
     "pi": PrandtlIshlinskii,
@@ -56,8 +93,39 @@ class Candidate:
 
 
 @dataclass(frozen=True)
+class FoldScore:
+    """Errors of one candidate on one held-out part (output units, and % of the output span of
+    the experiment the part belongs to)."""
+
+    label: str
+    n_samples: int
+    rmse: float
+    max_abs_error: float
+    span: float
+    decides: bool = True
+
+    @property
+    def rmse_percent_of_span(self) -> float:
+        return 100.0 * self.rmse / self.span if self.span > 0 else float("nan")
+
+    @property
+    def max_abs_error_percent_of_span(self) -> float:
+        return 100.0 * self.max_abs_error / self.span if self.span > 0 else float("nan")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "label": self.label, "n_samples": self.n_samples, "rmse": self.rmse, "max_abs_error": self.max_abs_error,
+            "rmse_percent_of_span": self.rmse_percent_of_span,
+            "max_abs_error_percent_of_span": self.max_abs_error_percent_of_span, "decides": self.decides,
+        }
+
+
+@dataclass(frozen=True)
 class CandidateResult:
-    """Scores of one candidate; errors in output units."""
+    """Cross-validated scores of one candidate; errors in output units (``holdout_*``: over the
+    held-out samples of the folds that decide; ``*_percent_of_span``: relative to each
+    experiment's output span, pooled). ``undetermined`` says why the data cannot determine
+    the candidate (then it is not ranked), empty otherwise."""
 
     candidate: Candidate
     n_parameters: int
@@ -68,6 +136,8 @@ class CandidateResult:
     holdout_rmse_percent_of_span: float = float("nan")
     holdout_max_abs_error_percent_of_span: float = float("nan")
     fit_time_s: float = float("nan")
+    folds: tuple[FoldScore, ...] = ()
+    undetermined: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -82,6 +152,8 @@ class CandidateResult:
             "holdout_rmse_percent_of_span": self.holdout_rmse_percent_of_span,
             "holdout_max_abs_error_percent_of_span": self.holdout_max_abs_error_percent_of_span,
             "fit_time_s": self.fit_time_s,
+            "undetermined": self.undetermined,
+            "folds": [f.to_dict() for f in self.folds],
         }
 
 
@@ -99,28 +171,57 @@ class ModelSelection:
         Why it was chosen, with the numbers.
     model : estimator
         The chosen candidate refitted on all the data.
+    folds : tuple of Fold
+        The held-out parts (:mod:`hysteresis.folds`).
+    scheme : str
+        How they were made, in words.
     """
 
     results: tuple[CandidateResult, ...]
     chosen: int
     reason: str
     model: Any
+    folds: tuple[Fold, ...] = ()
+    scheme: str = ""
 
     def to_frame(self):  # noqa: ANN201 - pandas is optional here
         import pandas as pd
 
         return pd.DataFrame([r.to_dict() for r in self.results])
 
-    def table(self) -> str:
-        """The candidates as text, one per line: held-out RMS and max error (output units and
-        % of the held-out output span), parameters; the chosen one marked with ``*``."""
+    def to_dict(self) -> dict[str, Any]:
+        """The record the compensator document keeps: chosen label, reason, how the data were
+        held out, each fold, and every candidate with its per-fold scores."""
+        return {
+            "chosen": self.results[self.chosen].candidate.label,
+            "reason": self.reason,
+            "cross_validation": self.scheme,
+            "held_out": [f.to_dict() for f in self.folds],
+            "candidates": [r.to_dict() for r in self.results],
+        }
+
+    def table(self, *, per_fold: bool = False) -> str:
+        """The candidates as text, one per line: cross-validated RMS and max error (output
+        units and % of span), parameters; the chosen one marked with ``*``; a candidate the
+        data cannot determine says so instead of its scores. ``per_fold``: one line more per
+        held-out part under each candidate."""
         lines = [f"  {'candidate':58s} {'params':>6s} {'RMS':>11s} {'(%span)':>8s} {'max':>11s} {'(%span)':>8s}"]
         for i, r in enumerate(self.results):
             mark = "*" if i == self.chosen else " "
+            if r.undetermined:
+                lines.append(f"{mark} {r.candidate.label:58s} {r.n_parameters:6d}  not ranked: {r.undetermined}")
+                continue
             lines.append(
                 f"{mark} {r.candidate.label:58s} {r.n_parameters:6d} {r.holdout_rmse:11.4g} {r.holdout_rmse_percent_of_span:8.3g} "
                 f"{r.holdout_max_abs_error:11.4g} {r.holdout_max_abs_error_percent_of_span:8.3g}"
             )
+            if per_fold:
+                for f in r.folds:
+                    note = "" if f.decides else "  (extrapolates: shown, does not decide)"
+                    lines.append(
+                        f"      {'held out: ' + f.label:58s} {'':6s} {f.rmse:11.4g} {f.rmse_percent_of_span:8.3g} "
+                        f"{f.max_abs_error:11.4g} {f.max_abs_error_percent_of_span:8.3g}{note}"
+                    )
         return "\n".join(lines)
 
 
@@ -155,24 +256,109 @@ def _materialise(c: Candidate, u_span: float) -> Candidate:
 
 
 def _standing(results: Sequence[CandidateResult]) -> list[float]:
-    """:math:`\\max(\\mathrm{RMSE}_i / \\min \\mathrm{RMSE},\\ \\max_i / \\min \\max)` of every candidate."""
+    """:math:`\\max(\\mathrm{RMS}_i / \\min \\mathrm{RMS},\\ \\max_i / \\min \\max)` of every candidate
+    (errors as % of span); an undetermined candidate stands at infinity."""
     tiny = 1e-300
-    best_rmse = max(min(r.holdout_rmse for r in results), tiny)
-    best_max = max(min(r.holdout_max_abs_error for r in results), tiny)
-    return [max(r.holdout_rmse / best_rmse, r.holdout_max_abs_error / best_max) for r in results]
+    ranked = [r for r in results if not r.undetermined] or list(results)
+    best_rmse = max(min(r.holdout_rmse_percent_of_span for r in ranked), tiny)
+    best_max = max(min(r.holdout_max_abs_error_percent_of_span for r in ranked), tiny)
+    return [
+        math.inf if (r.undetermined and len(ranked) < len(results))
+        else max(r.holdout_rmse_percent_of_span / best_rmse, r.holdout_max_abs_error_percent_of_span / best_max)
+        for r in results
+    ]
 
 
 def _choose(results: Sequence[CandidateResult], parsimony: float, max_error_parsimony: float) -> tuple[int, int]:
     """(chosen, reference): the reference has the best standing; the chosen one has the fewest
-    parameters among those whose RMSE is within ``1 + parsimony`` and whose max error is within
-    ``1 + max_error_parsimony`` of the reference's (ties: the better standing)."""
+    parameters among those whose RMS error is within ``1 + parsimony`` and whose max error is
+    within ``1 + max_error_parsimony`` of the reference's (ties: the better standing)."""
     standing = _standing(results)
     ref = min(range(len(results)), key=lambda i: standing[i])
-    rmse_limit = results[ref].holdout_rmse * (1.0 + parsimony)
-    max_limit = results[ref].holdout_max_abs_error * (1.0 + max_error_parsimony)
-    eligible = [i for i, r in enumerate(results) if r.holdout_rmse <= rmse_limit and r.holdout_max_abs_error <= max_limit]
+    rmse_limit = results[ref].holdout_rmse_percent_of_span * (1.0 + parsimony)
+    max_limit = results[ref].holdout_max_abs_error_percent_of_span * (1.0 + max_error_parsimony)
+    eligible = [
+        i for i, r in enumerate(results)
+        if math.isfinite(standing[i])
+        and r.holdout_rmse_percent_of_span <= rmse_limit and r.holdout_max_abs_error_percent_of_span <= max_limit
+    ] or [ref]
     chosen = min(eligible, key=lambda i: (results[i].n_parameters, standing[i]))
     return chosen, ref
+
+
+def _undetermined(c: Candidate, u: np.ndarray, bounds: Sequence[tuple[int, int]]) -> str:
+    """Why the data cannot determine candidate ``c``, or ``""``: a KP density of N levels
+    needs input reversals at most of its N levels (first-order reversal curves)."""
+    if c.kind != "preisach":
+        return ""
+    n_levels = int(dict(c.options).get("n_levels", 24))
+    lo, hi = float(u.min()), float(u.max())
+    levels: set[int] = set()
+    for a, e in bounds:
+        rev = reversal_indices(u[a:e]) + a
+        idx = np.clip(((u[rev] - lo) / max(hi - lo, 1e-300) * n_levels).astype(int), 0, n_levels - 1)
+        levels.update(int(i) for i in idx)
+    if 2 * len(levels) >= n_levels:
+        return ""
+    return (f"the input reverses at {len(levels)} of its {n_levels} levels; a Preisach density needs reversal "
+            "curves from most levels")
+
+
+def _n_parameters(est: Any) -> int:
+    params = est.parameters_
+    return int(getattr(params, "n_free_parameters", params.channels().shape[1] + 1))
+
+
+def _span(y: np.ndarray) -> float:
+    return float(np.ptp(y)) if y.size else 0.0
+
+
+def _score_fold(
+    c: Candidate, fold: Fold, u: np.ndarray, y: np.ndarray, bounds: Sequence[tuple[int, int]], start_state: str
+) -> tuple[FoldScore, np.ndarray, Any, float]:
+    """Fit ``c`` without the fold, predict the fold: (score, held-out prediction, the fitted
+    estimator, fit time).
+
+    An experiment fold is fitted on the other experiments only (their input range builds the
+    model's structure) and predicted from the held-out experiment's own initial state; a
+    block or tail fold runs the whole input and leaves the fold's outputs out of the fit."""
+    est = c.build()
+    est.set_check("ignore")
+    a_k, e_k = bounds[fold.experiment]
+    span = _span(y[a_k:e_k])
+    t0 = time.perf_counter()
+    if fold.kind == "experiment":
+        keep = [(a, e) for k, (a, e) in enumerate(bounds) if k != fold.experiment]
+        u_fit = np.concatenate([u[a:e] for a, e in keep])
+        y_fit = np.concatenate([y[a:e] for a, e in keep])
+        starts = list(np.cumsum([e - a for a, e in keep])[:-1])
+        est.fit(u_fit, y_fit, record_starts=starts, start_state=start_state)
+        t_fit = time.perf_counter() - t0
+        y_hat = est.predict(u[fold.start:fold.stop], start_state=start_state)
+        lo, hi = float(u_fit.min()), float(u_fit.max())
+        held = u[fold.start:fold.stop]
+        excess = max(0.0, lo - float(held.min())) + max(0.0, float(held.max()) - hi)
+        decides = excess <= EXTRAPOLATION_TOLERANCE * (hi - lo)
+    else:
+        weight = np.ones(u.size)
+        weight[fold.start:fold.stop] = 0.0
+        starts = [a for a, _ in bounds[1:]]
+        est.fit(u, y, record_starts=starts, start_state=start_state, sample_weight=weight)
+        t_fit = time.perf_counter() - t0
+        y_hat = est.predict(u, record_starts=starts, start_state=start_state)[fold.start:fold.stop]
+        decides = True
+    err = y_hat - y[fold.start:fold.stop]
+    score = FoldScore(fold.label, int(err.size), float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))), span, decides)
+    return score, y_hat, est, t_fit
+
+
+def _pooled(scores: Sequence[FoldScore]) -> tuple[float, float, float, float]:
+    """(RMS, max, RMS % of span, max % of span) over the folds' held-out samples."""
+    n = np.array([f.n_samples for f in scores], dtype=float)
+    rmse = float(np.sqrt(np.sum(n * np.array([f.rmse for f in scores]) ** 2) / n.sum()))
+    rel = np.array([f.rmse_percent_of_span for f in scores])
+    rmse_pct = float(np.sqrt(np.sum(n * rel**2) / n.sum()))
+    return rmse, max(f.max_abs_error for f in scores), rmse_pct, max(f.max_abs_error_percent_of_span for f in scores)
 
 
 def select_model(
@@ -180,23 +366,27 @@ def select_model(
     y: np.ndarray,
     *,
     candidates: Sequence[Candidate] | None = None,
-    holdout_fraction: float = 0.3,
+    holdout_fraction: float | None = None,
     parsimony: float = 0.05,
     max_error_parsimony: float = 0.1,
     check: str = "raise",
     record_starts: Sequence[int] | None = None,
     n_holdout: int | None = None,
+    start_state: str = "virgin",
+    experiment_names: Sequence[str] | None = None,
+    n_blocks: int = DEFAULT_N_BLOCKS,
 ) -> ModelSelection:
-    """Pick model family, number of operators and threshold range on held-out data.
+    """Pick model family, number of operators and threshold range by cross-validation.
 
-    The last ``holdout_fraction`` of the samples is held out (contiguous, because the model
-    has memory). Each candidate is fitted on the first part and run over the whole record
-    (so the held-out part starts from the state the fit part leaves), and scored on the held-out
-    part by RMS and max error. The reference candidate minimises
-    :math:`\\max(\\mathrm{RMSE}_i / \\min_j \\mathrm{RMSE}_j,\\ \\max_i / \\min_j \\max_j)`; the candidate with
-    the fewest parameters whose held-out RMSE is within ``(1 + parsimony)`` *and* whose held-out
-    max error is within ``(1 + max_error_parsimony)`` of the reference's is chosen, then refitted
-    on all samples.
+    The folds (:func:`hysteresis.folds.record_folds`): leave one experiment out when
+    ``record_starts`` makes two or more experiments, else ``n_blocks`` blocks of the record
+    between input reversals (or of samples, for a short record); ``holdout_fraction`` or
+    ``n_holdout`` hold out the record's tail only, as a single fold. Each candidate is fitted
+    without each fold and scored on it (module docstring); the reference candidate minimises
+    :math:`\\max(\\mathrm{RMS}_i / \\min_j \\mathrm{RMS}_j,\\ \\max_i / \\min_j \\max_j)`; the
+    candidate with the fewest parameters whose cross-validated RMS is within
+    ``(1 + parsimony)`` *and* whose max error is within ``(1 + max_error_parsimony)`` of the
+    reference's is chosen, then refitted on all samples.
 
     Parameters
     ----------
@@ -204,68 +394,80 @@ def select_model(
     candidates : sequence of Candidate, optional
         Default :func:`default_candidates`. An option ``threshold_fraction`` is turned into
         ``max_threshold = threshold_fraction * span(u)``.
-    holdout_fraction : float
-        In (0, 1).
+    holdout_fraction : float, optional
+        In (0, 1): hold out that tail fraction instead of cross-validating.
     parsimony : float
-        Relative RMSE margin within which a smaller model is preferred.
+        Relative RMS margin within which a smaller model is preferred.
     max_error_parsimony : float
         Relative max-error margin within which a smaller model is preferred (both margins
         must hold).
     check : {'raise', 'warn', 'ignore'}
         Representability check on the whole record (done once).
     record_starts : sequence of int, optional
-        Sample indices where independent records begin (see
-        :meth:`PrandtlIshlinskii.fit`); a held-out part that begins at a record start is
-        predicted from a virgin state, not from the state the fit part leaves.
+        Sample indices where experiments 2, 3, ... begin; each starts from ``start_state``
+        and none passes memory to the next.
     n_holdout : int, optional
-        Number of held-out samples (the tail); overrides ``holdout_fraction``.
+        Number of held-out samples of the tail; overrides ``holdout_fraction``.
+    start_state : {'virgin', 'settled'}
+        The state each experiment starts from (:mod:`hysteresis.experiments`).
+    experiment_names : sequence of str, optional
+        Names of the experiments, for the table and the document.
+    n_blocks : int
+        Blocks of a single record.
     """
     u_arr = _as_signal(u, "u")
     y_arr = _as_signal(y, "y")
     if u_arr.shape != y_arr.shape:
         raise InvalidParameterError(f"u and y: expected equal lengths, got {u_arr.size} and {y_arr.size}")
-    if not (0.0 < holdout_fraction < 1.0):
+    if holdout_fraction is not None and not (0.0 < holdout_fraction < 1.0):
         raise InvalidParameterError(f"holdout_fraction: expected a value in (0, 1), got {holdout_fraction!r}")
     if not (math.isfinite(parsimony) and parsimony >= 0):
         raise InvalidParameterError(f"parsimony: expected a finite value >= 0, got {parsimony!r}")
     if not (math.isfinite(max_error_parsimony) and max_error_parsimony >= 0):
         raise InvalidParameterError(f"max_error_parsimony: expected a finite value >= 0, got {max_error_parsimony!r}")
-    n_fit = int(round(u_arr.size * (1.0 - holdout_fraction))) if n_holdout is None else u_arr.size - int(n_holdout)
-    if n_fit < 10 or u_arr.size - n_fit < 10:
-        raise InvalidParameterError(f"holdout_fraction {holdout_fraction}: leaves {n_fit} fit and {u_arr.size - n_fit} held-out samples; need >= 10 each")
+    check_start_state(start_state)
+    if n_holdout is None and holdout_fraction is not None:
+        n_holdout = u_arr.size - int(round(u_arr.size * (1.0 - holdout_fraction)))
     from dhcvt.hysteresis.checks import check_representable
 
     if check != "ignore":
         check_representable(u_arr, y_arr).enforce(check)
     starts = [] if record_starts is None else sorted({int(i) for i in record_starts if 0 < int(i) < u_arr.size})
-    span = float(np.ptp(u_arr[:n_fit]))
-    cands = [_materialise(c, span) for c in (candidates if candidates is not None else default_candidates())]
+    bounds = experiment_bounds(u_arr.size, starts)
+    folds, scheme = record_folds(u_arr, starts, names=experiment_names, n_blocks=n_blocks, n_holdout=n_holdout)
+    span_u = float(np.ptp(u_arr[: folds[0].start] if folds[0].kind == "tail" else u_arr))
+    cands = [_materialise(c, span_u) for c in (candidates if candidates is not None else default_candidates())]
     if not cands:
         raise InvalidParameterError("candidates: expected at least one candidate")
     results = []
     for c in cands:
-        est = c.build()
-        est.set_check("ignore")
-        t0 = time.perf_counter()
-        est.fit(u_arr[:n_fit], y_arr[:n_fit], record_starts=[i for i in starts if i < n_fit])
-        t_fit = time.perf_counter() - t0
-        y_hat = est.predict(u_arr, record_starts=starts)
-        m_fit = est.fit_metrics_
-        m_hold = fit_metrics(y_arr[n_fit:], y_hat[n_fit:])
-        params = est.parameters_
-        n_par = int(getattr(params, "n_free_parameters", params.channels().shape[1] + 1))
+        scores, preds, train_rmse, t_total, n_par = [], [], [], 0.0, 0
+        for fold in folds:
+            score, y_hat, est, t_fit = _score_fold(c, fold, u_arr, y_arr, bounds, start_state)
+            scores.append(score)
+            preds.append(y_hat)
+            train_rmse.append(est.fit_metrics_.rmse)
+            n_par = _n_parameters(est)
+            t_total += t_fit
+        deciding = [f.decides for f in scores] if any(f.decides for f in scores) else [True] * len(scores)
+        used = [f for f, d in zip(scores, deciding, strict=True) if d]
+        rmse, max_err, rmse_pct, max_pct = _pooled(used)
+        fit_pct = fit_metrics(
+            np.concatenate([y_arr[f.start:f.stop] for f, d in zip(folds, deciding, strict=True) if d]),
+            np.concatenate([p for p, d in zip(preds, deciding, strict=True) if d]),
+        ).fit_percent
         results.append(
             CandidateResult(
-                c, n_par, m_fit.rmse, m_hold.rmse, m_hold.max_abs_error, m_hold.fit_percent,
-                m_hold.rmse_percent_of_span, m_hold.max_abs_error_percent_of_span, t_fit,
+                c, n_par, float(np.sqrt(np.mean(np.square(train_rmse)))), rmse, max_err, fit_pct, rmse_pct, max_pct,
+                t_total / len(folds), tuple(scores), _undetermined(c, u_arr, bounds),
             )
         )
     chosen, ref = _choose(results, parsimony, max_error_parsimony)
     r = results[chosen]
-    where = f"on the last {100 * (u_arr.size - n_fit) / u_arr.size:.3g}% of the samples"
+    where = f"({scheme})" if folds[0].kind == "tail" else f"by cross-validation ({scheme})"
     if chosen == ref:
         reason = (
-            f"{r.candidate.label} has the best held-out RMS and max error together (RMSE {r.holdout_rmse:.6g} = "
+            f"{r.candidate.label} has the best held-out RMS and max error together (RMS {r.holdout_rmse:.6g} = "
             f"{r.holdout_rmse_percent_of_span:.3g}% of span, max error {r.holdout_max_abs_error:.6g} = "
             f"{r.holdout_max_abs_error_percent_of_span:.3g}%, fit {r.holdout_fit_percent:.4g}%) of {len(results)} "
             f"candidates {where}"
@@ -273,12 +475,13 @@ def select_model(
     else:
         b = results[ref]
         reason = (
-            f"{r.candidate.label} ({r.n_parameters} parameters) has held-out RMSE {r.holdout_rmse:.6g} and max error "
-            f"{r.holdout_max_abs_error:.6g}, within {100 * parsimony:.3g}% and {100 * max_error_parsimony:.3g}% of "
-            f"{b.candidate.label} ({b.n_parameters} parameters, RMSE {b.holdout_rmse:.6g}, max error "
-            f"{b.holdout_max_abs_error:.6g}) {where}; the smaller model is preferred"
+            f"{r.candidate.label} ({r.n_parameters} parameters) has held-out RMS {r.holdout_rmse_percent_of_span:.3g}% "
+            f"and max error {r.holdout_max_abs_error_percent_of_span:.3g}% of span, within {100 * parsimony:.3g}% and "
+            f"{100 * max_error_parsimony:.3g}% of {b.candidate.label} ({b.n_parameters} parameters, RMS "
+            f"{b.holdout_rmse_percent_of_span:.3g}%, max error {b.holdout_max_abs_error_percent_of_span:.3g}%) {where}; "
+            "the smaller model is preferred"
         )
     final = r.candidate.build()
     final.set_check("ignore")
-    final.fit(u_arr, y_arr, record_starts=starts)
-    return ModelSelection(tuple(results), chosen, reason, final)
+    final.fit(u_arr, y_arr, record_starts=starts, start_state=start_state)
+    return ModelSelection(tuple(results), chosen, reason, final, folds, scheme)

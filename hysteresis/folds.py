@@ -1,0 +1,182 @@
+"""Held-out parts of a record for cross-validated model choice.
+
+A hysteresis model is chosen to predict trajectories it was not fitted on: other experiments,
+other amplitudes, minor loops. The folds say what is held out:
+
+* **experiments** (two or more in the record): leave one experiment out. The model is fitted
+  on the others, with the thresholds, envelopes and grid they determine, and predicts the
+  held-out one from that experiment's own initial state;
+* **blocks between reversals** (a single record with at least as many monotone branches as
+  blocks): consecutive branches between input reversals grouped into contiguous blocks of about
+  equal length, so that every part of the record is held out once, its minor loops included,
+  not only its tail. The whole input is known when predicting, so a held-out block is run
+  through the model (it moves the state) but its outputs are not fitted;
+* **blocks of samples** (a single record with few reversals, e.g. a 20–30 step staircase of
+  one settled point per step): contiguous blocks of steps, held out the same way;
+* **tail** (on request): the last part of the record, as a single fold.
+
+Reversals are turning points of the input that it leaves by more than a small fraction of its
+span (encoder quantisation and noise make no reversal).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import InvalidParameterError
+from .experiments import experiment_bounds
+
+__all__ = ["Fold", "reversal_indices", "record_folds"]
+
+#: Fraction of the input span the input must retreat from an extreme to make it a reversal.
+REVERSAL_TOLERANCE = 0.01
+#: Blocks of a single record (cross-validation over blocks).
+DEFAULT_N_BLOCKS = 5
+#: Fewest fitted samples a fold must leave.
+MIN_FIT_SAMPLES = 10
+
+
+@dataclass(frozen=True)
+class Fold:
+    """One held-out part: samples ``[start, stop)`` of the record.
+
+    Attributes
+    ----------
+    label : str
+        What is held out, for tables and the document (an experiment's name, or
+        ``"block 2 of 5"``).
+    start, stop : int
+        Sample range held out.
+    kind : {'experiment', 'block', 'tail'}
+        Experiment folds are fitted without the held-out experiment; block and tail folds
+        run the whole input with the held-out samples left out of the fit.
+    experiment : int
+        Index of the experiment the fold lies in.
+    """
+
+    label: str
+    start: int
+    stop: int
+    kind: str
+    experiment: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"label": self.label, "kind": self.kind, "first_sample": self.start, "stop_sample": self.stop,
+                "n_samples": self.stop - self.start}
+
+
+def reversal_indices(u: np.ndarray, tolerance: float = REVERSAL_TOLERANCE) -> np.ndarray:
+    """Indices of the input's turning points (local extremes it then leaves by more than
+    ``tolerance`` × its span), in order; the first and last samples are not included."""
+    u = np.asarray(u, dtype=float)
+    span = float(np.ptp(u)) if u.size else 0.0
+    if u.size < 3 or span <= 0:
+        return np.zeros(0, dtype=np.int64)
+    tol = tolerance * span
+    out: list[int] = []
+    direction = 0  # +1 rising, -1 falling, 0 not yet moved by more than tol
+    hi_i = lo_i = 0
+    for i in range(1, u.size):
+        v = float(u[i])
+        if v > u[hi_i]:
+            hi_i = i
+        if v < u[lo_i]:
+            lo_i = i
+        if direction >= 0 and u[hi_i] - v > tol and (direction == 1 or u[hi_i] - u[0] > tol):
+            out.append(hi_i)
+            direction, lo_i = -1, i
+        elif direction <= 0 and v - u[lo_i] > tol and (direction == -1 or u[0] - u[lo_i] > tol):
+            out.append(lo_i)
+            direction, hi_i = 1, i
+    return np.array([i for i in out if 0 < i < u.size - 1], dtype=np.int64)
+
+
+def _equal_groups(weights: Sequence[int], n_groups: int) -> list[int]:
+    """Group boundaries (indices into ``weights``) splitting it into ``n_groups`` contiguous
+    groups of about equal total weight, each with at least one item."""
+    cum = np.cumsum(weights)
+    total = float(cum[-1])
+    cuts = []
+    prev = 0
+    for g in range(1, n_groups):
+        j = int(np.searchsorted(cum, total * g / n_groups)) + 1
+        j = min(max(j, prev + 1), len(weights) - (n_groups - g))
+        cuts.append(j)
+        prev = j
+    return cuts
+
+
+def _blocks(u: np.ndarray, a: int, e: int, n_blocks: int) -> tuple[list[tuple[int, int]], str]:
+    """Blocks of samples [a, e) between reversals, or of samples when there are too few."""
+    rev = reversal_indices(u[a:e]) + a
+    edges = [a] + [int(i) for i in rev] + [e]
+    branches = list(zip(edges[:-1], edges[1:], strict=True))
+    if len(branches) >= n_blocks:
+        cuts = _equal_groups([s - f for f, s in branches], n_blocks)
+        starts = [branches[0][0]] + [branches[c][0] for c in cuts]
+        how = f"blocks between reversals ({len(branches)} monotone branches in {n_blocks} blocks)"
+    else:
+        starts = [a + int(round(k * (e - a) / n_blocks)) for k in range(n_blocks)]
+        how = f"blocks of samples ({len(branches)} monotone branches, too few for {n_blocks} blocks)"
+    stops = starts[1:] + [e]
+    return [(s, t) for s, t in zip(starts, stops, strict=True) if t > s], how
+
+
+def record_folds(
+    u: np.ndarray,
+    record_starts: Sequence[int] = (),
+    *,
+    names: Sequence[str] | None = None,
+    n_blocks: int = DEFAULT_N_BLOCKS,
+    n_holdout: int | None = None,
+) -> tuple[tuple[Fold, ...], str]:
+    """The folds of a record and a sentence saying how they were made (module docstring).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n_samples,)
+        The input.
+    record_starts : sequence of int
+        Sample indices where experiments 2, 3, ... begin.
+    names : sequence of str, optional
+        One name per experiment (default ``"experiment 1"``, ...).
+    n_blocks : int
+        Blocks of a single record (>= 2); fewer when the record is short.
+    n_holdout : int, optional
+        Hold out the last ``n_holdout`` samples only (one tail fold) instead.
+    """
+    n = int(np.asarray(u).size)
+    bounds = experiment_bounds(n, sorted(int(i) for i in record_starts))
+    labels = list(names) if names is not None else [f"experiment {k + 1}" for k in range(len(bounds))]
+    if len(labels) != len(bounds):
+        raise InvalidParameterError(f"names: expected {len(bounds)} experiment names, got {len(labels)}")
+    if n_holdout is not None:
+        n_fit = n - int(n_holdout)
+        if n_fit < MIN_FIT_SAMPLES or int(n_holdout) < MIN_FIT_SAMPLES:
+            raise InvalidParameterError(
+                f"held-out tail: leaves {n_fit} fit and {int(n_holdout)} held-out samples; need >= {MIN_FIT_SAMPLES} each"
+            )
+        k = max(i for i, (a, _) in enumerate(bounds) if a <= n_fit) if bounds else 0
+        share = 100.0 * int(n_holdout) / n
+        return (Fold(f"last {share:.3g}% of the samples", n_fit, n, "tail", k),), f"the last {share:.3g}% of the samples held out"
+    if len(bounds) >= 2:
+        folds = tuple(Fold(labels[k], a, e, "experiment", k) for k, (a, e) in enumerate(bounds))
+        return folds, f"leave one experiment out ({len(bounds)} experiments)"
+    if int(n_blocks) != n_blocks or n_blocks < 2:
+        raise InvalidParameterError(f"n_blocks: expected an integer >= 2, got {n_blocks!r}")
+    k_blocks = min(int(n_blocks), (n - MIN_FIT_SAMPLES) // 2)
+    if k_blocks < 2:
+        raise InvalidParameterError(
+            f"record of {n} samples: cross-validation needs at least {MIN_FIT_SAMPLES + 4} (two held-out blocks of 2 "
+            f"and {MIN_FIT_SAMPLES} fitted samples)"
+        )
+    blocks, how = _blocks(np.asarray(u, dtype=float), 0, n, k_blocks)
+    if any(n - (t - s) < MIN_FIT_SAMPLES for s, t in blocks):
+        blocks = [(int(round(k * n / k_blocks)), int(round((k + 1) * n / k_blocks))) for k in range(k_blocks)]
+        how = f"blocks of samples ({k_blocks} equal blocks; the reversal blocks left fewer than {MIN_FIT_SAMPLES} to fit)"
+    folds = tuple(Fold(f"block {i + 1} of {len(blocks)} (samples {s}-{t - 1})", s, t, "block") for i, (s, t) in enumerate(blocks))
+    return folds, f"{labels[0]}: {how}, each held out once"
