@@ -1,10 +1,10 @@
 """The compensator document: a versioned JSON file holding a fitted model and its inverse.
 
-Schema ``dhcvt.hysteresis-compensator``, versions 1 and 2 (every key required unless marked)::
+Schema ``dhcvt.hysteresis-compensator``, versions 1 to 3 (every key required unless marked)::
 
     {
       "schema": "dhcvt.hysteresis-compensator",
-      "schema_version": 1 | 2,
+      "schema_version": 1 | 2 | 3,
       "model":   {"type": "prandtl-ishlinskii" | "modified-prandtl-ishlinskii"      # version 1
                         | "generalized-prandtl-ishlinskii" | "krasnoselskii-pokrovskii",  # version 2
                   "parameters": {...}},             # the parameter class's to_dict()
@@ -15,15 +15,18 @@ Schema ``dhcvt.hysteresis-compensator``, versions 1 and 2 (every key required un
       "input":  {"name": "motor_angle_rad", "unit": "rad"},
       "output": {"name": "sphere_angle_rad", "unit": "rad"},
       "valid_input_range": [low, high],                        # input units
+      "initial_state": "settled",                # optional, version 3; absent means "virgin"
       "fit_metrics": {...} | null,                             # FitMetrics.to_dict()
       "provenance": {"sources": [{"path": str, "sha256": str}, ...],
                      "software": "dhcvt", "software_version": str,
                      "created_utc": "YYYY-MM-DDTHH:MM:SSZ", ...}   # extra keys kept
     }
 
-Version 2 only adds the two model types; a document is written with the lowest version that
-holds its model (a classical or modified PI document stays version 1, readable by older
-dhcvt), and a version-1 document naming a version-2 model type is rejected.
+Version 2 only adds the two model types; version 3 only adds ``initial_state``, the state every
+experiment starts from when the model is run (:mod:`hysteresis.experiments`; written only when
+it is not the virgin state). A document is written with the lowest version that holds it (a
+classical or modified PI document fitted from virgin states stays version 1, readable by older
+dhcvt), and a document naming a model type or key of a later version is rejected.
 
 Floats are written with Python's shortest round-trip repr, so a saved and reloaded model gives
 bit-identical outputs. :func:`load_compensator` rejects unknown schemas and versions, missing
@@ -37,7 +40,7 @@ import datetime as _dt
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,6 +48,7 @@ import numpy as np
 
 from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.errors import CompensatorFormatError, InvalidParameterError, NotInvertibleError
+from dhcvt.hysteresis.experiments import START_STATES, check_start_state, experiment_bounds, start_state
 from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InverseGeneralizedPI, InverseModel, InversePrandtlIshlinskii
 from dhcvt.hysteresis.metrics import FitMetrics
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state, parameters_from_dict
@@ -56,8 +60,10 @@ from .preisach_parameters import KPParameters
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "CompensatorDocument", "save_compensator", "load_compensator", "document_from_dict"]
 
 SCHEMA = "dhcvt.hysteresis-compensator"
-SCHEMA_VERSION = 2
-SUPPORTED_VERSIONS = (1, 2)
+SCHEMA_VERSION = 3
+SUPPORTED_VERSIONS = (1, 2, 3)
+#: lowest schema version that holds a non-virgin ``initial_state``
+_INITIAL_STATE_VERSION = 3
 #: lowest schema version that holds each model type
 _MODEL_VERSION = {
     PIParameters.model_type: 1,
@@ -94,6 +100,9 @@ class CompensatorDocument:
     fit_metrics : FitMetrics or None
     provenance : dict
         Sources with checksums, software version, creation time, extra keys.
+    initial_state : {'virgin', 'settled'}
+        The state every experiment starts from when the model is run
+        (:mod:`hysteresis.experiments`).
     """
 
     model: PIParameters | ModifiedPIParameters | GeneralizedPIParameters | KPParameters
@@ -105,16 +114,32 @@ class CompensatorDocument:
     valid_input_range: tuple[float, float]
     fit_metrics: FitMetrics | None
     provenance: dict[str, Any] = field(default_factory=dict)
+    initial_state: str = "virgin"
 
     def compensator(self, initial_input: float | None = None) -> Compensator:
         """Streaming compensator (output target → input command)."""
         return self.inverse.compensator(initial_input=initial_input)
 
-    def predict(self, u: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
-        """Forward model output for input ``u`` (virgin at ``u[0]`` unless ``initial_state``)."""
+    def predict(
+        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] = ()
+    ) -> np.ndarray:
+        """Forward model output for input ``u``.
+
+        Every experiment (the first, and one more at each of ``record_starts``) starts from
+        the document's ``initial_state`` at its first input; ``initial_state`` given (an
+        array of play outputs) replaces the first experiment's.
+        """
         u_arr = _as_signal(u, "u")
-        z = self.model.virgin_state(float(u_arr[0]) if u_arr.size else 0.0) if initial_state is None else as_state(self.model, initial_state)
-        return self.model.evaluate(u_arr, z)
+        if u_arr.size == 0:
+            return np.zeros(0)
+        parts = []
+        for a, e in experiment_bounds(u_arr.size, sorted(int(i) for i in record_starts)):
+            if a == 0 and initial_state is not None:
+                z = as_state(self.model, initial_state)
+            else:
+                z = start_state(self.model, u_arr[a:e], self.initial_state)
+            parts.append(self.model.evaluate(u_arr[a:e], z))
+        return np.concatenate(parts)
 
     def predict_inverse(self, targets: np.ndarray, initial_state: np.ndarray | None = None) -> np.ndarray:
         """Inverse (compensator) commands for ``targets``; see the inverse's ``predict``."""
@@ -126,9 +151,14 @@ class CompensatorDocument:
             inv = {"type": "analytic", "parameters": self.inverse.parameters.to_dict()}
         else:
             inv = {"type": "bracketing", "tolerance": self.inverse.tolerance}
+        version = _MODEL_VERSION[self.model.model_type]
+        extra: dict[str, Any] = {}
+        if self.initial_state != "virgin":
+            version = max(version, _INITIAL_STATE_VERSION)
+            extra["initial_state"] = self.initial_state
         return {
             "schema": SCHEMA,
-            "schema_version": _MODEL_VERSION[self.model.model_type],
+            "schema_version": version,
             "model": {"type": self.model.model_type, "parameters": self.model.to_dict()},
             "inverse": inv,
             "input": {"name": self.input_name, "unit": self.input_unit},
@@ -136,6 +166,7 @@ class CompensatorDocument:
             "valid_input_range": list(self.valid_input_range),
             "fit_metrics": None if self.fit_metrics is None else self.fit_metrics.to_dict(),
             "provenance": json.loads(json.dumps(self.provenance)),
+            **extra,
         }
 
 
@@ -167,6 +198,7 @@ def save_compensator(
     fit_metrics: FitMetrics | Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
     tolerance: float | None = None,
+    initial_state: str = "virgin",
 ) -> CompensatorDocument:
     """Write a fitted model and its inverse as a versioned JSON document.
 
@@ -192,6 +224,9 @@ def save_compensator(
     tolerance : float, optional
         Output tolerance of a bracketing inverse (output units); default
         1e-12 × output span.
+    initial_state : {'virgin', 'settled'}
+        The state every experiment starts from when the model is run, as it was fitted
+        (:mod:`hysteresis.experiments`).
 
     Returns
     -------
@@ -237,6 +272,7 @@ def save_compensator(
         valid_input_range=inverse.valid_input_range,
         fit_metrics=fit_metrics,  # type: ignore[arg-type]
         provenance=prov,
+        initial_state=check_start_state(initial_state, "initial_state"),
     )
     try:
         text = json.dumps(doc.to_dict(), indent=2, allow_nan=False)
@@ -379,6 +415,17 @@ def document_from_dict(data: Any, *, where: str = "<compensator>") -> Compensato
         _need(src, "sha256", str, where, f"provenance.sources[{i}]")
     _need(prov, "software_version", str, where, "provenance")
     _need(prov, "created_utc", str, where, "provenance")
+    initial_state = "virgin"
+    if "initial_state" in data:
+        initial_state = _need(data, "initial_state", str, where, "")
+        if version < _INITIAL_STATE_VERSION:
+            raise CompensatorFormatError(
+                f"{where}: key 'initial_state' needs schema_version >= {_INITIAL_STATE_VERSION}, the document says {version}"
+            )
+        if initial_state not in START_STATES:
+            raise CompensatorFormatError(
+                f"{where}: 'initial_state' {initial_state!r} unknown; expected one of {list(START_STATES)}"
+            )
     return CompensatorDocument(
         model=model,
         inverse=inverse,
@@ -389,4 +436,5 @@ def document_from_dict(data: Any, *, where: str = "<compensator>") -> Compensato
         valid_input_range=valid,
         fit_metrics=fm,
         provenance=json.loads(json.dumps(dict(prov))),
+        initial_state=initial_state,
     )

@@ -13,11 +13,13 @@ Continuous records (``sweep``, ``minor-loops``, ``ratio-test``) give one pair pe
 decimated to ``decimate_s``; ``staircase`` records give one static pair per settled level
 (:func:`ident.ratio.staircase_steady_states`). Records are independent: each starts from the model's virgin
 state (``record_starts``), as each run starts with the mechanism at rest where the plan's soft
-initialisation begins, and the ratio controller resets its compensator there too. The type and
-order of the model are chosen by :func:`hysteresis.select_model` on a held-out record: the last
-dataset given, unless ``holdout`` names one. Given a single dataset, the tail of its record
-(:data:`SINGLE_LOG_HOLDOUT_FRACTION` of the pairs, contiguous, predicted from the model state the
-fitted part left) is held out instead.
+initialisation begins, and the ratio controller resets its compensator there too (or from the
+state after a first cycle, ``initial_state='settled'``, :mod:`hysteresis.experiments`). The type
+and order of the model are chosen by :func:`hysteresis.select_model` by cross-validation: each
+dataset is an experiment, held out in turn (leave one experiment out); ``holdout`` holds out
+that one only. Given a single dataset, blocks of its record between reversals are held out in
+turn (blocks of levels for a short staircase, :mod:`hysteresis.folds`), or its tail when a
+``holdout_fraction`` is given.
 
 Logs without the plan's markers (imported ones) work the same way: the staircase levels are the
 steps of the motor reference found from the signal (:mod:`dhcvt.ident.segments`), and the ratio
@@ -61,7 +63,7 @@ __all__ = [
 CONTINUOUS_EXPERIMENTS = ("sweep", "minor-loops", "ratio-test")
 #: Experiments reduced to one static point per settled level.
 STEADY_EXPERIMENTS = ("staircase",)
-#: Fraction of a single dataset's pairs held out (its tail) for the model choice.
+#: Fraction of a single dataset's pairs held out (its tail) when a tail hold-out is asked for.
 SINGLE_LOG_HOLDOUT_FRACTION = 0.3
 
 
@@ -196,9 +198,7 @@ class HysteresisFitResult:
             "out": self.out_path,
             "holdout": self.holdout_source,
             "holdout_metrics": dict(self.holdout_metrics),
-            "selection": {"chosen": self.selection.results[self.selection.chosen].candidate.label,
-                          "reason": self.selection.reason,
-                          "candidates": [r.to_dict() for r in self.selection.results]},
+            "selection": self.selection.to_dict(),
             "records": [{"source": r.source, "experiment": r.experiment, "n_pairs": r.n_pairs} for r in self.records],
         }
 
@@ -235,14 +235,16 @@ def fit_hysteresis_datasets(
     check: str = "warn",
     figures: bool = True,
     rig: str | os.PathLike[str] | None = None,
-    holdout_fraction: float = SINGLE_LOG_HOLDOUT_FRACTION,
+    holdout_fraction: float | None = None,
+    initial_state: str = "virgin",
 ) -> HysteresisFitResult:
     """Fit motor angle ↦ sphere angle on rig datasets, choose the model on held-out data, save it.
 
     Parameters
     ----------
     paths : sequence of path-like
-        Dataset directories: two or more (one is held out), or one (its tail is held out).
+        Dataset directories, each an experiment: two or more (each held out in turn), or one
+        (blocks of it held out in turn).
     out : path-like
         Compensator document to write (:func:`hysteresis.save_compensator`); figures go next
         to it (``<stem>-loop.png``, ``<stem>-residuals.png``) unless ``figures`` is False.
@@ -253,13 +255,17 @@ def fit_hysteresis_datasets(
         Candidate numbers of play operators (default 8, 16, 32); for 'preisach', cells per
         axis of the Preisach grid.
     holdout : path-like, optional
-        The held-out dataset (one of ``paths``); default the last one.
+        Hold out this dataset only (one of ``paths``); default each in turn.
     check : {'raise', 'warn', 'ignore'}
         What to do when the data look unrepresentable by a rate-independent monotone model.
     rig : path-like, optional
         Partial rig file (ratio map, encoders); its keys win over the datasets' own.
-    holdout_fraction : float
-        Single dataset: the held-out tail fraction (default :data:`SINGLE_LOG_HOLDOUT_FRACTION`).
+    holdout_fraction : float, optional
+        Single dataset: hold out this tail fraction only (e.g.
+        :data:`SINGLE_LOG_HOLDOUT_FRACTION`) instead of cross-validating over blocks.
+    initial_state : {'virgin', 'settled'}
+        The state every dataset starts from (:mod:`hysteresis.experiments`); the document
+        records it, and ``dhcvt apply`` uses it.
 
     Returns
     -------
@@ -273,47 +279,53 @@ def fit_hysteresis_datasets(
     datasets = [apply_rig_description(read_dataset(p), description) for p in paths]
     records = [hysteresis_record(ds) for ds in datasets]
     cands = _candidates(model, n_operators)
+    names = [r.source for r in records]
     if len(records) == 1:
         if holdout is not None:
-            raise InvalidParameterError("holdout: with a single dataset its tail is held out; give two or more datasets to name one")
-        if not 0.0 < holdout_fraction < 1.0:
+            raise InvalidParameterError(
+                "holdout: with a single dataset blocks of it are held out; give two or more datasets to name one"
+            )
+        if holdout_fraction is not None and not 0.0 < holdout_fraction < 1.0:
             raise InvalidParameterError(f"holdout_fraction: expected a value in (0, 1), got {holdout_fraction!r}")
         rec = records[0]
-        n_hold = int(round(rec.n_pairs * holdout_fraction))
-        if rec.n_pairs - n_hold < 10 or n_hold < 10:
+        n_hold = None if holdout_fraction is None else int(round(rec.n_pairs * holdout_fraction))
+        if n_hold is not None and (rec.n_pairs - n_hold < 10 or n_hold < 10):
             raise IdentificationError(
-                f"{rec.source}: {rec.n_pairs} pairs ({rec.experiment}); a single-log fit holds out the last "
-                f"{holdout_fraction:g} of them and needs at least 10 on each side (more levels, or a second dataset)"
+                f"{rec.source}: {rec.n_pairs} pairs ({rec.experiment}); holding out the last {holdout_fraction:g} of "
+                "them leaves fewer than 10 on one side (leave --holdout-fraction out to cross-validate over blocks)"
             )
-        k = 0
         order = [0]
         u, y = rec.motor_angle_rad, rec.sphere_angle_rad
         starts: list[int] = []
-        selection = hysteresis.select_model(u, y, candidates=cands, n_holdout=n_hold, check=check)
-        holdout_desc = f"{rec.source} (last {holdout_fraction:g} of its {rec.n_pairs} pairs)"
     else:
-        if holdout is None:
-            k = len(records) - 1
-        else:
+        if holdout_fraction is not None:
+            raise InvalidParameterError("holdout_fraction: applies to a single dataset; with several, each is held out in turn")
+        order = list(range(len(records)))
+        n_hold = None
+        if holdout is not None:
             wanted = Path(holdout).resolve()
             matches = [i for i, ds in enumerate(datasets) if Path(ds.path).resolve() == wanted]
             if not matches:
                 raise InvalidParameterError(f"holdout: {os.fspath(holdout)} is not one of the datasets given")
-            k = matches[0]
-        order = [i for i in range(len(records)) if i != k] + [k]
+            order = [i for i in range(len(records)) if i != matches[0]] + [matches[0]]
+            n_hold = records[matches[0]].n_pairs
         u = np.concatenate([records[i].motor_angle_rad for i in order])
         y = np.concatenate([records[i].sphere_angle_rad for i in order])
-        lengths = [records[i].n_pairs for i in order]
-        starts = list(np.cumsum(lengths)[:-1])
-        n_hold = records[k].n_pairs
-        selection = hysteresis.select_model(
-            u, y, candidates=cands, n_holdout=n_hold, record_starts=starts, check=check,
-        )
-        holdout_desc = records[k].source
+        starts = [int(v) for v in np.cumsum([records[i].n_pairs for i in order])[:-1]]
+    selection = hysteresis.select_model(
+        u, y, candidates=cands, n_holdout=n_hold, record_starts=starts, check=check, start_state=initial_state,
+        experiment_names=[names[i] for i in order],
+    )
+    if n_hold is not None and len(records) > 1:
+        holdout_desc = names[order[-1]]
+    elif n_hold is not None:
+        holdout_desc = f"{names[0]} (last {holdout_fraction:g} of its {records[0].n_pairs} pairs)"
+    else:
+        holdout_desc = selection.scheme
     est = selection.model
-    n_fit = u.size - n_hold
-    # Held-out score of the chosen candidate as fitted *without* the held-out record (the final
-    # model is refitted on everything, so its own error there would flatter it).
+    # Cross-validated scores of the chosen candidate (each held-out part predicted by a model
+    # fitted without it; the final model is refitted on everything, so its own error there
+    # would flatter it).
     chosen = selection.results[selection.chosen]
     holdout_metrics = {
         "rmse_rad": chosen.holdout_rmse,
@@ -321,25 +333,23 @@ def fit_hysteresis_datasets(
         "rmse_percent_of_span": chosen.holdout_rmse_percent_of_span,
         "max_abs_error_percent_of_span": chosen.holdout_max_abs_error_percent_of_span,
         "fit_percent": chosen.holdout_fit_percent,
-        "n_pairs": n_hold,
+        "n_pairs": int(sum(f.n_samples for f in chosen.folds)),
     }
+    n_fit = u.size - (n_hold if n_hold is not None else int(selection.folds[-1].stop - selection.folds[-1].start))
     y_hat = est.predict(u, record_starts=starts)
-    selection_dict = {
-        "chosen": chosen.candidate.label,
-        "reason": selection.reason,
-        "candidates": [r.to_dict() for r in selection.results],
-    }
+    selection_dict = selection.to_dict()
     provenance = {
         "sources": [{"path": r.source, "sha256": r.data_sha256, "experiment": r.experiment} for r in records],
         "holdout": holdout_desc,
         "holdout_metrics": holdout_metrics,
+        "initial_state": initial_state,
         "selection": selection_dict,
         "rig": {"file": None if rig is None else os.fspath(rig),
                 "sources": {str(ds.path): ds.meta["rig"]["parameter_sources"] for ds in datasets}},
         "method": "motor encoder angle -> sphere angle from Δθ_load/Δθ_flywheel and inverse eq. 5.1",
     }
     doc = hysteresis.save_compensator(
-        out, est,
+        out, est, initial_state=initial_state,
         input_name="motor_angle_rad", input_unit="rad",
         output_name="sphere_angle_rad", output_unit="rad",
         provenance=provenance,

@@ -85,8 +85,8 @@ def _write(tmp_path, data, raw: str | None = None) -> Path:
 
 def test_loader_rejects_unknown_version(tmp_path):
     data = _doc(tmp_path)
-    data["schema_version"] = 3  # version 2 exists since the generalized PI and KP Preisach models
-    with pytest.raises(H.CompensatorFormatError, match="schema_version 3 not supported"):
+    data["schema_version"] = 4  # version 3 exists since the documents record the experiments' initial state
+    with pytest.raises(H.CompensatorFormatError, match="schema_version 4 not supported"):
         H.load_compensator(_write(tmp_path, data))
 
 
