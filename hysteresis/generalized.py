@@ -82,16 +82,20 @@ def _gpi_normal_equations(
             stop = min(start + chunk, e)
             F = _k._gpi_channel_matrix(x[start:stop], P, E, z)
             ys = yn[start:stop]
-            ws = np.ones(stop - start) if weight is None else weight[start:stop]
-            Fw = F * ws[:, None]
-            G[:m, :m] += F.T @ Fw
-            colsum = Fw.sum(axis=0)
+            if weight is not None:  # a weighted chunk: rows scaled by sqrt(w) keep AᵀA symmetric (one syrk)
+                ws = weight[start:stop]
+                F, ys = F * np.sqrt(ws)[:, None], ys * np.sqrt(ws)
+                ones = np.sqrt(ws)
+            else:
+                ones = np.ones(stop - start)
+            G[:m, :m] += F.T @ F
+            colsum = ones @ F
             G[:m, m] += colsum
             G[m, :m] += colsum
-            G[m, m] += float(ws.sum())
-            b[:m] += Fw.T @ ys
-            b[m] += float(ws @ ys)
-            yy += float(ys @ (ws * ys))
+            G[m, m] += float(ones @ ones)
+            b[:m] += F.T @ ys
+            b[m] += float(ones @ ys)
+            yy += float(ys @ ys)
     return G, b, yy
 
 

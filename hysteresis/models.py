@@ -93,21 +93,19 @@ def _normal_equations(
             stop = min(start + chunk, e)
             xs = x[start:stop]
             F = _k._channel_matrix(xs, Pn, z) if plain else _k._gchannel_matrix(xs, Pn, z)
-            ws = wts[start:stop]
-            if weight is not None:
-                keep = ws > 0
-                F, ws = F[keep], ws[keep]
-                ys = yn[start:stop][keep]
+            ys = yn[start:stop]
+            if weight is not None:  # rows scaled by sqrt(w): AᵀWA stays one symmetric product
+                sw = np.sqrt(wts[start:stop])
+                F, ys = F * sw[:, None], ys * sw
             else:
-                ys = yn[start:stop]
-            Fw = F * ws[:, None]
-            G[:m, :m] += F.T @ Fw
-            colsum = Fw.sum(axis=0)
+                sw = np.ones(stop - start)
+            G[:m, :m] += F.T @ F
+            colsum = sw @ F
             G[:m, m] += colsum
             G[m, :m] += colsum
-            G[m, m] += float(ws.sum())
-            b[:m] += Fw.T @ ys
-            b[m] += float(ws @ ys)
+            G[m, m] += float(sw @ sw)
+            b[:m] += F.T @ ys
+            b[m] += float(sw @ ys)
     return G, b, (centre, scale, y_mean, y_scale)
 
 

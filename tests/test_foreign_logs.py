@@ -122,7 +122,8 @@ def test_hysteresis_fit_from_one_staircase_log(staircase, tmp_path):
     assert main(["fit", "hysteresis", str(path), "--out", str(out), "--model", "pi"]) == 0
     doc = H.load_compensator(out)
     prov = json.loads(out.read_text())["provenance"]
-    assert "last 0.3" in prov["holdout"]
+    assert "blocks" in prov["holdout"]  # a single log: blocks of its levels held out in turn
+    assert len(prov["selection"]["held_out"]) >= 2
     assert prov["rig"]["sources"][str(path)]["ratio_map.planetary_constant"] == "dataset"
     # the model reproduces the foreign hysteresis at the settled steps (truth)
     ends = np.array([np.searchsorted(t, b - 0.2) for a, b in steps])

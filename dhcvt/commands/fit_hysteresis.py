@@ -3,11 +3,17 @@
 Two modes:
 
 * ``--csv FILE --input-col U --output-col Y --out COMP.json``: any table with an input and an
-  output column;
+  output column; with ``--experiment-col E``, the rows of each value of E are one experiment
+  (contiguous rows), run from its own initial state (``--initial-state``) with no memory
+  passed from one experiment to the next;
 * ``DATASET... --out COMP.json``: rig datasets (motor angle ↦ sphere angle), handed to
   :func:`ident.hysteresis_fit.fit_hysteresis_datasets` with ``model``, and when given
-  ``n_operators`` (as a one-element list), ``check``, ``holdout`` and ``rig``; a single
-  dataset holds out its tail (``--holdout-fraction``).
+  ``n_operators`` (as a one-element list), ``check``, ``holdout``, ``rig`` and
+  ``initial_state``; each dataset is an experiment.
+
+The model is chosen by cross-validation (:func:`hysteresis.select_model`): each experiment held
+out in turn when there are two or more, else blocks of the record between reversals (blocks of
+steps for a short staircase); ``--holdout-fraction`` holds out the tail only instead.
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import os
+
+from dhcvt.hysteresis.experiments import START_STATES
 
 COMMAND = ("fit", "hysteresis")
 HELP = "fit a hysteresis model (PI, modified/generalized PI, KP Preisach; CSV table or rig datasets) and write COMP.json"
@@ -45,7 +53,23 @@ def register(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--holdout-fraction", type=float, default=None,
-        help="held-out tail fraction: --csv with --model auto, or a single DATASET (library default: 0.3)"
+        help="hold out this tail fraction of a single record instead of cross-validating over blocks of it "
+        "(--csv without --experiment-col, or a single DATASET)"
+    )
+    parser.add_argument(
+        "--experiment-col", metavar="E", default=None,
+        help="--csv: column naming the experiment of each row (rows of one experiment contiguous); each experiment "
+        "starts from its own initial state, and the model choice leaves one experiment out at a time",
+    )
+    parser.add_argument(
+        "--initial-state", choices=START_STATES, default="virgin",
+        help="state every experiment starts from: 'virgin' (at rest at its first input, no memory) or 'settled' "
+        "(after a first cycle over the experiment's input range: up to its maximum, down to its minimum, back to "
+        "its first input); the document records it and 'dhcvt apply' uses it (default: virgin)",
+    )
+    parser.add_argument(
+        "--per-fold", action="store_true",
+        help="list the errors on each held-out experiment or block under each candidate",
     )
     parser.add_argument(
         "--check",
@@ -102,6 +126,31 @@ def read_columns(path: str, columns: list[str]) -> dict:
     return out
 
 
+def read_experiments(path: str, column: str, n_rows: int) -> tuple[list[int], list[str]]:
+    """Start rows of experiments 2, 3, ... and every experiment's name, from a label column of
+    a CSV file (rows of one experiment contiguous), with errors that name the file and column."""
+    import pandas as pd
+
+    from dhcvt.hysteresis.experiments import experiment_starts
+
+    table = pd.read_csv(path)
+    if column not in table.columns:
+        raise ValueError(f"{path}: experiment column {column!r} missing; expected one of {list(table.columns)}")
+    labels = table[column]
+    if len(labels) != n_rows:
+        raise ValueError(f"{path}: column {column!r} has {len(labels)} rows, expected {n_rows}")
+    missing = labels.isna().to_numpy().nonzero()[0]
+    if missing.size:
+        raise ValueError(f"{path}: column {column!r} has {missing.size} empty labels (first at row {int(missing[0])})")
+    text = labels.astype(str).to_numpy()
+    try:
+        starts = experiment_starts(text, where=f"{path}: column {column!r}")
+    except Exception as exc:
+        raise ValueError(str(exc)) from exc
+    names = [f"{column} = {text[i]}" for i in [0, *starts]]
+    return starts, names
+
+
 def _estimator_options(args: argparse.Namespace) -> dict:
     opts: dict = {} if args.check is None else {"check": args.check}
     if args.n_operators is not None:
@@ -113,10 +162,11 @@ def _estimator_options(args: argparse.Namespace) -> dict:
     return opts
 
 
-def print_selection(selection) -> None:
-    """The candidates' held-out RMS and max errors, chosen one marked."""
-    print("held-out errors of the candidates (* chosen):")
-    print(selection.table())
+def print_selection(selection, per_fold: bool = False) -> None:  # noqa: ANN001 - a ModelSelection
+    """The candidates' cross-validated RMS and max errors, chosen one marked."""
+    scheme = getattr(selection, "scheme", "")
+    print("held-out errors of the candidates (* chosen)" + (f", {scheme}:" if scheme else ":"))
+    print(selection.table(per_fold=per_fold))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -143,10 +193,13 @@ def run(args: argparse.Namespace) -> int:
             kwargs["rig"] = args.rig
         if args.holdout_fraction is not None:
             kwargs["holdout_fraction"] = args.holdout_fraction
+        if args.experiment_col is not None:
+            raise ValueError("--experiment-col applies to --csv; each DATASET is an experiment already")
+        kwargs["initial_state"] = args.initial_state
         result = fit_hysteresis_datasets(list(args.datasets), args.out, **kwargs)
         selection = getattr(result, "selection", None)
         if selection is not None and hasattr(selection, "table"):
-            print_selection(selection)
+            print_selection(selection, args.per_fold)
         reason = getattr(selection, "reason", None)
         if reason:
             print(f"model: {reason}")
@@ -158,6 +211,12 @@ def run(args: argparse.Namespace) -> int:
     from dhcvt import hysteresis
     cols = read_columns(args.csv, [args.input_col, args.output_col])
     u, y = cols[args.input_col], cols[args.output_col]
+    starts: list[int] = []
+    names = None
+    if args.experiment_col is not None:
+        starts, names = read_experiments(args.csv, args.experiment_col, u.size)
+        if starts and args.holdout_fraction is not None:
+            raise ValueError("--holdout-fraction applies to a single record; with --experiment-col each experiment is held out in turn")
     opts = _estimator_options(args)
     reason = None
     selection = None
@@ -172,10 +231,11 @@ def run(args: argparse.Namespace) -> int:
         check = {} if args.check is None else {"check": args.check}
         if args.holdout_fraction is not None:
             check["holdout_fraction"] = args.holdout_fraction
-        selection = hysteresis.select_model(u, y, candidates=cands, **check)
+        selection = hysteresis.select_model(u, y, candidates=cands, record_starts=starts, start_state=args.initial_state,
+                                            experiment_names=names, **check)
         model = selection.model
         reason = selection.reason
-        print_selection(selection)
+        print_selection(selection, args.per_fold)
     else:
         classes = {
             "pi": hysteresis.PrandtlIshlinskii,
@@ -183,19 +243,19 @@ def run(args: argparse.Namespace) -> int:
             "generalized-pi": hysteresis.GeneralizedPrandtlIshlinskii,
             "preisach": hysteresis.KrasnoselskiiPokrovskii,
         }
-        model = classes[args.model](**opts).fit(u, y)
+        model = classes[args.model](**opts).fit(u, y, record_starts=starts, start_state=args.initial_state)
     provenance = {
         "sources": [{"path": os.path.abspath(args.csv), "sha256": _sha256(args.csv)}],
         "columns": {"input": args.input_col, "output": args.output_col},
         "n_samples": int(u.size),
         "model_choice": reason or f"--model {args.model}",
+        "initial_state": args.initial_state,
     }
+    if args.experiment_col is not None:
+        provenance["columns"]["experiment"] = args.experiment_col
+        provenance["experiments"] = [{"name": n, "first_row": int(a)} for n, a in zip(names or [], [0, *starts], strict=True)]
     if selection is not None:
-        provenance["selection"] = {
-            "chosen": selection.results[selection.chosen].candidate.label,
-            "reason": selection.reason,
-            "candidates": [r.to_dict() for r in selection.results],
-        }
+        provenance["selection"] = selection.to_dict()
     doc = hysteresis.save_compensator(
         args.out,
         model,
@@ -204,6 +264,7 @@ def run(args: argparse.Namespace) -> int:
         output_name=args.output_col,
         output_unit=args.output_unit or _unit_of(args.output_col),
         provenance=provenance,
+        initial_state=args.initial_state,
     )
     m = doc.fit_metrics
     print(f"model: {doc.model.model_type}" + (f" ({reason})" if reason else ""))

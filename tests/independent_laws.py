@@ -1,0 +1,56 @@
+"""Hysteresis laws written for the tests, independent of the models fitted and of the simulator.
+
+Both are rate independent and start virgin (at rest, no memory) at their first input:
+
+* :func:`bouc_wen`: the Bouc-Wen law with exponent n = 1 written in the input instead of time
+  (Ismail, Ikhouane & Rodellar, "The hysteresis Bouc-Wen model, a survey", Arch. Comput.
+  Methods Eng. 16, 2009, eq. 3): :math:`dz = (A - (\\beta\\,\\mathrm{sgn}(du\\,z) + \\gamma)|z|)\\,du`,
+  :math:`y = \\alpha k u + (1 - \\alpha) k z + c (e^{u} - 1)`; it does not obey the Masing
+  rules (its loops at two amplitudes are not scaled copies), so no play-operator family
+  represents it exactly;
+* :func:`backlash_smooth`: a backlash of half-gap ``gap`` (a play) followed by a smooth
+  saturating element ``up`` or ``down`` times tanh on the two sides (asymmetric).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def bouc_wen(
+    u: np.ndarray, *, A: float = 1.0, beta: float = 0.15, gamma: float = 0.05, alpha: float = 0.5, k: float = 1.0,
+    exp_share: float = 0.0, substeps: int = 20,
+) -> np.ndarray:
+    """Rate-independent Bouc-Wen law (module docstring), integrated with ``substeps`` Euler
+    steps per input sample."""
+    u = np.asarray(u, dtype=float)
+    y = np.empty_like(u)
+    z = 0.0
+    prev = float(u[0])
+    for i, v in enumerate(u.tolist()):
+        du = (v - prev) / substeps
+        for _ in range(substeps):
+            z += (A - (beta * np.sign(du * z) + gamma) * abs(z)) * du
+        prev = v
+        y[i] = alpha * k * v + (1.0 - alpha) * k * z + exp_share * np.expm1(v)
+    return y
+
+
+def backlash_smooth(
+    u: np.ndarray, *, gap: float = 0.1, up: float = 1.0, down: float = 1.0, scale: float = 0.8
+) -> np.ndarray:
+    """Backlash (play of half-gap ``gap``, starting centred on the first input) followed by
+    ``up * tanh(b / scale)`` for b > 0 and ``down * tanh(b / scale)`` for b <= 0."""
+    u = np.asarray(u, dtype=float)
+    z = float(u[0])
+    b = np.empty_like(u)
+    for i, v in enumerate(u.tolist()):
+        z = max(v - gap, min(v + gap, z))
+        b[i] = z
+    return np.where(b > 0, up * np.tanh(b / scale), down * np.tanh(b / scale))
+
+
+def cycles(amplitude: float, n_cycles: int = 2, n_per_cycle: int = 200, centre: float = 0.0) -> np.ndarray:
+    """From rest at ``centre``: ``n_cycles`` sine cycles of ``amplitude`` about it."""
+    t = np.linspace(0.0, n_cycles, n_cycles * n_per_cycle + 1)
+    return centre + amplitude * np.sin(2.0 * np.pi * t)

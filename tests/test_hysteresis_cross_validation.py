@@ -1,0 +1,221 @@
+"""Experiments as units and model choice by cross-validation, on laws written for the tests.
+
+The laws (:mod:`independent_laws`: a rate-independent Bouc-Wen law, a backlash followed by an
+asymmetric smooth element) are not play-operator models and not the simulator's mechanism; the
+models are fitted on data with measurement noise and checked against the noise-free law.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import independent_laws as L
+from dhcvt import hysteresis as H
+from dhcvt.cli import main
+from dhcvt.hysteresis.experiments import experiment_starts, start_state
+from dhcvt.hysteresis.folds import record_folds, reversal_indices
+
+AMPLITUDES = (0.3, 0.55, 0.8, 1.05, 1.3)
+
+
+def _noisy(y: np.ndarray, seed: int, share: float = 1e-3) -> np.ndarray:
+    return y + np.random.default_rng(seed).normal(0.0, share * float(np.ptp(y)), y.size)
+
+
+def test_experiment_rows_must_be_contiguous():
+    assert experiment_starts(["a", "a", "b", "b", "b", "c"]) == [2, 5]
+    with pytest.raises(H.InvalidParameterError, match="'a' appears again at row 3"):
+        experiment_starts(["a", "a", "b", "a"], where="t.csv: column 'run'")
+
+
+def test_settled_state_is_the_state_after_a_first_cycle():
+    """The three turning points give the state a dense first cycle leaves (rate independence)."""
+    params = H.PIParameters((0.0, 0.1, 0.3, 0.6), (0.5, 0.3, 0.2, 0.1), offset=0.2)
+    u = 0.2 + 0.7 * np.sin(np.linspace(0.0, 3.0, 200))
+    dense = np.concatenate([np.linspace(u[0], u.max(), 300), np.linspace(u.max(), u.min(), 300),
+                            np.linspace(u.min(), u[0], 300)])
+    z = params.virgin_state(u[0])
+    params.evaluate(dense, z)
+    np.testing.assert_allclose(start_state(params, u, "settled"), z, atol=1e-12)
+    assert not np.allclose(z, params.virgin_state(u[0]))  # the cycle left memory
+    with pytest.raises(H.InvalidParameterError, match="start_state"):
+        start_state(params, u, "warm")
+
+
+def test_blocks_between_reversals_hold_out_minor_loops():
+    """A major loop then minor loops: the blocks cover the record once, and the minor loops
+    are held out in a block of their own, not only the tail."""
+    major = L.cycles(1.0, n_cycles=1)
+    minor = np.concatenate([L.cycles(0.25, n_cycles=3, centre=c)[1:] for c in (0.4, -0.3)])
+    u = np.concatenate([major, minor])
+    rev = reversal_indices(u)
+    assert rev.size >= 10
+    folds, how = record_folds(u)
+    assert "between reversals" in how
+    covered = np.concatenate([np.arange(f.start, f.stop) for f in folds])
+    np.testing.assert_array_equal(covered, np.arange(u.size))
+    minor_blocks = [f for f in folds if f.start >= major.size - 1]
+    assert len(minor_blocks) >= 2  # the minor loops are held out in more than one block
+    # a record with few reversals (a staircase: one settled point per step) gets blocks of steps
+    stairs = np.concatenate([np.linspace(-1, 1, 13), np.linspace(1, -1, 13)[1:], [0.0]])
+    folds, how = record_folds(stairs)
+    assert "blocks of samples" in how and len(folds) == 5
+
+
+def test_a_26_step_staircase_is_cross_validated_over_blocks_of_steps():
+    levels = np.concatenate([np.linspace(-1.0, 1.0, 13), np.linspace(0.85, -0.9, 13)])
+    assert levels.size == 26
+    y = _noisy(L.backlash_smooth(levels, gap=0.1), 1, share=2e-4)
+    sel = H.select_model(levels, y, check="ignore")
+    assert "blocks of samples" in sel.scheme and len(sel.folds) == 5
+    assert sum(f.n_samples for f in sel.results[0].folds) == 26
+    assert np.isfinite(sel.results[sel.chosen].holdout_rmse)
+
+
+def _amplitude_study(law, seed: int) -> tuple[H.ModelSelection, list[np.ndarray], list[np.ndarray]]:
+    us = [L.cycles(a) for a in AMPLITUDES]
+    ys = [law(u) for u in us]
+    u = np.concatenate([us[0], us[-1]])
+    y = np.concatenate([_noisy(ys[0], seed), _noisy(ys[-1], seed + 1)])
+    sel = H.select_model(u, y, record_starts=[us[0].size], check="ignore", experiment_names=["smallest", "largest"])
+    return sel, us, ys
+
+
+def _errors_percent(model, us, ys) -> np.ndarray:
+    """RMS and max error (% of each loop's span) on the three amplitudes between."""
+    out = []
+    for u, y in zip(us[1:-1], ys[1:-1], strict=True):
+        e = model.predict(u) - y
+        out.append((100 * np.sqrt(np.mean(e**2)) / np.ptp(y), 100 * np.max(np.abs(e)) / np.ptp(y)))
+    return np.array(out)
+
+
+LAWS = {
+    "bouc-wen": lambda u: L.bouc_wen(u),
+    "bouc-wen, asymmetric": lambda u: L.bouc_wen(u, exp_share=0.3),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(LAWS))
+def test_loops_between_the_amplitudes_seen_are_predicted(name):
+    sel, us, ys = _amplitude_study(LAWS[name], seed=3)
+    # fitted on the largest, the smallest is predicted; the other way round extrapolates
+    decides = {f.label: f.decides for f in sel.results[0].folds}
+    assert decides == {"smallest": True, "largest": False}
+    err = _errors_percent(sel.model, us, ys)
+    assert np.all(err[:, 0] <= 2.0) and np.all(err[:, 1] <= 4.0), (sel.reason, err)
+    # two loops reverse at four levels: a Preisach density is not determined, and says so
+    kp = [r for r in sel.results if r.candidate.kind == "preisach"]
+    assert kp and all("reversal curves" in r.undetermined for r in kp)
+    assert sel.results[sel.chosen].candidate.kind != "preisach"
+    assert "not ranked" in sel.table()
+
+
+@pytest.mark.slow
+def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records():
+    """Fit on one major loop with reversals (cross-validated over blocks between reversals),
+    score every candidate on minor loops of later records of the same law."""
+    law = LAWS["bouc-wen, asymmetric"]
+    major = np.concatenate([L.cycles(1.2, n_cycles=2), L.cycles(0.5, n_cycles=1, centre=0.2)[1:] + 0.0])
+    y = _noisy(law(major), 5)
+    sel = H.select_model(major, y, check="ignore")
+    assert "between reversals" in sel.scheme
+    later = [np.concatenate([[0.0], L.cycles(0.3, n_cycles=3, centre=c)]) for c in (0.5, -0.4, 0.0)]
+    worst = []
+    for r in sel.results:
+        est = r.candidate.build()
+        est.set_check("ignore")
+        est.fit(major, y)
+        worst.append(max(float(np.max(np.abs(est.predict(u) - law(u)))) for u in later))
+    assert worst[sel.chosen] <= 1.1 * min(worst), (sel.results[sel.chosen].candidate.label, worst)
+
+
+def test_asymmetric_loops_with_offsets_fit_without_an_offset_column():
+    """Output not zero at zero input after the first cycle, span three times larger on the
+    positive side: the asymmetric generalized PI and the modified PI fit it as it is."""
+    u = np.concatenate([L.cycles(1.0, n_cycles=3)])
+    y_true = L.backlash_smooth(u, gap=0.15, up=1.0, down=0.3) + 0.4
+    assert abs(y_true[np.argmin(np.abs(u[300:] - 0.0)) + 300] - 0.4) > 0.02  # an offset at zero input
+    assert np.max(y_true) - 0.4 > 2.5 * (0.4 - np.min(y_true))
+    y = _noisy(y_true, 7)
+    for est in (H.GeneralizedPrandtlIshlinskii(n_operators=12, asymmetric=True, check="ignore"),
+                H.ModifiedPrandtlIshlinskii(n_operators=8, n_knots=5, check="ignore")):
+        est.fit(u, y)
+        e = est.predict(u) - y_true
+        assert 100 * np.sqrt(np.mean(e**2)) / np.ptp(y_true) < 2.0, type(est).__name__
+
+
+# -- the command line: --experiment-col round trip ------------------------------------------
+
+def _experiments_table(path, order=(0, 1, 2)):
+    law = LAWS["bouc-wen, asymmetric"]
+    parts = []
+    for k in order:
+        u = L.cycles((0.5, 1.0, 0.75)[k], n_cycles=2, n_per_cycle=60, centre=(0.0, 0.1, -0.1)[k])
+        parts.append(pd.DataFrame({"run": f"run-{k}", "drive_V": u, "position_um": _noisy(law(u), 11 + k)}))
+    table = pd.concat(parts, ignore_index=True)
+    table.to_csv(path, index=False)
+    return table
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("experiments")
+    _experiments_table(tmp / "runs.csv")
+    out = tmp / "comp.json"
+    assert main(["fit", "hysteresis", "--csv", str(tmp / "runs.csv"), "--input-col", "drive_V", "--output-col",
+                 "position_um", "--experiment-col", "run", "--n-operators", "8", "--per-fold", "--out", str(out)]) == 0
+    return tmp, out
+
+
+def test_cli_leaves_one_experiment_out_and_records_it(fitted):
+    tmp, out = fitted
+    prov = json.loads(out.read_text())["provenance"]
+    assert prov["selection"]["cross_validation"].startswith("leave one experiment out (3")
+    assert [f["label"] for f in prov["selection"]["held_out"]] == ["run = run-0", "run = run-1", "run = run-2"]
+    assert all(len(c["folds"]) == 3 for c in prov["selection"]["candidates"])
+    assert [e["first_row"] for e in prov["experiments"]] == [0, 121, 242]
+
+
+@settings(max_examples=6, deadline=None)
+@given(st.permutations([0, 1, 2]))
+def test_apply_restarts_each_experiment_so_permuting_experiments_permutes_outputs(fitted, order):
+    tmp, comp = fitted
+    base = pd.read_csv(tmp / "runs.csv")
+    doc = H.load_compensator(comp)
+    path = tmp / f"perm-{''.join(map(str, order))}.csv"
+    pd.concat([base[base["run"] == f"run-{k}"] for k in order], ignore_index=True).to_csv(path, index=False)
+    out = tmp / f"out-{''.join(map(str, order))}.csv"
+    assert main(["apply", str(comp), "--csv", str(path), "--input-col", "drive_V", "--experiment-col", "run",
+                 "--out", str(out)]) == 0
+    got = pd.read_csv(out)
+    for k in range(3):
+        rows = got[got["run"] == f"run-{k}"]
+        alone = doc.predict(rows["drive_V"].to_numpy())  # the experiment from its own initial state
+        np.testing.assert_array_equal(rows["position_um_model"].to_numpy(), alone)
+
+
+def test_settled_initial_state_round_trip_and_c_export(fitted, tmp_path):
+    tmp, _ = fitted
+    out = tmp_path / "settled.json"
+    assert main(["fit", "hysteresis", "--csv", str(tmp / "runs.csv"), "--input-col", "drive_V", "--output-col",
+                 "position_um", "--experiment-col", "run", "--model", "pi", "--n-operators", "8",
+                 "--initial-state", "settled", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["schema_version"] == 3 and data["initial_state"] == "settled"
+    doc = H.load_compensator(out)
+    u = pd.read_csv(tmp / "runs.csv")["drive_V"].to_numpy()[:121]
+    z = start_state(doc.model, u, "settled")
+    np.testing.assert_array_equal(doc.predict(u), doc.model.evaluate(u, z))
+    data["schema_version"] = 2
+    (tmp_path / "old.json").write_text(json.dumps(data))
+    with pytest.raises(H.CompensatorFormatError, match="initial_state.*schema_version >= 3"):
+        H.load_compensator(tmp_path / "old.json")
+    assert main(["export", str(out), "--c", str(tmp_path / "c")]) == 0
