@@ -156,7 +156,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
         asymmetric: bool = False,
         max_threshold: float | None = None,
         min_slope: float | None = None,
-        max_search_samples: int = 5000,
+        max_search_samples: int = 2500,
         check: str = "raise",
         ridge: float = 1e-12,
     ) -> None:

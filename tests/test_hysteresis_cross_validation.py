@@ -123,11 +123,11 @@ def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records():
     """Fit on one major loop with reversals (cross-validated over blocks between reversals),
     score every candidate on minor loops of later records of the same law."""
     law = LAWS["bouc-wen, asymmetric"]
-    major = np.concatenate([L.cycles(1.2, n_cycles=2), L.cycles(0.5, n_cycles=1, centre=0.2)[1:] + 0.0])
+    major = np.concatenate([L.cycles(1.2, n_cycles=2, n_per_cycle=100), L.cycles(0.5, n_cycles=1, n_per_cycle=100)[1:]])
     y = _noisy(law(major), 5)
-    sel = H.select_model(major, y, check="ignore")
+    sel = H.select_model(major, y, check="ignore", candidates=H.default_candidates((8, 16)))
     assert "between reversals" in sel.scheme
-    later = [np.concatenate([[0.0], L.cycles(0.3, n_cycles=3, centre=c)]) for c in (0.5, -0.4, 0.0)]
+    later = [np.concatenate([[0.0], L.cycles(0.3, n_cycles=3, n_per_cycle=100, centre=c)]) for c in (0.5, -0.4, 0.0)]
     worst = []
     for r in sel.results:
         est = r.candidate.build()

@@ -235,7 +235,7 @@ def inertia_table(doc: Mapping[str, Any], assumed: Mapping[str, float] | None = 
 #: Known per-candidate scores: key → (column label, True if in the model's output unit).
 KNOWN_SCORES: dict[str, tuple[str, bool]] = {
     "train_rmse": ("fit RMS", True),
-    "holdout_rmse": ("held-out RMS", True),
+    "holdout_rmse": ("held-out RMS", True),  # cross-validated: each part predicted by a fit without it
     "holdout_max_abs_error": ("held-out max error", True),
     "holdout_fit_percent": ("held-out fit, %", False),
     "holdout_rmse_percent_of_span": ("held-out RMS, % of span", False),
@@ -308,10 +308,16 @@ def model_choice_table(selection: Mapping[str, Any], *, output_unit: str = "rad"
         for k in scores:
             in_output_unit = _score_label(k)[1]
             value = c.get(k)
+            if c.get("undetermined"):  # shown, not ranked: the data cannot determine this family
+                row.append("not determined")
+                continue
             row.append(format_value(value, 1e3 if (in_output_unit and in_mrad) else 1.0) if value is not None else "–")
         rows.append(tuple(row))
     reason = str(selection.get("reason", "")).strip()
     if reason and not reason.endswith("."):
         reason += "."
-    notes = (f"Why: {reason}",) if reason else ()
-    return Table(tuple(header), tuple(rows), marked=marked, notes=notes)
+    notes = [f"Why: {reason}"] if reason else []
+    if selection.get("cross_validation"):
+        notes.append(f"Held out: {selection['cross_validation']}.")
+    notes += [f"{c.get('label')}: not ranked, {c['undetermined']}." for c in candidates if c.get("undetermined")]
+    return Table(tuple(header), tuple(rows), marked=marked, notes=tuple(notes))
