@@ -51,7 +51,8 @@ def test_fit_matches_the_true_sphere_angle_on_a_held_out_sweep(records, tmp_path
     ml, sweep = records
     out = tmp_path / "comp.json"
     result = fit_hysteresis_datasets([ml, sweep], out)
-    assert result.holdout_source == str(sweep)
+    assert result.holdout_source.startswith("leave one experiment out (2 experiments)")
+    assert [f["label"] for f in result.to_dict()["selection"]["held_out"]] == [str(ml), str(sweep)]
     doc = load_compensator(out)
     ds = read_dataset(sweep)
     motor = counts_to_angle_rad(ds.data["motor_counts"].to_numpy(), ds.counts_per_rev("motor"), ds.counter_bits("motor"))
@@ -90,7 +91,7 @@ def test_bad_inputs_are_named(records, sim_dataset, tmp_path):
     ml, sweep = records
     with pytest.raises(InvalidParameterError, match="no dataset"):
         fit_hysteresis_datasets([], tmp_path / "c.json")
-    with pytest.raises(InvalidParameterError, match="single dataset its tail is held out"):
+    with pytest.raises(InvalidParameterError, match="single dataset blocks of it are held out"):
         fit_hysteresis_datasets([ml], tmp_path / "c.json", holdout=ml)
     with pytest.raises(InvalidParameterError, match="holdout"):
         fit_hysteresis_datasets([ml, sweep], tmp_path / "c.json", holdout=tmp_path)
@@ -105,6 +106,6 @@ def test_cli_fits_datasets(records, tmp_path, capsys):
     assert main(["fit", "hysteresis", str(ml), str(sweep), "--out", str(out), "--model", "pi",
                  "--n-operators", "16"]) == 0
     doc = load_compensator(out)
-    assert doc.provenance["holdout"] == str(sweep)
+    assert doc.provenance["holdout"].startswith("leave one experiment out")
     assert type(doc.model).__name__ == "PIParameters"
     assert json.loads(out.read_text())["provenance"]["selection"]["chosen"].startswith("pi(n_operators=16")

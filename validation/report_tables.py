@@ -303,14 +303,12 @@ def model_choice_table(selection: Mapping[str, Any], *, output_unit: str = "rad"
         is_chosen = c.get("label") == chosen_label
         if is_chosen and marked is None:
             marked = i
-        row = ["chosen" if is_chosen else "", str(c.get("kind", c.get("label", ""))), _options_text(c.get("options")),
+        kind = str(c.get("kind", c.get("label", ""))) + (" (not ranked)" if c.get("undetermined") else "")
+        row = ["chosen" if is_chosen else "", kind, _options_text(c.get("options")),
                format_value(c.get("n_parameters"))]
         for k in scores:
             in_output_unit = _score_label(k)[1]
             value = c.get(k)
-            if c.get("undetermined"):  # shown, not ranked: the data cannot determine this family
-                row.append("not determined")
-                continue
             row.append(format_value(value, 1e3 if (in_output_unit and in_mrad) else 1.0) if value is not None else "–")
         rows.append(tuple(row))
     reason = str(selection.get("reason", "")).strip()
