@@ -11,6 +11,7 @@ Main names::
     model = KrasnoselskiiPokrovskii(n_levels=24).fit(u, y)                     # discrete Preisach
     inverse = model.inverse()                 # immutable; analytic (PI, symmetric GPI) or bracketing
     comp = inverse.compensator()              # comp.step(target) -> command, comp.clamped
+    sel = select_model(u, y, record_starts=[n1, n2])   # cross-validated over the experiments
     save_compensator(path, model, input_name=..., input_unit=..., output_name=..., output_unit=...)
     doc = load_compensator(path); doc.compensator()
 """
@@ -55,7 +56,7 @@ from .generalized import GeneralizedPrandtlIshlinskii
 from .generalized_parameters import GeneralizedPIParameters
 from .preisach import KrasnoselskiiPokrovskii
 from .preisach_parameters import KPParameters
-from dhcvt.hysteresis.selection import Candidate, CandidateResult, ModelSelection, default_candidates, select_model
+from dhcvt.hysteresis.selection import Candidate, CandidateResult, FoldScore, ModelSelection, default_candidates, select_model
 
 __all__ = [
     "SCHEMA",
@@ -70,6 +71,7 @@ __all__ = [
     "Envelope",
     "Finding",
     "FitMetrics",
+    "FoldScore",
     "GeneralizedPIParameters",
     "GeneralizedPrandtlIshlinskii",
     "HysteresisDataWarning",

@@ -195,7 +195,8 @@ def run(args: argparse.Namespace) -> int:
             kwargs["holdout_fraction"] = args.holdout_fraction
         if args.experiment_col is not None:
             raise ValueError("--experiment-col applies to --csv; each DATASET is an experiment already")
-        kwargs["initial_state"] = args.initial_state
+        if args.initial_state != "virgin":
+            kwargs["initial_state"] = args.initial_state
         result = fit_hysteresis_datasets(list(args.datasets), args.out, **kwargs)
         selection = getattr(result, "selection", None)
         if selection is not None and hasattr(selection, "table"):
