@@ -8,8 +8,14 @@ Both are rate independent and start virgin (at rest, no memory) at their first i
   :math:`y = \\alpha k u + (1 - \\alpha) k z + c (e^{u} - 1)`; it does not obey the Masing
   rules (its loops at two amplitudes are not scaled copies), so no play-operator family
   represents it exactly;
+* :func:`bouc_wen_read_backwards`: the same law driven by a displacement ``x`` and read from
+  its output ``f`` to ``x`` (the position a Bouc-Wen force law reaches for a given force):
+  wide loops whose slope is low after a reversal and grows, like a backlash;
 * :func:`backlash_smooth`: a backlash of half-gap ``gap`` (a play) followed by a smooth
   saturating element ``up`` or ``down`` times tanh on the two sides (asymmetric).
+
+With the default parameters :func:`bouc_wen` read forwards has thin loops (its memory term
+saturates far beyond the inputs used) around a curved static part: nearly a static law.
 """
 
 from __future__ import annotations
@@ -34,6 +40,13 @@ def bouc_wen(
         prev = v
         y[i] = alpha * k * v + (1.0 - alpha) * k * z + exp_share * np.expm1(v)
     return y
+
+
+def bouc_wen_read_backwards(x: np.ndarray, *, exp_share: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(input, output) = (Bouc-Wen output for displacement ``x``, ``x``) with wide loops:
+    beta = 0.5, gamma = 0.1, alpha = 0.3 and ``exp_share`` of an exponential static part."""
+    x = np.asarray(x, dtype=float)
+    return bouc_wen(x, beta=0.5, gamma=0.1, alpha=0.3, exp_share=exp_share), x
 
 
 def backlash_smooth(
