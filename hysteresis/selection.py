@@ -140,6 +140,11 @@ class CandidateResult:
     undetermined: str = ""
 
     def to_dict(self) -> dict[str, Any]:
+        """As JSON: scores that were not computed (an undetermined candidate) are None."""
+        out = self._dict()
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+
+    def _dict(self) -> dict[str, Any]:
         return {
             "label": self.candidate.label,
             "kind": self.candidate.kind,
@@ -286,9 +291,23 @@ def _choose(results: Sequence[CandidateResult], parsimony: float, max_error_pars
     return chosen, ref
 
 
-def _undetermined(c: Candidate, u: np.ndarray, bounds: Sequence[tuple[int, int]]) -> str:
-    """Why the data cannot determine candidate ``c``, or ``""``: a KP density of N levels
-    needs input reversals at most of its N levels (first-order reversal curves)."""
+def _count_parameters(c: Candidate, u: np.ndarray) -> int:
+    """Free parameters of candidate ``c`` on input ``u``, from its structure (no fit)."""
+    est = c.build()
+    if isinstance(est, GeneralizedPrandtlIshlinskii):
+        shape = 0 if est.envelope == "affine" else 2
+        return int(est.n_operators) + 1 + shape + ((4 if shape else 2) if est.asymmetric else 0)
+    template = est._structure(u)
+    return int(getattr(template, "n_free_parameters", template.channels().shape[1] + 1))
+
+
+def _undetermined(c: Candidate, u: np.ndarray, bounds: Sequence[tuple[int, int]], n_fitted: int) -> str:
+    """Why the data cannot determine candidate ``c``, or ``""``: more free parameters than the
+    fewest samples a fold fits; or a KP density of N levels without input reversals at most of
+    its N levels (first-order reversal curves)."""
+    n_par = _count_parameters(c, u)
+    if n_par > n_fitted:
+        return f"{n_par} parameters, and a fold fits only {n_fitted} samples"
     if c.kind != "preisach":
         return ""
     n_levels = int(dict(c.options).get("n_levels", 24))
@@ -440,7 +459,13 @@ def select_model(
     if not cands:
         raise InvalidParameterError("candidates: expected at least one candidate")
     results = []
+    n_fitted = min(u_arr.size - (f.stop - f.start) for f in folds)
+    nan = float("nan")
     for c in cands:
+        why = _undetermined(c, u_arr, bounds, n_fitted)
+        if why.endswith(" samples"):  # not fitted at all: more unknowns than equations in a fold
+            results.append(CandidateResult(c, _count_parameters(c, u_arr), nan, nan, nan, nan, nan, nan, undetermined=why))
+            continue
         scores, preds, train_rmse, t_total, n_par = [], [], [], 0.0, 0
         for fold in folds:
             score, y_hat, est, t_fit = _score_fold(c, fold, u_arr, y_arr, bounds, start_state)
@@ -459,8 +484,13 @@ def select_model(
         results.append(
             CandidateResult(
                 c, n_par, float(np.sqrt(np.mean(np.square(train_rmse)))), rmse, max_err, fit_pct, rmse_pct, max_pct,
-                t_total / len(folds), tuple(scores), _undetermined(c, u_arr, bounds),
+                t_total / len(folds), tuple(scores), why,
             )
+        )
+    if all(r.undetermined for r in results):
+        raise InvalidParameterError(
+            f"record of {u_arr.size} samples ({scheme}): no candidate is determined by the data; "
+            + "; ".join(f"{r.candidate.label}: {r.undetermined}" for r in results)
         )
     chosen, ref = _choose(results, parsimony, max_error_parsimony)
     r = results[chosen]

@@ -286,3 +286,22 @@ def test_spin_down_without_drive_torque_column_finds_coasts_by_deceleration(tmp_
     assert [s["kind"] for s in doc["segments"][str(path)]] == ["spin-up", "coast", "spin-up", "coast"]
     assert abs(doc["input"]["coulomb_torque_Nm"] / F.FC_IN - 1) < 0.02
     assert abs(doc["input"]["viscous_Nm_s_per_rad"] / F.FV_IN - 1) < 0.02
+
+
+@pytest.mark.slow
+def test_a_26_step_imported_staircase_fits_with_default_options(tmp_path):
+    """A short staircase log (one settled point per step) fits without --holdout-fraction: the
+    model choice cross-validates over blocks of steps."""
+    levels = list(np.arange(-1.5, 1.501, 0.25)) + list(np.arange(1.25, -1.751, -0.25))[:13]
+    assert len(levels) == 26
+    hold_s, spin = 1.0, 2.0
+    t = np.arange(0.0, spin + hold_s * len(levels), F.DT_S)
+    k = np.clip(((t - spin) // hold_s).astype(int), 0, len(levels) - 1)
+    ref = F.motor_ref_for_ratio(np.where(t < spin, 0.0, np.asarray(levels)[k]))
+    path = _import(tmp_path, "stairs26", "staircase", t, ref, F.simulate(t, ref, speed_target=30.0), 9)
+    out = tmp_path / "comp.json"
+    assert main(["fit", "hysteresis", str(path), "--out", str(out)]) == 0
+    prov = json.loads(out.read_text())["provenance"]
+    assert "blocks of samples" in prov["holdout"] and len(prov["selection"]["held_out"]) == 5
+    assert sum(f["n_samples"] for f in prov["selection"]["held_out"]) == 26
+    H.load_compensator(out)
