@@ -18,24 +18,33 @@ smallest; a smaller model is preferred only when both its errors are within tole
 reference's. A candidate the data cannot determine is shown, not ranked: a Preisach density
 needs first-order reversal curves, i.e. input reversals at most levels of its grid
 (Mayergoyz 1991, ch. 1; Tan, Venkataraman & Krishnaprasad 2001); with reversals at fewer than
-half of its levels the KP family is reported as undetermined.
+half of its levels the KP family is reported as undetermined. A candidate with more free
+parameters than the samples a fold fits (a short staircase) is reported so, and not fitted.
 
-What each family can and cannot predict, from the studies in the tests (independent laws
-written there: a rate-independent Bouc-Wen law, and backlash in series with a smooth
-asymmetric saturating element; loops at five amplitudes, fitted on the smallest and the
-largest, the three between predicted):
+What each family can and cannot predict, measured with the laws of the tests (fitted
+on the smallest and the largest of five loop amplitudes, the three between predicted; worst
+RMS / max error of the three, % of each loop's span; default candidates with 8 and 16
+operators):
 
-* classical PI: a single odd-symmetric loop shape, the Masing rule; predicts loops of other
-  amplitudes of a Masing-like law from one major loop (its initial loading curve fixes every
-  weight), but not an asymmetric law nor an output offset that changes with the amplitude;
-* modified PI (monotone input function + input-dependent stop density): asymmetric loops and
-  offsets, loop width varying along the input; with few density knots it interpolates between
-  amplitudes, with many it needs reversals at the input levels of each knot;
-* generalized PI (tanh envelopes, optionally asymmetric): saturating loops whose width shrinks
-  at the ends; the asymmetric form fits a loop whose span is several times larger on one side;
-  its few envelope parameters make it the most robust between amplitudes;
-* KP Preisach: any wiping-out, congruent-minor-loop law, but only where the data hold reversal
-  curves; fitted on two amplitudes it has no information on the cells between them.
+* a Bouc-Wen law read from its output back to its input (wide loops, slope low after a
+  reversal and growing, not Masing): classical PI 4.8 / 8.4, modified PI 7.8 / 17,
+  generalized PI 2.8 / 5.6, KP Preisach (16 levels, undetermined: it is shown, not ranked)
+  3.7 / 8.9; with an asymmetric exponential part: PI 6.4 / 11, modified PI 4.4 / 9.5,
+  generalized PI 2.3 / 4.6 (the choice), KP 1.3 / 3.1. None reaches 2 % / 4 % on these
+  wide non-Masing loops; the choice, made on the one fold that does not extrapolate (fitted
+  on the largest loop, predicting the smallest), is within 30 % of the best on the asymmetric
+  law but not on the symmetric one (it takes the PI);
+* a Bouc-Wen law read forwards has a stop-like branch (slope high after a reversal, then
+  falling), which plays with non-negative weights cannot make: the PI families fit it with
+  zero play weights, a static curve, and win only where its loops are thin;
+* classical PI: one odd-symmetric loop shape (the Masing rule); every weight follows from
+  the branch after one reversal, so loops of other amplitudes follow only for a Masing law;
+* modified PI: asymmetric loops and offsets; with several density knots it needs reversals at
+  the levels of each knot and predicts other amplitudes poorly (on the simulator's minor
+  loops and sweep, 5 knots: 6.2 % max error on the other experiment, against 1.1 % for a PI);
+* generalized PI: few envelope parameters, the most robust between amplitudes here;
+* KP Preisach: any law with wiping-out and congruent minor loops, but only where the data hold
+  reversal curves from most of its levels; otherwise it is reported as undetermined.
 """
 
 from __future__ import annotations
