@@ -245,3 +245,14 @@ def test_settled_initial_state_round_trip_and_c_export(fitted, tmp_path):
     with pytest.raises(H.CompensatorFormatError, match="initial_state.*schema_version >= 3"):
         H.load_compensator(tmp_path / "old.json")
     assert main(["export", str(out), "--c", str(tmp_path / "c")]) == 0
+    # the compensator restarts at rest at each experiment's first target, with no memory of the previous one
+    table = pd.read_csv(tmp / "runs.csv")
+    table["target_um"] = doc.predict(table["drive_V"].to_numpy(), record_starts=[121, 242])
+    table.to_csv(tmp_path / "targets.csv", index=False)
+    assert main(["apply", str(out), "--csv", str(tmp_path / "targets.csv"), "--input-col", "target_um", "--inverse",
+                 "--experiment-col", "run", "--out", str(tmp_path / "commands.csv")]) == 0
+    commands = pd.read_csv(tmp_path / "commands.csv")
+    third = commands[commands["run"] == "run-2"]
+    u0 = H.resting_input(doc.model, float(third["target_um"].iloc[0]), doc.valid_input_range)
+    alone = doc.compensator(initial_input=u0).apply(third["target_um"].to_numpy())
+    np.testing.assert_array_equal(third["drive_V_command"].to_numpy(), alone)
