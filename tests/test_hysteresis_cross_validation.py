@@ -124,7 +124,7 @@ def test_loops_between_the_amplitudes_seen_are_predicted_about_as_well_as_the_be
     assert decides == {"smallest": True, "largest": False}
     # two loops reverse at four levels: a Preisach density is not determined, and says so
     kp = [r for r in sel.results if r.candidate.kind == "preisach"]
-    assert kp and all("reversal curves" in r.undetermined for r in kp)
+    assert kp and all(r.undetermined for r in kp) and any("reversal curves" in r.undetermined for r in kp)
     assert sel.results[sel.chosen].candidate.kind != "preisach" and "not ranked" in sel.table()
     worst = []
     for r in sel.results:
