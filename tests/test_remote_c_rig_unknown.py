@@ -54,6 +54,12 @@ def test_remote_run_without_rig_records_unknown_parameters_and_the_fit_asks_for_
     shown = capsys.readouterr().out
     assert "target       periods" in shown and "wake-up latency p50" in shown
     assert "rig keys     none recorded" in shown
-    assert main(["fit", "friction", str(out), "--out", str(tmp_path / "friction.json"), "--no-figures"]) != 0
+    # The rig's inertia is asked for by name when the fit is told to use it ...
+    assert main(["fit", "friction", str(out), "--inertia", "rig", "--out", str(tmp_path / "friction.json"),
+                 "--no-figures"]) != 0
     err = capsys.readouterr().err
     assert "rig key 'drive_train.flywheel_inertia_kg_m2' missing" in err and "--rig FILE.toml" in err
+    # ... while by default the spin-ups with their logged drive torque give it from the data.
+    assert main(["fit", "friction", str(out), "--out", str(tmp_path / "friction.json"), "--no-figures"]) == 0
+    used = json.loads((tmp_path / "friction.json").read_text())["inertia_used"]
+    assert "identified" in json.dumps(used)
