@@ -145,7 +145,7 @@ class InterlockLimits:
         return MotorToSphere(self.motor_to_sphere_reduction, self.sphere_angle_at_motor_zero_rad)
 
     @classmethod
-    def from_rig_params(cls, params: Any, **overrides: Any) -> "InterlockLimits":
+    def from_rig_params(cls, params: Any, **overrides: Any) -> InterlockLimits:
         """Limits from a rig parameter set (``acquisition.rig_params.RigParams``).
 
         Reads ``params.max_flywheel_speed_rad_per_s`` and
@@ -195,7 +195,7 @@ class InterlockLimits:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "InterlockLimits":
+    def from_dict(cls, d: Mapping[str, Any]) -> InterlockLimits:
         """Inverse of :meth:`to_dict`; unknown keys are a ``TypeError``."""
         return cls(**dict(d))
 
@@ -297,7 +297,7 @@ class Interlocks:
         if not _finite(t_s):
             raise InterlockTripped(f"interlock non_finite: sample time t_s is {t_s!r}")
         counts = []
-        for name, modulus in zip(("flywheel", "load", "motor"), self._modulus):
+        for name, modulus in zip(("flywheel", "load", "motor"), self._modulus, strict=True):
             raw = getattr(sample, f"{name}_counts", None)
             if raw is None:
                 raise InterlockTripped(f"interlock watchdog: sample at t_s={t_s:.6f} missing {name}_counts")
@@ -540,7 +540,7 @@ def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_per
         if column.dtype.kind == "f" and not name.startswith("truth_") and not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])
             raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")
-    for name, column in zip(logged_names, logged):
+    for name, column in zip(logged_names, logged, strict=True):
         column = np.asarray(column, dtype=float)
         if not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])

@@ -123,7 +123,7 @@ class FrictionParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "FrictionParams":
+    def from_dict(cls, d: Mapping[str, Any]) -> FrictionParams:
         return _section_from_mapping(cls, d, "friction", "<dict>")
 
 
@@ -166,7 +166,7 @@ class DriveTrainParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "DriveTrainParams":
+    def from_dict(cls, d: Mapping[str, Any]) -> DriveTrainParams:
         return _section_from_mapping(cls, d, "drive_train", "<dict>")
 
 
@@ -316,7 +316,7 @@ class ReconfigurationParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "ReconfigurationParams":
+    def from_dict(cls, d: Mapping[str, Any]) -> ReconfigurationParams:
         return _section_from_mapping(cls, d, "reconfiguration", "<dict>")
 
 
@@ -439,7 +439,7 @@ class RigParams:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> "RigParams":
+    def from_dict(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> RigParams:
         """Inverse of :meth:`to_dict`; ``source`` names the origin in error messages."""
         return _rig_params_from_mapping(d, source)
 

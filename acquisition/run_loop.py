@@ -34,13 +34,19 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 from dhcvt.acquisition.errors import InterlockTripped
 from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
 from dhcvt.acquisition.plan import Plan, RigInfo
 from dhcvt.acquisition.progress import ProgressBar
 from dhcvt.acquisition.rig import SAFE_COMMAND, Rig
-from dhcvt.datasets.dataset import COUNT_COLUMNS, STATUS_ABORTED, STATUS_COMPLETE, TIME_COLUMN, TRUTH_PREFIX
+from dhcvt.datasets.dataset import (
+    COUNT_COLUMNS,
+    STATUS_ABORTED,
+    STATUS_COMPLETE,
+    TIME_COLUMN,
+    TRUTH_PREFIX,
+)
+from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 
 
 @dataclass(frozen=True)
@@ -84,7 +90,7 @@ class RunResult:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "RunResult":
+    def from_dict(cls, d: Mapping[str, Any]) -> RunResult:
         d = dict(d)
         d["path"] = Path(d["path"])
         return cls(**d)
@@ -203,7 +209,7 @@ class _SigtermAsInterrupt:
         self._previous: Any = None
         self._installed = False
 
-    def __enter__(self) -> "_SigtermAsInterrupt":
+    def __enter__(self) -> _SigtermAsInterrupt:
         if threading.current_thread() is threading.main_thread():
             try:
                 self._previous = signal.signal(signal.SIGTERM, self._handler)

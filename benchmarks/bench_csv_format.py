@@ -69,7 +69,7 @@ def rows_of_a_cpa_run(n_rows: int, truth: bool) -> tuple[tuple[str, ...], list[t
     data = read_dataset(tmp / "cpa").data.iloc[:n_rows]
     shutil.rmtree(tmp, ignore_errors=True)
     columns = tuple(data.columns)
-    rows = [tuple(int(v) if c.endswith("_counts") else float(v) for c, v in zip(columns, rec))
+    rows = [tuple(int(v) if c.endswith("_counts") else float(v) for c, v in zip(columns, rec, strict=True))
             for rec in data.itertuples(index=False)]
     return columns, rows, data.to_numpy(dtype=float)
 
@@ -125,7 +125,7 @@ def main() -> None:
     files = {}
     counter = iter(range(10**6))
     write(old_writer, columns, tmp / "warm", by_blocks)  # compile and cache outside the timing
-    for k in range(args.repeat):
+    for _ in range(args.repeat):
         for name, (feed, writer_class) in variants.items():
             out = tmp / f"run-{next(counter)}"
             best[name] = min(best[name], write(writer_class, columns, out, feed))

@@ -19,6 +19,7 @@ between machines):
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import shutil
 import subprocess
@@ -30,8 +31,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from dhcvt import hysteresis as H # noqa: E402
-from dhcvt.hysteresis.parameters import PIParameters  # noqa: E402
+from dhcvt import hysteresis as H
+from dhcvt.hysteresis.parameters import PIParameters
 
 N_SAMPLES = 600_000
 N_OPS = 32
@@ -61,6 +62,11 @@ int main(int argc, char **argv)
     return 0;
 }}
 """
+
+
+def _forward(params, u):
+    """The forward model over ``u`` from its virgin state (the state's set-up is timed too)."""
+    return params.evaluate(u, params.virgin_state(float(u[0])))
 
 
 def best_of(fn, repeat=3):
@@ -246,9 +252,9 @@ def new_families(tmp, u, y, pi, have_cc, n_fit=100_000):
         ("KP Preisach 32x32 (bracketing)", H.KrasnoselskiiPokrovskii(n_levels=32, check="ignore")),
     ]
     for k, (name, est) in enumerate(cands):
-        t_fit = best_of(lambda: est.fit(uf, yf), repeat=1)
+        t_fit = best_of(functools.partial(est.fit, uf, yf), repeat=1)
         params = est.parameters_
-        t_fwd = best_of(lambda: params.evaluate(uf, params.virgin_state(float(uf[0]))))
+        t_fwd = best_of(functools.partial(_forward, params, uf))
         comp = est.inverse().compensator(initial_input=float(uf[0]))
         tg = est.predict(uf)[:100_000]
         t_step = step_cost(comp, tg)

@@ -25,6 +25,7 @@ largest difference in units of the last written digit is printed.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import re
 import shutil
@@ -130,39 +131,41 @@ def main() -> None:
     counter = iter(range(10**6))
     params = load_rig_params("as-built")
 
+    def bare(plan_name: str, s: float) -> None:
+        rig, plan = make_rig("sim"), make_plan(plan_name)
+        plan.start(RigInfo(rig.control_period_s, rig.encoders, rig.parameters))
+        for _ in range(int(round(s / 0.001))):
+            step = plan.step(rig.read())
+            if step.done:
+                break
+            rig.write(step.command)
+            rig.advance()
+        rig.close()
+
+    def looped(plan_name: str, last_out: dict[str, Path], n_rows: dict[str, int],
+               s: float, truth, which: str) -> None:
+        rig = base_simrig(params, seed=0) if which == "baseline" else make_rig("sim")
+        runner = base_run_plan if which == "baseline" else run_plan
+        out = tmp / f"r{next(counter)}"
+        result = runner(rig, make_plan(plan_name), out, progress=False, max_duration_s=s, truth_channels=truth)
+        rig.close()
+        key = f"{which} {truth is None}"
+        if s > 0.01:  # the long run: keep for the comparison
+            last_out[key] = out
+            n_rows[plan_name] = result.n_rows
+
+    # Each variant binds its plan and result dicts now (functools.partial), not by closure: a
+    # closure would see whatever the loop variables hold when it is called.
     for plan_name in args.plans:
         seconds = args.seconds if args.seconds is not None else float(make_plan(plan_name).duration_s())
-
-        def bare(s: float) -> None:
-            rig, plan = make_rig("sim"), make_plan(plan_name)
-            plan.start(RigInfo(rig.control_period_s, rig.encoders, rig.parameters))
-            for _ in range(int(round(s / 0.001))):
-                step = plan.step(rig.read())
-                if step.done:
-                    break
-                rig.write(step.command)
-                rig.advance()
-            rig.close()
-
         last_out: dict[str, Path] = {}
         n_rows: dict[str, int] = {}
-
-        def looped(s: float, truth, which: str) -> None:
-            rig = base_simrig(params, seed=0) if which == "baseline" else make_rig("sim")
-            runner = base_run_plan if which == "baseline" else run_plan
-            out = tmp / f"r{next(counter)}"
-            result = runner(rig, make_plan(plan_name), out, progress=False, max_duration_s=s, truth_channels=truth)
-            rig.close()
-            key = f"{which} {truth is None}"
-            if s > 0.01:  # the long run: keep for the comparison
-                last_out[key] = out
-                n_rows[plan_name] = result.n_rows
-
-        variants = [("bare loop", bare)]
+        variants = [("bare loop", functools.partial(bare, plan_name))]
         for truth, label in ((None, "all truth"), ((), "no truth")):
             for which in ("baseline", "this tree"):
                 variants.append((f"run_plan {which}, {label}",
-                                 lambda s, truth=truth, which=which: looped(s, truth, which)))
+                                 functools.partial(looped, plan_name, last_out, n_rows,
+                                                   truth=truth, which=which)))
         for _, fn in variants:  # warm-up: imports, compiled kernels, file-system caches
             fn(0.05)
         # interleaved repeats, best of each: a burst of load elsewhere hits all variants alike
@@ -170,8 +173,9 @@ def main() -> None:
         long = dict(fixed)
         for _ in range(args.repeat):
             for label, fn in variants:
-                fixed[label] = min(fixed[label], min(cpu_time(lambda: fn(0.001)) for _ in range(3)))
-                long[label] = min(long[label], cpu_time(lambda: fn(seconds)))
+                fixed[label] = min(fixed[label],
+                                   min(cpu_time(functools.partial(fn, 0.001)) for _ in range(3)))
+                long[label] = min(long[label], cpu_time(functools.partial(fn, seconds)))
         results = {label: (fixed[label], long[label]) for label, _ in variants}
         n = n_rows[plan_name]  # periods actually run (the plan may finish early)
         per = {label: (t_long - t_fixed) / n for label, (t_fixed, t_long) in results.items()}

@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> None:
     for label, (wall, cpu) in rows:
         print(f"  {label:<50s} wall {wall:7.3f} s ({args.seconds / wall:7.1f}x)   "
               f"cpu {cpu:7.3f} s ({args.seconds / cpu:7.1f}x real time)")
-    (w_phys, c_phys), (w_rig, c_rig), (w_stub, c_stub) = t_phys, t_rig, t_stub
+    (_, c_phys), (_, c_rig), (_, c_stub) = t_phys, t_rig, t_stub
     print(f"  physics per sub-step (cpu): {c_phys / (n * params.physics_steps_per_control) * 1e9:.0f} ns")
     print(f"  ratio physics-alone RTF / SimRig-loop RTF (cpu):   {c_rig / c_phys:6.1f}")
     print(f"  share of the SimRig loop spent outside the kernel: {1 - c_phys / c_rig:6.1%}")

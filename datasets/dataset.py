@@ -235,7 +235,7 @@ def parameter_hash(parameters: Mapping[str, Any] | None) -> str | None:
 
 def utc_now_iso() -> str:
     """Current UTC time as an ISO-8601 string with a ``Z`` suffix (ms resolution)."""
-    now = _dt.datetime.now(_dt.timezone.utc)
+    now = _dt.datetime.now(_dt.UTC)
     return now.strftime("%Y-%m-%dT%H:%M:%S.") + f"{now.microsecond // 1000:03d}Z"
 
 
@@ -411,7 +411,7 @@ def write_dataset(
     buf.write(header_line(columns))
     template = row_template(columns)
     cols = [data[c].to_numpy() for c in columns]
-    for row in zip(*cols):
+    for row in zip(*cols, strict=True):
         buf.write(template % row)
     raw = buf.getvalue().encode("utf-8")
     with open(path / DATA_FILE, "wb") as fh:
@@ -512,7 +512,7 @@ class Dataset:
         """Width in bits of the counter of an encoder (counts wrap modulo ``2**bits``)."""
         return int(self._encoder(encoder_name)["counter_bits"])
 
-    def without_truth(self) -> "Dataset":
+    def without_truth(self) -> Dataset:
         """The same dataset without any ``truth_*`` column (what identification may see)."""
         keep = [c for c in self.data.columns if not c.startswith(TRUTH_PREFIX)]
         meta = copy.deepcopy(self.meta)
@@ -790,7 +790,7 @@ def _diagnose_parse(raw: bytes, columns: list[str], count_cols: list[str], data_
             raise DatasetError(
                 f"{data_path}: line {i} has {len(cells)} fields; expected {n} (columns {columns})"
             )
-        for name, cell in zip(columns, cells):
+        for name, cell in zip(columns, cells, strict=True):
             if name in count_cols:
                 if not re.fullmatch(r"\s*\+?\d+\s*", cell):
                     raise DatasetError(

@@ -34,9 +34,9 @@ import hashlib
 import os
 import signal
 import threading
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from itertools import chain
-from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -154,7 +154,7 @@ class DatasetWriter:
 
     # -- lifecycle ---------------------------------------------------------------------------
 
-    def open(self) -> "DatasetWriter":
+    def open(self) -> DatasetWriter:
         """Create the directory, write ``meta.json`` (status ``running``) and the CSV header."""
         if self._fh is not None or self._closed:
             raise RuntimeError(f"DatasetWriter({self.out_dir}): open() called twice")
@@ -194,7 +194,7 @@ class DatasetWriter:
             raise
         return self
 
-    def __enter__(self) -> "DatasetWriter":
+    def __enter__(self) -> DatasetWriter:
         return self.open()
 
     def __exit__(

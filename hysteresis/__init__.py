@@ -46,16 +46,23 @@ from dhcvt.hysteresis.io import (
     save_compensator,
 )
 from dhcvt.hysteresis.metrics import FitMetrics, fit_metrics
+from dhcvt.hysteresis.model_types import parameters_from_dict
 from dhcvt.hysteresis.models import ConvergenceWarning, ModifiedPrandtlIshlinskii, PrandtlIshlinskii
-from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, parameters_from_dict
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters
 from dhcvt.hysteresis.play import play_operator
+from dhcvt.hysteresis.selection import (
+    Candidate,
+    CandidateResult,
+    ModelSelection,
+    default_candidates,
+    select_model,
+)
 
 from .envelope import Envelope
 from .generalized import GeneralizedPrandtlIshlinskii
 from .generalized_parameters import GeneralizedPIParameters
 from .preisach import KrasnoselskiiPokrovskii
 from .preisach_parameters import KPParameters
-from dhcvt.hysteresis.selection import Candidate, CandidateResult, ModelSelection, default_candidates, select_model
 
 __all__ = [
     "SCHEMA",

@@ -125,7 +125,7 @@ def _runs(u: np.ndarray) -> list[tuple[int, int, int]]:
     starts = np.concatenate([[0], moving[change]])
     stops = np.concatenate([moving[change], [u.size - 1]])
     dirs = np.concatenate([[d[0]], d[change]]).astype(int)
-    return list(zip(starts.tolist(), stops.tolist(), dirs.tolist()))
+    return list(zip(starts.tolist(), stops.tolist(), dirs.tolist(), strict=True))
 
 
 def _rate_gain(u: np.ndarray, y: np.ndarray, rate: np.ndarray, n_operators: int = 12) -> tuple[float, float]:

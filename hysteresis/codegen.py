@@ -20,7 +20,12 @@ import re
 import numpy as np
 
 from dhcvt.hysteresis.errors import InvalidParameterError
-from dhcvt.hysteresis.inverse import BracketingInverse, InverseGeneralizedPI, InversePrandtlIshlinskii, InverseModel
+from dhcvt.hysteresis.inverse import (
+    BracketingInverse,
+    InverseGeneralizedPI,
+    InverseModel,
+    InversePrandtlIshlinskii,
+)
 
 from .generalized_parameters import GeneralizedPIParameters
 

@@ -70,7 +70,7 @@ def _gpi_normal_equations(
     b = np.zeros(m + 1)
     chunk = _chunk_for(m)
     bounds = [0] + [int(i) for i in starts] + [x.size]
-    for a, e in zip(bounds[:-1], bounds[1:]):
+    for a, e in zip(bounds[:-1], bounds[1:], strict=True):
         z = params.virgin_state(float(x[a]))
         for start in range(a, e, chunk):
             stop = min(start + chunk, e)

@@ -97,7 +97,7 @@ class GeneralizedPIParameters:
         object.__setattr__(self, "offset", _finite("offset", self.offset))
         if len(r) == 0 or r[0] != 0.0:
             raise InvalidParameterError(f"thresholds: expected r_0 = 0 (the direct term) first, got {list(r)}")
-        if any(b <= a for a, b in zip(r, r[1:])):
+        if any(b <= a for a, b in zip(r, r[1:], strict=False)):
             raise InvalidParameterError(f"thresholds: expected strictly increasing values, got {list(r)}")
         if len(w) != len(r):
             raise InvalidParameterError(f"weights: expected {len(r)} values (one per threshold), got {len(w)}")

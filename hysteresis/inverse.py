@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Union
+from typing import Any, TypeAlias
 
 import numpy as np
 
@@ -273,7 +273,7 @@ class BracketingInverse:
         Absolute tolerance on the output, output units (> 0).
     """
 
-    forward: Union[PIParameters, ModifiedPIParameters, GeneralizedPIParameters, KPParameters]
+    forward: PIParameters | ModifiedPIParameters | GeneralizedPIParameters | KPParameters
     valid_input_range: tuple[float, float]
     tolerance: float
     _P: np.ndarray = field(init=False, repr=False, compare=False)
@@ -343,7 +343,7 @@ class BracketingInverse:
         return Compensator(self, initial_input=initial_input)
 
 
-InverseModel = Union[InversePrandtlIshlinskii, InverseGeneralizedPI, BracketingInverse]
+InverseModel: TypeAlias = InversePrandtlIshlinskii | InverseGeneralizedPI | BracketingInverse
 
 _ANALYTIC_PI, _ANALYTIC_GPI, _BRACKETING = 0, 1, 2
 

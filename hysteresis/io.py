@@ -43,11 +43,21 @@ from typing import Any
 
 import numpy as np
 
-from dhcvt.hysteresis import play as _k
-from dhcvt.hysteresis.errors import CompensatorFormatError, InvalidParameterError, NotInvertibleError
-from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InverseGeneralizedPI, InverseModel, InversePrandtlIshlinskii
+from dhcvt.hysteresis.errors import (
+    CompensatorFormatError,
+    InvalidParameterError,
+    NotInvertibleError,
+)
+from dhcvt.hysteresis.inverse import (
+    BracketingInverse,
+    Compensator,
+    InverseGeneralizedPI,
+    InverseModel,
+    InversePrandtlIshlinskii,
+)
 from dhcvt.hysteresis.metrics import FitMetrics
-from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state, parameters_from_dict
+from dhcvt.hysteresis.model_types import parameters_from_dict
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
 from dhcvt.hysteresis.play import _as_signal
 
 from .generalized_parameters import GeneralizedPIParameters
@@ -218,7 +228,7 @@ def save_compensator(
     prov.setdefault("sources", [])
     prov.setdefault("software", "dhcvt")
     prov.setdefault("software_version", _software_version())
-    prov.setdefault("created_utc", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    prov.setdefault("created_utc", _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"))
     if isinstance(model, _INVERSE_TYPES) and tuple(model.valid_input_range) == tuple(valid_input_range):
         inverse: InverseModel = model  # the inverse given (e.g. a bracketing inverse of a symmetric GPI)
     elif isinstance(forward, PIParameters):

@@ -32,7 +32,7 @@ from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.checks import check_representable
 from dhcvt.hysteresis.errors import InvalidParameterError, NotFittedError
 from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InversePrandtlIshlinskii
-from dhcvt.hysteresis.metrics import FitMetrics, fit_metrics
+from dhcvt.hysteresis.metrics import fit_metrics
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
 from dhcvt.hysteresis.play import _as_signal
 
@@ -79,7 +79,7 @@ def _normal_equations(
     bounds = [0] + ([] if starts is None else [int(i) for i in starts]) + [x.size]
     pieces = []
     chunk = _chunk_for(m)
-    for a, e in zip(bounds[:-1], bounds[1:]):
+    for a, e in zip(bounds[:-1], bounds[1:], strict=True):
         pieces.extend((i, min(i + chunk, e), i == a) for i in range(a, e, chunk))
     for start, stop, restart in pieces:
         if restart and start > 0:
@@ -298,7 +298,7 @@ class _PIEstimator:
         starts = _record_starts(record_starts, u_arr.size)
         bounds = [0] + [int(i) for i in starts] + [u_arr.size]
         parts = []
-        for a, e in zip(bounds[:-1], bounds[1:]):
+        for a, e in zip(bounds[:-1], bounds[1:], strict=True):
             if a > 0:
                 z = params.virgin_state(float(u_arr[a]))
             parts.append(params.evaluate(u_arr[a:e], z))
@@ -661,7 +661,7 @@ def _slope_coupling(p: ModifiedPIParameters) -> np.ndarray:
         pts = np.unique(np.concatenate([[seg_lo[j], seg_hi[j]], knots[(knots > seg_lo[j]) & (knots < seg_hi[j])]]))
         for k in range(K):
             best = np.zeros(n)
-            for a, e in zip(pts[:-1], pts[1:]):
+            for a, e in zip(pts[:-1], pts[1:], strict=True):
                 mid = 0.5 * (a + e)
                 dB = abs(_hat_slope_np(mid, h_lo[k], h_pk[k], h_hi[k]))
                 Bmax = max(_hat_np(a, h_lo[k], h_pk[k], h_hi[k]), _hat_np(e, h_lo[k], h_pk[k], h_hi[k]))
@@ -702,7 +702,7 @@ def _slope_constraints(p: ModifiedPIParameters, eps: float) -> tuple[np.ndarray,
     far = [float(pts.min()) - 1.0, float(pts.max()) + 1.0]
     edges = np.concatenate([[far[0]], pts, [far[1]]])
     h_lo, h_pk, h_hi = p._hats()
-    for a, e in zip(edges[:-1], edges[1:]):
+    for a, e in zip(edges[:-1], edges[1:], strict=True):
         mid = 0.5 * (a + e)
         j = int(np.searchsorted(b, mid))
         kint = int(np.searchsorted(knots, mid)) - 1  # knot interval index, -1 / K-1 outside

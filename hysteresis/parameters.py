@@ -50,11 +50,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dhcvt.hysteresis.errors import InvalidParameterError, NotInvertibleError
 from dhcvt.hysteresis import play as _k
+from dhcvt.hysteresis.errors import InvalidParameterError, NotInvertibleError
 from dhcvt.hysteresis.play import pack_channels
 
-__all__ = ["PIParameters", "ModifiedPIParameters", "parameters_from_dict"]
+__all__ = ["PIParameters", "ModifiedPIParameters"]
 
 
 def _float_tuple(name: str, values: object) -> tuple[float, ...]:
@@ -122,7 +122,7 @@ class PIParameters:
             raise InvalidParameterError(f"weights: expected {len(r)} values (one per threshold), got {len(w)}")
         if r[0] != 0.0:
             raise InvalidParameterError(f"thresholds: expected r_0 = 0 (the linear term), got r_0 = {r[0]!r}")
-        if any(b <= a for a, b in zip(r, r[1:])):
+        if any(b <= a for a, b in zip(r, r[1:], strict=False)):
             raise InvalidParameterError(f"thresholds: expected strictly increasing values, got {list(r)}")
 
     @property
@@ -257,11 +257,11 @@ class ModifiedPIParameters:
             raise InvalidParameterError(
                 f"slopes: expected len(slope_breakpoints) + 1 = {len(b) + 1} values, got {len(s)}"
             )
-        if any(y <= x for x, y in zip(b, b[1:])):
+        if any(y <= x for x, y in zip(b, b[1:], strict=False)):
             raise InvalidParameterError(f"slope_breakpoints: expected strictly increasing values, got {list(b)}")
-        if len(c) == 0 or any(y <= x for x, y in zip(c, c[1:])):
+        if len(c) == 0 or any(y <= x for x, y in zip(c, c[1:], strict=False)):
             raise InvalidParameterError(f"density_knots: expected >= 1 strictly increasing values, got {list(c)}")
-        if len(r) == 0 or r[0] <= 0 or any(y <= x for x, y in zip(r, r[1:])):
+        if len(r) == 0 or r[0] <= 0 or any(y <= x for x, y in zip(r, r[1:], strict=False)):
             raise InvalidParameterError(f"thresholds: expected >= 1 strictly increasing values > 0, got {list(r)}")
         if len(self.weights) != len(c):
             raise InvalidParameterError(f"weights: expected {len(c)} rows (one per density knot), got {len(self.weights)}")
@@ -326,7 +326,7 @@ class ModifiedPIParameters:
         b = np.array(self.slope_breakpoints)
         slopes = np.array(self.slopes)
         lefts, m_l, m_r = [], [], []
-        for a, e in zip(edges[:-1], edges[1:]):
+        for a, e in zip(edges[:-1], edges[1:], strict=True):
             mid = 0.5 * (a + e) if np.isfinite(a) and np.isfinite(e) else (e - 1.0 if np.isfinite(e) else a + 1.0)
             g_slope = slopes[np.searchsorted(b, mid)]
             dBw = np.zeros(len(r))
@@ -401,29 +401,6 @@ def _hat_slope_np(u: float, a: float, p: float, b: float) -> float:
     if u < p:
         return 0.0 if (a == -np.inf or u <= a) else 1.0 / (p - a)
     return 0.0 if (b == np.inf or u >= b) else -1.0 / (b - p)
-
-
-_TYPES: dict[str, type] = {
-    PIParameters.model_type: PIParameters,
-    ModifiedPIParameters.model_type: ModifiedPIParameters,
-}
-
-
-def parameters_from_dict(model_type: str, data: dict[str, Any]) -> Any:
-    """Build the parameter object of ``model_type`` from its :meth:`to_dict` form:
-    ``"prandtl-ishlinskii"``, ``"modified-prandtl-ishlinskii"``,
-    ``"generalized-prandtl-ishlinskii"`` or ``"krasnoselskii-pokrovskii"``."""
-    from .generalized_parameters import GeneralizedPIParameters
-    from .preisach_parameters import KPParameters
-
-    types = dict(_TYPES)
-    types[GeneralizedPIParameters.model_type] = GeneralizedPIParameters
-    types[KPParameters.model_type] = KPParameters
-    try:
-        cls = types[model_type]
-    except KeyError:
-        raise InvalidParameterError(f"model type {model_type!r} unknown; expected one of {sorted(types)}") from None
-    return cls.from_dict(data)
 
 
 def as_state(params: Any, state: Sequence[float] | np.ndarray, name: str = "initial_state") -> np.ndarray:

@@ -106,7 +106,7 @@ class ModelSelection:
     reason: str
     model: Any
 
-    def to_frame(self):  # noqa: ANN201 - pandas is optional here
+    def to_frame(self):
         import pandas as pd
 
         return pd.DataFrame([r.to_dict() for r in self.results])

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -29,7 +28,7 @@ def _contiguous(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) index ranges where mask is True."""
     m = np.concatenate(([False], mask.astype(bool), [False]))
     d = np.diff(m.astype(int))
-    return list(zip(np.nonzero(d == 1)[0].tolist(), np.nonzero(d == -1)[0].tolist()))
+    return list(zip(np.nonzero(d == 1)[0].tolist(), np.nonzero(d == -1)[0].tolist(), strict=True))
 
 
 def _window_speed(t: np.ndarray, th: np.ndarray, half_window: int) -> np.ndarray:

@@ -43,11 +43,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dhcvt.datasets.rig_description import require_rig_value
-from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
 from dhcvt.ident._fit_support import _angle, _column, _t95, _window_speed, _wls
 from dhcvt.ident.coast_down_model import _e1_e2, coast_down_angle_rad
+from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
 from dhcvt.ident.friction_result import CoastDownFit, FrictionEstimate, FrictionFitWarning
-
 
 #: Lowest flywheel speed used in a coast-down fit, rad/s (see module docstring).
 MIN_SPEED_DEFAULT_RAD_PER_S = 2.0

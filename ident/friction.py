@@ -30,7 +30,6 @@ from typing import Any
 
 import numpy as np
 
-from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
 from dhcvt.ident.coast_down import (
     MIN_SPEED_DEFAULT_RAD_PER_S,
     coast_down_angle_rad,
@@ -38,6 +37,7 @@ from dhcvt.ident.coast_down import (
     fit_coast_down,
     fit_spin_downs,
 )
+from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
 from dhcvt.ident.friction_result import (
     CoastDownFit,
     FrictionEstimate,
@@ -46,9 +46,13 @@ from dhcvt.ident.friction_result import (
     InertiaEstimate,
     SweepLevel,
 )
-from dhcvt.ident.reconfiguration_sweep import _reconfiguration_levels, _sweep_segments, fit_friction_sweep, windup_travel_rad
+from dhcvt.ident.reconfiguration_sweep import (
+    _reconfiguration_levels,
+    _sweep_segments,
+    fit_friction_sweep,
+    windup_travel_rad,
+)
 from dhcvt.ident.spin_up_inertia import fit_spin_up_inertia
-
 
 __all__ = [
     "CoastDownFit",

@@ -152,7 +152,7 @@ def save_friction_figures(result: Any, out_path: str | Path, datasets: Sequence[
     panels = [(n, e) for n, e in panels if e is not None]
     if panels:
         fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
-        for ax, (name, est) in zip(axes[0], panels):
+        for ax, (name, est) in zip(axes[0], panels, strict=True):
             if name == "reconfiguration" and result.sweep_levels:
                 vmax = 1.2 * max(lv.velocity_rad_per_s for lv in result.sweep_levels)
             else:

@@ -16,9 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dhcvt.ident.errors import InvalidParameterError
 from dhcvt.ident.coast_down_model import _e1_e2, coast_down_angle_rad
-
+from dhcvt.ident.errors import InvalidParameterError
 
 FRICTION_FORMAT = "dhcvt-friction"
 FRICTION_FORMAT_VERSION = 1
@@ -122,7 +121,7 @@ class FrictionEstimate:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "FrictionEstimate":
+    def from_dict(cls, d: Mapping[str, Any]) -> FrictionEstimate:
         d = dict(d)
         for key in ("coulomb_ci95", "viscous_ci95"):
             d[key] = _pair(d[key])
@@ -215,7 +214,7 @@ class CoastDownFit:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "CoastDownFit":
+    def from_dict(cls, d: Mapping[str, Any]) -> CoastDownFit:
         d = {k: v for k, v in d.items() if k not in ("coulomb_torque_Nm", "viscous_Nm_s_per_rad")}
         d["covariance"] = tuple(_pair(r) for r in d["covariance"])
         return cls(**d)
@@ -282,7 +281,7 @@ class InertiaEstimate:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "InertiaEstimate":
+    def from_dict(cls, d: Mapping[str, Any]) -> InertiaEstimate:
         d = dict(d)
         d["input_ci95"] = _pair(d["input_ci95"])
         d["load_ci95"] = None if d.get("load_ci95") is None else _pair(d["load_ci95"])
@@ -346,7 +345,7 @@ class FrictionResult:
         }
 
     @classmethod
-    def from_json_dict(cls, doc: Mapping[str, Any]) -> "FrictionResult":
+    def from_json_dict(cls, doc: Mapping[str, Any]) -> FrictionResult:
         if doc.get("format") != FRICTION_FORMAT:
             raise InvalidParameterError(
                 f"friction document: key 'format' is {doc.get('format')!r}; expected {FRICTION_FORMAT!r}"
@@ -379,7 +378,7 @@ class FrictionResult:
             reconfiguration=est(doc.get("reconfiguration"), "motor"),
             coast_downs=tuple(CoastDownFit.from_dict(c) for c in doc.get("coast_downs", [])),
             sweep_levels=tuple(SweepLevel(**s) for s in doc.get("sweep_levels", [])),
-            gravity_residual=tuple(zip(map(float, g["motor_angle_rad"]), map(float, g["torque_Nm"]))),
+            gravity_residual=tuple(zip(map(float, g["motor_angle_rad"]), map(float, g["torque_Nm"]), strict=True)),
             sources=tuple(doc.get("sources", [])),
             inertia=None if doc.get("inertia") is None else InertiaEstimate.from_dict(doc["inertia"]),
         )

@@ -46,7 +46,12 @@ from dhcvt import hysteresis
 from dhcvt.datasets.dataset import Dataset, read_dataset
 from dhcvt.ident.encoder import counts_to_angle_rad
 from dhcvt.ident.errors import IdentificationError, InvalidParameterError
-from dhcvt.ident.ratio import experimental_ratio, measured_sphere_angle_rad, ratio_map_of_dataset, staircase_steady_states
+from dhcvt.ident.ratio import (
+    experimental_ratio,
+    measured_sphere_angle_rad,
+    ratio_map_of_dataset,
+    staircase_steady_states,
+)
 
 __all__ = [
     "CONTINUOUS_EXPERIMENTS",

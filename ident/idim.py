@@ -220,7 +220,7 @@ class IDIMResult:
     def friction(self, velocity: ArrayLike) -> np.ndarray:
         """Friction force/torque of the fitted model at ``velocity`` (offset excluded)."""
         v = np.asarray(velocity, dtype=float)
-        theta = dict(zip(self.parameter_names, self.values))
+        theta = dict(zip(self.parameter_names, self.values, strict=True))
         if self.asymmetric:
             pos, neg = v > 0, v < 0
             out = theta["viscous_positive"] * v * pos + theta["viscous_negative"] * v * neg
@@ -307,7 +307,7 @@ class IDIMResult:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "IDIMResult":
+    def from_dict(cls, d: dict[str, Any]) -> IDIMResult:
         d = dict(d)
         d["parameter_names"] = tuple(d["parameter_names"])
         d["values"] = tuple(float(v) for v in d["values"])
@@ -700,7 +700,7 @@ class InverseDynamicsIdentifier:
         rel = float(np.linalg.norm(y - phi @ theta) / np.linalg.norm(y))
         return theta, cov, rel, ols_rel, phi, w
 
-    def fit(self, t_s: ArrayLike, position: ArrayLike, torque: ArrayLike) -> "InverseDynamicsIdentifier":
+    def fit(self, t_s: ArrayLike, position: ArrayLike, torque: ArrayLike) -> InverseDynamicsIdentifier:
         """Identify the parameters from one log.
 
         Parameters
@@ -819,7 +819,7 @@ class InverseDynamicsIdentifier:
             parameter_names=names,
             values=tuple(float(x) for x in values),
             std=tuple(float(x) for x in std),
-            ci95=tuple((float(x - tq * s_), float(x + tq * s_)) for x, s_ in zip(values, std)),
+            ci95=tuple((float(x - tq * s_), float(x + tq * s_)) for x, s_ in zip(values, std, strict=True)),
             covariance=tuple(tuple(float(c) for c in row) for row in cov),
             relative_error=rel,
             ols_relative_error=ols_rel,
@@ -928,7 +928,7 @@ class InverseDynamicsIdentifier:
         result = self._check_fitted()
         prep, rows, phi = self._prepared_rows(t_s, position, torque)
         names = result.parameter_names
-        theta = dict(zip(names, self.theta_))
+        theta = dict(zip(names, self.theta_, strict=True))
         friction = prep.tau - theta["inertia"] * prep.qdd - theta.get("offset", self._asymmetric_offset())
         return pd.DataFrame(
             {

@@ -77,7 +77,7 @@ class RatioMap:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, float]) -> "RatioMap":
+    def from_dict(cls, d: dict[str, float]) -> RatioMap:
         return cls(**d)
 
 

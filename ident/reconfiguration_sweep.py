@@ -22,10 +22,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dhcvt.ident.errors import IdentificationError
 from dhcvt.ident._fit_support import _angle, _column, _contiguous, _t95, _window_speed, _wls
+from dhcvt.ident.errors import IdentificationError
 from dhcvt.ident.friction_result import FrictionEstimate, SweepLevel
-
 
 # Friction sweeps → reconfiguration friction
 # --------------------------------------------------------------------------------------------

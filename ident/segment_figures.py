@@ -12,8 +12,6 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
 __all__ = ["plot_segments"]
 
 _COLOURS = {"coast": "tab:blue", "spin-up": "tab:red", "step": "tab:green", "sweep": "tab:orange",
@@ -31,7 +29,7 @@ def plot_segments(datasets: Sequence[Any], path: str | os.PathLike[str]) -> str:
 
     n = max(1, len(datasets))
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.8 * n), squeeze=False)
-    for ax, ds in zip(axes[:, 0], datasets):
+    for ax, ds in zip(axes[:, 0], datasets, strict=False):
         t = ds.data["t_s"].to_numpy(dtype=float)
         ax.plot(t, flywheel_speed_rad_per_s(ds), color="k", lw=0.7, label="flywheel speed")
         ax.set_ylabel("flywheel [rad/s]")

@@ -241,7 +241,7 @@ def find_reference_segments(
     out = []
     prev_level: float | None = None
     in_step = np.zeros(x.size, dtype=bool)
-    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
         if b > a and (b - a) * dt >= min_hold_s:
             level = float(x[a])
             direction = 0.0 if prev_level is None else float(np.sign(level - prev_level))

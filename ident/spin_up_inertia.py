@@ -17,9 +17,8 @@ from typing import Any
 import numpy as np
 
 from dhcvt.ident._fit_support import _angle, _column, _t95, _wls
-from dhcvt.ident.segments import find_spin_ups
 from dhcvt.ident.friction_result import CoastDownFit, InertiaEstimate
-
+from dhcvt.ident.segments import find_spin_ups
 
 SPIN_DOWN_SPIN_UP_PHASE = 2
 
@@ -60,7 +59,6 @@ def fit_spin_up_inertia(
     from dhcvt.ident.velocity import smooth_velocity
 
     J_k, s_k, r_k = [], [], []
-    num = den = 0.0
     resid2 = tau2 = 0.0
     for ds in datasets:
         params = ds.meta.get("rig", {}).get("parameters") or {}

@@ -254,6 +254,6 @@ def staircase_metrics(ds: Any, **steady_options: Any) -> dict[str, Any]:
         "n_levels": int(len(steady)),
         "levels": [
             {"ratio_desired": float(d), "ratio_measured": float(m), "direction": int(s)}
-            for d, m, s in zip(desired, measured, direction)
+            for d, m, s in zip(desired, measured, direction, strict=True)
         ],
     }

@@ -125,7 +125,7 @@ def write_log(path, t_s, motor_ref_rad, sim, rng):
     }
     names = list(cols)
     lines = ["# 20-sim 4C log export (test model)", ",".join(f'"{c}"' for c in names)]
-    for row in zip(*cols.values()):
+    for row in zip(*cols.values(), strict=True):
         lines.append(",".join(repr(float(v)) if not isinstance(v, (np.integer, int)) else str(int(v)) for v in row))
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path

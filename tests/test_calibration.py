@@ -16,7 +16,12 @@ import pytest
 
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.cli import main
-from dhcvt.validation.calibration import calibrate_rig, loop_residuals_rad, rig_from_fits, write_calibration
+from dhcvt.validation.calibration import (
+    calibrate_rig,
+    loop_residuals_rad,
+    rig_from_fits,
+    write_calibration,
+)
 from dhcvt.validation.rig_file import replace_rig_values, rig_value, write_rig_toml
 
 SWEEP_SHORT = {"ratio_min": -2.0, "ratio_max": 2.0, "rate_per_s": 0.7, "settle_s": 1.0}

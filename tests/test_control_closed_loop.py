@@ -7,7 +7,6 @@ moves while the flywheel is spun up, fig. 5.7; the 350 rpm drain in ≈1.5 s, fi
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 

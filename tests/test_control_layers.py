@@ -248,7 +248,7 @@ def test_ratio_controller_closes_loop_on_rigid_motor(rng):
     target_ratio = 0.5
     cmd = float(MotorToSphere().motor_angle_rad(RatioMap().sphere_angle_rad(target_ratio)))
     dt_sub = 1e-4
-    for k in range(1000):
+    for _ in range(1000):
         out = c.step(target_ratio, theta + rng.normal(0, 1e-4))
         for _ in range(10):
             friction = 0.02 * math.tanh(omega / 0.01)

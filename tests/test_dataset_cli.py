@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from dhcvt.datasets.writer import DatasetWriter
+from test_runloop_fakes import ConstantPlan, FakeRig
+
 from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.cli import main
 from dhcvt.datasets.dataset import read_dataset, read_meta
-from test_runloop_fakes import ConstantPlan, FakeRig
+from dhcvt.datasets.writer import DatasetWriter
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "datasets" / "examples"
 ENC = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}

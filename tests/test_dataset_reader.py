@@ -13,7 +13,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dhcvt.datasets.writer import DatasetWriter
 from dhcvt.datasets.dataset import (
     DatasetError,
     column_unit,
@@ -23,6 +22,7 @@ from dhcvt.datasets.dataset import (
     validate_columns,
     write_dataset,
 )
+from dhcvt.datasets.writer import DatasetWriter
 
 ENC = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 16)}
 COLS = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "motor_angle_cmd_rad",
@@ -326,7 +326,7 @@ def test_writer_round_trip_property(rows):
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ds"
         with DatasetWriter(out, COLS, experiment="prop", parameters={}, encoders=ENC) as w:
-            for ti, r in zip(t, rows):
+            for ti, r in zip(t, rows, strict=True):
                 w.append((float(ti), *r[1:]))
         ds = read_dataset(out)
     assert len(ds.data) == len(rows)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dhcvt.datasets.writer import DatasetWriter
 from dhcvt.datasets.dataset import read_dataset, row_template
+from dhcvt.datasets.writer import DatasetWriter
 
 ENC = {"flywheel": (2000, 32), "load": (2000, 32), "motor": (2000, 32)}
 COLS = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "motor_angle_cmd_rad", "truth_sphere_angle_rad")
@@ -17,7 +17,7 @@ def _rows(rng, n):
     return [(k * 0.001, int(a), int(b), int(c), float(x), float(y))
             for k, a, b, c, x, y in zip(range(n), rng.integers(0, 2**32, n), rng.integers(0, 2**32, n),
                                         rng.integers(0, 2**32, n), rng.normal(size=n) * 1e3,
-                                        rng.uniform(-1e-7, 1e7, n))]
+                                        rng.uniform(-1e-7, 1e7, n), strict=True)]
 
 
 def test_block_text_equals_row_by_row_template(tmp_path, rng):

@@ -14,11 +14,11 @@ import json
 import shutil
 import subprocess
 
+import foreign_rig as F
 import numpy as np
 import pandas as pd
 import pytest
 
-import foreign_rig as F
 from dhcvt import hysteresis as H
 from dhcvt.cli import main
 from dhcvt.datasets.dataset import read_dataset
@@ -191,7 +191,7 @@ def test_20sim_dll_matches_python_compensator(staircase, cpa, tmp_path):
     c_u = np.empty_like(target)
     c_ff = np.empty_like(target)
     inp, res = arr(), arr()
-    for k, (phi, w) in enumerate(zip(target, speed)):
+    for k, (phi, w) in enumerate(zip(target, speed, strict=True)):
         for minor in (phi + 0.01, phi - 0.02):  # minor steps must not advance the state
             inp[0], inp[1] = minor, w
             assert step(inp, 2, res, 3, 0) == 0

@@ -27,7 +27,7 @@ def tanh_env(a0, a1, a2, a3):
 
 def reversal_path(points, n_per=20):
     out = [np.array([points[0]])]
-    for a, b in zip(points[:-1], points[1:]):
+    for a, b in zip(points[:-1], points[1:], strict=True):
         out.append(np.linspace(a, b, n_per + 1)[1:])
     return np.concatenate(out)
 

@@ -76,7 +76,7 @@ def test_rate_independence(spec, u, n_insert):
     p = make_pi(spec)
     y, _ = run(p, u)
     dense, idx = [u[0]], [0]
-    for a, b in zip(u[:-1], u[1:]):
+    for a, b in zip(u[:-1], u[1:], strict=True):
         dense.extend(np.linspace(a, b, n_insert + 2)[1:].tolist())
         idx.append(len(dense) - 1)
     y_dense, _ = run(p, dense)

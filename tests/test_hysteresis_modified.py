@@ -50,7 +50,7 @@ def reversals(n, n_rev, rng):
     pts[0] = 0.5 * (U_LO + U_HI)
     seg = n // (n_rev - 1)
     s = 0.5 - 0.5 * np.cos(np.linspace(0, np.pi, seg, endpoint=False))
-    return np.concatenate([a + (b - a) * s for a, b in zip(pts[:-1], pts[1:])])
+    return np.concatenate([a + (b - a) * s for a, b in zip(pts[:-1], pts[1:], strict=True)])
 
 
 @pytest.fixture
@@ -131,7 +131,7 @@ def random_mpi(draw_w, slope_margin):
     # raise each slope so that m(u) >= slope_margin on its segment
     need = np.zeros(4)
     b = np.array(base.slope_breakpoints)
-    for a, ml, mr in zip(lefts, m_l, m_r):
+    for a, ml, mr in zip(lefts, m_l, m_r, strict=True):
         j = int(np.searchsorted(b, a + 1e-9 if np.isfinite(a) else -1e9))
         need[j] = max(need[j], 1.0 - min(ml, mr) + slope_margin)
     return ModifiedPIParameters(

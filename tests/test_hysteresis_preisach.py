@@ -6,16 +6,14 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from preisach_law import brute_force_relays, displacement_um, preisach_hysteresis
 
 from dhcvt import hysteresis as H
-from dhcvt.hysteresis import play as _k
-from preisach_law import brute_force_relays, displacement_um, preisach_hysteresis
 
 U_LO, U_HI = 0.0, 100.0  # drive, V
 
@@ -23,7 +21,7 @@ U_LO, U_HI = 0.0, 100.0  # drive, V
 def moves(points: list[float], n_per: int) -> np.ndarray:
     """Raised-cosine moves through the given reversal points (first point included once)."""
     out = [np.array([points[0]])]
-    for a, b in zip(points[:-1], points[1:]):
+    for a, b in zip(points[:-1], points[1:], strict=True):
         s = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, n_per + 1)[1:])
         out.append(a + (b - a) * s)
     return np.concatenate(out)

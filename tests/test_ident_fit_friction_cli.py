@@ -7,10 +7,13 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from test_ident_friction import (  # tests/ is on sys.path (prepend import mode)
+    spin_down_frame,
+    write,
+)
+from test_ident_idim import DT_S, TRUTH, simulate_pd_log
 
 from dhcvt.cli import main
-from test_ident_friction import spin_down_frame, write  # tests/ is on sys.path (prepend import mode)
-from test_ident_idim import DT_S, TRUTH, simulate_pd_log
 
 
 @pytest.fixture(scope="module")

@@ -11,11 +11,11 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import MINOR_LOOPS_SHORT
+
 from dhcvt.cli import main
-from dhcvt.hysteresis import load_compensator
 from dhcvt.datasets.dataset import read_dataset
+from dhcvt.hysteresis import load_compensator
 from dhcvt.ident.encoder import counts_to_angle_rad
 from dhcvt.ident.errors import IdentificationError, InvalidParameterError
 from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets, hysteresis_record

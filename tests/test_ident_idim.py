@@ -18,7 +18,12 @@ import pytest
 
 from dhcvt.hysteresis.errors import NotFittedError
 from dhcvt.ident.errors import IdentificationError, InvalidParameterError
-from dhcvt.ident.idim import IDIMResult, IllConditionedWarning, InverseDynamicsIdentifier, choose_cutoff_hz
+from dhcvt.ident.idim import (
+    IDIMResult,
+    IllConditionedWarning,
+    InverseDynamicsIdentifier,
+    choose_cutoff_hz,
+)
 
 DT_S = 1e-3
 TRUTH = {"inertia": 0.012, "viscous": 0.04, "coulomb": 0.15, "offset": 0.05}
@@ -45,8 +50,8 @@ def simulate_pd_log(
     t = np.arange(n) * DT_S
     phases = rng.uniform(0, 2 * np.pi, len(freqs_hz))
     amps = [amplitude_rad / (k + 1) for k in range(len(freqs_hz))]
-    q_ref = sum(a * np.sin(2 * np.pi * f * t + p) for a, f, p in zip(amps, freqs_hz, phases))
-    w_ref = sum(a * 2 * np.pi * f * np.cos(2 * np.pi * f * t + p) for a, f, p in zip(amps, freqs_hz, phases))
+    q_ref = sum(a * np.sin(2 * np.pi * f * t + p) for a, f, p in zip(amps, freqs_hz, phases, strict=True))
+    w_ref = sum(a * 2 * np.pi * f * np.cos(2 * np.pi * f * t + p) for a, f, p in zip(amps, freqs_hz, phases, strict=True))
     step = 2 * math.pi / counts_per_rev
     sub = rng.uniform()
     eps = 0.01
@@ -105,7 +110,7 @@ def test_recovers_parameters_within_one_percent(logs):
     assert r.cutoff_hz >= 2 * r.dynamics_bandwidth_hz
     assert 0 < r.relative_error < 0.05
     assert r.relative_error <= r.ols_relative_error * 1.05
-    for (lo, hi), v in zip(r.ci95, r.values):
+    for (lo, hi), v in zip(r.ci95, r.values, strict=True):
         assert lo < v < hi
 
 

@@ -113,7 +113,7 @@ def test_staircase_sphere_angle_within_0_05_deg(tmp_path, rng):
     assert len(tab) == 8
     t = frame["t_s"].to_numpy()
     phi_true = np.array([
-        RatioMap().sphere_angle_rad(r_true[(t >= a) & (t <= b)].mean()) for a, b in zip(tab.t_start_s, tab.t_end_s)
+        RatioMap().sphere_angle_rad(r_true[(t >= a) & (t <= b)].mean()) for a, b in zip(tab.t_start_s, tab.t_end_s, strict=True)
     ])
     err_deg = np.degrees(tab["sphere_angle_rad"].to_numpy() - phi_true)
     assert math.sqrt(float(np.mean(err_deg**2))) < 0.05

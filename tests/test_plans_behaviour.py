@@ -46,7 +46,7 @@ def test_ratio_test_schedule_steps_and_ramp_rates():
     v = np.array(s.values)
     steps = v[1:][np.diff(t) == 0]
     assert list(steps[:2]) == [1.0, -1.0]
-    rates = {round(abs(float(dv / dt)), 9) for dv, dt in zip(np.diff(v), np.diff(t)) if dt > 0 and dv != 0}
+    rates = {round(abs(float(dv / dt)), 9) for dv, dt in zip(np.diff(v), np.diff(t), strict=True) if dt > 0 and dv != 0}
     assert rates == {0.5, 2.0}
     assert v.max() == 3.5 and v.min() == -3.5
 

@@ -15,7 +15,12 @@ import pytest
 from dhcvt.acquisition.control.profile import StrokeProfile
 from dhcvt.acquisition.plan import RigInfo
 from dhcvt.acquisition.plans import make_plan
-from dhcvt.acquisition.plans.base import RatioSchedule, ScheduleBuilder, smoothstep, smoothstep_array
+from dhcvt.acquisition.plans.base import (
+    RatioSchedule,
+    ScheduleBuilder,
+    smoothstep,
+    smoothstep_array,
+)
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.sim import SimRig
 from dhcvt.acquisition.target.blocks import MODE_MOTOR_ANGLE, MODE_RATIO

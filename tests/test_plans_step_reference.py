@@ -18,7 +18,12 @@ from pathlib import Path
 
 import pytest
 
-from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, RatioControlOutput, RatioController
+from dhcvt.acquisition.control import (
+    EncoderChannel,
+    FlywheelDrive,
+    RatioController,
+    RatioControlOutput,
+)
 from dhcvt.acquisition.control.encoders import EncoderTriple
 from dhcvt.acquisition.plan import PlanStep, RigInfo
 from dhcvt.acquisition.plans import make_plan
@@ -247,7 +252,7 @@ def test_fast_step_is_bit_identical_to_reference(name, options, periods):
     start_reference(ref_plan, info)
     ref = [reference_step(ref_plan, s) for s in samples]
     assert len(fast) == len(ref) > 1000
-    mismatch = next((i for i, (a, b) in enumerate(zip(fast, ref)) if _bits(a) != _bits(b)), None)
+    mismatch = next((i for i, (a, b) in enumerate(zip(fast, ref, strict=True)) if _bits(a) != _bits(b)), None)
     assert mismatch is None, f"{name}: period {mismatch} differs: {_bits(fast[mismatch])} vs {_bits(ref[mismatch])}"
     if name == "cpa":  # the run reached the motion phase (phase_index 3)
         assert fast[-1].logged[4] == 3.0
@@ -271,9 +276,9 @@ def test_encoder_triple_matches_three_channels_through_wraps(rng):
     triple = EncoderTriple(*(EncoderChannel(s, 0.001) for s in specs))
     counts = [rng.integers(-3000, 3000), rng.integers(-3000, 3000), rng.integers(-100, 100)]
     for _ in range(3000):
-        counts = [c + int(d) for c, d in zip(counts, rng.integers(-40, 41, size=3))]
-        raws = [c % (1 << s.counter_bits) for c, s in zip(counts, specs)]
-        expected = sum((ch.update(r) for ch, r in zip(channels, raws)), ())
+        counts = [c + int(d) for c, d in zip(counts, rng.integers(-40, 41, size=3), strict=True)]
+        raws = [c % (1 << s.counter_bits) for c, s in zip(counts, specs, strict=True)]
+        expected = sum((ch.update(r) for ch, r in zip(channels, raws, strict=True)), ())
         got = triple.update(*raws)
         assert tuple(x.hex() for x in got) == tuple(x.hex() for x in expected)
     # the unwrapped angles follow the true counts (the 8-bit counter wrapped many times)

@@ -24,7 +24,12 @@ from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError, stre
 from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.target.blocks import (
-    MODE_LOAD_ANGLE, MODE_MOTOR_ANGLE, MODE_RATIO, SAMPLE_DTYPE, SETPOINT_DTYPE, setpoint_block,
+    MODE_LOAD_ANGLE,
+    MODE_MOTOR_ANGLE,
+    MODE_RATIO,
+    SAMPLE_DTYPE,
+    SETPOINT_DTYPE,
+    setpoint_block,
 )
 from dhcvt.acquisition.target.documents import control_document
 

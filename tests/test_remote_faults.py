@@ -13,12 +13,12 @@ import time
 
 import numpy as np
 import pytest
+from remote_toy import SAMPLES, ToyAxis, ramp_setpoints, run_in_process
 
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError, stream_setpoints
 from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
 from dhcvt.acquisition.remote.server import TargetServer
-from remote_toy import SAMPLES, ToyAxis, ramp_setpoints, run_in_process
 
 
 @pytest.fixture

@@ -11,12 +11,12 @@ import json
 import re
 
 import pytest
-from hypothesis import assume, given, strategies as st
-
 from html_report_reader import check_rounded, parse_uncertain, read_report
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
 from dhcvt.validation.report_html import write_html_report
 from dhcvt.validation.uncertainty import format_interval, format_uncertain, rounding_exponent
-
 
 # -- the rounding helper ------------------------------------------------------------------------
 
@@ -159,7 +159,7 @@ def test_checks_and_metrics_sections(report):
     (table,) = page.sections["metrics"].tables
     assert table.header[2:] == list(METRICS)
     row = next(r for r in table.rows if r[0].startswith("motion phase: load tracking error RMS"))
-    for label, cell in zip(METRICS, row[2:]):
+    for label, cell in zip(METRICS, row[2:], strict=True):
         assert float(cell) == pytest.approx(1e3 * METRICS[label]["tracking_rms_rad"], rel=5e-4)
     flags = next(r for r in table.rows if r[0] == "hysteresis compensator")
     assert flags[2:] == ["off", "on"]
@@ -207,7 +207,7 @@ def test_model_choice_table_follows_the_selection_record(report):
     # unknown keys read by their endings: a percentage is not scaled to mrad, a time is in s
     percent = table.column("holdout error, % of range")
     seconds = table.column("tune time, s")
-    for row, cand in zip(table.rows, SELECTION["candidates"]):
+    for row, cand in zip(table.rows, SELECTION["candidates"], strict=True):
         assert float(row[rms]) == pytest.approx(1e3 * cand["holdout_rmse"])
         assert float(row[score]) == pytest.approx(cand["holdout_score"])
         assert float(row[percent]) == pytest.approx(cand["holdout_error_percent_of_range"])

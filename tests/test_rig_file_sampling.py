@@ -11,7 +11,13 @@ import pytest
 from dhcvt.acquisition.errors import RigParameterError
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.hysteresis.errors import InvalidParameterError
-from dhcvt.validation.rig_file import numeric_rig_keys, replace_rig_values, rig_toml_text, rig_value, write_rig_toml
+from dhcvt.validation.rig_file import (
+    numeric_rig_keys,
+    replace_rig_values,
+    rig_toml_text,
+    rig_value,
+    write_rig_toml,
+)
 from dhcvt.validation.rig_sampling import Tolerance, rig_factors, sampled_rig
 
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from dhcvt.cli import main
-from dhcvt.validation.robustness import StudyMismatchError, run_study, summarize_study
 from dhcvt.validation.rig_sampling import Tolerance
+from dhcvt.validation.robustness import StudyMismatchError, run_study, summarize_study
 
 #: Very short plans: the mechanics of a study, not the acceptance numbers (those need the full runs).
 STAIRCASE_SHORT = {"ratio_min": -0.5, "ratio_max": 0.5, "min_hold_s": 1.0, "max_hold_s": 2.0, "init_time_s": 3.0}
@@ -56,7 +56,7 @@ def test_same_results_locally_and_on_a_dask_local_cluster(compensator, tmp_path)
             distributed.Client(cluster) as client:
         remote = _study(tmp_path / "dask", compensator, 2, scheduler=client)
     assert [r["index"] for r in local.results] == [0, 1]
-    for a, b in zip(local.results, remote.results):
+    for a, b in zip(local.results, remote.results, strict=True):
         assert a["metrics"] == b["metrics"] and a["factors"] == b["factors"] and a["seed"] == b["seed"]
         assert a["worker_pid"] != b["worker_pid"]
     # the two rigs differ (the draws did something) and the summary is computed from them

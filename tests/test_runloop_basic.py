@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import io
-import re
 import json
+import re
 
 import pytest
+from test_runloop_fakes import ConstantPlan, FakeRig
 
 from dhcvt.acquisition.rig import RigCommand
 from dhcvt.acquisition.run_loop import RunResult, run_plan
 from dhcvt.datasets.dataset import read_dataset
-from test_runloop_fakes import ConstantPlan, FakeRig
 
 
 def test_complete_run_logs_every_period(tmp_path):

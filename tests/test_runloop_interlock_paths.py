@@ -22,8 +22,8 @@ def _samples(rng, n=300):
     fly = np.cumsum(rng.integers(5, 15, n)) % (1 << 16)
     motor = np.cumsum(rng.integers(-3, 4, n)) % (1 << 32)
     load = np.cumsum(rng.integers(0, 5, n)) % (1 << 32)
-    return [RigSample(k * 0.001, int(f), int(l), int(m), {"x_rad": float(k)})
-            for k, (f, l, m) in enumerate(zip(fly, load, motor))]
+    return [RigSample(k * 0.001, int(f), int(ld), int(m), {"x_rad": float(k)})
+            for k, (f, ld, m) in enumerate(zip(fly, load, motor, strict=True))]
 
 
 def _as_float_counts(s):

@@ -10,13 +10,13 @@ from __future__ import annotations
 import math
 
 import pytest
+from test_runloop_fakes import ConstantPlan, FakeParams, FakeRig
 
 from dhcvt.acquisition.errors import InterlockTripped
 from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
 from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
 from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.datasets.dataset import read_dataset
-from test_runloop_fakes import ConstantPlan, FakeParams, FakeRig
 
 
 def _run(tmp_path, rig_kwargs=None, **plan_kwargs):

@@ -143,7 +143,7 @@ def test_minor_loops_inside_the_major_loop(major, minor):
         assert lo - 1e-4 < y2[k] < hi + 1e-4  # inside the major loop
     # each inner cycle is a loop with a width: at the middle of the motor range covered between
     # two reversals, the falling and the rising branch are apart
-    for a, b, c in zip(inner[:-2], inner[1:-1], inner[2:]):
+    for a, b, c in zip(inner[:-2], inner[1:-1], inner[2:], strict=True):
         mid = 0.5 * (u2[a] + u2[b])
         ya = branch(u2, y2, slice(a, b), mid)
         yb = branch(u2, y2, slice(b, c), mid)

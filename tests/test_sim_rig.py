@@ -106,7 +106,7 @@ def test_noise_is_bounded_and_changes_counts():
     p = load_rig_params("as-built")
     quiet = run(SimRig(p, encoder_noise=False), 300, drive_torque_Nm=1.0)
     noisy = run(SimRig(p, encoder_noise=True, seed=1), 300, drive_torque_Nm=1.0)
-    diff = np.array([(b.flywheel_counts - a.flywheel_counts + 2**31) % 2**32 - 2**31 for a, b in zip(quiet, noisy)])
+    diff = np.array([(b.flywheel_counts - a.flywheel_counts + 2**31) % 2**32 - 2**31 for a, b in zip(quiet, noisy, strict=True)])
     assert np.any(diff != 0)
     assert np.max(np.abs(diff)) <= 3  # σ = 0.3 counts: a count or two of jitter, no more
     # the truth is the same: noise is in the sensor, not the physics

@@ -14,14 +14,13 @@ import subprocess
 
 import numpy as np
 import pytest
+from test_target_control import PARAMS, _compensator, _cpa_plan, _run_on_target
 
+from dhcvt.acquisition.sim import SimRig
 from dhcvt.acquisition.target.blocks import SAMPLE_DTYPE
 from dhcvt.acquisition.target.cexport import build_command, layout_header, replay, write_target_c
 from dhcvt.acquisition.target.reference import run_recorded
 from dhcvt.acquisition.target.sim_target import run_recorded_compiled
-from dhcvt.acquisition.sim import SimRig
-
-from test_target_control import PARAMS, _compensator, _cpa_plan, _run_on_target
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no system C compiler")
@@ -87,10 +86,10 @@ def test_layout_header_names_every_offset_once():
 def test_export_target_c_bakes_the_documents_in_and_builds(tmp_path):
     import json
 
+    from test_target_control import _forward
+
     from dhcvt.cli import main
     from dhcvt.hysteresis.io import save_compensator
-
-    from test_target_control import _forward
 
     comp_path = tmp_path / "comp.json"
     save_compensator(comp_path, _forward(), input_name="motor_angle_rad", input_unit="rad",

@@ -105,7 +105,7 @@ def test_reactive_spin_down_with_the_set_points_half_a_second_ahead(lookahead):
     blocks = list(stream_plan(rig.target(), plan, info, lookahead_periods=lookahead))
     samples = np.concatenate([b for _, b in blocks])
     assert np.array_equal(samples["period"], np.arange(samples.shape[0]))
-    phase, run = samples["phase_index"], plan.logged(*map(np.concatenate, zip(*blocks)))[-1]
+    phase, run = samples["phase_index"], plan.logged(*map(np.concatenate, zip(*blocks, strict=True)))[-1]
     w = samples["flywheel_velocity_est_rad_per_s"]
     for r in (0, 1):
         spin = (phase == 2) & (run == r)
@@ -193,7 +193,7 @@ def test_samples_that_come_back_late_are_paired_with_their_set_points(name):
     direct = list(stream_plan(SimRig(PARAMS, seed=2).target(), make_plan(name, **options), info))
     plan = make_plan(name, **options)
     late = list(stream_plan(_Delayed(SimRig(PARAMS, seed=2).target(), 3), plan, info))
-    sp, out = (np.concatenate(x) for x in zip(*late))
+    sp, out = (np.concatenate(x) for x in zip(*late, strict=True))
     assert np.array_equal(out["period"], np.arange(out.shape[0])) and np.array_equal(sp["period"], out["period"])
     assert int(out["period"][-1]) == plan.end_period  # drained to the end
     assert np.array_equal(out["phase_index"], sp["phase_index"])  # each sample with its own set-point

@@ -14,15 +14,14 @@ import subprocess
 
 import numpy as np
 import pytest
+from test_target_control import PARAMS, _cpa_plan, _forward, _run_on_target
 
 from dhcvt import hysteresis as H
+from dhcvt.acquisition.sim import SimRig
 from dhcvt.acquisition.target.blocks import SAMPLE_DTYPE
 from dhcvt.acquisition.target.cexport import write_target_c
 from dhcvt.acquisition.target.reference import run_recorded
 from dhcvt.acquisition.target.sim_target import run_recorded_compiled
-from dhcvt.acquisition.sim import SimRig
-
-from test_target_control import PARAMS, _cpa_plan, _forward, _run_on_target
 
 RANGE = (-130.0, 60.0)
 
@@ -32,7 +31,7 @@ def _loop_data() -> tuple[np.ndarray, np.ndarray]:
     legs = [0.0]
     for amp in (1.0, 0.8, 0.6, 0.4, 0.25):
         legs += [RANGE[1] * amp, RANGE[0] * amp]
-    u = np.concatenate([np.linspace(a, b, 400) for a, b in zip(legs[:-1], legs[1:])])
+    u = np.concatenate([np.linspace(a, b, 400) for a, b in zip(legs[:-1], legs[1:], strict=True)])
     fwd = _forward()
     y = fwd.evaluate(u, fwd.virgin_state(u[0]))
     return u, y

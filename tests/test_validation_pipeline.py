@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from dhcvt.cli import main
 from dhcvt.validation.pipeline import run_demo
 from dhcvt.validation.runs import acceptance_checks
-from dhcvt.cli import main
 
 pytestmark = pytest.mark.slow
 
@@ -112,7 +112,7 @@ def test_report_is_a_document_checked_against_the_json_files(demo):
     # acceptance checks: name, result and value of each
     (checks,) = page.sections["checks"].tables
     assert len(checks.rows) == len(metrics["checks"])
-    for row, check in zip(checks.rows, metrics["checks"]):
+    for row, check in zip(checks.rows, metrics["checks"], strict=True):
         assert row[checks.column("check")] == check["name"]
         assert row[checks.column("result")] == ("pass" if check["passed"] else "FAIL")
         assert float(row[checks.column("value")]) == pytest.approx(check["value"], rel=5e-4)
@@ -149,7 +149,7 @@ def test_report_is_a_document_checked_against_the_json_files(demo):
     marked = [i for i, c in enumerate(choice.row_classes) if "chosen" in c]
     labels = [c["label"] for c in selection["candidates"]]
     assert marked == [labels.index(selection["chosen"])]
-    for row, cand in zip(choice.rows, selection["candidates"]):
+    for row, cand in zip(choice.rows, selection["candidates"], strict=True):
         assert float(row[choice.column("held-out RMS")]) == pytest.approx(1e3 * cand["holdout_rmse"], rel=5e-4)
         assert float(row[choice.column("held-out max error")]) == pytest.approx(
             1e3 * cand["holdout_max_abs_error"], rel=5e-4)

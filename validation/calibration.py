@@ -54,8 +54,8 @@ from typing import Any
 import numpy as np
 
 from dhcvt.acquisition.errors import InvalidParameterError
-from dhcvt.ident.errors import IdentificationError
 from dhcvt.acquisition.rig_params import RigParams, load_rig_params
+from dhcvt.ident.errors import IdentificationError
 from dhcvt.validation.rig_file import replace_rig_values, rig_value, write_rig_toml
 
 __all__ = [
@@ -378,7 +378,7 @@ def calibrate_rig(
 
     def params_at(x: np.ndarray) -> RigParams:
         vals: dict[str, float] = {}
-        for xi, k in zip(x, keys):
+        for xi, k in zip(x, keys, strict=True):
             f = math.exp(float(xi))
             vals[k] = start_values[k] * f
             for lk, v0 in linked[k].items():
@@ -404,7 +404,7 @@ def calibrate_rig(
             parts = replay.run(params_at(x))
             replay.cache[key] = np.concatenate(parts)
             if log is not None:
-                text = ", ".join(f"{k.split('.')[-1]}={start_values[k] * math.exp(xi):.4g}" for k, xi in zip(keys, x))
+                text = ", ".join(f"{k.split('.')[-1]}={start_values[k] * math.exp(xi):.4g}" for k, xi in zip(keys, x, strict=True))
                 log(f"  eval {replay.n_eval}: {text}: RMS {math.degrees(_rms(replay.cache[key])):.4f}° "
                     f"({time.perf_counter() - t0:.1f} s)")
         return replay.cache[key]
@@ -448,12 +448,12 @@ def calibrate_rig(
                 std_x = np.sqrt(np.clip(np.diag(cov_x), 0, None))
             except np.linalg.LinAlgError:
                 std_x = np.full(len(keys), float("nan"))
-            for k, xi, sx in zip(keys, x, std_x):
+            for k, xi, sx in zip(keys, x, std_x, strict=True):
                 v = start_values[k] * math.exp(float(xi))
                 calibrated[k] = {"start": start_values[k], "final": v, "std": v * float(sx)}
             optimizer = {"method": f"scipy.optimize.least_squares (trf; forward differences of {diff_step:g} in log parameters)", "nfev": int(sol.nfev),
                          "replays": replay.n_eval, "status": int(sol.status), "message": str(sol.message),
-                         "cost": float(sol.cost), "at_bound": [k for k, a in zip(keys, sol.active_mask) if a != 0],
+                         "cost": float(sol.cost), "at_bound": [k for k, a in zip(keys, sol.active_mask, strict=True) if a != 0],
                          "wall_time_s": time.perf_counter() - t_start}
             if sol.status <= 0:
                 warnings.warn(f"calibration: least squares did not converge ({sol.message})", RuntimeWarning, stacklevel=2)

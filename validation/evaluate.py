@@ -98,7 +98,12 @@ def evaluate_datasets(
     """
     from dhcvt.datasets.dataset import read_dataset
     from dhcvt.datasets.rig_description import apply_rig_description, load_rig_description
-    from dhcvt.validation.runs import ValidationResult, _metrics_of, acceptance_checks, friction_energy_check
+    from dhcvt.validation.runs import (
+        ValidationResult,
+        _metrics_of,
+        acceptance_checks,
+        friction_energy_check,
+    )
 
     paths = dict(datasets) if isinstance(datasets, Mapping) else parse_labelled(datasets)
     if not paths:

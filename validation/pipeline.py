@@ -153,9 +153,9 @@ def run_demo(
     """
     from dhcvt import hysteresis
     from dhcvt.acquisition.target.cexport import write_target_c
-    from dhcvt.validation.runs import run_validation
     from dhcvt.ident.friction import fit_friction_datasets
     from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets
+    from dhcvt.validation.runs import run_validation
 
     if profile not in DEMO_PROFILES:
         raise InvalidParameterError(f"profile: expected one of {sorted(DEMO_PROFILES)}, got {profile!r}")
@@ -290,7 +290,7 @@ def _text_table(table: Any, indent: str = "") -> list[str]:
         return i > 0 and 2 * sum(map(is_numeric, cells)) > len(cells)
 
     numeric = [mostly_numbers(i) for i in range(len(widths))]
-    lines = [indent + "  ".join(c.rjust(w) if numeric[i] else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths))).rstrip()
+    lines = [indent + "  ".join(c.rjust(w) if numeric[i] else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths, strict=True))).rstrip()
              for r in rows]
     lines.insert(1, indent + "  ".join("-" * w for w in widths))
     return lines + [indent + n for n in table.notes]

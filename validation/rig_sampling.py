@@ -69,7 +69,7 @@ class Tolerance:
             )
 
     @classmethod
-    def parse(cls, text: str) -> "Tolerance":
+    def parse(cls, text: str) -> Tolerance:
         """``KEY=±P%`` (also ``KEY=+-P%``) → Tolerance."""
         m = _PATTERN.match(text)
         if not m:
@@ -105,6 +105,6 @@ def sampled_rig(nominal: RigParams, tolerances: Sequence[Tolerance], factors: Se
     """``nominal`` with each tolerance's key multiplied by its factor (validated as a rig file)."""
     if len(factors) != len(tolerances):
         raise InvalidParameterError(f"sampled_rig: {len(factors)} factors for {len(tolerances)} tolerances")
-    values = {t.key: rig_value(nominal, t.key) * float(f) for t, f in zip(tolerances, factors)}
-    desc = "drawn around " + nominal.name + ": " + ", ".join(f"{t.key} x{float(f):.4f}" for t, f in zip(tolerances, factors))
+    values = {t.key: rig_value(nominal, t.key) * float(f) for t, f in zip(tolerances, factors, strict=True)}
+    desc = "drawn around " + nominal.name + ": " + ", ".join(f"{t.key} x{float(f):.4f}" for t, f in zip(tolerances, factors, strict=True))
     return replace_rig_values(nominal, values, name=name, description=desc)

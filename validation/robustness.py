@@ -378,7 +378,7 @@ def run_study(
             write_rig_toml(rig_file, params, header=f"{_rig_name(i)} of a robustness study (seed {seed}): {params.description}")
         tasks[i] = {
             "index": i, "seed": sim_seed, "rig_toml": text, "rig_sha": _sha256_text(text),
-            "factors": {t.key: float(f) for t, f in zip(tols, factors)},
+            "factors": {t.key: float(f) for t, f in zip(tols, factors, strict=True)},
             "compensator_json": comp_text, "friction_json": fr_text,
             "staircase_options": st_opts, "cpa_options": cp_opts,
             "keep_dir": str((out / "runs" / _rig_name(i)).resolve()) if keep_datasets else None,

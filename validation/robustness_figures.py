@@ -44,7 +44,7 @@ def plot_study(table: Any, tolerances: Sequence[Any], metrics: Sequence[tuple[st
     n_rows = int(np.ceil(len(cols) / n_cols))
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(4 * n_cols, 3 * n_rows), squeeze=False)
     passed = table["passed"].to_numpy(dtype=bool)
-    for ax, (_, _, col, desc) in zip(axes.flat, cols):
+    for ax, (_, _, col, desc) in zip(axes.flat, cols, strict=False):
         v = table[col].to_numpy(dtype=float)
         fin = np.isfinite(v)
         if fin.any():
@@ -69,7 +69,7 @@ def plot_study(table: Any, tolerances: Sequence[Any], metrics: Sequence[tuple[st
     k = len(tolerances)
     fig, axes = plt.subplots(1, k, figsize=(4 * k, 3.2), squeeze=False)
     y = table["cpa_hyst_zero_phase_ratio"].to_numpy(dtype=float) if "cpa_hyst_zero_phase_ratio" in table else np.zeros(len(table))
-    for ax, t in zip(axes.flat, tolerances):
+    for ax, t in zip(axes.flat, tolerances, strict=True):
         f = table[f"factor:{t.key}"].to_numpy(dtype=float)
         ax.scatter(f[passed], y[passed], c="tab:green", s=16, label="passed")
         ax.scatter(f[~passed], y[~passed], c="tab:red", marker="x", s=24, label="failed")

@@ -31,7 +31,6 @@ threshold. The friction feed-forward is the input motor of report §6.2 rec. 3, 
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field

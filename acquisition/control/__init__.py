@@ -17,7 +17,11 @@ Helpers: :mod:`~acquisition.control.profile` (second-order stroke profile, fig. 
 :mod:`~acquisition.control.drive` (the hand drill as a push-only speed controller).
 """
 
-from dhcvt.acquisition.control.drive import CPA_FLYWHEEL_SPEED_RAD_PER_S, FlywheelDrive, FlywheelDriveParams
+from dhcvt.acquisition.control.drive import (
+    CPA_FLYWHEEL_SPEED_RAD_PER_S,
+    FlywheelDrive,
+    FlywheelDriveParams,
+)
 from dhcvt.acquisition.control.encoders import EncoderChannel
 from dhcvt.acquisition.control.profile import StrokeProfile
 from dhcvt.acquisition.control.ratio_controller import (

@@ -63,7 +63,7 @@ class FlywheelDriveParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "FlywheelDriveParams":
+    def from_dict(cls, d: dict[str, Any]) -> FlywheelDriveParams:
         return cls(**d)
 
 

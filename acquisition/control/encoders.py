@@ -121,7 +121,7 @@ class EncoderTriple:
         """First reading: counters read as two's-complement, filters reset at the angle."""
         state = []
         out = []
-        for raw_counts, (modulus, half, rad_per_count, dt, half_dt2, k0, k1, k2) in zip(raws, self._consts):
+        for raw_counts, (modulus, _half, rad_per_count, dt, half_dt2, k0, k1, k2) in zip(raws, self._consts, strict=True):
             raw = int(raw_counts)
             count = raw
             offset = -modulus if count >= modulus // 2 else 0

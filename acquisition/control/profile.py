@@ -26,10 +26,10 @@ Examples
 from __future__ import annotations
 
 import math
-
-import numpy as np
 from dataclasses import asdict, dataclass
 from typing import Any
+
+import numpy as np
 
 from dhcvt.hysteresis.errors import InvalidParameterError
 
@@ -158,5 +158,5 @@ class StrokeProfile:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "StrokeProfile":
+    def from_dict(cls, d: dict[str, Any]) -> StrokeProfile:
         return cls(**d)

@@ -147,7 +147,7 @@ class CoulombViscousFeedForward:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "CoulombViscousFeedForward":
+    def from_dict(cls, d: dict[str, Any]) -> CoulombViscousFeedForward:
         return cls(**d)
 
 
@@ -218,7 +218,7 @@ class RatioControllerParams:
         beta: float = 10.0,
         integral_factor: float = 2.0,
         **options: Any,
-    ) -> "RatioControllerParams":
+    ) -> RatioControllerParams:
         """Rigid-mass PID at the motor: eq. 2.6–2.8 at ω_c = bandwidth, τ_i = integral_factor·τ_z."""
         pd = rule_of_thumb_pd(bandwidth_rad_per_s, reflected_inertia_at_motor_kg_m2, beta)
         if not (integral_factor > 0):
@@ -234,7 +234,7 @@ class RatioControllerParams:
         )
 
     @classmethod
-    def from_rig(cls, rig_params: Any, **options: Any) -> "RatioControllerParams":
+    def from_rig(cls, rig_params: Any, **options: Any) -> RatioControllerParams:
         """Design from an ``acquisition.rig_params.RigParams`` (reflected inertia, torque limit, range)."""
         rec = rig_params.reconfiguration
         options.setdefault("ratio_min", float(rig_params.ratio_min))
@@ -247,7 +247,7 @@ class RatioControllerParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "RatioControllerParams":
+    def from_dict(cls, d: dict[str, Any]) -> RatioControllerParams:
         return cls(**d)
 
 
@@ -350,7 +350,7 @@ class RatioController:
         compensator: HysteresisCompensator | None = None,
         feedback: RatioFeedbackParams | None = None,
         **options: Any,
-    ) -> "RatioController":
+    ) -> RatioController:
         """Controller for a rig: tuning by :meth:`RatioControllerParams.from_rig`, maps from the rig."""
         params = RatioControllerParams.from_rig(rig_params, **options)
         return cls(

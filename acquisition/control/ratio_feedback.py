@@ -146,7 +146,7 @@ class RatioFeedbackParams:
         separation: float = 10.0,
         proportional_gain: float = 0.0,
         **options: Any,
-    ) -> "RatioFeedbackParams":
+    ) -> RatioFeedbackParams:
         """K_i = ω_c = ω_b/separation (a pure-integral crossover a decade below the ratio loop)."""
         if not (math.isfinite(ratio_loop_bandwidth_rad_per_s) and ratio_loop_bandwidth_rad_per_s > 0):
             raise InvalidParameterError(
@@ -161,7 +161,7 @@ class RatioFeedbackParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "RatioFeedbackParams":
+    def from_dict(cls, d: dict[str, Any]) -> RatioFeedbackParams:
         return cls(**d)
 
 

@@ -128,7 +128,7 @@ class ServoPDParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "ServoPDParams":
+    def from_dict(cls, d: dict[str, Any]) -> ServoPDParams:
         return cls(**d)
 
 
@@ -262,7 +262,7 @@ class LoopMargins:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "LoopMargins":
+    def from_dict(cls, d: dict[str, Any]) -> LoopMargins:
         return cls(**d)
 
 

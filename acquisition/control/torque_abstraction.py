@@ -93,7 +93,7 @@ class TorqueAbstractionParams:
             )
 
     @classmethod
-    def from_rig(cls, rig_params: Any, **overrides: Any) -> "TorqueAbstractionParams":
+    def from_rig(cls, rig_params: Any, **overrides: Any) -> TorqueAbstractionParams:
         """From an ``acquisition.rig_params.RigParams`` (inertias and ratio range), plus overrides."""
         values = dict(
             flywheel_inertia_kg_m2=float(rig_params.drive_train.flywheel_inertia_kg_m2),
@@ -108,7 +108,7 @@ class TorqueAbstractionParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "TorqueAbstractionParams":
+    def from_dict(cls, d: dict[str, Any]) -> TorqueAbstractionParams:
         return cls(**d)
 
 

@@ -29,7 +29,6 @@ dhcvt.acquisition.plans.base.UnknownPlanError: unknown plan 'nope'; known plans 
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 from dhcvt.acquisition.plans.base import (

@@ -36,7 +36,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
+from dhcvt.acquisition.control import (
+    EncoderChannel,
+    FlywheelDrive,
+    FlywheelDriveParams,
+    RatioController,
+)
 from dhcvt.acquisition.control.encoders import EncoderTriple
 from dhcvt.acquisition.plan import PlanStep, RigInfo
 from dhcvt.acquisition.rig import RigCommand, RigSample
@@ -252,11 +257,11 @@ class PlanOptions:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "PlanOptions":
+    def from_dict(cls, d: dict[str, Any]) -> PlanOptions:
         return cls.from_options(**d)
 
     @classmethod
-    def from_options(cls, **options: Any) -> "PlanOptions":
+    def from_options(cls, **options: Any) -> PlanOptions:
         """Build from keyword options; strings are converted to the declared types.
 
         Raises
@@ -610,7 +615,7 @@ class RatioSchedule:
         if not knots:
             raise InvalidParameterError("RatioSchedule: need at least one knot")
         ts = [float(k[0]) for k in knots]
-        if any(b < a for a, b in zip(ts, ts[1:])):
+        if any(b < a for a, b in zip(ts, ts[1:], strict=False)):
             raise InvalidParameterError(f"RatioSchedule: knot times must not decrease, got {ts}")
         self.t_s = ts
         self.values = [float(k[1]) for k in knots]
@@ -697,16 +702,16 @@ class ScheduleBuilder:
     def value(self) -> float:
         return self.knots[-1][1]
 
-    def ramp_to(self, value: float, rate_per_s: float) -> "ScheduleBuilder":
+    def ramp_to(self, value: float, rate_per_s: float) -> ScheduleBuilder:
         dt = abs(value - self.value) / rate_per_s
         self.knots.append((self.t_s + dt, float(value)))
         return self
 
-    def step_to(self, value: float) -> "ScheduleBuilder":
+    def step_to(self, value: float) -> ScheduleBuilder:
         self.knots.append((self.t_s, float(value)))
         return self
 
-    def hold(self, duration_s: float) -> "ScheduleBuilder":
+    def hold(self, duration_s: float) -> ScheduleBuilder:
         if duration_s > 0:
             self.knots.append((self.t_s + duration_s, self.value))
         return self

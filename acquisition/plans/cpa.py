@@ -450,7 +450,7 @@ class CPAPlan(ControlledPlan):
         o = self.options
         options: dict[str, float] = {}
         if self.reconfiguration_friction is not None:
-            options = dict(zip(("coulomb_torque_Nm", "viscous_Nm_s_per_rad"), self.reconfiguration_friction))
+            options = dict(zip(("coulomb_torque_Nm", "viscous_Nm_s_per_rad"), self.reconfiguration_friction, strict=True))
         return RatioControllerParams.from_rig(
             self.rig_params, bandwidth_rad_per_s=bandwidth_rad_per_s, beta=o.ratio_beta,
             integral_factor=o.ratio_integral_factor, **options,
@@ -573,7 +573,12 @@ class CPAPlan(ControlledPlan):
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
         """Table 5.1 as set-points: ratio initialisation, zero ratio, spin-up, load-angle motion."""
         from dhcvt.acquisition.target.blocks import (
-            DRIVE_FRICTION_FF, DRIVE_SPEED, FLAG_COMPENSATION, FLAG_MOTION_GAINS, FLAG_RATIO_FEEDBACK, MODE_LOAD_ANGLE,
+            DRIVE_FRICTION_FF,
+            DRIVE_SPEED,
+            FLAG_COMPENSATION,
+            FLAG_MOTION_GAINS,
+            FLAG_RATIO_FEEDBACK,
+            MODE_LOAD_ANGLE,
             MODE_RATIO,
         )
 
@@ -685,7 +690,7 @@ class CPASummary:
         return dict(self.__dict__)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "CPASummary":
+    def from_dict(cls, d: dict[str, Any]) -> CPASummary:
         return cls(**d)
 
 

@@ -20,13 +20,12 @@ Examples
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
+
 from dhcvt.acquisition.control import RatioController
-from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -39,6 +38,7 @@ from dhcvt.acquisition.plans.base import (
     smoothstep,
     smoothstep_array,
 )
+from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
 

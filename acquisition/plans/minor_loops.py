@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.acquisition.plans.base import (
     PlanOptions,
     RatioSchedule,
@@ -35,6 +34,7 @@ from dhcvt.acquisition.plans.base import (
     check_positive,
     check_ratio,
 )
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 
 @dataclass(frozen=True)

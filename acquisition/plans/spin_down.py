@@ -19,13 +19,12 @@ Examples
 from __future__ import annotations
 
 import math
-
-import numpy as np
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+
 from dhcvt.acquisition.control import CPA_FLYWHEEL_SPEED_RAD_PER_S
-from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -35,6 +34,7 @@ from dhcvt.acquisition.plans.base import (
     check_ratio,
     smoothstep_array,
 )
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,7 @@ class SpinDownPlan(ControlledPlan):
     def duration_s(self) -> float:
         """Upper bound (every spin-up and coast running to its timeout)."""
         o = self.options
-        transitions = sum(abs(b - a) for a, b in zip(o.ratios, o.ratios[1:])) / o.ratio_rate_per_s
+        transitions = sum(abs(b - a) for a, b in zip(o.ratios, o.ratios[1:], strict=False)) / o.ratio_rate_per_s
         per_run = o.spin_up_timeout_s + o.coast_timeout_s + o.rest_s
         return o.init_time_s + transitions + len(o.ratios) * (o.ratio_settle_s + len(o.speeds_rad_per_s) * per_run)
 

@@ -22,14 +22,13 @@ Examples
 from __future__ import annotations
 
 import math
-
-import numpy as np
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import numpy as np
+
 from dhcvt.acquisition.control import RatioController
-from dhcvt.hysteresis.errors import InvalidParameterError
 from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -39,6 +38,7 @@ from dhcvt.acquisition.plans.base import (
     check_ratio,
     smoothstep_array,
 )
+from dhcvt.hysteresis.errors import InvalidParameterError
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,7 @@ class StaircasePlan(ControlledPlan):
     def duration_s(self) -> float:
         """Upper bound: every level held ``max_hold_s`` (the plan ends earlier when levels settle)."""
         o = self.options
-        transitions = sum(abs(b - a) for a, b in zip(self.levels, self.levels[1:])) / o.transition_rate_per_s
+        transitions = sum(abs(b - a) for a, b in zip(self.levels, self.levels[1:], strict=False)) / o.transition_rate_per_s
         return o.init_time_s + transitions + len(self.levels) * o.max_hold_s
 
     def on_start(self) -> None:
@@ -236,7 +236,12 @@ class StaircasePlan(ControlledPlan):
         self._s_hold_start = None
 
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
-        from dhcvt.acquisition.target.blocks import DRIVE_SPEED, FLAG_COMPENSATION, FLAG_RATIO_FEEDBACK, MODE_RATIO
+        from dhcvt.acquisition.target.blocks import (
+            DRIVE_SPEED,
+            FLAG_COMPENSATION,
+            FLAG_RATIO_FEEDBACK,
+            MODE_RATIO,
+        )
 
         o = self.options
         n = block.shape[0]

@@ -534,7 +534,7 @@ class RemoteTarget:
             self.upload_document(kind, b"" if doc is None else json.dumps(doc, allow_nan=False).encode("utf-8"))
         return self.start()
 
-    def target(self) -> "RemoteTarget":
+    def target(self) -> RemoteTarget:
         """The set-point stream target of this backend (itself; ``SimRig.target()`` builds one)."""
         return self
 
@@ -814,7 +814,7 @@ class RemoteTarget:
         self._closed = True
         self._sock.close()
 
-    def __enter__(self) -> "RemoteTarget":
+    def __enter__(self) -> RemoteTarget:
         return self
 
     def __exit__(self, *exc: object) -> None:

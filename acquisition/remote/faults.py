@@ -113,7 +113,7 @@ class FaultRule:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "FaultRule":
+    def from_dict(cls, d: dict[str, Any]) -> FaultRule:
         d = dict(d)
         d["msg_types"] = tuple(d.get("msg_types", ()))
         if d.get("drop_burst") is not None:
@@ -166,7 +166,7 @@ class FaultProxy:
         host, port = self._listen.getsockname()[:2]
         return f"{host}:{port}"
 
-    def start(self) -> "FaultProxy":
+    def start(self) -> FaultProxy:
         self._thread = threading.Thread(target=self._run, name="dhcvt-fault-proxy", daemon=True)
         self._thread.start()
         return self
@@ -181,7 +181,7 @@ class FaultProxy:
             except OSError:
                 pass
 
-    def __enter__(self) -> "FaultProxy":
+    def __enter__(self) -> FaultProxy:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

@@ -208,7 +208,7 @@ class TargetServer:
         """The current session's executor (tests inspect it)."""
         return None if self._s is None else self._s.executor
 
-    def start(self) -> "TargetServer":
+    def start(self) -> TargetServer:
         """Serve in a daemon thread; returns ``self``."""
         if self._thread is not None:
             raise RuntimeError("TargetServer.start: already started")
@@ -227,7 +227,7 @@ class TargetServer:
         except OSError:
             pass
 
-    def __enter__(self) -> "TargetServer":
+    def __enter__(self) -> TargetServer:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

@@ -27,7 +27,13 @@ from typing import Any
 import numpy as np
 
 from dhcvt.acquisition.errors import RigError
-from dhcvt.acquisition.rig import ENCODER_NAMES, SAFE_COMMAND, SIMULATOR_TRUTH_CHANNELS, EncoderSpec, RigCommand, RigSample
+from dhcvt.acquisition.rig import (
+    SAFE_COMMAND,
+    SIMULATOR_TRUTH_CHANNELS,
+    EncoderSpec,
+    RigCommand,
+    RigSample,
+)
 from dhcvt.acquisition.rig_params import RigParams
 from dhcvt.acquisition.sim import physics as ph
 
@@ -143,7 +149,7 @@ class SimRig:
         """Release the backend; later calls raise RigError."""
         self._closed = True
 
-    def __enter__(self) -> "SimRig":
+    def __enter__(self) -> SimRig:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -270,7 +276,7 @@ class SimRig:
             flywheel_counts=int(counts[0]) % mod_f,
             load_counts=int(counts[1]) % mod_l,
             motor_counts=int(counts[2]) % mod_m,
-            truth=dict(zip(_keys, truth)),
+            truth=dict(zip(_keys, truth, strict=True)),
         )
         return sample
 

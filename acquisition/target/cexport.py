@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 from importlib import resources
+
 import numpy as np
 
 from dhcvt.acquisition.target import kernel as K

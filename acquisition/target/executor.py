@@ -132,7 +132,7 @@ class TargetDocuments:
         return {"control": self.control, "compensator": self.compensator, "friction": self.friction}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "TargetDocuments":
+    def from_dict(cls, d: Mapping[str, Any]) -> TargetDocuments:
         return cls(control=d["control"], compensator=d.get("compensator"), friction=d.get("friction"))
 
 

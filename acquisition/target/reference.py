@@ -37,9 +37,14 @@ from typing import Any
 
 import numpy as np
 
-from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
+from dhcvt.acquisition.control import (
+    EncoderChannel,
+    FlywheelDrive,
+    FlywheelDriveParams,
+    RatioController,
+)
 from dhcvt.acquisition.control.encoders import EncoderTriple
-from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward, _accepts_argument
+from dhcvt.acquisition.control.ratio_controller import _accepts_argument
 from dhcvt.acquisition.control.servo import ServoPD, ServoPDParams
 from dhcvt.acquisition.control.torque_abstraction import TorqueAbstraction, TorqueAbstractionParams
 from dhcvt.acquisition.rig import EncoderSpec
@@ -51,7 +56,6 @@ from dhcvt.acquisition.target.blocks import (
     FLAG_MOTION_GAINS,
     FLAG_RATIO_FEEDBACK,
     MODE_HOLD,
-    MODE_LOAD_ANGLE,
     MODE_MOTOR_ANGLE,
     MODE_RATIO,
     SAMPLE_DTYPE,
@@ -60,7 +64,11 @@ from dhcvt.acquisition.target.blocks import (
     STATUS_SAFE,
     STATUS_SATURATED,
 )
-from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_feedback_from_doc, ratio_params_from_doc
+from dhcvt.acquisition.target.documents import (
+    friction_feedforwards,
+    ratio_feedback_from_doc,
+    ratio_params_from_doc,
+)
 from dhcvt.acquisition.target.executor import TargetDocuments
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-from dhcvt.hysteresis.inverse import _ANALYTIC_PI, _BRACKETING
 from dhcvt.acquisition.control import EncoderChannel, RatioController
 from dhcvt.acquisition.control.encoders import EncoderTriple
 from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward
@@ -29,7 +28,6 @@ from dhcvt.acquisition.control.ratio_feedback import RatioFeedback
 from dhcvt.acquisition.control.servo import ServoPDParams, tustin_lead_lag
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.rig import EncoderSpec, RigCommand
-from dhcvt.acquisition.sim import physics as ph
 from dhcvt.acquisition.target import kernel as K
 from dhcvt.acquisition.target.blocks import (
     SAMPLE_DTYPE,
@@ -40,7 +38,11 @@ from dhcvt.acquisition.target.blocks import (
     sample_block,
     setpoint_block,
 )
-from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_feedback_from_doc, ratio_params_from_doc
+from dhcvt.acquisition.target.documents import (
+    friction_feedforwards,
+    ratio_feedback_from_doc,
+    ratio_params_from_doc,
+)
 from dhcvt.acquisition.target.executor import TargetDocuments
 from dhcvt.acquisition.target.reference import (
     MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S,
@@ -48,6 +50,7 @@ from dhcvt.acquisition.target.reference import (
     compensator_from_documents,
     fault_text,
 )
+from dhcvt.hysteresis.inverse import _ANALYTIC_PI, _BRACKETING
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
 _SPI = ("period", "control_mode", "drive_mode", "flags", "phase_index")
@@ -143,7 +146,6 @@ def pack_constants(documents: TargetDocuments, compensator: Any) -> tuple[np.nda
     kf[K.KF_DRIVE_LIMIT] = c["drive_torque_limit_Nm"]
     ff = c["friction_feedforward"]
     fraction = float(ff["input_fraction"])
-    objects = documents.objects
     inp, out = friction_feedforwards(documents, fraction)
     if inp is not None:
         ki[K.KI_HAS_IN_FF] = 1

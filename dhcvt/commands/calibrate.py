@@ -34,7 +34,11 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dhcvt.acquisition.errors import InvalidParameterError
-    from dhcvt.validation.calibration import CALIBRATED_KEYS_DEFAULT, calibrate_rig, write_calibration
+    from dhcvt.validation.calibration import (
+        CALIBRATED_KEYS_DEFAULT,
+        calibrate_rig,
+        write_calibration,
+    )
 
     friction, *rest = args.inputs
     compensator = None

@@ -50,5 +50,5 @@ def run(args: argparse.Namespace) -> int:
     header = ("DATASET", "STATUS", "EXPERIMENT", "ROWS", "RUN_S", "BACKEND/NOTE")
     widths = [max(len(r[i]) for r in (header, *rows)) for i in range(len(header))]
     for r in (header, *rows):
-        print("  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip())
+        print("  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip())
     return 0

@@ -146,7 +146,7 @@ def _run_csv(args: argparse.Namespace) -> int:
         doc["figures"] = save_idim_figures(est, t, q, tau, out)
     _write_json(out, doc)
     r = est.result_
-    summary = ", ".join(f"{n} = {v:.6g}" for n, v in zip(r.parameter_names, r.values))
+    summary = ", ".join(f"{n} = {v:.6g}" for n, v in zip(r.parameter_names, r.values, strict=True))
     print(f"{summary}; relative error {r.relative_error:.4g}"
           + (f", validation {r.validation_relative_error:.4g}" if r.validation_relative_error is not None else ""))
     return 0

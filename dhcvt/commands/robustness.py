@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
           f"{len(result.skipped)} from before)")
     for name, c in s["checks"].items():
         print(f"  {c['pass_fraction']:.3f}  {name}")
-    for col, st in s["metrics"].items():
+    for st in s["metrics"].values():
         if st.get("n"):
             print(f"  {st['description']}: median {st['median']:.4g}, 5-95 % [{st['p05']:.4g}, {st['p95']:.4g}]")
     if s["failures_correlate_most_with"]:
