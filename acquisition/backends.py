@@ -61,7 +61,9 @@ def make_rig(backend: str, *, rig: str = "as-built", seed: int = 0, address: str
         from dhcvt.acquisition.remote import RemoteTarget
         from dhcvt.acquisition.rig_params import load_rig_params
 
-        return RemoteTarget(address, rig_params=load_rig_params(rig))
+        # A target streams set-points (run_plan takes its target() path); it has no per-period
+        # read/advance, so it is not a Rig in the protocol's sense.
+        return RemoteTarget(address, rig_params=load_rig_params(rig))  # type: ignore[return-value]
     raise InvalidParameterError(f"backend {backend!r} unknown; expected one of {list(BACKEND_NAMES)}")
 
 

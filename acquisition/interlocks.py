@@ -445,8 +445,8 @@ class Interlocks:
     def check_step(self, command: RigCommand, logged: Sequence[float] = (), names: Sequence[str] = ()) -> None:
         """Check a command (and the plan's logged values) before it reaches the rig."""
         try:
-            motor_Nm = command.motor_torque_Nm
-            drive_Nm = command.drive_torque_Nm
+            motor_Nm: float | None = command.motor_torque_Nm
+            drive_Nm: float | None = command.drive_torque_Nm
         except AttributeError:
             motor_Nm = drive_Nm = None
         if not (

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from dhcvt.acquisition.rig import EncoderSpec, RigCommand, RigSample
 
@@ -40,7 +40,7 @@ class RigInfo:
 class Plan(Protocol):
     """A documented, parameterised experiment."""
 
-    name: str
+    name: ClassVar[str]
 
     def parameters(self) -> dict[str, Any]:
         """The plan's parameters as given (JSON-serialisable), for the dataset metadata."""

@@ -31,6 +31,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -552,7 +553,7 @@ def _rig_params_from_mapping(d: Mapping[str, Any], source: str) -> RigParams:
         raise RigParameterError(f"{source}: {exc}") from None
 
 
-def load_rig_params(spec: str | Path) -> RigParams:
+def load_rig_params(spec: str | os.PathLike[str]) -> RigParams:
     """Load rig parameters: a shipped set ('as-built', 'as-simulated') or a TOML file path.
 
     Raises

@@ -30,13 +30,13 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, TextIO, cast
 
 import numpy as np
 
 from dhcvt.acquisition.errors import InterlockTripped
 from dhcvt.acquisition.interlocks import InterlockLimits, Interlocks
-from dhcvt.acquisition.plan import Plan, RigInfo
+from dhcvt.acquisition.plan import Plan, RigInfo, StreamPlan
 from dhcvt.acquisition.progress import ProgressBar
 from dhcvt.acquisition.rig import SAFE_COMMAND, Rig
 from dhcvt.datasets.dataset import (
@@ -290,7 +290,7 @@ def run_plan(
     """
     make_target = getattr(rig, "target", None)
     if callable(make_target) and callable(getattr(plan, "begin", None)):
-        return _run_stream(rig, make_target(), plan, out_dir, progress=progress, limits=limits,
+        return _run_stream(rig, make_target(), cast(StreamPlan, plan), out_dir, progress=progress, limits=limits,
                            flush_interval_s=flush_interval_s, max_duration_s=max_duration_s,
                            progress_stream=progress_stream, extra_meta=extra_meta, truth_channels=truth_channels)
     wall_start_s = time.monotonic()
@@ -347,7 +347,7 @@ def run_plan(
                     )
                 command = step.command
                 check_step(command, logged, command_columns)
-                if n_truth:
+                if pick_truth is not None:
                     try:
                         truth_values = pick_truth(sample.truth or _NO_TRUTH)
                     except KeyError as exc:
@@ -442,7 +442,7 @@ def _target_safe_state(target: Any, rig: Rig, reason: str) -> str | None:
 def _run_stream(
     rig: Rig,
     target: Any,
-    plan: Plan,
+    plan: StreamPlan,
     out_dir: str | Path,
     *,
     progress: bool,

@@ -192,7 +192,7 @@ def apply_rig_description(ds: Dataset, rig: RigDescription | str | os.PathLike[s
     meta = copy.deepcopy(ds.meta)
     rig_meta = meta.setdefault("rig", {})
     params = rig_meta.get("parameters")
-    params = copy.deepcopy(params) if isinstance(params, Mapping) else {}
+    params = dict(copy.deepcopy(params)) if isinstance(params, Mapping) else {}
     own = _dataset_values(ds.meta)
     sources = {k: "dataset" for k in own.values}
     for enc_name, table in (meta.get("encoders") or {}).items():

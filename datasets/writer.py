@@ -59,7 +59,7 @@ from dhcvt.datasets.dataset import (
 FLUSH_INTERVAL_DEFAULT_S = 0.25
 
 #: Signals whose (Python-level) handlers may interrupt a run: Ctrl-C and the run loop's SIGTERM.
-_DEFERRED_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
+_DEFERRED_SIGNALS: frozenset[int] = frozenset({signal.SIGINT, signal.SIGTERM})
 
 
 @contextmanager

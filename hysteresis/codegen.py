@@ -449,7 +449,7 @@ double {p}_forward_step({p}_state *s, double input);
         E = fwd.envelope_array()
         defs += [_array(f"{p}_r", ch[2]), _array(f"{p}_w", ch[3]), _array(f"{p}_env_l", E[:5]), _array(f"{p}_env_r", E[5:])]
         common = _GPI_COMMON
-        if kind == "analytic":
+        if isinstance(inverse, InverseGeneralizedPI):  # kind "analytic"
             v_lo, v_hi = inverse._v_range
             defs += [
                 f"#define {P}_V_MIN {_lit(v_lo)}\n",
@@ -459,6 +459,7 @@ double {p}_forward_step({p}_state *s, double input);
             ]
             body = _GPI_ANALYTIC
         else:
+            assert isinstance(inverse, BracketingInverse)  # kind "bracketing"
             defs += [f"#define {P}_TOLERANCE {_lit(inverse.tolerance)}\n", f"#define {P}_SLOPE_REF {_lit(inverse._slope_ref)}\n"]
             body = _GPI_NEXT + _BRACKET_SOLVER + _GPI_STEP
     else:
@@ -473,11 +474,12 @@ double {p}_forward_step({p}_state *s, double input);
             _array(f"{p}_hat_hi", ch[7]),
         ]
         common = _COMMON
-        if kind == "analytic":
+        if isinstance(inverse, InversePrandtlIshlinskii):  # kind "analytic"
             defs.append(_array(f"{p}_inv_r", np.array(inverse.parameters.thresholds)))
             defs.append(_array(f"{p}_inv_w", np.array(inverse.parameters.weights)))
             body = _ANALYTIC
         else:
+            assert isinstance(inverse, BracketingInverse)  # kind "bracketing"
             defs.append(f"#define {P}_TOLERANCE {_lit(inverse.tolerance)}\n")
             defs.append(f"#define {P}_SLOPE_REF {_lit(inverse._slope_ref)}\n")
             body = _BRACKET_NEXT + _BRACKET_SOLVER + _BRACKET_STEP

@@ -174,7 +174,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
         gl, gr = self._envelopes(theta)
         n = int(self.n_operators)
         if self.max_threshold is None:
-            ends = 0.5 * (gl(np.array([-1.0, 1.0])) + gr(np.array([-1.0, 1.0])))
+            ends = 0.5 * (np.asarray(gl(np.array([-1.0, 1.0]))) + np.asarray(gr(np.array([-1.0, 1.0]))))
             r_max = 0.5 * float(ends[1] - ends[0])
         else:
             r_max = float(self.max_threshold)
@@ -210,7 +210,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
 
     # --- estimator API ----------------------------------------------------------------------
     def fit(
-        self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None, record_starts: Sequence[int] | None = None
+        self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None, record_starts: Sequence[int] | np.ndarray | None = None
     ) -> GeneralizedPrandtlIshlinskii:
         """Fit to input ``u`` and output ``y`` (both shape (n_samples,)); arguments and checks as
         :meth:`PrandtlIshlinskii.fit <hysteresis.PrandtlIshlinskii.fit>`."""

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeAlias
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.errors import InvalidParameterError, NotInvertibleError
@@ -106,7 +107,7 @@ class InversePrandtlIshlinskii:
         """Build from the forward parameters (raises ``NotInvertibleError`` if no inverse)."""
         return cls(forward=forward, parameters=forward.inverse_parameters(), valid_input_range=valid_input_range)
 
-    def _initial(self, initial_state: object, targets: np.ndarray) -> np.ndarray:
+    def _initial(self, initial_state: ArrayLike | None, targets: np.ndarray) -> np.ndarray:
         if initial_state is None:
             return self.forward.virgin_state(resting_input(self.forward, float(targets[0]), self.valid_input_range))
         return as_state(self.forward, initial_state)
@@ -200,7 +201,7 @@ class InverseGeneralizedPI:
         """Build from the forward parameters (raises ``NotInvertibleError`` if no analytic inverse)."""
         return cls(forward=forward, parameters=forward.inverse_parameters(), valid_input_range=valid_input_range)
 
-    def _initial(self, initial_state: object, targets: np.ndarray) -> np.ndarray:
+    def _initial(self, initial_state: ArrayLike | None, targets: np.ndarray) -> np.ndarray:
         if initial_state is None:
             return self.forward.virgin_state(resting_input(self.forward, float(targets[0]), self.valid_input_range))
         return as_state(self.forward, initial_state)
@@ -315,7 +316,7 @@ class BracketingInverse:
             tolerance = DEFAULT_RELATIVE_TOLERANCE * max(span, 1e-300)
         return cls(forward=forward, valid_input_range=(lo, hi), tolerance=tolerance)
 
-    def _initial(self, initial_state: object, targets: np.ndarray) -> np.ndarray:
+    def _initial(self, initial_state: ArrayLike | None, targets: np.ndarray) -> np.ndarray:
         if initial_state is None:
             return self.forward.virgin_state(resting_input(self.forward, float(targets[0]), self.valid_input_range))
         return as_state(self.forward, initial_state)

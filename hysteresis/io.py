@@ -133,7 +133,7 @@ class CompensatorDocument:
     def to_dict(self) -> dict[str, Any]:
         """The JSON document as a dict."""
         if isinstance(self.inverse, (InversePrandtlIshlinskii, InverseGeneralizedPI)):
-            inv = {"type": "analytic", "parameters": self.inverse.parameters.to_dict()}
+            inv: dict[str, Any] = {"type": "analytic", "parameters": self.inverse.parameters.to_dict()}
         else:
             inv = {"type": "bracketing", "tolerance": self.inverse.tolerance}
         return {
@@ -245,7 +245,7 @@ def save_compensator(
         output_name=output_name,
         output_unit=output_unit,
         valid_input_range=inverse.valid_input_range,
-        fit_metrics=fit_metrics,  # type: ignore[arg-type]
+        fit_metrics=fit_metrics,
         provenance=prov,
     )
     try:

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 from scipy.optimize import lsq_linear, minimize, nnls
 
 from dhcvt.hysteresis import play as _k
@@ -77,7 +78,7 @@ def _normal_equations(
     G = np.zeros((m + 1, m + 1))
     b = np.zeros(m + 1)
     bounds = [0] + ([] if starts is None else [int(i) for i in starts]) + [x.size]
-    pieces = []
+    pieces: list[tuple[int, int, bool]] = []
     chunk = _chunk_for(m)
     for a, e in zip(bounds[:-1], bounds[1:], strict=True):
         pieces.extend((i, min(i + chunk, e), i == a) for i in range(a, e, chunk))
@@ -104,7 +105,7 @@ def _to_physical(full: np.ndarray, P: np.ndarray, norm: tuple[float, float, floa
     m = P.shape[1]
     w = full[:m] * y_scale / scale
     shift = np.where(P[4] == 0, centre, 0.0)
-    return w, y_mean + y_scale * full[m] - float(np.sum(w * shift))
+    return w, float(y_mean + y_scale * full[m] - float(np.sum(w * shift)))
 
 
 def _bounded_solve(
@@ -170,7 +171,7 @@ def _nonneg_solve(G: np.ndarray, b: np.ndarray, lower: np.ndarray, ridge: float)
     return np.concatenate([theta, [(float(b[m]) - float(gfo @ theta)) / goo]])
 
 
-def _record_starts(record_starts: Sequence[int] | None, n: int) -> np.ndarray:
+def _record_starts(record_starts: Sequence[int] | np.ndarray | None, n: int) -> np.ndarray:
     """Validated record start indices (sorted, unique, in 1..n-1; 0 is implied)."""
     if record_starts is None:
         return np.zeros(0, dtype=np.int64)
@@ -211,6 +212,14 @@ class _PIEstimator:
     """Shared machinery of the two estimators."""
 
     _model_name = "model"
+    # Hyperparameters and hooks every estimator defines (its ``__init__`` stores them as given).
+    _param_names: tuple[str, ...]
+    min_slope: float | None
+    ridge: float
+    check: str
+
+    def inverse(self, valid_input_range: tuple[float, float] | None = None) -> Any:  # pragma: no cover
+        raise NotImplementedError
 
     # --- subclass hooks -------------------------------------------------------------------
 
@@ -238,7 +247,7 @@ class _PIEstimator:
 
     # --- estimator API --------------------------------------------------------------------
     def fit(
-        self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None, record_starts: Sequence[int] | None = None
+        self, u: np.ndarray, y: np.ndarray, *, t_s: np.ndarray | None = None, record_starts: Sequence[int] | np.ndarray | None = None
     ) -> _PIEstimator:
         """Fit to input ``u`` and output ``y`` (both shape (n_samples,)).
 
@@ -286,12 +295,12 @@ class _PIEstimator:
         except AttributeError:
             raise NotFittedError(f"this {type(self).__name__} is not fitted yet; call fit(u, y) first") from None
 
-    def _state(self, params: Any, u: np.ndarray, initial_state: object) -> np.ndarray:
+    def _state(self, params: Any, u: np.ndarray, initial_state: ArrayLike | None) -> np.ndarray:
         if initial_state is None:
             return params.virgin_state(float(u[0]) if u.size else 0.0)
         return as_state(params, initial_state)
 
-    def _run(self, u: np.ndarray, initial_state: object, record_starts: Sequence[int] | None) -> tuple[np.ndarray, np.ndarray]:
+    def _run(self, u: np.ndarray, initial_state: ArrayLike | None, record_starts: Sequence[int] | np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         params = self._fitted()
         u_arr = _as_signal(u, "u")
         z = self._state(params, u_arr, initial_state)
@@ -305,7 +314,7 @@ class _PIEstimator:
         return (np.concatenate(parts) if parts else np.zeros(0)), z
 
     def predict(
-        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | np.ndarray | None = None
     ) -> np.ndarray:
         """Model output for input ``u`` (shape (n_samples,)).
 
@@ -316,13 +325,13 @@ class _PIEstimator:
         return self._run(u, initial_state, record_starts)[0]
 
     def state_after(
-        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | np.ndarray | None = None
     ) -> np.ndarray:
         """State after running the model over ``u`` (for warming up from a recorded history)."""
         return self._run(u, initial_state, record_starts)[1]
 
     def score(
-        self, u: np.ndarray, y: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+        self, u: np.ndarray, y: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | np.ndarray | None = None
     ) -> float:
         """Coefficient of determination R² of ``predict(u)`` against ``y`` (1 is perfect)."""
         y_arr = _as_signal(y, "y")

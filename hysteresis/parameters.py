@@ -44,11 +44,11 @@ Two forward models share one evaluation scheme (see :mod:`hysteresis.play`):
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from dhcvt.hysteresis import play as _k
 from dhcvt.hysteresis.errors import InvalidParameterError, NotInvertibleError
@@ -403,7 +403,7 @@ def _hat_slope_np(u: float, a: float, p: float, b: float) -> float:
     return 0.0 if (b == np.inf or u >= b) else -1.0 / (b - p)
 
 
-def as_state(params: Any, state: Sequence[float] | np.ndarray, name: str = "initial_state") -> np.ndarray:
+def as_state(params: Any, state: ArrayLike, name: str = "initial_state") -> np.ndarray:
     """Validated, owned copy of a state vector for ``params``."""
     n = params.n_operators if isinstance(params, PIParameters) else params.n_channels
     z = np.array(state, dtype=float).ravel()

@@ -270,7 +270,7 @@ def coast_downs_of_dataset(
         j_load += require_rig_value(ds, "drive_train.fixed_hemisphere_inertia_kg_m2")
     except DatasetError:
         pass
-    fits: list[CoastDownFit] = []
+    fits = []
     for sl, ratio in windows:
         j_eff = j_in + ratio * ratio * j_load
         fits.append(

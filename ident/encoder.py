@@ -147,7 +147,7 @@ class EncoderUnwrapper:
         _check_counter_bits(counter_bits)
         self.counter_bits = counter_bits
         self._modulus = None if counter_bits is None else 1 << int(counter_bits)
-        self._half = None if counter_bits is None else 1 << (int(counter_bits) - 1)
+        self._half = 0 if counter_bits is None else 1 << (int(counter_bits) - 1)  # used with a modulus
         self._last_raw: int | None = None
         self._count = 0
 

@@ -193,7 +193,7 @@ def fit_friction_sweep(
     theta, cov, dof, rms = _wls(X, F, s)
     tq = _t95(dof)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    est = dict(
+    est: dict[str, Any] = dict(
         shaft="motor",
         coulomb_torque_Nm=float(theta[0]),
         viscous_Nm_s_per_rad=float(theta[1]),

@@ -64,7 +64,7 @@ def fit_spin_up_inertia(
         params = ds.meta.get("rig", {}).get("parameters") or {}
         w_nl = params.get("drive_no_load_speed_rad_per_s")
         t_lim = params.get("drive_torque_limit_Nm")
-        if not all(isinstance(x, (int, float)) and x > 0 for x in (w_nl, t_lim)):
+        if not (isinstance(w_nl, (int, float)) and isinstance(t_lim, (int, float)) and w_nl > 0 and t_lim > 0):
             continue
         if "drive_torque_Nm" not in ds.data.columns:
             continue

@@ -67,10 +67,10 @@ def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
             axes[3].plot(t, d["load_velocity_est_rad_per_s"], color=c, lw=0.6, label=label)
         else:
             axes[3].plot(t, ratio * np.asarray(w_f), color=c, lw=0.6, label=label)
-        seg = phases.get("cpa-motion")
-        if "load_angle_ref_rad" in d and seg is not None:
+        cpa_motion = phases.get("cpa-motion")
+        if "load_angle_ref_rad" in d and cpa_motion is not None:
             motion = np.zeros(t.size, dtype=bool)
-            motion[seg.start:seg.stop] = True
+            motion[cpa_motion.start:cpa_motion.stop] = True
             err = np.where(motion, d["load_angle_ref_rad"].to_numpy() - load, np.nan)
             axes[4].plot(t, 1e3 * err, color=c, lw=0.6, label=label)
     axes[0].set_ylabel("flywheel velocity\n[rad/s] (fig. 5.5)")

@@ -59,7 +59,7 @@ def _flywheel_inertia_kg_m2(ds: Any) -> float | None:
     return float(value) if isinstance(value, (int, float)) else None
 
 
-def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, float]:
+def cpa_metrics(ds: Any, *, error_limit_rad: float = 0.02) -> dict[str, Any]:
     """Figures of merit of one CPA dataset (see the module docstring).
 
     Parameters

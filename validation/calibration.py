@@ -424,7 +424,7 @@ def calibrate_rig(
     lim = math.log(bound_factor)
     t_start = time.perf_counter()
     try:
-        residuals: dict[str, dict[str, float]] = {}
+        residuals: dict[str, dict[str, Any]] = {}
         calibrated: dict[str, dict[str, float]] = {}
         optimizer: dict[str, Any] = {}
         if keys:

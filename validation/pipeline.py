@@ -185,6 +185,7 @@ def run_demo(
     friction_sources = [ds[n] for n in ("spin-down", "friction-sweep") if n in ds]
     friction_path = fit_dir / "friction.json"
     fr, _ = fit_friction_datasets(friction_sources, friction_path)
+    assert fr.input is not None  # the spin-down run measures the input friction
     log(f"  input friction: Coulomb {fr.input.coulomb_torque_Nm:.4g} N·m, viscous "
         f"{fr.input.viscous_Nm_s_per_rad:.4g} N·m·s/rad (flywheel shaft)")
     if fr.output is not None:

@@ -100,7 +100,7 @@ def rig_factors(tolerances: Sequence[Tolerance], index: int, *, seed: int,
     return f, sim_seed
 
 
-def sampled_rig(nominal: RigParams, tolerances: Sequence[Tolerance], factors: Sequence[float],
+def sampled_rig(nominal: RigParams, tolerances: Sequence[Tolerance], factors: Sequence[float] | np.ndarray,
                 *, name: str) -> RigParams:
     """``nominal`` with each tolerance's key multiplied by its factor (validated as a rig file)."""
     if len(factors) != len(tolerances):

@@ -467,7 +467,7 @@ def summarize_study(out_dir: str | os.PathLike[str], results: Sequence[Mapping[s
             entry["failure_correlation"] = {t.key: _correlation(np.array([r["factors"][t.key] for r in results]), ind)
                                             for t in tolerances}
         per_check[name] = entry
-    correlations = {}
+    correlations: dict[str, dict[str, Any]] = {}
     for t in tolerances:
         f = np.array([r["factors"][t.key] for r in results], dtype=float)
         correlations[t.key] = {
@@ -477,14 +477,14 @@ def summarize_study(out_dir: str | os.PathLike[str], results: Sequence[Mapping[s
             "metric_correlation": {col: _correlation(f, table[col].to_numpy(dtype=float)) for _, _, col, _ in METRICS},
         }
     finite = {k: abs(v["failure_correlation"]) for k, v in correlations.items() if math.isfinite(v["failure_correlation"])}
-    summary = {
+    summary: dict[str, Any] = {
         "n_rigs": n,
         "pass_fraction": float(1.0 - failed.mean()) if n else float("nan"),
         "pass_fraction_all_checks": float(np.mean([r["passed_all"] for r in results])) if n else float("nan"),
         "pass_rule": "every acceptance check of the compensated runs passes (the 'cpa-off' checks, which judge "
                      "whether the uncompensated rig reproduces the report's failure, are reported but not required)",
         "tolerances": [t.label() for t in tolerances],
-        "failures_correlate_most_with": max(finite, key=finite.get) if finite else None,
+        "failures_correlate_most_with": max(finite, key=lambda k: finite[k]) if finite else None,
         "correlations": correlations,
         "checks": per_check,
         "metrics": stats,

@@ -394,8 +394,10 @@ class RatioController:
         if self.feedback is not None:
             self.feedback.reset()
         if self.compensator is not None:
-            if motor_angle_rad is not None and _accepts_argument(self.compensator.reset):
-                self.compensator.reset(float(motor_angle_rad))
+            # a compensator may take its starting input (the protocol's reset takes none)
+            reset: Callable[..., None] = self.compensator.reset
+            if motor_angle_rad is not None and _accepts_argument(reset):
+                reset(float(motor_angle_rad))
             else:
                 self.compensator.reset()
 

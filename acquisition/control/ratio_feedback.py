@@ -86,7 +86,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, SupportsFloat
 
 from dhcvt.hysteresis.errors import InvalidParameterError
 
@@ -194,7 +194,7 @@ class RatioFeedback:
     def step(
         self,
         sphere_angle_desired_rad: float,
-        sphere_angle_of_ratio: Callable[[float], float],
+        sphere_angle_of_ratio: Callable[[float], SupportsFloat],
         flywheel_velocity_rad_per_s: float,
         load_velocity_rad_per_s: float,
         *,

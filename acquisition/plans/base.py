@@ -32,7 +32,7 @@ import inspect
 import math
 import textwrap
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 
@@ -257,11 +257,11 @@ class PlanOptions:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> PlanOptions:
+    def from_dict(cls, d: dict[str, Any]) -> Self:
         return cls.from_options(**d)
 
     @classmethod
-    def from_options(cls, **options: Any) -> PlanOptions:
+    def from_options(cls, **options: Any) -> Self:
         """Build from keyword options; strings are converted to the declared types.
 
         Raises
@@ -312,7 +312,8 @@ def check_nonnegative(owner: str, **values: float) -> None:
             raise InvalidParameterError(f"{owner}.{k} must be finite and >= 0, got {v!r}")
 
 
-def check_ratio(owner: str, ratio_min: float = -3.5, ratio_max: float = 3.5, **values: float) -> None:
+def check_ratio(owner: str, ratio_min: float = -3.5, ratio_max: float = 3.5,
+                **values: float | tuple[float, ...]) -> None:
     for k, v in values.items():
         vs = v if isinstance(v, tuple) else (v,)
         for x in vs:
@@ -368,6 +369,9 @@ class ControlledPlan:
     #: Last target period to log (set by :meth:`begin`; a reactive plan may lower it).
     end_period: int = -1
     options_class: ClassVar[type[PlanOptions]] = PlanOptions
+    #: An instance of ``options_class``: each plan reads its own option fields by name, so to the
+    #: type checker the options are dynamic here.
+    options: Any
     extra_columns: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, options: PlanOptions | None = None, **kwargs: Any) -> None:
@@ -459,6 +463,7 @@ class ControlledPlan:
         if motor_cmd is not None:
             motor_torque, motor_cmd, _, ratio_desired, _, _ = self.controller.track_values(motor_cmd, motor_angle_rad)
         else:
+            assert decision.ratio_desired is not None  # a decision without a motor angle has a ratio
             motor_torque, motor_cmd, _, ratio_desired, _, _ = self.controller.step_values(
                 decision.ratio_desired, motor_angle_rad
             )

@@ -124,7 +124,7 @@ from dhcvt.acquisition.control import (
     TorqueAbstractionParams,
     modified_servo_pd,
 )
-from dhcvt.acquisition.control.servo import rule_of_thumb_pd
+from dhcvt.acquisition.control.servo import ServoPDParams, rule_of_thumb_pd
 from dhcvt.acquisition.plans.base import (
     ControlDecision,
     ControlledPlan,
@@ -256,7 +256,7 @@ def _reconfiguration_friction(spec: Any) -> tuple[float, float] | None:
             "cpa option 'reconfiguration_friction': expected a friction JSON path or "
             f"(coulomb_torque_Nm, viscous_Nm_s_per_rad) >= 0, got {spec!r}"
         )
-    return values  # type: ignore[return-value]
+    return values
 
 
 def load_side_inertia_kg_m2(rig_params: Any) -> float:
@@ -426,7 +426,7 @@ class CPAPlan(ControlledPlan):
         self.reconfiguration_friction = _reconfiguration_friction(o.reconfiguration_friction)
         self.profile = StrokeProfile(o.stroke_rad, o.stroke_time_s, o.dwell_s)
         if o.servo_tuning == "modified":
-            self._servo_manual = modified_servo_pd()
+            self._servo_manual: ServoPDParams | None = modified_servo_pd()
         elif o.servo_tuning == "manual":
             self._servo_manual = modified_servo_pd(
                 o.servo_proportional_gain_Nm_per_rad, o.servo_zero_time_constant_s, o.servo_beta

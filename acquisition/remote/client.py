@@ -58,6 +58,7 @@ def parse_address(address: str | tuple[str, int]) -> tuple[str, int]:
     InvalidParameterError
         When the text is not ``HOST:PORT`` with a port in 1..65535.
     """
+    port_text: str | int
     if isinstance(address, tuple) and len(address) == 2:
         host, port_text = address
     elif isinstance(address, str):
@@ -128,6 +129,17 @@ class RemoteTarget:
     backend = "remote"
     #: ``t_s = (period_origin + period)·period_s``: the target's period counter is the time base.
     period_origin = 0
+    # The run's link state, set by _reset_run at each run's start.
+    _t_next: int
+    _t_through: int
+    _t_clock: bool
+    _t_status: dict[str, Any]
+    _fault: tuple[str, int, str] | None
+    _fault_state_period: int | None
+    _end_sent: bool
+    max_setpoint_fill: int
+    min_setpoint_fill: int
+    max_telemetry_fill: int
 
     def __init__(
         self,
@@ -477,9 +489,9 @@ class RemoteTarget:
         self._t_through = k0
         self._t_clock = False
         self._t_rx_time = time.monotonic()
-        self._t_status: dict[str, Any] = {}
-        self._fault: tuple[str, int, str] | None = None
-        self._fault_state_period: int | None = None
+        self._t_status = {}
+        self._fault = None
+        self._fault_state_period = None
         self._fault_seen_at: float | None = None
         self._last_progress = time.monotonic()
         self._target_done = False
@@ -574,11 +586,11 @@ class RemoteTarget:
             if rows.dtype.names is None:
                 raise InvalidParameterError(f"RemoteTarget.submit: rows of dtype {rows.dtype}; expected the "
                                             f"target's set-point dtype {self.setpoint_dtype}")
-            missing = [n for n in self.setpoint_dtype.names if n not in rows.dtype.names and n != "period"]
+            missing = [n for n in self.setpoint_dtype.names or () if n not in rows.dtype.names and n != "period"]
             if missing:
                 raise InvalidParameterError(f"RemoteTarget.submit: rows lack the target's set-point fields {missing}")
             conv = np.zeros(len(rows), self.setpoint_dtype)
-            for name in self.setpoint_dtype.names:
+            for name in self.setpoint_dtype.names or ():
                 if name in rows.dtype.names:
                     conv[name] = rows[name]
             rows = conv
@@ -686,9 +698,10 @@ class RemoteTarget:
             if self._fault_seen_at is None:
                 self._fault_seen_at = now
             stalled = now - max(self._fault_seen_at, self._last_progress) > self._timeout_s
-            if self._delivered >= fault_period or stalled:
+            if (fault_period is not None and self._delivered >= fault_period) or stalled:
                 if self._fault is None:
                     self._fetch_fault()
+                assert self._fault is not None  # _fetch_fault always sets it
                 name, period, text = self._fault
                 if self._delivered < period:  # the target kept them, but they did not get through
                     text += (f" ({period - self._delivered} samples before the fault not received within "
@@ -735,7 +748,7 @@ class RemoteTarget:
         """Truth channels the target's samples carry (``truth_*`` fields; a simulator target only)."""
         if self._info.get("backend") != "sim":
             return ()
-        return tuple(n[len("truth_"):] for n in self.sample_dtype.names if n.startswith("truth_"))
+        return tuple(n[len("truth_"):] for n in self.sample_dtype.names or () if n.startswith("truth_"))
 
     def link_summary(self) -> str:
         """One line on the run's link: samples, retransmissions, refused blocks, the buffer fills reported."""

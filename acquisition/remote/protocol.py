@@ -151,7 +151,7 @@ def dtype_to_wire(dtype: np.dtype) -> list[list[str]]:
         raise ProtocolError(f"block dtype {dtype}: expected a structured dtype with named numeric fields")
     out = []
     for name in dtype.names:
-        ft = dtype.fields[name][0]
+        ft = dtype[name]
         if ft.kind not in _FIELD_KINDS or ft.shape or ft.names is not None:
             raise ProtocolError(f"block dtype field {name!r} has type {ft}; expected an integer or float scalar")
         out.append([name, ft.newbyteorder("<").str])
@@ -185,7 +185,7 @@ def wire_rows(rows: np.ndarray, dtype: np.dtype) -> bytes:
     """The bytes of ``rows`` in the wire dtype (fields converted by name)."""
     if rows.dtype != dtype:
         conv = np.zeros(rows.shape[0], dtype)
-        for name in dtype.names:
+        for name in dtype.names or ():
             conv[name] = rows[name]
         rows = conv
     return np.ascontiguousarray(rows).tobytes()

@@ -426,7 +426,7 @@ def advance_control_period(s, p, motor_torque_cmd_Nm, drive_torque_cmd_Nm, n_sub
 N_OBSERVE_PARAM = 11
 
 
-def pack_observe_params(p: np.ndarray, counts_per_rad: tuple[float, float, float]) -> np.ndarray:
+def pack_observe_params(p: np.ndarray, counts_per_rad: tuple[float, ...]) -> np.ndarray:
     """Parameter array of :func:`observe`: energies, ratio map, counts per rad, and 2.0."""
     q = np.zeros(N_OBSERVE_PARAM)
     q[Q_IF], q[Q_JH], q[Q_JL], q[Q_K1], q[Q_K2] = p[P_IF], p[P_JH], p[P_JL], p[P_K1], p[P_K2]

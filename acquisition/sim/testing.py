@@ -97,7 +97,7 @@ def run_motor_angle_profile(
     drive = np.broadcast_to(np.asarray(drive_torque_Nm, dtype=float), cmd.shape)
     pd = controller or MotorAnglePD(rig.encoders["motor"], rig.control_period_s)
     n = cmd.shape[0]
-    out = {k: np.empty(n) for k in ("t_s", *truth_keys)}
+    out: dict[str, np.ndarray] = {k: np.empty(n) for k in ("t_s", *truth_keys)}
     counts = {k: np.empty(n, dtype=np.int64) for k in ("motor_counts", "flywheel_counts", "load_counts")}
     for k in range(n):
         s = rig.read()

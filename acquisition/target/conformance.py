@@ -62,7 +62,7 @@ def check_executor(make: Callable[[], Any], documents: TargetDocuments, *,
         ref = reference()
         ref.configure(documents)
         expected = ref.run_block(sp)
-        for name in SAMPLE_DTYPE.names:
+        for name in SAMPLE_DTYPE.names or ():
             assert np.array_equal(out[name], expected[name], equal_nan=True), f"field {name} differs from the in-process target"
     # a late block is refused and not applied
     try:

@@ -33,6 +33,7 @@ This step accepts any compensator or friction object with the hook's shape (``st
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -80,7 +81,7 @@ MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S = 2.0
 FAULT_NONE, FAULT_NON_FINITE, FAULT_END_STOP, FAULT_OVERSPEED, FAULT_EXTERNAL, FAULT_PHYSICS = range(6)
 
 
-def fault_text(code: int, value: float, motor_angle_rad: float, control: dict[str, Any], period: int) -> str:
+def fault_text(code: int, value: float, motor_angle_rad: float, control: Mapping[str, Any], period: int) -> str:
     """The reason of a target-side interlock trip, named as the host's interlocks name theirs."""
     il = control["interlocks"]
     if code == FAULT_END_STOP:
@@ -152,7 +153,7 @@ class ReferenceControl:
         # the hook is driven here (compensation can be switched per period), not by step_values
         self.controller.compensator = None
         s = c.get("servo")
-        self.servo_doc = s
+        self.servo_doc: Any = s  # the control document's servo table (None without one)
         if s is not None:
             self.servo_params = ServoPDParams(s["proportional_gain_Nm_per_rad"], s["zero_time_constant_s"], s["pole_time_constant_s"])
             self.servo = ServoPD(self.servo_params, dt, torque_limit_Nm=None)
@@ -329,7 +330,7 @@ def run_recorded(documents: TargetDocuments, setpoints: np.ndarray, counts: np.n
     ctl = ReferenceControl(documents)
     out = np.zeros(setpoints.shape[0], dtype=SAMPLE_DTYPE)
     n_fields = 20
-    names = SAMPLE_DTYPE.names
+    names = SAMPLE_DTYPE.names or ()
     for name in names[n_fields:]:
         out[name] = np.nan
     for k in range(setpoints.shape[0]):

@@ -386,12 +386,14 @@ class SimTarget:
         obs = self._obs
         rig._sample = rig._sample_of((obs[0], obs[1], obs[2]), tuple(obs[3:].tolist()))
         if self._ci[K.CI_SAFE] != 0 and self._fault is None:
+            assert self._documents is not None  # the compiled path runs configured
             self._fault = fault_text(int(self._ci[K.CI_FAULT]), float(self._cf[K.CF_FAULT_VALUE]),
                                      float(self._cf[K.CF_HOLD]), self._documents.control, self._next - 1)
         return out[:done] if done < n else out
 
     def _run_reference(self, block: np.ndarray) -> np.ndarray:
         rig, ctl = self.rig, self._reference
+        assert ctl is not None  # the reference path runs configured
         n = block.shape[0]
         out = np.empty(n, dtype=SAMPLE_DTYPE)
         done = 0
