@@ -31,9 +31,6 @@ DEFERRED_BACK_EDGES = {
     ("dhcvt.acquisition.remote.client", "dhcvt.acquisition.remote.stream"),
     # SimRig.target() builds the SimTarget that wraps this SimRig.
     ("dhcvt.acquisition.sim.simrig", "dhcvt.acquisition.target.sim_target"),
-    # validate() runs the experiments, then evaluates them with evaluate_datasets, which builds
-    # its ValidationResult from the run module's checks.
-    ("dhcvt.validation.runs", "dhcvt.validation.evaluate"),
 }
 
 

@@ -98,7 +98,7 @@ def evaluate_datasets(
     """
     from dhcvt.datasets.dataset import read_dataset
     from dhcvt.datasets.rig_description import apply_rig_description, load_rig_description
-    from dhcvt.validation.runs import (
+    from dhcvt.validation.acceptance import (
         ValidationResult,
         _metrics_of,
         acceptance_checks,
