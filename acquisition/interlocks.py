@@ -147,7 +147,7 @@ class InterlockLimits:
         return MotorToSphere(self.motor_to_sphere_reduction, self.sphere_angle_at_motor_zero_rad)
 
     @classmethod
-    def from_rig_params(cls, params: Any, **overrides: Any) -> "InterlockLimits":
+    def from_rig_params(cls, params: Any, **overrides: Any) -> InterlockLimits:
         """Limits from a rig parameter set (``acquisition.rig_params.RigParams``).
 
         Reads ``params.max_flywheel_speed_rad_per_s`` and
@@ -197,7 +197,7 @@ class InterlockLimits:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "InterlockLimits":
+    def from_dict(cls, d: Mapping[str, Any]) -> InterlockLimits:
         """Inverse of :meth:`to_dict`; unknown keys are a ``TypeError``."""
         return cls(**dict(d))
 
@@ -256,7 +256,7 @@ def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_per
         if column.dtype.kind == "f" and not name.startswith("truth_") and not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])
             raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")
-    for name, column in zip(logged_names, logged):
+    for name, column in zip(logged_names, logged, strict=True):
         column = np.asarray(column, dtype=float)
         if not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])

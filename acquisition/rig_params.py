@@ -31,6 +31,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -123,7 +124,7 @@ class FrictionParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "FrictionParams":
+    def from_dict(cls, d: Mapping[str, Any]) -> FrictionParams:
         return _section_from_mapping(cls, d, "friction", "<dict>")
 
 
@@ -166,7 +167,7 @@ class DriveTrainParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "DriveTrainParams":
+    def from_dict(cls, d: Mapping[str, Any]) -> DriveTrainParams:
         return _section_from_mapping(cls, d, "drive_train", "<dict>")
 
 
@@ -316,7 +317,7 @@ class ReconfigurationParams:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "ReconfigurationParams":
+    def from_dict(cls, d: Mapping[str, Any]) -> ReconfigurationParams:
         return _section_from_mapping(cls, d, "reconfiguration", "<dict>")
 
 
@@ -439,7 +440,7 @@ class RigParams:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> "RigParams":
+    def from_dict(cls, d: Mapping[str, Any], *, source: str = "<dict>") -> RigParams:
         """Inverse of :meth:`to_dict`; ``source`` names the origin in error messages."""
         return _rig_params_from_mapping(d, source)
 
@@ -552,7 +553,7 @@ def _rig_params_from_mapping(d: Mapping[str, Any], source: str) -> RigParams:
         raise RigParameterError(f"{source}: {exc}") from None
 
 
-def load_rig_params(spec: str | Path) -> RigParams:
+def load_rig_params(spec: str | os.PathLike[str]) -> RigParams:
     """Load rig parameters: a shipped set ('as-built', 'as-simulated') or a TOML file path.
 
     Raises

@@ -33,7 +33,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, TextIO, cast
 
 import numpy as np
 
@@ -44,7 +44,14 @@ from dhcvt.acquisition.interlocks import InterlockLimits
 from dhcvt.acquisition.plan import Plan, RigInfo
 from dhcvt.acquisition.progress import ProgressBar
 from dhcvt.acquisition.rig import SAFE_COMMAND, Rig
-from dhcvt.datasets.dataset import COUNT_COLUMNS, STATUS_ABORTED, STATUS_COMPLETE, TIME_COLUMN, TRUTH_PREFIX
+from dhcvt.datasets.dataset import (
+    COUNT_COLUMNS,
+    STATUS_ABORTED,
+    STATUS_COMPLETE,
+    TIME_COLUMN,
+    TRUTH_PREFIX,
+)
+from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 
 
 @dataclass(frozen=True)
@@ -88,7 +95,7 @@ class RunResult:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "RunResult":
+    def from_dict(cls, d: Mapping[str, Any]) -> RunResult:
         d = dict(d)
         d["path"] = Path(d["path"])
         return cls(**d)
@@ -254,7 +261,7 @@ class _SigtermAsInterrupt:
         self._previous: Any = None
         self._installed = False
 
-    def __enter__(self) -> "_SigtermAsInterrupt":
+    def __enter__(self) -> _SigtermAsInterrupt:
         if threading.current_thread() is threading.main_thread():
             try:
                 self._previous = signal.signal(signal.SIGTERM, self._handler)
@@ -384,7 +391,7 @@ def _record_target_run(writer: DatasetWriter | None, rig: Rig) -> None:
 def _run_stream(
     rig: Rig,
     target: Any,
-    plan: Plan,
+    plan: StreamPlan,
     out_dir: str | Path,
     *,
     progress: bool,

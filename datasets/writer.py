@@ -45,9 +45,9 @@ import math
 import os
 import signal
 import threading
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from itertools import chain
-from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -84,7 +84,7 @@ def _open_data_file(path: Path) -> Any:
 
 
 #: Signals whose (Python-level) handlers may interrupt a run: Ctrl-C and the run loop's SIGTERM.
-_DEFERRED_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM})
+_DEFERRED_SIGNALS: frozenset[int] = frozenset({signal.SIGINT, signal.SIGTERM})
 
 
 @contextmanager
@@ -186,7 +186,7 @@ class DatasetWriter:
 
     # -- lifecycle ---------------------------------------------------------------------------
 
-    def open(self) -> "DatasetWriter":
+    def open(self) -> DatasetWriter:
         """Create the directory, write ``meta.json`` (status ``running``) and the CSV header."""
         if self._fh is not None or self._closed:
             raise RuntimeError(f"DatasetWriter({self.out_dir}): open() called twice")

@@ -187,7 +187,7 @@ class GeneralizedPrandtlIshlinskii(_PIEstimator):
         gl, gr = self._envelopes(theta)
         n = int(self.n_operators)
         if self.max_threshold is None:
-            ends = 0.5 * (gl(np.array([-1.0, 1.0])) + gr(np.array([-1.0, 1.0])))
+            ends = 0.5 * (np.asarray(gl(np.array([-1.0, 1.0]))) + np.asarray(gr(np.array([-1.0, 1.0]))))
             r_max = 0.5 * float(ends[1] - ends[0])
         else:
             r_max = float(self.max_threshold)

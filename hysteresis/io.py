@@ -51,7 +51,8 @@ from dhcvt.hysteresis.errors import CompensatorFormatError, InvalidParameterErro
 from dhcvt.hysteresis.experiments import START_STATES, check_start_state, experiment_bounds, start_state
 from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InverseGeneralizedPI, InverseModel, InversePrandtlIshlinskii
 from dhcvt.hysteresis.metrics import FitMetrics
-from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state, parameters_from_dict
+from dhcvt.hysteresis.model_types import parameters_from_dict
+from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
 from dhcvt.hysteresis.play import _as_signal
 
 from .generalized_parameters import GeneralizedPIParameters
@@ -148,7 +149,7 @@ class CompensatorDocument:
     def to_dict(self) -> dict[str, Any]:
         """The JSON document as a dict."""
         if isinstance(self.inverse, (InversePrandtlIshlinskii, InverseGeneralizedPI)):
-            inv = {"type": "analytic", "parameters": self.inverse.parameters.to_dict()}
+            inv: dict[str, Any] = {"type": "analytic", "parameters": self.inverse.parameters.to_dict()}
         else:
             inv = {"type": "bracketing", "tolerance": self.inverse.tolerance}
         version = _MODEL_VERSION[self.model.model_type]
@@ -253,7 +254,7 @@ def save_compensator(
     prov.setdefault("sources", [])
     prov.setdefault("software", "dhcvt")
     prov.setdefault("software_version", _software_version())
-    prov.setdefault("created_utc", _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"))
+    prov.setdefault("created_utc", _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"))
     if isinstance(model, _INVERSE_TYPES) and tuple(model.valid_input_range) == tuple(valid_input_range):
         inverse: InverseModel = model  # the inverse given (e.g. a bracketing inverse of a symmetric GPI)
     elif isinstance(forward, PIParameters):
@@ -270,7 +271,7 @@ def save_compensator(
         output_name=output_name,
         output_unit=output_unit,
         valid_input_range=inverse.valid_input_range,
-        fit_metrics=fit_metrics,  # type: ignore[arg-type]
+        fit_metrics=fit_metrics,
         provenance=prov,
         initial_state=check_start_state(initial_state, "initial_state"),
     )

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 from scipy.optimize import lsq_linear, minimize, nnls
 
 from dhcvt.hysteresis import play as _k
@@ -34,7 +35,7 @@ from dhcvt.hysteresis.errors import InvalidParameterError, NotFittedError
 from dhcvt.hysteresis.experiments import check_start_state, experiment_bounds
 from dhcvt.hysteresis.experiments import start_state as start_state_of
 from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InversePrandtlIshlinskii
-from dhcvt.hysteresis.metrics import FitMetrics, fit_metrics
+from dhcvt.hysteresis.metrics import fit_metrics
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
 from dhcvt.hysteresis.play import _as_signal
 
@@ -116,7 +117,7 @@ def _to_physical(full: np.ndarray, P: np.ndarray, norm: tuple[float, float, floa
     m = P.shape[1]
     w = full[:m] * y_scale / scale
     shift = np.where(P[4] == 0, centre, 0.0)
-    return w, y_mean + y_scale * full[m] - float(np.sum(w * shift))
+    return w, float(y_mean + y_scale * full[m] - float(np.sum(w * shift)))
 
 
 def _bounded_solve(
@@ -182,7 +183,7 @@ def _nonneg_solve(G: np.ndarray, b: np.ndarray, lower: np.ndarray, ridge: float)
     return np.concatenate([theta, [(float(b[m]) - float(gfo @ theta)) / goo]])
 
 
-def _record_starts(record_starts: Sequence[int] | None, n: int) -> np.ndarray:
+def _record_starts(record_starts: Sequence[int] | np.ndarray | None, n: int) -> np.ndarray:
     """Validated record start indices (sorted, unique, in 1..n-1; 0 is implied)."""
     if record_starts is None:
         return np.zeros(0, dtype=np.int64)
@@ -235,6 +236,14 @@ class _PIEstimator:
     """Shared machinery of the two estimators."""
 
     _model_name = "model"
+    # Hyperparameters and hooks every estimator defines (its ``__init__`` stores them as given).
+    _param_names: tuple[str, ...]
+    min_slope: float | None
+    ridge: float
+    check: str
+
+    def inverse(self, valid_input_range: tuple[float, float] | None = None) -> Any:  # pragma: no cover
+        raise NotImplementedError
 
     # --- subclass hooks -------------------------------------------------------------------
 
@@ -327,7 +336,7 @@ class _PIEstimator:
         except AttributeError:
             raise NotFittedError(f"this {type(self).__name__} is not fitted yet; call fit(u, y) first") from None
 
-    def _state(self, params: Any, u: np.ndarray, initial_state: object) -> np.ndarray:
+    def _state(self, params: Any, u: np.ndarray, initial_state: ArrayLike | None) -> np.ndarray:
         if initial_state is None:
             return params.virgin_state(float(u[0]) if u.size else 0.0)
         return as_state(params, initial_state)
@@ -365,13 +374,13 @@ class _PIEstimator:
         return self._run(u, initial_state, record_starts, start_state)[0]
 
     def state_after(
-        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+        self, u: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | np.ndarray | None = None
     ) -> np.ndarray:
         """State after running the model over ``u`` (for warming up from a recorded history)."""
         return self._run(u, initial_state, record_starts)[1]
 
     def score(
-        self, u: np.ndarray, y: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | None = None
+        self, u: np.ndarray, y: np.ndarray, initial_state: np.ndarray | None = None, *, record_starts: Sequence[int] | np.ndarray | None = None
     ) -> float:
         """Coefficient of determination R² of ``predict(u)`` against ``y`` (1 is perfect)."""
         y_arr = _as_signal(y, "y")
@@ -710,7 +719,7 @@ def _slope_coupling(p: ModifiedPIParameters) -> np.ndarray:
         pts = np.unique(np.concatenate([[seg_lo[j], seg_hi[j]], knots[(knots > seg_lo[j]) & (knots < seg_hi[j])]]))
         for k in range(K):
             best = np.zeros(n)
-            for a, e in zip(pts[:-1], pts[1:]):
+            for a, e in zip(pts[:-1], pts[1:], strict=True):
                 mid = 0.5 * (a + e)
                 dB = abs(_hat_slope_np(mid, h_lo[k], h_pk[k], h_hi[k]))
                 Bmax = max(_hat_np(a, h_lo[k], h_pk[k], h_hi[k]), _hat_np(e, h_lo[k], h_pk[k], h_hi[k]))
@@ -751,7 +760,7 @@ def _slope_constraints(p: ModifiedPIParameters, eps: float) -> tuple[np.ndarray,
     far = [float(pts.min()) - 1.0, float(pts.max()) + 1.0]
     edges = np.concatenate([[far[0]], pts, [far[1]]])
     h_lo, h_pk, h_hi = p._hats()
-    for a, e in zip(edges[:-1], edges[1:]):
+    for a, e in zip(edges[:-1], edges[1:], strict=True):
         mid = 0.5 * (a + e)
         j = int(np.searchsorted(b, mid))
         kint = int(np.searchsorted(knots, mid)) - 1  # knot interval index, -1 / K-1 outside

@@ -27,7 +27,6 @@ from dhcvt.ident._fit_support import _angle, _column, _contiguous, _t95, _wls
 from dhcvt.ident.speed_channel import window_slope
 from dhcvt.ident.friction_result import FrictionEstimate, SweepLevel
 
-
 # Friction sweeps → reconfiguration friction
 # --------------------------------------------------------------------------------------------
 
@@ -195,7 +194,7 @@ def fit_friction_sweep(
     theta, cov, dof, rms = _wls(X, F, s)
     tq = _t95(dof)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    est = dict(
+    est: dict[str, Any] = dict(
         shaft="motor",
         coulomb_torque_Nm=float(theta[0]),
         viscous_Nm_s_per_rad=float(theta[1]),

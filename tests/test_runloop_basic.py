@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import io
-import re
 import json
+import re
 
 import pytest
+from test_runloop_fakes import ConstantPlan, FakeRig
 
 from dhcvt.acquisition.rig import RigCommand
 from dhcvt.acquisition.run_loop import RunResult, run_plan

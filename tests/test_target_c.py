@@ -17,6 +17,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from test_target_control import PARAMS, _compensator, _cpa_plan, _run_on_target
 
 from dhcvt.acquisition.target import layout as L
 from dhcvt.acquisition.target.blocks import SAMPLE_DTYPE
@@ -154,10 +155,10 @@ def test_one_replay_binary_runs_layouts_of_two_families(tmp_path):
 def test_export_target_c_packs_the_documents_into_a_layout_and_builds(tmp_path):
     import json
 
+    from test_target_control import _forward
+
     from dhcvt.cli import main
     from dhcvt.hysteresis.io import save_compensator
-
-    from test_target_control import _forward
 
     comp_path = tmp_path / "comp.json"
     save_compensator(comp_path, _forward(), input_name="motor_angle_rad", input_unit="rad",

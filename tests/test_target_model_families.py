@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_target_control import PARAMS, _cpa_plan, _forward, _run_on_target
 
 from dhcvt import hysteresis as H
 from dhcvt.acquisition.target import cstep

@@ -418,7 +418,7 @@ def run_study(
             write_rig_toml(rig_file, params, header=f"{_rig_name(i)} of a robustness study (seed {seed}): {params.description}")
         tasks[i] = {
             "index": i, "seed": sim_seed, "rig_toml": text, "rig_sha": _sha256_text(text),
-            "factors": {t.key: float(f) for t, f in zip(tols, factors)},
+            "factors": {t.key: float(f) for t, f in zip(tols, factors, strict=True)},
             "compensator_json": comp_text, "friction_json": fr_text,
             "staircase_options": st_opts, "cpa_options": cp_opts,
             "keep_dir": str((out / "runs" / _rig_name(i)).resolve()) if keep_datasets else None,
@@ -510,7 +510,7 @@ def summarize_study(out_dir: str | os.PathLike[str], results: Sequence[Mapping[s
             entry["failure_correlation"] = {t.key: _correlation(np.array([r["factors"][t.key] for r in results]), ind)
                                             for t in tolerances}
         per_check[name] = entry
-    correlations = {}
+    correlations: dict[str, dict[str, Any]] = {}
     for t in tolerances:
         f = np.array([r["factors"][t.key] for r in results], dtype=float)
         correlations[t.key] = {
@@ -520,14 +520,14 @@ def summarize_study(out_dir: str | os.PathLike[str], results: Sequence[Mapping[s
             "metric_correlation": {col: _correlation(f, table[col].to_numpy(dtype=float)) for _, _, col, _ in METRICS},
         }
     finite = {k: abs(v["failure_correlation"]) for k, v in correlations.items() if math.isfinite(v["failure_correlation"])}
-    summary = {
+    summary: dict[str, Any] = {
         "n_rigs": n,
         "pass_fraction": float(1.0 - failed.mean()) if n else float("nan"),
         "pass_fraction_all_checks": float(np.mean([r["passed_all"] for r in results])) if n else float("nan"),
         "pass_rule": "every acceptance check of the compensated runs passes (the 'cpa-off' checks, which judge "
                      "whether the uncompensated rig reproduces the report's failure, are reported but not required)",
         "tolerances": [t.label() for t in tolerances],
-        "failures_correlate_most_with": max(finite, key=finite.get) if finite else None,
+        "failures_correlate_most_with": max(finite, key=lambda k: finite[k]) if finite else None,
         "correlations": correlations,
         "checks": per_check,
         "metrics": stats,

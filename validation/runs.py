@@ -31,14 +31,19 @@ threshold. The friction feed-forward is the input motor of report §6.2 rec. 3, 
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from dhcvt.acquisition.errors import InvalidParameterError
+from dhcvt.validation.acceptance import (  # re-exported: part of this module's API
+    ENERGY_TRUTH_CHANNELS,
+    AcceptanceCheck,
+    ValidationResult,
+    acceptance_checks,
+)
 
 __all__ = [
     "AcceptanceCheck",

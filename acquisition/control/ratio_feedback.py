@@ -86,7 +86,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, SupportsFloat
 
 from dhcvt.hysteresis.errors import InvalidParameterError
 
@@ -146,7 +146,7 @@ class RatioFeedbackParams:
         separation: float = 10.0,
         proportional_gain: float = 0.0,
         **options: Any,
-    ) -> "RatioFeedbackParams":
+    ) -> RatioFeedbackParams:
         """K_i = ω_c = ω_b/separation (a pure-integral crossover a decade below the ratio loop)."""
         if not (math.isfinite(ratio_loop_bandwidth_rad_per_s) and ratio_loop_bandwidth_rad_per_s > 0):
             raise InvalidParameterError(
@@ -161,7 +161,7 @@ class RatioFeedbackParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "RatioFeedbackParams":
+    def from_dict(cls, d: dict[str, Any]) -> RatioFeedbackParams:
         return cls(**d)
 
 
@@ -194,7 +194,7 @@ class RatioFeedback:
     def step(
         self,
         sphere_angle_desired_rad: float,
-        sphere_angle_of_ratio: Callable[[float], float],
+        sphere_angle_of_ratio: Callable[[float], SupportsFloat],
         flywheel_velocity_rad_per_s: float,
         load_velocity_rad_per_s: float,
         *,

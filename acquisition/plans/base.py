@@ -31,7 +31,7 @@ import inspect
 import math
 import textwrap
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 
 import numpy as np
 
@@ -249,11 +249,11 @@ class PlanOptions:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "PlanOptions":
+    def from_dict(cls, d: dict[str, Any]) -> Self:
         return cls.from_options(**d)
 
     @classmethod
-    def from_options(cls, **options: Any) -> "PlanOptions":
+    def from_options(cls, **options: Any) -> Self:
         """Build from keyword options; strings are converted to the declared types.
 
         Raises
@@ -304,7 +304,8 @@ def check_nonnegative(owner: str, **values: float) -> None:
             raise InvalidParameterError(f"{owner}.{k} must be finite and >= 0, got {v!r}")
 
 
-def check_ratio(owner: str, ratio_min: float = -3.5, ratio_max: float = 3.5, **values: float) -> None:
+def check_ratio(owner: str, ratio_min: float = -3.5, ratio_max: float = 3.5,
+                **values: float | tuple[float, ...]) -> None:
     for k, v in values.items():
         vs = v if isinstance(v, tuple) else (v,)
         for x in vs:
@@ -346,6 +347,9 @@ class ControlledPlan:
     #: Last target period to log (set by :meth:`begin`; a reactive plan may lower it).
     end_period: int = -1
     options_class: ClassVar[type[PlanOptions]] = PlanOptions
+    #: An instance of ``options_class``: each plan reads its own option fields by name, so to the
+    #: type checker the options are dynamic here.
+    options: Any
     extra_columns: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, options: PlanOptions | None = None, **kwargs: Any) -> None:
@@ -490,7 +494,7 @@ class RatioSchedule:
         if not knots:
             raise InvalidParameterError("RatioSchedule: need at least one knot")
         ts = [float(k[0]) for k in knots]
-        if any(b < a for a, b in zip(ts, ts[1:])):
+        if any(b < a for a, b in zip(ts, ts[1:], strict=False)):
             raise InvalidParameterError(f"RatioSchedule: knot times must not decrease, got {ts}")
         self.t_s = ts
         self.values = [float(k[1]) for k in knots]
@@ -577,16 +581,16 @@ class ScheduleBuilder:
     def value(self) -> float:
         return self.knots[-1][1]
 
-    def ramp_to(self, value: float, rate_per_s: float) -> "ScheduleBuilder":
+    def ramp_to(self, value: float, rate_per_s: float) -> ScheduleBuilder:
         dt = abs(value - self.value) / rate_per_s
         self.knots.append((self.t_s + dt, float(value)))
         return self
 
-    def step_to(self, value: float) -> "ScheduleBuilder":
+    def step_to(self, value: float) -> ScheduleBuilder:
         self.knots.append((self.t_s, float(value)))
         return self
 
-    def hold(self, duration_s: float) -> "ScheduleBuilder":
+    def hold(self, duration_s: float) -> ScheduleBuilder:
         if duration_s > 0:
             self.knots.append((self.t_s + duration_s, self.value))
         return self

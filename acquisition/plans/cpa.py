@@ -123,7 +123,7 @@ from dhcvt.acquisition.control import (
     TorqueAbstractionParams,
     modified_servo_pd,
 )
-from dhcvt.acquisition.control.servo import rule_of_thumb_pd
+from dhcvt.acquisition.control.servo import ServoPDParams, rule_of_thumb_pd
 from dhcvt.acquisition.plans.base import (
     ControlledPlan,
     PlanOptions,
@@ -253,7 +253,7 @@ def _reconfiguration_friction(spec: Any) -> tuple[float, float] | None:
             "cpa option 'reconfiguration_friction': expected a friction JSON path or "
             f"(coulomb_torque_Nm, viscous_Nm_s_per_rad) >= 0, got {spec!r}"
         )
-    return values  # type: ignore[return-value]
+    return values
 
 
 def load_side_inertia_kg_m2(rig_params: Any) -> float:
@@ -423,7 +423,7 @@ class CPAPlan(ControlledPlan):
         self.reconfiguration_friction = _reconfiguration_friction(o.reconfiguration_friction)
         self.profile = StrokeProfile(o.stroke_rad, o.stroke_time_s, o.dwell_s)
         if o.servo_tuning == "modified":
-            self._servo_manual = modified_servo_pd()
+            self._servo_manual: ServoPDParams | None = modified_servo_pd()
         elif o.servo_tuning == "manual":
             self._servo_manual = modified_servo_pd(
                 o.servo_proportional_gain_Nm_per_rad, o.servo_zero_time_constant_s, o.servo_beta
@@ -447,7 +447,7 @@ class CPAPlan(ControlledPlan):
         o = self.options
         options: dict[str, float] = {}
         if self.reconfiguration_friction is not None:
-            options = dict(zip(("coulomb_torque_Nm", "viscous_Nm_s_per_rad"), self.reconfiguration_friction))
+            options = dict(zip(("coulomb_torque_Nm", "viscous_Nm_s_per_rad"), self.reconfiguration_friction, strict=True))
         return RatioControllerParams.from_rig(
             self.rig_params, bandwidth_rad_per_s=bandwidth_rad_per_s, beta=o.ratio_beta,
             integral_factor=o.ratio_integral_factor, **options,
@@ -513,7 +513,12 @@ class CPAPlan(ControlledPlan):
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
         """Table 5.1 as set-points: ratio initialisation, zero ratio, spin-up, load-angle motion."""
         from dhcvt.acquisition.target.blocks import (
-            DRIVE_FRICTION_FF, DRIVE_SPEED, FLAG_COMPENSATION, FLAG_MOTION_GAINS, FLAG_RATIO_FEEDBACK, MODE_LOAD_ANGLE,
+            DRIVE_FRICTION_FF,
+            DRIVE_SPEED,
+            FLAG_COMPENSATION,
+            FLAG_MOTION_GAINS,
+            FLAG_RATIO_FEEDBACK,
+            MODE_LOAD_ANGLE,
             MODE_RATIO,
         )
 
@@ -625,7 +630,7 @@ class CPASummary:
         return dict(self.__dict__)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "CPASummary":
+    def from_dict(cls, d: dict[str, Any]) -> CPASummary:
         return cls(**d)
 
 

@@ -36,13 +36,19 @@ C compiler is available.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from dhcvt.acquisition.control import EncoderChannel, FlywheelDrive, FlywheelDriveParams, RatioController
+from dhcvt.acquisition.control import (
+    EncoderChannel,
+    FlywheelDrive,
+    FlywheelDriveParams,
+    RatioController,
+)
 from dhcvt.acquisition.control.encoders import EncoderTriple
-from dhcvt.acquisition.control.ratio_controller import CoulombViscousFeedForward, _accepts_argument
+from dhcvt.acquisition.control.ratio_controller import _accepts_argument
 from dhcvt.acquisition.control.servo import ServoPD, ServoPDParams
 from dhcvt.acquisition.control.torque_abstraction import TorqueAbstraction, TorqueAbstractionParams
 from dhcvt.acquisition.rig import EncoderSpec
@@ -54,7 +60,6 @@ from dhcvt.acquisition.target.blocks import (
     FLAG_MOTION_GAINS,
     FLAG_RATIO_FEEDBACK,
     MODE_HOLD,
-    MODE_LOAD_ANGLE,
     MODE_MOTOR_ANGLE,
     MODE_RATIO,
     SAMPLE_DTYPE,
@@ -63,7 +68,11 @@ from dhcvt.acquisition.target.blocks import (
     STATUS_SAFE,
     STATUS_SATURATED,
 )
-from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_feedback_from_doc, ratio_params_from_doc
+from dhcvt.acquisition.target.documents import (
+    friction_feedforwards,
+    ratio_feedback_from_doc,
+    ratio_params_from_doc,
+)
 from dhcvt.acquisition.target.executor import TargetDocuments
 from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 
@@ -75,7 +84,7 @@ MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S = 2.0
 FAULT_NONE, FAULT_NON_FINITE, FAULT_END_STOP, FAULT_OVERSPEED, FAULT_EXTERNAL, FAULT_PHYSICS = range(6)
 
 
-def fault_text(code: int, value: float, motor_angle_rad: float, control: dict[str, Any], period: int) -> str:
+def fault_text(code: int, value: float, motor_angle_rad: float, control: Mapping[str, Any], period: int) -> str:
     """The reason of a target-side interlock trip, named as the host's interlocks name theirs."""
     il = control["interlocks"]
     if code == FAULT_END_STOP:
@@ -147,7 +156,7 @@ class ReferenceControl:
         # the hook is driven here (compensation can be switched per period), not by step_values
         self.controller.compensator = None
         s = c.get("servo")
-        self.servo_doc = s
+        self.servo_doc: Any = s  # the control document's servo table (None without one)
         if s is not None:
             self.servo_params = ServoPDParams(s["proportional_gain_Nm_per_rad"], s["zero_time_constant_s"], s["pole_time_constant_s"])
             self.servo = ServoPD(self.servo_params, dt, torque_limit_Nm=None)
@@ -324,7 +333,7 @@ def run_recorded(documents: TargetDocuments, setpoints: np.ndarray, counts: np.n
     ctl = ReferenceControl(documents)
     out = np.zeros(setpoints.shape[0], dtype=SAMPLE_DTYPE)
     n_fields = 20
-    names = SAMPLE_DTYPE.names
+    names = SAMPLE_DTYPE.names or ()
     for name in names[n_fields:]:
         out[name] = np.nan
     for k in range(setpoints.shape[0]):

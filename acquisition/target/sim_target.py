@@ -260,6 +260,7 @@ class SimTarget:
 
     def _run_reference(self, block: np.ndarray) -> np.ndarray:
         rig, ctl = self.rig, self._reference
+        assert ctl is not None  # the reference path runs configured
         n = block.shape[0]
         out = np.empty(n, dtype=SAMPLE_DTYPE)
         done = 0
