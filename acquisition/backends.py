@@ -73,8 +73,11 @@ def make_rig(backend: str, *, rig: str | None = None, seed: int = 0, address: st
             from dhcvt.acquisition.remote.auth import load_key
 
             key = load_key(key_file)
-        return RemoteTarget(address, rig_params=None if rig is None else load_rig_params(rig), key=key,
-                            control_parameters=load_rig_params("as-built"))
+        # A target streams set-points (run_plan takes its target() path); it has no per-period
+        # read/advance, so it is not a Rig in the protocol's sense.
+        return RemoteTarget(  # type: ignore[return-value]
+            address, rig_params=None if rig is None else load_rig_params(rig), key=key,
+            control_parameters=load_rig_params("as-built"))
     raise InvalidParameterError(f"backend {backend!r} unknown; expected one of {list(BACKEND_NAMES)}")
 
 

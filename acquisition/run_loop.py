@@ -37,11 +37,9 @@ from typing import Any, TextIO, cast
 
 import numpy as np
 
-from dhcvt.datasets.errors import DatasetWriteError
-from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 from dhcvt.acquisition.errors import InterlockTripped
 from dhcvt.acquisition.interlocks import InterlockLimits
-from dhcvt.acquisition.plan import Plan, RigInfo
+from dhcvt.acquisition.plan import Plan, RigInfo, StreamPlan
 from dhcvt.acquisition.progress import ProgressBar
 from dhcvt.acquisition.rig import SAFE_COMMAND, Rig
 from dhcvt.datasets.dataset import (
@@ -51,6 +49,7 @@ from dhcvt.datasets.dataset import (
     TIME_COLUMN,
     TRUTH_PREFIX,
 )
+from dhcvt.datasets.errors import DatasetWriteError
 from dhcvt.datasets.writer import FLUSH_INTERVAL_DEFAULT_S, DatasetWriter
 
 
@@ -358,7 +357,10 @@ def run_plan(
             f"run_plan: plan {getattr(plan, 'name', type(plan).__name__)!r} is not a set-point stream plan "
             "(acquisition.plan.StreamPlan: begin, setpoints, observe, logged, end_period)"
         )
-    return _run_stream(rig, make_target(), plan, out_dir, progress=progress, limits=limits,
+    # checked just above: the plan has begin(), so it is a StreamPlan (a Protocol mypy cannot
+    # narrow to from the callable() test)
+    return _run_stream(rig, make_target(), cast(StreamPlan, plan), out_dir, progress=progress,
+                       limits=limits,
                        flush_interval_s=flush_interval_s, max_duration_s=max_duration_s,
                        progress_stream=progress_stream, extra_meta=extra_meta, truth_channels=truth_channels)
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from typing import TypedDict, Unpack
 
 import numpy as np
 
@@ -54,7 +55,18 @@ FAMILY_CLASSICAL_PI, FAMILY_MODIFIED_PI, FAMILY_GENERALIZED_PI, FAMILY_KP_PREISA
 INV_ANALYTIC_PI, INV_ANALYTIC_GPI, INV_BRACKETING = 1, 2, 3
 
 
-def compensator_arrays(inverse: InverseModel) -> dict[str, object]:
+class CompensatorArrays(TypedDict):
+    """The run-time configuration of ``c/dhcvt_compensator.c`` (:func:`compensator_arrays`)."""
+
+    family: int
+    inverse: int
+    scalars: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray | None
+    E: np.ndarray | None
+
+
+def compensator_arrays(inverse: InverseModel) -> CompensatorArrays:
     """The run-time configuration of ``c/dhcvt_compensator.c`` for an inverse.
 
     Returns ``family``, ``inverse`` (codes above), ``scalars`` (offset, input low, input high,
@@ -89,7 +101,9 @@ def compensator_arrays(inverse: InverseModel) -> dict[str, object]:
         scalars[3:5] = inverse.tolerance, inverse._slope_ref
     else:
         raise InvalidParameterError(f"inverse: {type(inverse).__name__} has no C form")
-    E = np.ascontiguousarray(fwd.envelope_array(), dtype=float) if family == FAMILY_GENERALIZED_PI else None
+    E = None
+    if isinstance(fwd, GeneralizedPIParameters):  # family FAMILY_GENERALIZED_PI
+        E = np.ascontiguousarray(fwd.envelope_array(), dtype=float)
     return {"family": family, "inverse": kind, "scalars": scalars,
             "P": np.ascontiguousarray(fwd.channels(), dtype=float), "Q": Q, "E": E}
 
@@ -194,11 +208,22 @@ double {p}_forward_step({p}_state *s, double u) {{ return {p}_rt_forward_step(&{
     return {f"{p}.h": header, f"{p}.c": source}
 
 
-def write_c(directory: str | os.PathLike[str], inverse: InverseModel, **kwargs: object) -> list[str]:
+class _COptions(TypedDict, total=False):
+    """The keyword arguments of :func:`generate_c` (its defaults apply to those left out)."""
+
+    prefix: str
+    initial_input: float | None
+    input_name: str
+    output_name: str
+
+
+def write_c(
+    directory: str | os.PathLike[str], inverse: InverseModel, **kwargs: Unpack[_COptions]
+) -> list[str]:
     """Write :func:`generate_c`'s files into ``directory`` (created if needed); return paths."""
     os.makedirs(directory, exist_ok=True)
     paths = []
-    for name, text in generate_c(inverse, **kwargs).items():  # type: ignore[arg-type]
+    for name, text in generate_c(inverse, **kwargs).items():
         path = os.path.join(os.fspath(directory), name)
         with open(path, "w", encoding="utf-8") as fh:
             fh.write(text)

@@ -54,7 +54,7 @@ def start_state(params: Any, u: np.ndarray, state: str = "virgin") -> np.ndarray
     return z
 
 
-def experiment_bounds(n_samples: int, starts: Sequence[int]) -> list[tuple[int, int]]:
+def experiment_bounds(n_samples: int, starts: Sequence[int] | np.ndarray) -> list[tuple[int, int]]:
     """``[(first, stop), ...]`` of every experiment, from the sorted start indices (> 0)."""
     edges = [0] + [int(i) for i in starts] + [int(n_samples)]
     return [(a, e) for a, e in zip(edges[:-1], edges[1:], strict=True) if e > a]

@@ -342,7 +342,11 @@ class _PIEstimator:
         return as_state(params, initial_state)
 
     def _run(
-        self, u: np.ndarray, initial_state: object, record_starts: Sequence[int] | None, start_state: str | None = None
+        self,
+        u: np.ndarray,
+        initial_state: ArrayLike | None,
+        record_starts: Sequence[int] | np.ndarray | None,
+        start_state: str | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         params = self._fitted()
         u_arr = _as_signal(u, "u")
@@ -361,7 +365,7 @@ class _PIEstimator:
         u: np.ndarray,
         initial_state: np.ndarray | None = None,
         *,
-        record_starts: Sequence[int] | None = None,
+        record_starts: Sequence[int] | np.ndarray | None = None,
         start_state: str | None = None,
     ) -> np.ndarray:
         """Model output for input ``u`` (shape (n_samples,)).

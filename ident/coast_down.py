@@ -38,13 +38,12 @@ import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from dhcvt.datasets.rig_description import require_rig_value
-from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
 from dhcvt.ident._fit_support import _angle, _column, _t95, _wls
 from dhcvt.ident.coast_down_model import _e1_e2, coast_down_angle_rad
 from dhcvt.ident.errors import DatasetError, IdentificationError, InvalidParameterError
@@ -74,6 +73,15 @@ def _linear_part(tau: np.ndarray, theta: np.ndarray, beta: float) -> tuple[np.nd
     coef, *_ = np.linalg.lstsq(A, theta, rcond=None)
     r = theta - A @ coef
     return coef, float(r @ r)
+
+
+class _CoastLabels(TypedDict):
+    """The keyword arguments :func:`fit_coast_down` and :func:`fit_coast_down_speed` share."""
+
+    inertia_kg_m2: float | None
+    ratio: float
+    run_index: int
+    source: str
 
 
 def fit_coast_down(
@@ -443,7 +451,8 @@ def coast_downs_of_dataset(
     fits: list[CoastDownFit] = []
     for sl, ratio in windows:
         j_eff = None if j_in is None else j_in + ratio * ratio * j_load
-        common = {"inertia_kg_m2": j_eff, "ratio": ratio, "run_index": int(runs[sl.start]), "source": str(ds.path)}
+        common: _CoastLabels = {"inertia_kg_m2": j_eff, "ratio": ratio,
+                                "run_index": int(runs[sl.start]), "source": str(ds.path)}
         if th_f is not None:
             fit = fit_coast_down(t[sl], th_f[sl], **common)
         else:

@@ -118,13 +118,17 @@ def fit_spin_up_inertia(
         params = ds.meta.get("rig", {}).get("parameters") or {}
         w_nl = params.get("drive_no_load_speed_rad_per_s")
         t_lim = params.get("drive_torque_limit_Nm")
-        envelope = all(isinstance(x, (int, float)) and x > 0 for x in (w_nl, t_lim))
+        # (torque limit N·m, no-load speed rad/s) of the drive source, when the rig states both
+        envelope: tuple[float, float] | None = None
+        if (isinstance(w_nl, (int, float)) and w_nl > 0
+                and isinstance(t_lim, (int, float)) and t_lim > 0):
+            envelope = (float(t_lim), float(w_nl))
         if "drive_torque_Nm" not in ds.data.columns:
             continue
         if not {"flywheel_counts", "load_counts"} <= set(ds.data.columns):
             for j, sj, rj, res2, tq2 in _speed_channel_spin_ups(
                     ds, [c for c in coasts if c.source == str(ds.path)], trim_s, ratio_match,
-                    (float(t_lim), float(w_nl)) if envelope else None):
+                    envelope):
                 J_k.append(j)
                 s_k.append(sj)
                 r_k.append(rj)
@@ -159,8 +163,10 @@ def fit_spin_up_inertia(
             # the drive source's envelope: the command arrives as commanded up to the available
             # torque, which falls linearly from the limit to zero at the no-load speed
             tau = cmd[a:b - 1]
-            if envelope:
-                tau = np.minimum(tau, float(t_lim) * np.clip(1.0 - np.abs(w_mid) / float(w_nl), 0.0, 1.0))
+            if envelope is not None:
+                limit_Nm, no_load_rad_per_s = envelope
+                available = np.clip(1.0 - np.abs(w_mid) / no_load_rad_per_s, 0.0, 1.0)
+                tau = np.minimum(tau, limit_Nm * available)
             g = acc_mid + alpha + beta * w_mid
             gg = float(g @ g)
             if gg <= 0:

@@ -169,7 +169,7 @@ class RemoteTarget:
         self._host_params = rig_params
         self._control_params = control_parameters
         self._key = None if key is None else bytes(key)
-        self._sealer = None if key is None else auth.Sealer(self._key, auth.HOST_TO_TARGET)
+        self._sealer = None if self._key is None else auth.Sealer(self._key, auth.HOST_TO_TARGET)
         self._replay = auth.ReplayWindow()
         self._plain_refuse: str | None = None
         for name, value in (("timeout_s", timeout_s), ("retransmit_s", retransmit_s),
@@ -628,7 +628,7 @@ class RemoteTarget:
                     "note": "the target echoed no document hashes at START"}
         return {"runs": "target", "documents_sha256": dict(echoed), "layout_sha256": echoed.get("layout")}
 
-    def target(self) -> "RemoteTarget":
+    def target(self) -> RemoteTarget:
         """The set-point stream target of this backend (itself; ``SimRig.target()`` builds one)."""
         return self
 

@@ -201,7 +201,7 @@ class TargetServer:
         self._identity = identity
         self.allow_takeover = bool(allow_takeover)
         self._key = None if key is None else bytes(key)
-        self._sealer = None if key is None else auth.Sealer(self._key, auth.TARGET_TO_HOST)
+        self._sealer = None if self._key is None else auth.Sealer(self._key, auth.TARGET_TO_HOST)
         self._last_hello_counter = -1
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)

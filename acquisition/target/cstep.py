@@ -216,7 +216,7 @@ class CStep:
         if c.shape != (sp.shape[0], 3):
             raise BlockError(f"run_recorded: counts must have shape ({sp.shape[0]}, 3), got {c.shape}")
         out = np.zeros(sp.shape[0], dtype=SAMPLE_DTYPE)
-        for name in SAMPLE_DTYPE.names:
+        for name in SAMPLE_DTYPE.names or ():
             if name.startswith("truth_"):
                 out[name] = np.nan
         self._lib.dhcvt_run_recorded(self._state.ctypes.data, self._config.ctypes.data, sp.ctypes.data,

@@ -36,7 +36,12 @@ from dhcvt.acquisition.target.blocks import (
     setpoint_block,
 )
 from dhcvt.acquisition.target.executor import TargetDocuments
-from dhcvt.acquisition.target.reference import FAULT_EXTERNAL, ReferenceControl, compensator_from_documents, fault_text
+from dhcvt.acquisition.target.reference import (
+    FAULT_EXTERNAL,
+    ReferenceControl,
+    compensator_from_documents,
+    fault_text,
+)
 
 _COMPILER_WARNED = False
 
@@ -236,6 +241,9 @@ class SimTarget:
     def _run_compiled(self, block: np.ndarray, *, stop_on_fault: bool) -> np.ndarray:
         from dhcvt.acquisition.target import sil_physics
 
+        documents = self._documents
+        if documents is None:  # run_block and run_hold refuse an unconfigured target first
+            raise BlockError("SimTarget: not configured (call configure(documents) first)")
         rig, step = self.rig, self._cstep
         n = block.shape[0]
         sp = np.ascontiguousarray(block, dtype=SETPOINT_DTYPE)
@@ -255,7 +263,7 @@ class SimTarget:
         rig._sample = rig._sample_of((obs[0], obs[1], obs[2]), tuple(obs[3:].tolist()))
         if step.ci[K.CI_SAFE] != 0 and self._fault is None:
             self._fault = fault_text(int(step.ci[K.CI_FAULT]), float(step.cf[K.CF_FAULT_VALUE]),
-                                     float(step.cf[K.CF_HOLD]), self._documents.control, self._next - 1)
+                                     float(step.cf[K.CF_HOLD]), documents.control, self._next - 1)
         return out[:done] if done < n else out
 
     def _run_reference(self, block: np.ndarray) -> np.ndarray:
