@@ -34,9 +34,9 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
-import contextlib
 import datetime as _dt
 import hashlib
 import io

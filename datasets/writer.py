@@ -262,7 +262,7 @@ class DatasetWriter:
             except OSError:
                 pass
 
-    def __enter__(self) -> "DatasetWriter":
+    def __enter__(self) -> DatasetWriter:
         return self.open()
 
     def __exit__(

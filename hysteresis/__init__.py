@@ -54,6 +54,7 @@ from dhcvt.hysteresis.play import play_operator
 from dhcvt.hysteresis.selection import (
     Candidate,
     CandidateResult,
+    FoldScore,
     ModelSelection,
     default_candidates,
     select_model,
@@ -64,7 +65,6 @@ from .generalized import GeneralizedPrandtlIshlinskii
 from .generalized_parameters import GeneralizedPIParameters
 from .preisach import KrasnoselskiiPokrovskii
 from .preisach_parameters import KPParameters
-from dhcvt.hysteresis.selection import Candidate, CandidateResult, FoldScore, ModelSelection, default_candidates, select_model
 
 __all__ = [
     "SCHEMA",

@@ -45,7 +45,14 @@ from .experiments import check_start_state, experiment_bounds
 from .experiments import start_state as start_state_of
 from .generalized_parameters import GeneralizedPIParameters
 from .inverse import BracketingInverse, InverseGeneralizedPI
-from .models import ConvergenceWarning, _bounded_solve, _chunk_for, _PIEstimator, _record_starts, _sample_weight
+from .models import (
+    ConvergenceWarning,
+    _bounded_solve,
+    _chunk_for,
+    _PIEstimator,
+    _record_starts,
+    _sample_weight,
+)
 
 __all__ = ["GeneralizedPrandtlIshlinskii"]
 

@@ -46,10 +46,24 @@ from typing import Any
 
 import numpy as np
 
-from dhcvt.hysteresis import play as _k
-from dhcvt.hysteresis.errors import CompensatorFormatError, InvalidParameterError, NotInvertibleError
-from dhcvt.hysteresis.experiments import START_STATES, check_start_state, experiment_bounds, start_state
-from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InverseGeneralizedPI, InverseModel, InversePrandtlIshlinskii
+from dhcvt.hysteresis.errors import (
+    CompensatorFormatError,
+    InvalidParameterError,
+    NotInvertibleError,
+)
+from dhcvt.hysteresis.experiments import (
+    START_STATES,
+    check_start_state,
+    experiment_bounds,
+    start_state,
+)
+from dhcvt.hysteresis.inverse import (
+    BracketingInverse,
+    Compensator,
+    InverseGeneralizedPI,
+    InverseModel,
+    InversePrandtlIshlinskii,
+)
 from dhcvt.hysteresis.metrics import FitMetrics
 from dhcvt.hysteresis.model_types import parameters_from_dict
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state

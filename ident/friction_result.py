@@ -335,7 +335,7 @@ class RateEstimate:
         }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "RateEstimate":
+    def from_dict(cls, d: Mapping[str, Any]) -> RateEstimate:
         return cls(float(d["coulomb_decel_rad_per_s2"]), float(d["viscous_rate_per_s"]),
                    _pair(d["ci95"]["coulomb_decel_rad_per_s2"]), _pair(d["ci95"]["viscous_rate_per_s"]),
                    int(d["n_points"]))
@@ -376,7 +376,7 @@ class InertiaChoice:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "InertiaChoice":
+    def from_dict(cls, d: Mapping[str, Any]) -> InertiaChoice:
         return cls(**{k: d[k] for k in ("source", "input_inertia_kg_m2", "rig_input_inertia_kg_m2",
                                         "identified_input_inertia_kg_m2", "reason")})
 

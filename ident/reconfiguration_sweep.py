@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dhcvt.ident.errors import IdentificationError
 from dhcvt.ident._fit_support import _angle, _column, _contiguous, _t95, _wls
-from dhcvt.ident.speed_channel import window_slope
+from dhcvt.ident.errors import IdentificationError
 from dhcvt.ident.friction_result import FrictionEstimate, SweepLevel
+from dhcvt.ident.speed_channel import window_slope
 
 # Friction sweeps → reconfiguration friction
 # --------------------------------------------------------------------------------------------

@@ -42,7 +42,12 @@ import numpy as np
 
 from dhcvt.ident._fit_support import _contiguous
 from dhcvt.ident.errors import DatasetError
-from dhcvt.ident.speed_channel import flywheel_speed, has_flywheel_encoder, window_mean, window_slope
+from dhcvt.ident.speed_channel import (
+    flywheel_speed,
+    has_flywheel_encoder,
+    window_mean,
+    window_slope,
+)
 
 __all__ = [
     "DRIVE_ON_FRACTION",

@@ -19,7 +19,11 @@ CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
 def build_target(work: Path, documents: object) -> Path:
     """Write the one control step's sources for ``documents`` into ``work/control`` and compile the
     target there (the layout is uploaded at START, so the binary runs any configuration); its path."""
-    from dhcvt.acquisition.target.cexport import LAYOUT_FILE, reference_target_command, write_target_c
+    from dhcvt.acquisition.target.cexport import (
+        LAYOUT_FILE,
+        reference_target_command,
+        write_target_c,
+    )
 
     d = work / "control"
     write_target_c(d, documents)  # type: ignore[arg-type]

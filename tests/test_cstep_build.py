@@ -7,11 +7,9 @@ import warnings
 
 import numpy as np
 import pytest
-
-from dhcvt.acquisition.target import cstep
-from dhcvt.acquisition.target import sim_target
-
 from test_target_control import PARAMS, _compensator, _cpa_plan, _run_on_target
+
+from dhcvt.acquisition.target import cstep, sim_target
 
 
 @pytest.mark.skipif(cstep.find_compiler() is None, reason="no C compiler")

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 
+import independent_laws as L
 import numpy as np
 import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import independent_laws as L
 from dhcvt import hysteresis as H
 from dhcvt.cli import main
 from dhcvt.hysteresis.experiments import experiment_starts, start_state

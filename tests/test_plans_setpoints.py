@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from dhcvt.acquisition.control.profile import StrokeProfile
-from dhcvt.acquisition.plans.base import RatioSchedule, ScheduleBuilder, smoothstep, smoothstep_array
+from dhcvt.acquisition.plans.base import (
+    RatioSchedule,
+    ScheduleBuilder,
+    smoothstep,
+    smoothstep_array,
+)
 
 
 def test_vectorised_schedule_profile_and_smoothstep_equal_their_scalar_definitions(rng):

@@ -24,7 +24,11 @@ from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError, stre
 from dhcvt.acquisition.remote.faults import FaultProxy, FaultRule
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.target.blocks import (
-    MODE_MOTOR_ANGLE, MODE_RATIO, SAMPLE_DTYPE, SETPOINT_DTYPE, setpoint_block,
+    MODE_MOTOR_ANGLE,
+    MODE_RATIO,
+    SAMPLE_DTYPE,
+    SETPOINT_DTYPE,
+    setpoint_block,
 )
 from dhcvt.acquisition.target.cexport import reference_target_command, write_target_c
 from dhcvt.acquisition.target.documents import control_document
@@ -219,10 +223,10 @@ def _bad_layouts(layout: bytes) -> dict[str, bytes]:
 
 
 def test_c_target_refuses_a_layout_it_cannot_run_at_start_and_stays_safe(c_target, tmp_path):
-    from dhcvt.acquisition.target.layout import pack_documents
-
-    from test_target_model_families import family_compensator
     from test_target_control import _cpa_plan
+    from test_target_model_families import family_compensator
+
+    from dhcvt.acquisition.target.layout import pack_documents
 
     params = load_rig_params("as-built")
     from dhcvt.acquisition.plan import RigInfo
@@ -245,14 +249,14 @@ def test_one_c_target_runs_cpa_with_compensator_a_then_b_and_each_dataset_record
     """One binary, started once: a CPA plan with a KP Preisach compensator, then with a generalized
     PI one, over the Python host (``dhcvt acquire --backend remote``); each dataset records the
     sha256 the target echoed at START for the layout and every document it ran."""
+    from test_target_model_families import family_compensator
+
     from dhcvt.acquisition.plan import RigInfo
     from dhcvt.acquisition.plans import make_plan
     from dhcvt.acquisition.target.layout import layout_hash, pack_documents
     from dhcvt.cli import main
     from dhcvt.datasets.dataset import read_dataset
     from dhcvt.hysteresis.io import save_compensator
-
-    from test_target_model_families import family_compensator
 
     params = load_rig_params("as-built")
     # a generous watchdog: the test is about configurations and echoes, not host latency on a busy machine

@@ -7,13 +7,12 @@ import json
 import re
 
 import pytest
-from test_runloop_fakes import ConstantPlan, FakeRig
+from test_runloop_fakes import ConstantPlan, FakeRig, fake_documents
 
 from dhcvt.acquisition.rig import RigCommand
 from dhcvt.acquisition.run_loop import RunResult, run_plan
 from dhcvt.acquisition.target.conformance import check_executor
 from dhcvt.datasets.dataset import read_dataset
-from test_runloop_fakes import ConstantPlan, FakeRig, fake_documents
 
 
 def test_the_fake_target_keeps_the_executor_interface():

@@ -12,6 +12,9 @@ import hashlib
 import json
 
 import pytest
+from test_remote_c_target import _bad_layouts
+from test_target_control import _cpa_plan
+from test_target_model_families import family_compensator
 
 from dhcvt.acquisition.plan import RigInfo
 from dhcvt.acquisition.remote.client import RemoteTarget, TargetFaultError
@@ -19,10 +22,6 @@ from dhcvt.acquisition.remote.sim_serve import sim_target_server
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.target import cstep
 from dhcvt.acquisition.target.layout import layout_hash, pack_documents
-
-from test_remote_c_target import _bad_layouts
-from test_target_control import _cpa_plan
-from test_target_model_families import family_compensator
 
 pytestmark = pytest.mark.skipif(not cstep.available(), reason="no C compiler")
 

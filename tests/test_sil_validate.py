@@ -21,6 +21,8 @@ pytestmark = pytest.mark.skipif(not cstep.available(), reason="no C compiler")
 @pytest.mark.parametrize("kind, family", [("generalized", "generalized PI"), ("modified", "modified PI"),
                                           ("preisach", "KP Preisach")])
 def test_validate_runs_the_c_step_and_its_rows_equal_the_python_step(tmp_path, kind, family):
+    from test_target_model_families import family_compensator
+
     from dhcvt.acquisition.plan import RigInfo
     from dhcvt.acquisition.plans import make_plan
     from dhcvt.acquisition.plans.base import BASE_COLUMNS
@@ -30,8 +32,6 @@ def test_validate_runs_the_c_step_and_its_rows_equal_the_python_step(tmp_path, k
     from dhcvt.cli import main
     from dhcvt.datasets.dataset import read_dataset
     from dhcvt.hysteresis.io import save_compensator
-
-    from test_target_model_families import family_compensator
 
     inv = family_compensator(kind).inverse
     comp_path = tmp_path / "comp.json"

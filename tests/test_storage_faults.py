@@ -20,13 +20,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from small_fs import DiskUsage, FullDisk, remount, small_filesystem
 
 import dhcvt.datasets.writer as writer_module
 from dhcvt.cli import main
-from dhcvt.datasets.dataset import META_RESERVE_FILE, read_dataset, read_meta, write_json_atomic
+from dhcvt.datasets.dataset import read_dataset, read_meta, write_json_atomic
 from dhcvt.datasets.errors import DatasetWriteError
 from dhcvt.datasets.writer import DatasetWriter
-from small_fs import DiskUsage, FullDisk, remount, small_filesystem
 
 SHORT_CPA = ["--option", "init_time_s=0.4", "--option", "spin_up_start_s=0.6", "--option", "motion_start_s=1.4",
              "--option", "motion_time_s=1.0"]

@@ -18,16 +18,14 @@ import subprocess
 import numpy as np
 import pytest
 from test_target_control import PARAMS, _compensator, _cpa_plan, _run_on_target
+from test_target_model_families import assert_same_outputs, family_compensator
 
 from dhcvt.acquisition.target import layout as L
 from dhcvt.acquisition.target.blocks import SAMPLE_DTYPE
 from dhcvt.acquisition.target.cexport import LAYOUT_FILE, build_command, replay, write_target_c
-from dhcvt.acquisition.target.cstep import LayoutError, CStep, check_layout
+from dhcvt.acquisition.target.cstep import CStep, LayoutError, check_layout
 from dhcvt.acquisition.target.reference import run_recorded
 from dhcvt.acquisition.target.sim_target import SimTarget, run_recorded_compiled
-
-from test_target_control import PARAMS, _compensator, _cpa_plan, _run_on_target
-from test_target_model_families import assert_same_outputs, family_compensator
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no system C compiler")

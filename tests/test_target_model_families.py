@@ -22,8 +22,6 @@ from dhcvt.acquisition.target.layout import FAMILY_NAMES, header_fields, pack_do
 from dhcvt.acquisition.target.reference import run_recorded
 from dhcvt.acquisition.target.sim_target import SimTarget, run_recorded_compiled
 
-from test_target_control import PARAMS, _cpa_plan, _forward, _run_on_target
-
 pytestmark = pytest.mark.skipif(not cstep.available(), reason="no C compiler")
 
 RANGE = (-130.0, 60.0)

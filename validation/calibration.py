@@ -56,6 +56,7 @@ import numpy as np
 from dhcvt.acquisition.errors import InvalidParameterError
 from dhcvt.acquisition.rig_params import RigParams, load_rig_params
 from dhcvt.datasets.storage import make_directory
+from dhcvt.ident.errors import IdentificationError
 from dhcvt.validation.rig_file import replace_rig_values, rig_value, write_rig_toml
 
 __all__ = [

@@ -22,8 +22,6 @@ Examples
 from __future__ import annotations
 
 import math
-
-import numpy as np
 from dataclasses import dataclass
 from typing import Any, ClassVar
 

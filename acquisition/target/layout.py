@@ -114,7 +114,11 @@ def pack_constants(documents: Any) -> tuple[np.ndarray, np.ndarray]:
     from dhcvt.acquisition.control.ratio_feedback import RatioFeedback
     from dhcvt.acquisition.control.servo import ServoPDParams, tustin_lead_lag
     from dhcvt.acquisition.rig import EncoderSpec
-    from dhcvt.acquisition.target.documents import friction_feedforwards, ratio_feedback_from_doc, ratio_params_from_doc
+    from dhcvt.acquisition.target.documents import (
+        friction_feedforwards,
+        ratio_feedback_from_doc,
+        ratio_params_from_doc,
+    )
     from dhcvt.acquisition.target.reference import MEASURED_RATIO_MIN_FLYWHEEL_SPEED_RAD_PER_S
     from dhcvt.ident.kinematics import MotorToSphere, RatioMap
 

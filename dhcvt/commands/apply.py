@@ -31,9 +31,8 @@ def register(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import pandas as pd
-
     import numpy as np
+    import pandas as pd
 
     from dhcvt import hysteresis
     from dhcvt.commands.fit_hysteresis import read_columns, read_experiments

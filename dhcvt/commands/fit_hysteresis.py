@@ -162,7 +162,7 @@ def _estimator_options(args: argparse.Namespace) -> dict:
     return opts
 
 
-def print_selection(selection, per_fold: bool = False) -> None:  # noqa: ANN001 - a ModelSelection
+def print_selection(selection, per_fold: bool = False) -> None:
     """The candidates' cross-validated RMS and max errors, chosen one marked."""
     scheme = getattr(selection, "scheme", "")
     print("held-out errors of the candidates (* chosen)" + (f", {scheme}:" if scheme else ":"))
