@@ -10,6 +10,8 @@ a host with the wrong key, or none, cannot start a session.
 
 from __future__ import annotations
 
+import json
+
 import hashlib
 import hmac
 import subprocess
@@ -21,6 +23,7 @@ from c_reference_target import C_DIR, CC, Launcher
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.remote import auth
 from dhcvt.acquisition.remote import protocol as P
+from dhcvt.acquisition.target.executor import TargetDocuments
 from dhcvt.acquisition.remote.client import RemoteTarget, stream_setpoints
 
 KEY = bytes.fromhex("8f3a" * 16)
@@ -136,9 +139,10 @@ def keyed(tmp_path_factory):
 def test_forged_and_replayed_datagrams_are_dropped_and_counted(keyed, kind):
     address, sp, control = keyed(kind, KEY)
     with RemoteTarget(address, key=KEY) as target:
-        if control is not None:
-            target.upload_document("control", control)
-        target.start()
+        if control is not None:  # the C target runs what the host packs and uploads
+            target.configure(TargetDocuments(control=json.loads(control)))
+        else:
+            target.start()
         live = target._session
         done = {"rows": 0, "sent": False}
 
