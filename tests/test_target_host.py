@@ -48,6 +48,31 @@ def test_block_interlocks_use_the_target_period_counter():
         check_sample_block(_block(0, 5), LIMITS, 0, [np.array([0.0, 0.0, np.inf, 0.0, 0.0])], ["servo_torque_Nm"])
 
 
+def test_every_float_column_is_checked_for_non_finite_values(rng):
+    """The block check looks at all float columns at once; each one must still trip by name."""
+    floats = [name for name in sample_block(1).dtype.names
+              if not name.startswith("truth_") and sample_block(1)[name].dtype.kind == "f"]
+    assert len(floats) >= 10
+    for name in floats:
+        for value in (np.nan, np.inf, -np.inf):
+            bad = _block(0, 40)
+            row = int(rng.integers(0, 40))
+            bad[name][row] = value
+            # an infinite drive torque is above its limit first
+            inf_drive = name == "drive_torque_Nm" and np.isinf(value)
+            what = "torque_limit: " if inf_drive else f"non_finite: {name} = "
+            with pytest.raises(InterlockTripped, match=f"interlock {what}.* at period {row}$"):
+                check_sample_block(bad, LIMITS, 0)
+    truth = _block(0, 40)  # the truth channels are the simulator's: NaN on hardware, not checked
+    truth["truth_ratio"] = np.nan
+    check_sample_block(truth, LIMITS, 0)
+    part = _block(0, 40)[::2]  # not contiguous: the column-by-column check
+    part["period"] = np.arange(20)
+    part["ratio_measured"][3] = np.nan
+    with pytest.raises(InterlockTripped, match="ratio_measured = nan at period 3"):
+        check_sample_block(part, LIMITS, 0, (), ())
+
+
 def test_append_block_writes_the_same_bytes_as_rows(tmp_path, rng):
     columns = ("t_s", "flywheel_counts", "load_counts", "motor_counts", "motor_torque_Nm", "ratio_measured")
     n = 700
