@@ -252,21 +252,13 @@ def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_per
                 f"interlock torque_limit: drive torque {drive[k]:.6g} N·m above {limits.drive_torque_limit_Nm:.6g} "
                 f"N·m at period {int(periods[k])}"
             )
-    # one check over all the float columns where they lie side by side in the row (a view, no
-    # copy); the column and row are looked for only when something is not finite
-    checked, span = _checked_float_fields(samples.dtype)
-    if span is not None and samples.flags.c_contiguous:
-        start, count = span
-        raw = samples.view(np.uint8).reshape(n, samples.dtype.itemsize)[:, start:start + 8 * count]
-        all_finite = bool(np.isfinite(raw.view(np.float64)).all())
-    else:
-        all_finite = False
-    if not all_finite:
-        for name in checked:
-            column = samples[name]
-            if not np.all(np.isfinite(column)):
-                k = int(np.nonzero(~np.isfinite(column))[0][0])
-                raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")
+    from dhcvt.acquisition.target.blocks import first_non_finite
+
+    found = first_non_finite(samples, _checked_float_fields(samples.dtype))
+    if found is not None:
+        name, k = found
+        raise InterlockTripped(
+            f"interlock non_finite: {name} = {float(samples[name][k])!r} at period {int(periods[k])}")
     try:
         if logged_names and np.isfinite(np.asarray(logged, dtype=float)).all():
             return
@@ -280,19 +272,10 @@ def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_per
 
 
 @functools.lru_cache(maxsize=8)
-def _checked_float_fields(dtype: Any) -> tuple[tuple[str, ...], tuple[int, int] | None]:
-    """The float fields the non-finite check covers (not the ``truth_*``), in order, and, when they
-    are consecutive native float64 fields, (byte offset of the first, count)."""
-    import numpy as np
-
-    names = tuple(name for name in dtype.names
-                  if dtype.fields[name][0].kind == "f" and not name.startswith("truth_"))
-    if not names:
-        return names, None
-    offsets = [dtype.fields[name][1] for name in names]
-    f8 = all(dtype.fields[name][0] == np.dtype("<f8") for name in names)
-    side_by_side = offsets == list(range(offsets[0], offsets[0] + 8 * len(names), 8))
-    return names, ((offsets[0], len(names)) if f8 and side_by_side and np.little_endian else None)
+def _checked_float_fields(dtype: Any) -> tuple[str, ...]:
+    """The float fields the non-finite check covers (not the ``truth_*``), in dtype order."""
+    return tuple(name for name in dtype.names
+                 if dtype.fields[name][0].kind == "f" and not name.startswith("truth_"))
 
 
 class BlockInterlocks:

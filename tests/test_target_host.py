@@ -11,7 +11,13 @@ from dhcvt.acquisition.plans import make_plan
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.acquisition.sim import SimRig
-from dhcvt.acquisition.target.blocks import sample_block
+from dhcvt.acquisition.target.blocks import (
+    SETPOINT_DTYPE,
+    BlockError,
+    check_setpoint_block,
+    sample_block,
+    setpoint_block,
+)
 from dhcvt.datasets.dataset import read_dataset
 from dhcvt.datasets.writer import DatasetWriter
 
@@ -66,6 +72,12 @@ def test_every_float_column_is_checked_for_non_finite_values(rng):
     truth = _block(0, 40)  # the truth channels are the simulator's: NaN on hardware, not checked
     truth["truth_ratio"] = np.nan
     check_sample_block(truth, LIMITS, 0)
+    for name in SETPOINT_DTYPE.names[5:]:  # the set-point block's references likewise
+        sp = setpoint_block(0, 30)
+        sp[name][int(rng.integers(0, 30))] = np.nan
+        with pytest.raises(BlockError, match=f"set-point block: {name} holds a non-finite value"):
+            check_setpoint_block(sp, 0)
+    check_setpoint_block(setpoint_block(0, 30), 0)
     part = _block(0, 40)[::2]  # not contiguous: the column-by-column check
     part["period"] = np.arange(20)
     part["ratio_measured"][3] = np.nan

@@ -65,6 +65,8 @@ Examples
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from dhcvt.acquisition.errors import RigError
@@ -102,6 +104,7 @@ SETPOINT_FIELDS = (
     ("flywheel_speed_ref_rad_per_s", "<f8"),
 )
 SETPOINT_DTYPE = np.dtype(list(SETPOINT_FIELDS))
+_SETPOINT_FLOAT_NAMES = tuple(name for name, _ in SETPOINT_FIELDS[5:])
 
 #: Truth channels of a simulator target (``truth_`` + each name; the simulator's own list).
 TRUTH_FIELDS = SIMULATOR_TRUTH_CHANNELS
@@ -156,6 +159,38 @@ def sample_block(n_periods: int) -> np.ndarray:
     return block
 
 
+@functools.lru_cache(maxsize=16)
+def _float64_span(dtype: np.dtype, names: tuple[str, ...]) -> tuple[int, int] | None:
+    """(byte offset, count) when ``names`` are consecutive little-endian float64 fields of ``dtype``."""
+    if not names or not np.little_endian:
+        return None
+    offsets = [dtype.fields[name][1] for name in names]
+    f8 = all(dtype.fields[name][0] == np.dtype("<f8") for name in names)
+    side_by_side = offsets == list(range(offsets[0], offsets[0] + 8 * len(names), 8))
+    return (offsets[0], len(names)) if f8 and side_by_side else None
+
+
+def first_non_finite(block: np.ndarray, names: tuple[str, ...]) -> tuple[str, int] | None:
+    """The first of the float fields ``names`` (in that order) holding a non-finite value, and its row.
+
+    Where the fields lie side by side in the row (the set-point and sample layouts), one check over
+    a view of them all (no copy, one reduction per block); the field and row are looked for only
+    when something is not finite. None: all finite.
+    """
+    n = block.shape[0]
+    span = _float64_span(block.dtype, names)
+    if span is not None and block.flags.c_contiguous and n:
+        start, count = span
+        raw = block.view(np.uint8).reshape(n, block.dtype.itemsize)[:, start:start + 8 * count]
+        if np.isfinite(raw.view(np.float64)).all():
+            return None
+    for name in names:
+        bad = ~np.isfinite(block[name])
+        if bad.any():
+            return name, int(np.argmax(bad))
+    return None
+
+
 def check_setpoint_block(block: np.ndarray, first_period: int) -> np.ndarray:
     """Validate a set-point block the target is about to apply; returns it (contiguous).
 
@@ -183,7 +218,7 @@ def check_setpoint_block(block: np.ndarray, first_period: int) -> np.ndarray:
         v = block[name]
         if np.any((v < 0) | (v > upper)):
             raise BlockError(f"set-point block: {name} must be in 0..{upper}, got {sorted(set(v.tolist()))}")
-    for name, _ in SETPOINT_FIELDS[5:]:
-        if not np.all(np.isfinite(block[name])):
-            raise BlockError(f"set-point block: {name} holds a non-finite value")
+    found = first_non_finite(block, _SETPOINT_FLOAT_NAMES)
+    if found is not None:
+        raise BlockError(f"set-point block: {found[0]} holds a non-finite value")
     return np.ascontiguousarray(block)
