@@ -34,6 +34,7 @@ motor holding or unpowered.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
@@ -251,16 +252,30 @@ def check_sample_block(samples: Any, limits: InterlockLimits, expected_first_per
                 f"interlock torque_limit: drive torque {drive[k]:.6g} N·m above {limits.drive_torque_limit_Nm:.6g} "
                 f"N·m at period {int(periods[k])}"
             )
-    for name in samples.dtype.names:
-        column = samples[name]
-        if column.dtype.kind == "f" and not name.startswith("truth_") and not np.all(np.isfinite(column)):
-            k = int(np.nonzero(~np.isfinite(column))[0][0])
-            raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")
+    from dhcvt.acquisition.target.blocks import first_non_finite
+
+    found = first_non_finite(samples, _checked_float_fields(samples.dtype))
+    if found is not None:
+        name, k = found
+        raise InterlockTripped(
+            f"interlock non_finite: {name} = {float(samples[name][k])!r} at period {int(periods[k])}")
+    try:
+        if logged_names and np.isfinite(np.asarray(logged, dtype=float)).all():
+            return
+    except ValueError:  # columns of different lengths: checked one by one below
+        pass
     for name, column in zip(logged_names, logged):
         column = np.asarray(column, dtype=float)
         if not np.all(np.isfinite(column)):
             k = int(np.nonzero(~np.isfinite(column))[0][0])
             raise InterlockTripped(f"interlock non_finite: {name} = {float(column[k])!r} at period {int(periods[k])}")
+
+
+@functools.lru_cache(maxsize=8)
+def _checked_float_fields(dtype: Any) -> tuple[str, ...]:
+    """The float fields the non-finite check covers (not the ``truth_*``), in dtype order."""
+    return tuple(name for name in dtype.names
+                 if dtype.fields[name][0].kind == "f" and not name.startswith("truth_"))
 
 
 class BlockInterlocks:
