@@ -3,21 +3,21 @@
 dhcvt's own plans log ``phase_index`` (and ``level_index`` for staircases). A log from another
 rig or tool does not: this module finds the same segments in what any log records.
 
-==============  =====================================================================  ==============
-kind            found from the signals as                                              plan marker
-==============  =====================================================================  ==============
-``spin-up``     drive torque on: ``drive_torque_Nm`` > :data:`DRIVE_ON_FRACTION` of    spin-down
-                its largest value (without the column: the flywheel accelerating)      ``phase_index`` 2
-``coast``       drive torque off and the flywheel turning above the coast-down fit's   spin-down
-                speed threshold and decelerating (without the column: decelerating)    ``phase_index`` 3
-``step``        the motor reference (``ratio_desired`` if logged, else                 staircase
-                ``motor_angle_cmd_rad``) constant for at least ``min_hold_s``          ``phase_index`` 2
-``sweep``       the motor reference moving for at least ``min_hold_s``                 sweep plans
-``cpa-zero``,   CPA (report table 5.1): the spin-up is the longest drive-on stretch;   cpa
-``cpa-spin-up``, the zero-ratio phase is the constant-reference stretch that holds it  ``phase_index``
-``cpa-motion``  (or the spin-up alone without a reference column); the motion phase   1, 2, 3
-                runs from the end of the spin-up to the end of the log
-==============  =====================================================================  ==============
+================  =====================================================================  ==============
+kind              found from the signals as                                              plan marker
+================  =====================================================================  ==============
+``spin-up``       drive torque on: ``drive_torque_Nm`` > :data:`DRIVE_ON_FRACTION` of    spin-down
+                  its largest value (without the column: the flywheel accelerating)      ``phase_index`` 2
+``coast``         drive torque off and the flywheel turning above the coast-down fit's   spin-down
+                  speed threshold and decelerating (without the column: decelerating)    ``phase_index`` 3
+``step``          the motor reference (``ratio_desired`` if logged, else                 staircase
+                  ``motor_angle_cmd_rad``) constant for at least ``min_hold_s``          ``phase_index`` 2
+``sweep``         the motor reference moving for at least ``min_hold_s``                 sweep plans
+``cpa-zero``,     CPA (report table 5.1): the spin-up is the longest drive-on stretch;   cpa
+``cpa-spin-up``,  the zero-ratio phase is the constant-reference stretch that holds it   ``phase_index``
+``cpa-motion``    (or the spin-up alone without a reference column); the motion phase    1, 2, 3
+                  runs from the end of the spin-up to the end of the log
+================  =====================================================================  ==============
 
 The thresholds are documented module constants; the flywheel speed for window selection is the
 angle difference over ±:data:`SPEED_HALF_WINDOW_S` (no differentiation of single counts).

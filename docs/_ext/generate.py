@@ -1,0 +1,218 @@
+"""Pages of the manual written from the code at build time, so there is one definition of each.
+
+* ``api/``: a page per public module of :mod:`dhcvt.hysteresis`, :mod:`dhcvt.ident`,
+  :mod:`dhcvt.datasets` and :mod:`dhcvt.validation`, each listing its public names in an
+  ``autosummary`` table, from which autosummary writes one page per name.
+* ``guide/rig_keys.rst``: the keys of the shipped ``as-built`` rig file with their units (read
+  from the key names) and the comment beside each value (its source).
+
+A public name is one listed in the module's ``__all__`` or, without ``__all__``, a class or
+function defined in the module whose name does not start with an underscore.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pkgutil
+import re
+import tomllib
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+PACKAGES = ("dhcvt.hysteresis", "dhcvt.ident", "dhcvt.datasets", "dhcvt.validation")
+
+#: Words that may end a rig key as its unit (SI, as the rig files write them).
+UNIT_WORDS = frozenset({"rad", "per", "s", "s2", "kg", "m", "m2", "Nm", "N", "counts", "Hz"})
+
+
+def public_modules(package: str) -> list[ModuleType]:
+    """The package and its submodules whose names do not start with an underscore."""
+    pkg = importlib.import_module(package)
+    mods = [pkg]
+    for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda i: i.name):
+        if not info.name.startswith("_"):
+            mods.append(importlib.import_module(f"{package}.{info.name}"))
+    return mods
+
+
+def _defined_here(module: ModuleType, name: str, obj: Any) -> bool:
+    return getattr(obj, "__module__", None) == module.__name__
+
+
+def public_names(module: ModuleType) -> list[str]:
+    """Public names a module defines itself (re-exports are documented where they live)."""
+    listed = getattr(module, "__all__", None)
+    names = []
+    if listed is not None:
+        for name in listed:
+            obj = getattr(module, name)
+            if inspect.ismodule(obj):
+                continue
+            if inspect.isclass(obj) or inspect.isfunction(obj):
+                if _defined_here(module, name, obj):
+                    names.append(name)
+            elif name in _assigned_names(module):
+                names.append(name)
+        return sorted(names)
+    for name, obj in vars(module).items():
+        if name.startswith("_"):
+            continue
+        if (inspect.isclass(obj) or inspect.isfunction(obj)) and _defined_here(module, name, obj):
+            names.append(name)
+    return sorted(names)
+
+
+def _assigned_names(module: ModuleType) -> set[str]:
+    """Module-level names assigned (not imported) in the module's source."""
+    try:
+        source = inspect.getsource(module)
+    except (OSError, TypeError):
+        return set()
+    return set(re.findall(r"^([A-Za-z][A-Za-z0-9_]*)\s*(?::[^=\n]+)?=", source, flags=re.M))
+
+
+def where_defined(package: ModuleType, name: str, modules: list[ModuleType]) -> str:
+    """Dotted path of the page documenting ``package.name``."""
+    obj = getattr(package, name)
+    mod = getattr(obj, "__module__", None)
+    if (inspect.isclass(obj) or inspect.isfunction(obj)) and mod:
+        return f"{mod}.{name}"
+    for m in modules[1:]:
+        if name in _assigned_names(m):
+            return f"{m.__name__}.{name}"
+    return f"{package.__name__}.{name}"
+
+
+def _title(text: str, char: str = "=") -> str:
+    return f"{text}\n{char * len(text)}\n"
+
+
+def _module_page(module: ModuleType) -> str:
+    names = public_names(module)
+    lines = [_title(f"``{module.__name__}``"), f".. automodule:: {module.__name__}", "   :no-members:", ""]
+    if names:
+        lines += [".. rubric:: Public names", "", f".. currentmodule:: {module.__name__}", "",
+                  ".. autosummary::", "   :toctree: ../generated", "   :nosignatures:", ""]
+        lines += [f"   {n}" for n in names]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _package_page(package: str) -> str:
+    mods = public_modules(package)
+    pkg = mods[0]
+    lines = [_title(f"``{package}``"), f".. automodule:: {package}", "   :no-members:", ""]
+    listed = getattr(pkg, "__all__", None)
+    if listed:
+        lines += [".. rubric:: Names exported by the package", "",
+                  f"Import these from ``{package}`` directly; each links to its page.", "",
+                  ".. list-table::", "   :header-rows: 0", ""]
+        for name in sorted(listed):
+            target = where_defined(pkg, name, mods)
+            lines += [f"   * - :py:obj:`{name} <{target}>`", f"     - ``{target.rsplit('.', 1)[0]}``"]
+        lines.append("")
+    lines += [".. rubric:: Modules", "", ".. toctree::", "   :maxdepth: 1", ""]
+    lines += [f"   {m.__name__}" for m in mods[1:]]
+    lines.append("")
+    own = public_names(pkg)
+    if own:
+        lines += [".. currentmodule:: " + package, "", ".. autosummary::",
+                  "   :toctree: ../generated", "   :nosignatures:", ""]
+        lines += [f"   {n}" for n in own]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_if_changed(path: Path, text: str) -> None:
+    """Write ``text`` unless the file already holds it (keeps incremental builds incremental)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text(encoding="utf-8") != text:
+        path.write_text(text, encoding="utf-8")
+
+
+def write_api(docs: Path) -> None:
+    """Write ``docs/api/``: one page per package and per public module."""
+    api = docs / "api"
+    index = [_title("API reference"),
+             "Every public name of the four libraries, from their numpydoc docstrings. The command",
+             "line is in :doc:`../cli`.", "", ".. toctree::", "   :maxdepth: 2", ""]
+    for package in PACKAGES:
+        index.append(f"   {package}")
+        write_if_changed(api / f"{package}.rst", _package_page(package))
+        for mod in public_modules(package)[1:]:
+            write_if_changed(api / f"{mod.__name__}.rst", _module_page(mod))
+    write_if_changed(api / "index.rst", "\n".join(index) + "\n")
+
+
+def unit_of_key(key: str) -> str:
+    """The unit a rig key ends in (``flywheel_inertia_kg_m2`` → ``kg m2``), or ``–``."""
+    words = key.split("_")
+    unit: list[str] = []
+    while len(words) > 1 and words[-1] in UNIT_WORDS:
+        unit.insert(0, words.pop())
+    if not unit or unit[0] == "per":
+        return "–"
+    text = " ".join(unit).replace(" per ", "/").replace("m2", "m²").replace("s2", "s²")
+    return text.replace(" ", "·")
+
+
+def _comments(toml_text: str) -> dict[tuple[str, str], str]:
+    section = ""
+    out: dict[tuple[str, str], str] = {}
+    for line in toml_text.splitlines():
+        head = re.match(r"^\[([^\]]+)\]", line)
+        if head:
+            section = head.group(1)
+            continue
+        item = re.match(r"^([A-Za-z0-9_]+)\s*=[^#]*(?:#\s*(.*))?$", line)
+        if item:
+            out[(section, item.group(1))] = (item.group(2) or "").strip()
+    return out
+
+
+def write_rig_keys(docs: Path, rig_file: Path) -> None:
+    """Write ``docs/guide/rig_keys.rst``: one table per section of ``rig_file``."""
+    text = rig_file.read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    comments = _comments(text)
+
+    def esc(s: str) -> str:
+        return s.replace("|", "\\|").replace("*", "\\*").replace("`", "'")
+
+    def table(section: str, items: dict[str, Any]) -> list[str]:
+        rows = [".. list-table::", "   :header-rows: 1", "   :widths: 30 10 15 45", "",
+                "   * - key", "     - unit", "     - as-built", "     - source / note"]
+        for key, value in items.items():
+            if isinstance(value, dict):
+                continue
+            shown = value if not isinstance(value, float) else f"{value:.6g}"
+            rows += [f"   * - ``{key}``", f"     - {unit_of_key(key)}", f"     - ``{shown}``",
+                     f"     - {esc(comments.get((section, key), ''))}"]
+        return rows + [""] if len(rows) > 8 else []
+
+    lines = [".. This page is written by docs/_ext/generate.py from acquisition/rigs/as-built.toml.", "",
+             _title("Rig file keys"),
+             "A rig file is TOML; every key carries its unit in its name (SI). The tables below are",
+             "read from the shipped ``acquisition/rigs/as-built.toml`` when the manual is built, with",
+             "the comment beside each value. Copy that file, edit it and pass ``--rig FILE.toml``.", ""]
+    lines += [_title("Top level", "-")] + table("", data)
+    for section, items in data.items():
+        if isinstance(items, dict):
+            body = table(section, items)
+            if body:
+                lines += [_title(f"[{section}]", "-")] + body
+    write_if_changed(docs / "guide" / "rig_keys.rst", "\n".join(lines))
+
+
+def _on_builder_inited(app: Any) -> None:
+    docs = Path(app.srcdir)
+    write_api(docs)
+    write_rig_keys(docs, docs.parent / "acquisition" / "rigs" / "as-built.toml")
+
+
+def setup(app: Any) -> dict[str, Any]:
+    """Sphinx hook: write the generated pages before the sources are read."""
+    app.connect("builder-inited", _on_builder_inited, priority=100)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}

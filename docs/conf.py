@@ -1,0 +1,117 @@
+"""Sphinx configuration of the dhcvt manual.
+
+Built offline (no intersphinx, no remote images). ``sphinx-build -W --keep-going -b html docs OUT``
+is what the test suite runs. The API pages, the CLI reference and the rig-key table are written
+from the code at build time by :mod:`docs._ext.generate` (one definition: the code), the tutorials
+by sphinx-gallery from ``examples/``. ``DHCVT_DOCS_FULL=1`` runs the tutorials on their full
+settings; by default they run on short ones so the build stays well under two minutes.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS / "_ext"))
+
+import dhcvt  # noqa: E402
+
+project = "dhcvt"
+author = "dhcvt authors"
+copyright = "dhcvt authors"
+release = dhcvt.__version__
+version = release
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "numpydoc",
+    "myst_parser",
+    "sphinx_gallery.gen_gallery",
+    "generate",
+    "sphinxarg.ext",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "**.ipynb_checkpoints", "auto_examples/*.ipynb",
+                    "auto_examples/*.py", "auto_examples/*.zip"]
+templates_path = ["_templates"]
+
+# API: autosummary writes one page per public name listed by the generated module pages.
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_default_options = {"members": False}
+autodoc_typehints = "none"  # numpydoc's Parameters sections carry the types
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+numpydoc_validation_checks: set[str] = set()
+
+# Markdown pages shipped with the package (dataset format, protocol) are included, not copied.
+myst_enable_extensions = ["colon_fence", "deflist"]
+myst_heading_anchors = 3
+
+# Tutorials: run by the build; short settings unless DHCVT_DOCS_FULL=1.
+os.environ.setdefault("DHCVT_DOCS_QUICK", "0" if os.environ.get("DHCVT_DOCS_FULL") else "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+sphinx_gallery_conf = {
+    "examples_dirs": str(DOCS.parent / "examples"),
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "abort_on_example_error": True,
+    "show_memory": False,
+    "show_signature": False,
+    "within_subsection_order": "FileNameSortKey",
+    "min_reported_time": 10**9,
+    "capture_repr": (),
+    "plot_gallery": "True",
+}
+
+html_theme = "furo"
+html_title = f"dhcvt {release}"
+html_static_path = ["_static"]
+html_show_sourcelink = False
+html_theme_options = {"navigation_with_keys": True}
+
+nitpicky = False
+suppress_warnings = ["config.cache"]
+
+
+# Plain-text docstrings write absolute values and differences as |r| or |r_up − r_down|, which
+# reStructuredText reads as substitution references. Escape such bars outside math and literals
+# so the docstrings can keep the notation a reader of ``help()`` expects.
+_CODE_SPAN = re.compile(r"(:[a-z:]+:`[^`]*`|``[^`]*``|`[^`]*`)")
+_BARS = re.compile(r"(?<![\\\w|])\|(?=[^\s|])([^|\n]*?[^\s|\\])\|(?![\w|])")
+_MATH_DIRECTIVE = re.compile(r"^(\s*)\.\. math::")
+
+
+def _escape_bars(line: str) -> str:
+    parts = _CODE_SPAN.split(line)
+    return "".join(p if i % 2 else _BARS.sub(r"\\|\1\\|", p) for i, p in enumerate(parts))
+
+
+def _escape_docstring_bars(app: Any, what: str, name: str, obj: Any, options: Any,
+                           lines: list[str]) -> None:
+    math_indent: int | None = None
+    for i, line in enumerate(lines):
+        indent = len(line) - len(line.lstrip())
+        if math_indent is not None and (not line.strip() or indent > math_indent):
+            continue
+        math_indent = None
+        head = _MATH_DIRECTIVE.match(line)
+        if head:
+            math_indent = len(head.group(1))
+            continue
+        lines[i] = _escape_bars(line)
+
+
+def setup(app: Any) -> None:
+    """Connect the docstring filter (before numpydoc, which parses the sections)."""
+    app.connect("autodoc-process-docstring", _escape_docstring_bars, priority=100)
