@@ -2,7 +2,7 @@
 
 Built offline (no intersphinx, no remote images). ``sphinx-build -W --keep-going -b html docs OUT``
 is what the test suite runs. The API pages, the CLI reference and the rig-key table are written
-from the code at build time by :mod:`docs._ext.generate` (one definition: the code), the tutorials
+from the code at build time by ``docs/_ext/generate.py`` (one definition: the code), the tutorials
 by sphinx-gallery from ``examples/``. ``DHCVT_DOCS_FULL=1`` runs the tutorials on their full
 settings; by default they run on short ones so the build stays well under two minutes.
 """
@@ -19,6 +19,10 @@ DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS / "_ext"))
 
 import dhcvt  # noqa: E402
+import generate  # noqa: E402
+
+# Written before Sphinx collects the sources, so autosummary sees the API pages on a fresh clone.
+generate.write_all(DOCS)
 
 project = "dhcvt"
 author = "dhcvt authors"
@@ -33,7 +37,6 @@ extensions = [
     "numpydoc",
     "myst_parser",
     "sphinx_gallery.gen_gallery",
-    "generate",
     "sphinxarg.ext",
 ]
 

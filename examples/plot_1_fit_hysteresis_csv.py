@@ -28,7 +28,15 @@ import numpy as np
 import pandas as pd
 
 from dhcvt import hysteresis
-from dhcvt.cli import main as dhcvt
+from dhcvt.cli import main
+
+
+
+def dhcvt(argv: list[str]) -> None:
+    """Run one ``dhcvt`` command line; stop the tutorial if it fails."""
+    if main(argv) != 0:
+        raise RuntimeError("dhcvt " + " ".join(argv) + " failed")
+
 
 QUICK = os.environ.get("DHCVT_DOCS_QUICK", "0") == "1"
 work = Path(tempfile.mkdtemp(prefix="dhcvt-tutorial-"))

@@ -16,7 +16,8 @@ import pytest
 from dhcvt.cli import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
-LIBRARY_FOLDERS = ("hysteresis", "datasets", "ident", "acquisition", "validation", "dhcvt", "benchmarks")
+LIBRARY_FOLDERS = ("hysteresis", "datasets", "ident", "acquisition", "validation", "dhcvt", "benchmarks",
+                   "docs", "examples")
 #: "issue 6", "issues 3 and 5", "issue #12", "issue-6": a tracker reference.
 TRACKER_REFERENCE = re.compile(r"\bissues?[\s#-]*\d+", re.IGNORECASE)
 
@@ -55,8 +56,16 @@ def test_no_docstring_cites_an_issue_number(folder: str) -> None:
     assert not bad
 
 
+def _written_by_the_build(path: Path) -> bool:
+    rel = path.relative_to(ROOT / "docs").parts
+    return rel[0] in {"api", "generated", "auto_examples", "_build"} or path.name in {"rig_keys.rst", "report_figures.rst"}
+
+
 def test_no_document_cites_an_issue_number() -> None:
     docs = [ROOT / "README.md"] + [p for f in LIBRARY_FOLDERS for p in (ROOT / f).rglob("*.md")]
+    # the manual's hand-written pages and the tutorials (pages the build writes come from these)
+    docs += [p for p in (ROOT / "docs").glob("**/*.rst") if not _written_by_the_build(p)]
+    docs += sorted((ROOT / "examples").rglob("*.py")) + sorted((ROOT / "examples").rglob("*.rst"))
     bad = [f"{p.relative_to(ROOT)}: {m}" for p in docs for m in TRACKER_REFERENCE.findall(p.read_text(encoding="utf-8"))]
     assert not bad
 

@@ -206,13 +206,22 @@ def write_rig_keys(docs: Path, rig_file: Path) -> None:
     write_if_changed(docs / "guide" / "rig_keys.rst", "\n".join(lines))
 
 
-def _on_builder_inited(app: Any) -> None:
-    docs = Path(app.srcdir)
+def write_all(docs: Path) -> None:
+    """Write every generated page; ``conf.py`` calls it, before Sphinx looks for sources."""
     write_api(docs)
     write_rig_keys(docs, docs.parent / "acquisition" / "rigs" / "as-built.toml")
+    write_report_figures(docs)
 
 
-def setup(app: Any) -> dict[str, Any]:
-    """Sphinx hook: write the generated pages before the sources are read."""
-    app.connect("builder-inited", _on_builder_inited, priority=100)
-    return {"parallel_read_safe": True, "parallel_write_safe": True}
+def write_report_figures(docs: Path) -> None:
+    """Write ``docs/guide/report_figures.rst`` from the report's own figure captions."""
+    from dhcvt.validation.report_html import FIGURE_CAPTIONS
+
+    lines = [".. This page is written by docs/_ext/generate.py from validation/report_html.py.", "",
+             _title("The report's figures"),
+             "``report.html`` (from ``dhcvt demo``, ``dhcvt validate`` or ``dhcvt evaluate``) shows every",
+             "figure with the caption below; a figure is recognised by the end of its file name. The",
+             "captions are those of :data:`dhcvt.validation.report_html.FIGURE_CAPTIONS`.", ""]
+    for ending, title, text in FIGURE_CAPTIONS:
+        lines += [_title(title, "-"), f"File name ending: ``{ending}``", "", text.replace("*", "\\*"), ""]
+    write_if_changed(docs / "guide" / "report_figures.rst", "\n".join(lines))

@@ -1,0 +1,81 @@
+"""The manual builds from the sources with warnings as errors, tutorials and API pages included.
+
+One ``sphinx-build -W --keep-going -b html`` into a temporary directory (the tutorials on their
+short settings), then checks on what it wrote: every public name of the four libraries has its
+page, each tutorial's page holds its figures, and the CLI reference lists every command.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = ROOT / "docs"
+NEEDED = ("sphinx", "numpydoc", "sphinx_gallery", "myst_parser", "furo", "sphinxarg")
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(any(importlib.util.find_spec(m) is None for m in NEEDED),
+                       reason="the docs tools are not installed (pip install -e '.[docs]')"),
+]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("html")
+    env = dict(os.environ, DHCVT_DOCS_QUICK="1", MPLBACKEND="Agg")
+    env.pop("DHCVT_DOCS_FULL", None)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(out)],
+        capture_output=True, text=True, env=env, timeout=600, cwd=ROOT,
+    )
+    assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stderr[-6000:]}"
+    return out
+
+
+def test_every_public_name_has_an_api_page(built: Path) -> None:
+    sys.path.insert(0, str(DOCS / "_ext"))
+    try:
+        import generate
+    finally:
+        sys.path.remove(str(DOCS / "_ext"))
+    missing = []
+    for package in generate.PACKAGES:
+        modules = generate.public_modules(package)
+        pkg = modules[0]
+        for module in modules:
+            for name in generate.public_names(module):
+                if not (built / "generated" / f"{module.__name__}.{name}.html").exists():
+                    missing.append(f"{module.__name__}.{name}")
+        for name in getattr(pkg, "__all__", ()):
+            target = generate.where_defined(pkg, name, modules)
+            if not (built / "generated" / f"{target}.html").exists():
+                missing.append(f"{package}.{name} -> {target}")
+    assert not missing, f"public names without an API page: {missing}"
+
+
+def test_tutorials_ran_and_show_their_figures(built: Path) -> None:
+    scripts = sorted((ROOT / "examples").glob("plot_*.py"))
+    assert scripts
+    for script in scripts:
+        page = built / "auto_examples" / f"{script.stem}.html"
+        assert page.exists(), f"no page for {script.name}"
+        html = page.read_text(encoding="utf-8")
+        figures = sorted((built / "_images").glob(f"sphx_glr_{script.stem}_*.png"))
+        assert figures, f"{script.name} made no figure"
+        assert all(f.name in html for f in figures), f"{script.name}: a figure is not on its page"
+
+
+def test_cli_reference_lists_every_command(built: Path) -> None:
+    from dhcvt.cli import _command_modules
+
+    html = (built / "cli.html").read_text(encoding="utf-8")
+    for mod in _command_modules():
+        words = " ".join(mod.COMMAND)
+        assert f"dhcvt {words}" in html, f"'dhcvt {words}' missing from the CLI reference"
