@@ -45,8 +45,8 @@ exclude_patterns = ["_build", "**.ipynb_checkpoints", "auto_examples/*.ipynb",
                     "auto_examples/*.py", "auto_examples/*.zip"]
 templates_path = ["_templates"]
 
-# API: autosummary writes one page per public name listed by the generated module pages.
-autosummary_generate = True
+# API: the pages are written by generate.py; autosummary only draws the tables of names.
+autosummary_generate = False
 autosummary_imported_members = False
 autodoc_default_options = {"members": False}
 autodoc_typehints = "none"  # numpydoc's Parameters sections carry the types

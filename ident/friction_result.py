@@ -228,7 +228,7 @@ class SweepLevel:
     Parameters
     ----------
     velocity_rad_per_s : float
-        Mean |velocity| of the two directions, rad/s (motor shaft).
+        Mean absolute velocity of the two directions, rad/s (motor shaft).
     friction_torque_Nm : float
         Stroke-averaged (τ+ − τ−)/2, N·m.
     std_Nm : float

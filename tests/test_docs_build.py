@@ -32,7 +32,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
     env = dict(os.environ, DHCVT_DOCS_QUICK="1", MPLBACKEND="Agg")
     env.pop("DHCVT_DOCS_FULL", None)
     proc = subprocess.run(
-        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(out)],
+        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-j", "auto", "-b", "html", str(DOCS), str(out)],
         capture_output=True, text=True, env=env, timeout=600, cwd=ROOT,
     )
     assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stderr[-6000:]}"

@@ -2,7 +2,7 @@
 
 * ``api/``: a page per public module of :mod:`dhcvt.hysteresis`, :mod:`dhcvt.ident`,
   :mod:`dhcvt.datasets` and :mod:`dhcvt.validation`, each listing its public names in an
-  ``autosummary`` table, from which autosummary writes one page per name.
+  ``autosummary`` table; ``generated/``: one page per public name, linked from that table.
 * ``guide/rig_keys.rst``: the keys of the shipped ``as-built`` rig file with their units (read
   from the key names) and the comment beside each value (its source).
 
@@ -94,10 +94,25 @@ def _module_page(module: ModuleType) -> str:
     lines = [_title(f"``{module.__name__}``"), f".. automodule:: {module.__name__}", "   :no-members:", ""]
     if names:
         lines += [".. rubric:: Public names", "", f".. currentmodule:: {module.__name__}", "",
-                  ".. autosummary::", "   :toctree: ../generated", "   :nosignatures:", ""]
+                  ".. autosummary::", "   :nosignatures:", ""]
         lines += [f"   {n}" for n in names]
         lines.append("")
     return "\n".join(lines)
+
+
+def _object_page(module: ModuleType, name: str) -> str:
+    """One public name's page. Orphan pages, linked from their module's table: kept out of the
+    navigation tree, which the theme draws on every page (the build stays fast)."""
+    obj = getattr(module, name)
+    if inspect.isclass(obj):
+        kind = "autoexception" if issubclass(obj, BaseException) else "autoclass"
+        options = ["   :members:"] if kind == "autoclass" else []
+    elif inspect.isfunction(obj):
+        kind, options = "autofunction", []
+    else:
+        kind, options = "autodata", ["   :no-value:"]
+    return "\n".join([":orphan:", "", _title(name), f"In :doc:`../api/{module.__name__}`.", "",
+                      f".. currentmodule:: {module.__name__}", "", f".. {kind}:: {name}", *options, ""])
 
 
 def _package_page(package: str) -> str:
@@ -118,8 +133,7 @@ def _package_page(package: str) -> str:
     lines.append("")
     own = public_names(pkg)
     if own:
-        lines += [".. currentmodule:: " + package, "", ".. autosummary::",
-                  "   :toctree: ../generated", "   :nosignatures:", ""]
+        lines += [".. currentmodule:: " + package, "", ".. autosummary::", "   :nosignatures:", ""]
         lines += [f"   {n}" for n in own]
         lines.append("")
     return "\n".join(lines)
@@ -138,11 +152,20 @@ def write_api(docs: Path) -> None:
     index = [_title("API reference"),
              "Every public name of the four libraries, from their numpydoc docstrings. The command",
              "line is in :doc:`../cli`.", "", ".. toctree::", "   :maxdepth: 2", ""]
+    written: set[str] = set()
     for package in PACKAGES:
         index.append(f"   {package}")
         write_if_changed(api / f"{package}.rst", _package_page(package))
-        for mod in public_modules(package)[1:]:
-            write_if_changed(api / f"{mod.__name__}.rst", _module_page(mod))
+        for mod in public_modules(package):
+            if mod.__name__ != package:
+                write_if_changed(api / f"{mod.__name__}.rst", _module_page(mod))
+            for name in public_names(mod):
+                page = docs / "generated" / f"{mod.__name__}.{name}.rst"
+                write_if_changed(page, _object_page(mod, name))
+                written.add(page.name)
+    for stale in (docs / "generated").glob("*.rst"):
+        if stale.name not in written:  # a name that is no longer public
+            stale.unlink()
     write_if_changed(api / "index.rst", "\n".join(index) + "\n")
 
 
