@@ -1,7 +1,7 @@
 """Sphinx configuration of the dhcvt manual.
 
 Built offline (no intersphinx, no remote images). ``sphinx-build -W --keep-going -b html docs OUT``
-is what the test suite runs. The API pages, the CLI reference and the rig-key table are written
+is what the test suite runs. The API pages, the CLI reference, the rig-key table and the report-figure page are written
 from the code at build time by ``docs/_ext/generate.py`` (one definition: the code), the tutorials
 by sphinx-gallery from ``examples/``. ``DHCVT_DOCS_FULL=1`` runs the tutorials on their full
 settings; by default they run on short ones so the build stays well under two minutes.
@@ -37,7 +37,6 @@ extensions = [
     "numpydoc",
     "myst_parser",
     "sphinx_gallery.gen_gallery",
-    "sphinxarg.ext",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
@@ -48,7 +47,6 @@ templates_path = ["_templates"]
 # API: the pages are written by generate.py; autosummary only draws the tables of names.
 autosummary_generate = False
 autosummary_imported_members = False
-autodoc_default_options = {"members": False}
 autodoc_typehints = "none"  # numpydoc's Parameters sections carry the types
 numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False

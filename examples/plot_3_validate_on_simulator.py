@@ -48,8 +48,7 @@ dhcvt(["fit", "friction", str(reference / "spin-down-as-built"), "--no-figures",
 # -------------------
 # A staircase of ratio set-points (report exp. 3) and the inertia-driven CPA run (table 5.1),
 # each without and with the compensator (and, for the CPA, with the friction feed-forward). The
-# short settings keep the staircase within ±1 and the CPA motion phase short: too short for the
-# check on 20 s of controllable motion, which then fails, as it should.
+# short settings keep the staircase within ±1 (three levels) and the CPA motion phase short.
 staircase = {"ratio_min": -1.0, "ratio_max": 1.0, "step": 1.0, "min_hold_s": 1.0, "max_hold_s": 2.0}
 cpa = {"motion_time_s": 6.0 if QUICK else 22.0}
 result = run_validation(work / "validation", compensator=work / "compensator.json",
@@ -64,6 +63,13 @@ result = run_validation(work / "validation", compensator=work / "compensator.jso
 # the rig actually ran at while 0 was commanded (≈0.3 in the report's failed experiment).
 for check in result.checks:
     print(f"{'pass' if check.passed else 'FAIL'}  {check.name}: {check.value:.4g} (needs {check.threshold})")
+
+# %%
+# On the short settings a check or two fail, and they say why. The CPA motion phase is shorter
+# than the 20 s of controllable motion the check asks for. The staircase check needs the ratio
+# error ten times smaller with the compensator; a compensator fitted on the three-level
+# reference staircase is a coarse one (``dhcvt demo`` fits on minor loops and a sweep and passes
+# it). A failing check is a measurement, not an error: ``metrics.json`` keeps its value.
 
 # %%
 # The metrics of each run are in ``metrics.json``, beside the datasets they came from.

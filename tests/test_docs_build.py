@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
-NEEDED = ("sphinx", "numpydoc", "sphinx_gallery", "myst_parser", "furo", "sphinxarg")
+NEEDED = ("sphinx", "numpydoc", "sphinx_gallery", "myst_parser", "furo")
 
 pytestmark = [
     pytest.mark.slow,

@@ -3,6 +3,7 @@
 * ``api/``: a page per public module of :mod:`dhcvt.hysteresis`, :mod:`dhcvt.ident`,
   :mod:`dhcvt.datasets` and :mod:`dhcvt.validation`, each listing its public names in an
   ``autosummary`` table; ``generated/``: one page per public name, linked from that table.
+* ``cli.rst``: every command of ``dhcvt`` from its argparse parser.
 * ``guide/rig_keys.rst``: the keys of the shipped ``as-built`` rig file with their units (read
   from the key names) and the comment beside each value (its source).
 
@@ -234,6 +235,7 @@ def write_all(docs: Path) -> None:
     write_api(docs)
     write_rig_keys(docs, docs.parent / "acquisition" / "rigs" / "as-built.toml")
     write_report_figures(docs)
+    write_cli(docs)
 
 
 def write_report_figures(docs: Path) -> None:
@@ -248,3 +250,62 @@ def write_report_figures(docs: Path) -> None:
     for ending, title, text in FIGURE_CAPTIONS:
         lines += [_title(title, "-"), f"File name ending: ``{ending}``", "", text.replace("*", "\\*"), ""]
     write_if_changed(docs / "guide" / "report_figures.rst", "\n".join(lines))
+
+
+def _rst_text(text: str) -> str:
+    """Plain text (a help string) as reStructuredText that shows it as written."""
+    return re.sub(r"([\\`*_|\[\]<>])", r"\\\1", " ".join(text.split()))
+
+
+def _help_of(action: Any, parser: Any) -> str:
+    text = action.help or ""
+    if "%" in text:
+        text = parser._get_formatter()._expand_help(action)
+    return text
+
+
+def _command_section(parser: Any, words: tuple[str, ...], char: str) -> list[str]:
+    import argparse
+
+    title = " ".join(("dhcvt",) + words)
+    lines = [f".. _cli-{'-'.join(words) or 'dhcvt'}:", "", _title(title, char)]
+    if parser.description:
+        lines += [_rst_text(parser.description), ""]
+    usage = parser.format_usage().strip()
+    lines += ["::", ""] + [f"   {line}" for line in usage.splitlines()] + [""]
+    subs: list[tuple[str, Any]] = []
+    options = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            subs += list(action.choices.items())
+        elif action.help is not argparse.SUPPRESS and not isinstance(action, argparse._HelpAction):
+            options.append(action)
+    for action in options:
+        if action.option_strings:
+            metavar = "" if action.nargs == 0 else " " + parser._get_formatter()._format_args(
+                action, action.dest.upper())
+            term = ", ".join(f"``{s}{metavar}``" for s in action.option_strings)
+        else:
+            term = f"``{parser._get_formatter()._format_args(action, action.dest)}``"
+        lines += [term, f"   {_rst_text(_help_of(action, parser)) or '–'}", ""]
+    if parser.epilog:
+        lines += ["::", ""] + [f"   {line}" for line in parser.epilog.strip().splitlines()] + [""]
+    for name, sub in subs:
+        lines += _command_section(sub, words + (name,), "-" if char == "=" else "~")
+    return lines
+
+
+def write_cli(docs: Path) -> None:
+    """Write ``docs/cli.rst`` from ``dhcvt.cli.build_parser()``: every command, its usage, its
+    arguments with their help, as ``--help`` prints them (help texts shown as plain text)."""
+    from dhcvt.cli import build_parser
+
+    parser = build_parser()
+    lines = [".. This page is written by docs/_ext/generate.py from dhcvt.cli.build_parser().", "",
+             _title("Command line"),
+             "Every command of ``dhcvt``, its usage and its arguments, read from the program's own",
+             "argument parser when the manual is built (the same text as ``--help``). Errors exit",
+             "non-zero with a one-line message; ``--debug`` shows the traceback.", ""]
+    body = _command_section(parser, (), "=")
+    lines += body[body.index("::"):]  # the top level without its own title
+    write_if_changed(docs / "cli.rst", "\n".join(lines))
