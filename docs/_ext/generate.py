@@ -101,13 +101,31 @@ def _module_page(module: ModuleType) -> str:
     return "\n".join(lines)
 
 
+def _class_members(cls: type) -> list[str]:
+    """Public methods and properties of a class, its dhcvt base classes' included (``fit`` and
+    ``predict`` of an estimator live in a shared base)."""
+    names: dict[str, None] = {}
+    for klass in cls.__mro__:
+        if not getattr(klass, "__module__", "").startswith("dhcvt"):
+            continue
+        for member, value in vars(klass).items():
+            if member.startswith("_"):
+                continue
+            if inspect.isfunction(value) or isinstance(value, (property, classmethod, staticmethod)):
+                names.setdefault(member, None)
+    return sorted(names)
+
+
 def _object_page(module: ModuleType, name: str) -> str:
     """One public name's page. Orphan pages, linked from their module's table: kept out of the
     navigation tree, which the theme draws on every page (the build stays fast)."""
     obj = getattr(module, name)
     if inspect.isclass(obj):
         kind = "autoexception" if issubclass(obj, BaseException) else "autoclass"
-        options = ["   :members:"] if kind == "autoclass" else []
+        members = _class_members(obj) if kind == "autoclass" else []
+        options = [f"   :members: {', '.join(members)}"] if members else []
+        if members and any(m not in vars(obj) for m in members):
+            options.append("   :inherited-members:")
     elif inspect.isfunction(obj):
         kind, options = "autofunction", []
     else:
