@@ -18,8 +18,9 @@ from typing import Any
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS / "_ext"))
 
-import dhcvt  # noqa: E402
 import generate  # noqa: E402
+
+import dhcvt  # noqa: E402
 
 # Written before Sphinx collects the sources, so autosummary sees the API pages on a fresh clone.
 generate.write_all(DOCS)

@@ -31,7 +31,6 @@ from dhcvt import hysteresis
 from dhcvt.cli import main
 
 
-
 def dhcvt(argv: list[str]) -> None:
     """Run one ``dhcvt`` command line; stop the tutorial if it fails."""
     if main(argv) != 0:

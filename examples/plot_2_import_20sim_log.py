@@ -25,11 +25,9 @@ from importlib.resources import files
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-import pandas as pd
 
 from dhcvt.cli import main
 from dhcvt.datasets import read_dataset
-
 
 
 def dhcvt(argv: list[str]) -> None:

@@ -229,8 +229,10 @@ def write_rig_keys(docs: Path, rig_file: Path) -> None:
         for key, value in items.items():
             if isinstance(value, dict):
                 continue
-            shown = value if not isinstance(value, float) else f"{value:.6g}"
-            rows += [f"   * - ``{key}``", f"     - {unit_of_key(key)}", f"     - ``{shown}``",
+            shown = f"``{value:.6g}``" if isinstance(value, float) else f"``{value}``"
+            if isinstance(value, str) and len(value) > 24:
+                shown = "(text)"
+            rows += [f"   * - ``{key}``", f"     - {unit_of_key(key)}", f"     - {shown}",
                      f"     - {esc(comments.get((section, key), ''))}"]
         return rows + [""] if len(rows) > 8 else []
 
