@@ -74,6 +74,9 @@ sphinx_gallery_conf = {
     "min_reported_time": 10**9,
     "capture_repr": (),
     "plot_gallery": "True",
+    # The tests set DHCVT_DOCS_RERUN=1: every tutorial runs, even when an earlier build in the
+    # source tree left its output (sphinx-gallery otherwise skips unchanged scripts).
+    "run_stale_examples": os.environ.get("DHCVT_DOCS_RERUN") == "1",
 }
 
 html_theme = "furo"

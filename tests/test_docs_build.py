@@ -29,7 +29,7 @@ pytestmark = [
 @pytest.fixture(scope="module")
 def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("html")
-    env = dict(os.environ, DHCVT_DOCS_QUICK="1", MPLBACKEND="Agg")
+    env = dict(os.environ, DHCVT_DOCS_QUICK="1", DHCVT_DOCS_RERUN="1", MPLBACKEND="Agg")
     env.pop("DHCVT_DOCS_FULL", None)
     proc = subprocess.run(
         [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-j", "auto", "-b", "html", str(DOCS), str(out)],
@@ -67,7 +67,8 @@ def test_tutorials_ran_and_show_their_figures(built: Path) -> None:
         page = built / "auto_examples" / f"{script.stem}.html"
         assert page.exists(), f"no page for {script.name}"
         html = page.read_text(encoding="utf-8")
-        figures = sorted((built / "_images").glob(f"sphx_glr_{script.stem}_*.png"))
+        figures = sorted(p for p in (built / "_images").glob(f"sphx_glr_{script.stem}_*.png")
+                         if not p.name.endswith("_thumb.png"))
         assert figures, f"{script.name} made no figure"
         assert all(f.name in html for f in figures), f"{script.name}: a figure is not on its page"
 
