@@ -11,7 +11,13 @@ from dhcvt.acquisition.plans import make_plan
 from dhcvt.acquisition.rig_params import load_rig_params
 from dhcvt.acquisition.run_loop import run_plan
 from dhcvt.acquisition.sim import SimRig
-from dhcvt.acquisition.target.blocks import sample_block
+from dhcvt.acquisition.target.blocks import (
+    SETPOINT_DTYPE,
+    BlockError,
+    check_setpoint_block,
+    sample_block,
+    setpoint_block,
+)
 from dhcvt.datasets.dataset import read_dataset
 from dhcvt.datasets.writer import DatasetWriter
 
@@ -46,6 +52,37 @@ def test_block_interlocks_use_the_target_period_counter():
         check_sample_block(nan, LIMITS, 0)
     with pytest.raises(InterlockTripped, match="interlock non_finite: servo_torque_Nm = inf at period 2"):
         check_sample_block(_block(0, 5), LIMITS, 0, [np.array([0.0, 0.0, np.inf, 0.0, 0.0])], ["servo_torque_Nm"])
+
+
+def test_every_float_column_is_checked_for_non_finite_values(rng):
+    """The block check looks at all float columns at once; each one must still trip by name."""
+    floats = [name for name in sample_block(1).dtype.names
+              if not name.startswith("truth_") and sample_block(1)[name].dtype.kind == "f"]
+    assert len(floats) >= 10
+    for name in floats:
+        for value in (np.nan, np.inf, -np.inf):
+            bad = _block(0, 40)
+            row = int(rng.integers(0, 40))
+            bad[name][row] = value
+            # an infinite drive torque is above its limit first
+            inf_drive = name == "drive_torque_Nm" and np.isinf(value)
+            what = "torque_limit: " if inf_drive else f"non_finite: {name} = "
+            with pytest.raises(InterlockTripped, match=f"interlock {what}.* at period {row}$"):
+                check_sample_block(bad, LIMITS, 0)
+    truth = _block(0, 40)  # the truth channels are the simulator's: NaN on hardware, not checked
+    truth["truth_ratio"] = np.nan
+    check_sample_block(truth, LIMITS, 0)
+    for name in SETPOINT_DTYPE.names[5:]:  # the set-point block's references likewise
+        sp = setpoint_block(0, 30)
+        sp[name][int(rng.integers(0, 30))] = np.nan
+        with pytest.raises(BlockError, match=f"set-point block: {name} holds a non-finite value"):
+            check_setpoint_block(sp, 0)
+    check_setpoint_block(setpoint_block(0, 30), 0)
+    part = _block(0, 40)[::2]  # not contiguous: the column-by-column check
+    part["period"] = np.arange(20)
+    part["ratio_measured"][3] = np.nan
+    with pytest.raises(InterlockTripped, match="ratio_measured = nan at period 3"):
+        check_sample_block(part, LIMITS, 0, (), ())
 
 
 def test_append_block_writes_the_same_bytes_as_rows(tmp_path, rng):
