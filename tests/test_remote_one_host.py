@@ -9,6 +9,7 @@ rules hold in ``serve-sim``'s server (Python, the toy target) and in the C refer
 
 from __future__ import annotations
 
+import json
 import socket
 import time
 
@@ -19,6 +20,7 @@ from c_reference_target import Launcher
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.remote import protocol as P
 from dhcvt.acquisition.remote.client import RemoteTarget, stream_setpoints
+from dhcvt.acquisition.target.executor import TargetDocuments
 
 
 @pytest.fixture
@@ -51,9 +53,10 @@ class Intruder:
 
 
 def _configure(target: RemoteTarget, control: str | None) -> None:
-    if control is not None:
-        target.upload_document("control", control)
-    target.start()
+    if control is not None:  # the C target runs what the host packs and uploads
+        target.configure(TargetDocuments(control=json.loads(control)))
+    else:
+        target.start()
 
 
 @pytest.mark.parametrize("kind", ["python", "c"])
