@@ -90,7 +90,7 @@ def _coast(rng: np.random.Generator, duration_s: float = 60.0, omega0: float = 4
 # --------------------------------------------------------------------------------------------
 
 
-def test_headerless_crlf_9_columns_with_cut_first_line_and_5_field_line(tmp_path, rng):
+def test_headerless_crlf_9_columns_with_cut_first_line_and_5_field_line(tmp_path, rng, capsys):
     t, w = _coast(rng, 20.0)
     lines = dyno_lines(t, w)
     lines[0] = lines[0][len("12.05 0.00 0.01"):].strip()  # first line cut at its start: 6 fields
@@ -110,6 +110,14 @@ def test_headerless_crlf_9_columns_with_cut_first_line_and_5_field_line(tmp_path
                                atol=0.01 * 2 * math.pi / 60)
     with pytest.raises(DatasetError, match=r"2 malformed line\(s\) \(line 1: 6 fields; expected 9; line 11"):
         import_log(log, MAP, tmp_path / "strict", strict=True)
+    # `dhcvt datasets show` says what the import skipped, by line number
+    from dhcvt.cli import main
+
+    capsys.readouterr()
+    assert main(["datasets", "show", str(tmp_path / "ds")]) == 0
+    shown = capsys.readouterr().out
+    assert "skipped      2 (skipped lines: 1, 11)" in shown
+    assert "encoders     none (the log carries no encoder counts)" in shown
 
 
 def test_lf_and_crlf_give_the_same_dataset(tmp_path, rng):
@@ -166,7 +174,7 @@ def test_a_held_hall_reading_at_the_end_is_not_fitted(tmp_path, rng):
     assert fit.deceleration_rms_fraction < 0.05
 
 
-def test_time_gap_splits_the_log_into_runs_no_coast_crosses(tmp_path, rng):
+def test_time_gap_splits_the_log_into_runs_no_coast_crosses(tmp_path, rng, capsys):
     """Two coasts, the logger stalled 600 s between them (dropped, as in the real logs)."""
     t1, w1 = _coast(rng, 50.0, 40.0, lo_s=0.01, hi_s=0.01)
     t2, w2 = _coast(rng, 50.0, 30.0, lo_s=0.01, hi_s=0.01)
@@ -182,6 +190,12 @@ def test_time_gap_splits_the_log_into_runs_no_coast_crosses(tmp_path, rng):
     runs = ds.data["run_index"].to_numpy()
     for c in coasts:
         assert runs[c.start] == runs[c.stop - 1]
+    from dhcvt.cli import main
+
+    capsys.readouterr()
+    assert main(["datasets", "show", str(tmp_path / "ds")]) == 0
+    shown = capsys.readouterr().out
+    assert "time gaps    600 s after" in shown and f"({t1.size} rows), 1: " in shown
 
 
 def test_a_speed_that_jumps_across_a_gap_is_not_one_coast(tmp_path, rng):

@@ -178,9 +178,12 @@ def _run_datasets(args: argparse.Namespace) -> int:
         def kgm2(x: float | None) -> str:
             return "–" if x is None else f"{x:.5g} kg·m²"
 
-        print(f"torques scaled with the {used.source} inertia {kgm2(used.input_inertia_kg_m2)} "
-              f"(rig {kgm2(used.rig_input_inertia_kg_m2)}, identified {kgm2(used.identified_input_inertia_kg_m2)}): "
-              f"{used.reason}")
+        if used.input_inertia_kg_m2 is None:
+            print(f"no inertia to scale the torques with: {used.reason}")
+        else:
+            print(f"torques scaled with the {used.source} inertia {kgm2(used.input_inertia_kg_m2)} "
+                  f"(rig {kgm2(used.rig_input_inertia_kg_m2)}, identified "
+                  f"{kgm2(used.identified_input_inertia_kg_m2)}): {used.reason}")
     rates = result.input_per_inertia
     if rates is not None:
         print(f"input per unit inertia (no inertia known): F_c/J {rates.coulomb_decel_rad_per_s2:.5g} rad/s², "
