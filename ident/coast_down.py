@@ -84,6 +84,21 @@ class _CoastLabels(TypedDict):
     source: str
 
 
+def _coast_record(t_s: ArrayLike, values: ArrayLike, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``t_s`` and the measured ``values`` (named ``name`` in errors) as float arrays, checked: 1-D of
+    equal length, at least 20 samples, finite, time strictly increasing."""
+    t = np.asarray(t_s, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if t.ndim != 1 or v.shape != t.shape:
+        raise InvalidParameterError(f"t_s and {name} must be 1-D of equal length, got {t.shape} and {v.shape}")
+    if t.size < 20:
+        raise IdentificationError(f"a coast-down fit needs at least 20 samples, got {t.size}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v))):
+        raise InvalidParameterError(f"t_s or {name} contains NaN or infinite values")
+    if np.any(np.diff(t) <= 0):
+        raise InvalidParameterError("t_s must be strictly increasing")
+    return t, v
+
 def fit_coast_down(
     t_s: ArrayLike,
     angle_rad: ArrayLike,
@@ -125,16 +140,7 @@ def fit_coast_down(
     """
     from scipy.optimize import minimize_scalar
 
-    t = np.asarray(t_s, dtype=float)
-    th = np.asarray(angle_rad, dtype=float)
-    if t.ndim != 1 or th.shape != t.shape:
-        raise InvalidParameterError(f"t_s and angle_rad must be 1-D of equal length, got {t.shape} and {th.shape}")
-    if t.size < 20:
-        raise IdentificationError(f"a coast-down fit needs at least 20 samples, got {t.size}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(th))):
-        raise InvalidParameterError("t_s or angle_rad contains NaN or infinite values")
-    if np.any(np.diff(t) <= 0):
-        raise InvalidParameterError("t_s must be strictly increasing")
+    t, th = _coast_record(t_s, angle_rad, "angle_rad")
     direction = 1 if th[-1] >= th[0] else -1
     if th[-1] == th[0]:
         raise IdentificationError("the flywheel angle does not change over the coast-down window")
@@ -249,16 +255,7 @@ def fit_coast_down_speed(
     """
     from scipy.optimize import minimize_scalar
 
-    t = np.asarray(t_s, dtype=float)
-    w = np.asarray(speed_rad_per_s, dtype=float)
-    if t.ndim != 1 or w.shape != t.shape:
-        raise InvalidParameterError(f"t_s and speed_rad_per_s must be 1-D of equal length, got {t.shape} and {w.shape}")
-    if t.size < 20:
-        raise IdentificationError(f"a coast-down fit needs at least 20 samples, got {t.size}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(w))):
-        raise InvalidParameterError("t_s or speed_rad_per_s contains NaN or infinite values")
-    if np.any(np.diff(t) <= 0):
-        raise InvalidParameterError("t_s must be strictly increasing")
+    t, w = _coast_record(t_s, speed_rad_per_s, "speed_rad_per_s")
     direction = 1 if float(np.median(w)) >= 0 else -1
     y = direction * w
     if np.any(y <= 0):
