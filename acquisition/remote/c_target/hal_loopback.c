@@ -1,5 +1,5 @@
-/* Loopback hardware stub of the C reference target (see dhcvt_hal.h): a rig, so that every plan,
- * CPA included, runs end to end without hardware. The parameters are the as-built rig's
+/* Loopback hardware stub of the C reference target (see dhcvt_hal.h): a rig, so that plans, CPA
+ * included, run end to end without hardware (tested: CPA, spin-down, ratio and motor-angle steps). The parameters are the as-built rig's
  * (acquisition/rigs/as-built.toml); 10 sub-steps per control period.
  *
  * Reconfiguration (report 2.2.3, 3.4; table A.2), motor side:
