@@ -9,14 +9,14 @@ Measured in the same run, best of ``--repeat``:
    one Python ``read/write/advance`` per 1 kHz period, as the run loop drives it;
 3. the same Python loop against a stub rig that does no physics (the loop's own overhead);
 4. the CPA plan (``acquisition.plans``, 10 s of table 5.1 then the motion phase) through the
-   in-memory driver with the control on the target: plan set-point blocks, one C call per block
-   running the compiled control step and, through a compiled callback, the physics
-   (software in the loop, ``acquisition.target.cstep``);
+   in-memory driver with the control on the target: plan set-point blocks, one call per block of
+   the simulator's compiled loop, which calls the compiled C control step every period and runs
+   the physics under its torques (software in the loop, ``acquisition.target.cstep``);
 5. the same plan with the Python reference step (the definition, what runs without a compiler);
 6. the same as 4 through the run loop into a crash-safe dataset (CSV writer, host interlocks);
 7. physics alone on the CPA's own regime: the torques run 4 applied, replayed open loop in one
    kernel call from the same initial state (what 4 costs beyond its physics is the control step,
-   the callback and the host's block work).
+   the observation and the host's block work).
 
 It prints each real-time factor and the ratios between them, so the numbers can be compared
 across machines (absolute times drift on a shared machine).
@@ -148,8 +148,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = [("physics alone (one kernel call)", t_phys), ("SimRig + PD (Python loop at 1 kHz)", t_rig),
             ("Python loop on a stub rig", t_stub)]
 
-    # 4./5. CPA plan through the in-memory driver: the compiled C step (one call per block of
-    # set-points, physics as a compiled callback) against the Python reference step
+    # 4./5. CPA plan through the in-memory driver: the compiled C step (one compiled loop call per
+    # block of set-points, physics and C step in it) against the Python reference step
     from dhcvt.acquisition.plans import make_plan
     from dhcvt.acquisition.plans.driver import drive_plan
 

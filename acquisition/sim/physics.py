@@ -58,7 +58,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import carray, cfunc, njit, types
+from llvmlite import ir  # type: ignore[import-untyped]
+from numba import njit, types
+from numba.extending import intrinsic
 
 # Floating-point contraction (FMA) and reciprocal divisions, but NaN/Inf semantics kept so that
 # the finiteness check after each control period stays valid.
@@ -530,46 +532,75 @@ def run_open_loop(s, p, motor_torque_Nm, drive_torque_Nm, n_sub, h, record):
             record[k, i] = s[i]
 
 
-#: Header of the software-in-the-loop callback's context (acquisition.target.sil_physics.context):
-#: n_s, n_p, n_q, n_sub, h, n_noise_rows, 0, 0.
-SIL_HEADER = 8
+@intrinsic
+def _call_sim_period(typingctx, fn_address, state, config, setpoint, obs, row):  # pragma: no cover - compiled
+    """Call the C step's ``int32_t dhcvt_sim_period(state*, config*, setpoint*, const double *obs,
+    sample*)`` at the address ``fn_address`` (all arguments addresses, ``intp``)."""
+    sig = types.int32(types.intp, types.intp, types.intp, types.intp, types.intp, types.intp)
 
-_SIL_SIGNATURE = types.int32(types.CPointer(types.float64), types.float64, types.float64, types.int64,
-                             types.CPointer(types.float64))
+    def codegen(context, builder, signature, args):
+        byte_ptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.IntType(32), [byte_ptr] * 5)
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(fn, [builder.inttoptr(a, byte_ptr) for a in args[1:]])
+
+    return sig, codegen
 
 
-@cfunc(_SIL_SIGNATURE, cache=True, error_model="numpy")
-def physics_period(context, motor_torque_Nm, drive_torque_Nm, row, obs_ptr):  # pragma: no cover - compiled
-    """One control period of physics; writes the next observation (3 counts, 20 truth values).
+@njit(cache=True, error_model="numpy")
+def run_sil_block(period_fn, state_address, config_address, setpoints_address, setpoint_bytes, out, motor_column, drive_column,
+                  s, p, n_sub, h, q, noise, obs, stop_on_fault):
+    """Software in the loop over one set-point block: the compiled C control step and this physics.
 
-    The C step's physics callback (``acquisition.target.sil_physics``): :func:`advance_control_period`
-    under the commanded torques, then :func:`observe` with read-noise row ``row``.
+    Per row ``i``: the C step (``dhcvt_sim_period`` of ``acquisition/target/c``, called through its
+    address ``period_fn``) runs on the observation ``obs`` and writes sample row ``i``; then
+    :func:`advance_control_period` integrates the period under the torques of that row and
+    :func:`observe` (read-noise row ``i``) writes the next observation into ``obs``. No Python runs
+    per period and the control is the C artefact itself (nothing of it is compiled here).
+
+    Parameters
+    ----------
+    period_fn, state_address, config_address : int
+        Addresses of ``dhcvt_sim_period``, the C step's state and its configuration.
+    setpoints_address, setpoint_bytes : int
+        Address of the set-point block (C-contiguous rows of the C set-point struct) and its row size.
+    out : ndarray, shape (n, row_floats)
+        The sample block viewed as float64 rows (C-contiguous; ``row_floats`` = row bytes / 8);
+        ``motor_column`` and ``drive_column`` are the float indices of the two torques in a row.
+    s, p, n_sub, h
+        As for :func:`advance_control_period` (``s`` is advanced in place).
+    q, noise
+        As for :func:`observe`.
+    obs : ndarray, shape (23,)
+        The observation at the block's first period (3 pre-modulo counts, 20 truth values);
+        holds the one after the block's last period run on return.
+    stop_on_fault : bool
+        End at the row whose interlock tripped.
+
+    Returns
+    -------
+    int
+        Rows run; ``-(i + 1)`` when the physics state became non-finite in row ``i``.
     """
-    head = carray(context, SIL_HEADER)
-    n_s = int(head[0])
-    n_p = int(head[1])
-    n_q = int(head[2])
-    n_sub = int(head[3])
-    h = head[4]
-    n_rows = int(head[5])
-    buf = carray(context, SIL_HEADER + n_s + n_p + n_q + 3 * n_rows)
-    o = SIL_HEADER
-    s = buf[o: o + n_s]
-    o += n_s
-    p = buf[o: o + n_p]
-    o += n_p
-    q = buf[o: o + n_q]
-    o += n_q
-    noise = buf[o: o + 3 * n_rows].reshape((n_rows, 3))
-    ok = advance_control_period(s, p, motor_torque_Nm, drive_torque_Nm, n_sub, h)
-    counts, truth = observe(s, q, noise, row)
-    obs = carray(obs_ptr, 23)
-    obs[0] = counts[0]
-    obs[1] = counts[1]
-    obs[2] = counts[2]
-    for j in range(20):
-        obs[3 + j] = truth[j]
-    return 1 if ok else 0
+    n = out.shape[0]
+    out_bytes = out.shape[1] * 8
+    out0 = out.ctypes.data
+    obs_address = obs.ctypes.data
+    for i in range(n):
+        tripped = _call_sim_period(period_fn, state_address, config_address, setpoints_address + i * setpoint_bytes, obs_address,
+                                   out0 + i * out_bytes)
+        ok = advance_control_period(s, p, out[i, motor_column], out[i, drive_column], n_sub, h)
+        counts, truth = observe(s, q, noise, i)
+        obs[0] = counts[0]
+        obs[1] = counts[1]
+        obs[2] = counts[2]
+        for j in range(20):
+            obs[3 + j] = truth[j]
+        if not ok:
+            return -(i + 1)
+        if stop_on_fault and tripped != 0:
+            return i + 1
+    return n
 
 
 def drive_train_energy_J(s: np.ndarray, p: np.ndarray) -> tuple[float, float]:

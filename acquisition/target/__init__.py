@@ -12,7 +12,6 @@
   hysteresis family, configured at run time from a packed layout;
 * :mod:`~acquisition.target.layout` — the layout: the documents packed into one binary block;
 * :mod:`~acquisition.target.cstep` — the C step built on first use, cached, loaded with ctypes;
-* :mod:`~acquisition.target.sil_physics` — the simulator's physics as the C step's callback;
 * :mod:`~acquisition.target.sim_target` — the simulator as a target (``--backend sim``, serve-sim):
   the simulator's physics driving the C step (software in the loop);
 * :mod:`~acquisition.target.host` — the host's block-rate loop (plan → set-points → target → samples);

@@ -23,7 +23,6 @@ import ctypes
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -81,8 +80,8 @@ def library() -> ctypes.CDLL:
     lib.dhcvt_target_enter_safe_state.argtypes = [_p, _i64]
     lib.dhcvt_run_recorded.restype = _i64
     lib.dhcvt_run_recorded.argtypes = [_p, _p, _p, _p, _i64, _p]
-    lib.dhcvt_run_sim.restype = _i64
-    lib.dhcvt_run_sim.argtypes = [_p, _p, _p, _i64, _p, _p, _p, _p, ctypes.c_int32]
+    lib.dhcvt_sim_period.restype = ctypes.c_int32
+    lib.dhcvt_sim_period.argtypes = [_p, _p, _p, _p, _p]
     if lib.dhcvt_sizeof_setpoint() != SETPOINT_DTYPE.itemsize or lib.dhcvt_sizeof_sample() != SAMPLE_DTYPE.itemsize:
         raise RuntimeError("the C control step's row structs differ from SETPOINT_DTYPE/SAMPLE_DTYPE in size")
     return lib
@@ -167,12 +166,11 @@ class CStep:
                                      c.ctypes.data, sp.shape[0], out.ctypes.data)
         return out
 
-    def run_sim(self, setpoints: np.ndarray, out: np.ndarray, physics: Any, context: np.ndarray, obs: np.ndarray,
-                stop_on_fault: bool) -> int:
-        """:c:func:`dhcvt_run_sim` with the physics callback address ``physics`` (see ``c/dhcvt_target.h``)."""
-        return int(self._lib.dhcvt_run_sim(self._state.ctypes.data, self._config.ctypes.data, setpoints.ctypes.data,
-                                           setpoints.shape[0], out.ctypes.data, int(physics), context.ctypes.data,
-                                           obs.ctypes.data, 1 if stop_on_fault else 0))
+    @property
+    def sim_period_address(self) -> int:
+        """Address of :c:func:`dhcvt_sim_period` (one period of software in the loop, ``c/dhcvt_target.h``),
+        which the simulator's compiled loop calls (:func:`acquisition.sim.physics.run_sil_block`)."""
+        return int(ctypes.cast(self._lib.dhcvt_sim_period, ctypes.c_void_p).value or 0)
 
 
 __all__ = ["CFLAGS", "CStep", "CompilerNotFoundError", "LayoutError", "SOURCES", "available", "build", "cache_dir",

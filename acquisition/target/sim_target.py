@@ -5,9 +5,10 @@ digital twin (:class:`acquisition.sim.SimRig`'s physics, initial state and seede
 Software in the loop: :meth:`SimTarget.configure` packs the documents into one layout
 (:func:`acquisition.target.layout.pack_documents`) and loads it into the compiled C step
 (:class:`acquisition.target.cstep.CStep`, the C the target runs), which the C validator checks
-first; each :meth:`SimTarget.run_block` is one C call that runs every period's control step and,
-through a compiled callback (:mod:`acquisition.target.sil_physics`), the physics sub-steps under
-the torques it commanded. No Python runs per period.
+first; each :meth:`SimTarget.run_block` is one call of a compiled loop
+(:func:`acquisition.sim.physics.run_sil_block`) that calls the C step for every period through its
+address and integrates the physics sub-steps under the torques it commanded. No Python runs per
+period, and the control that runs is the C artefact itself.
 
 The plain-Python reference step (:class:`acquisition.target.reference.ReferenceControl`) runs the
 same periods instead, with the same physics, when the documents carry a plugged-in object that
@@ -25,6 +26,7 @@ import numpy as np
 
 from dhcvt.acquisition.errors import RigError
 from dhcvt.acquisition.rig import RigCommand
+from dhcvt.acquisition.sim.physics import run_sil_block
 from dhcvt.acquisition.sim.simrig import TRUTH_KEYS as _TRUTH_KEYS
 from dhcvt.acquisition.sim.simrig import SimRig
 from dhcvt.acquisition.target import layout as K
@@ -46,6 +48,19 @@ from dhcvt.acquisition.target.reference import (
 )
 
 _COMPILER_WARNED = False
+#: A sample row as float64 slots, and the slots of the two torques the physics integrates.
+_ROW_FLOATS = SAMPLE_DTYPE.itemsize // 8
+
+
+def _float_slot(name: str) -> int:
+    """The float64 slot of the sample field ``name`` in a row."""
+    fields = SAMPLE_DTYPE.fields
+    assert fields is not None  # a structured dtype
+    return int(fields[name][1]) // 8
+
+
+_MOTOR_COLUMN = _float_slot("motor_torque_Nm")
+_DRIVE_COLUMN = _float_slot("drive_torque_Nm")
 
 
 def run_recorded_compiled(documents: TargetDocuments, setpoints: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -177,9 +192,7 @@ class SimTarget:
                 _COMPILER_WARNED = True
                 warnings.warn(f"{exc}; the simulator runs the Python reference step instead (slower)", stacklevel=3)
             return None
-        from dhcvt.acquisition.target import sil_physics
-
-        self._physics = sil_physics.physics_period.address
+        self._sim_period = step.sim_period_address
         return step
 
     def _noise_rows(self, n: int) -> np.ndarray:
@@ -239,8 +252,6 @@ class SimTarget:
 
     # --- internals ------------------------------------------------------------------------------
     def _run_compiled(self, block: np.ndarray, *, stop_on_fault: bool) -> np.ndarray:
-        from dhcvt.acquisition.target import sil_physics
-
         documents = self._documents
         if documents is None:  # run_block and run_hold refuse an unconfigured target first
             raise BlockError("SimTarget: not configured (call configure(documents) first)")
@@ -248,9 +259,10 @@ class SimTarget:
         n = block.shape[0]
         sp = np.ascontiguousarray(block, dtype=SETPOINT_DTYPE)
         out = np.empty(n, dtype=SAMPLE_DTYPE)
-        ctx = sil_physics.context(rig._s, rig._p, rig._q, rig._n_sub, rig._h, self._noise_rows(n))
-        done = step.run_sim(sp, out, self._physics, ctx, self._obs, stop_on_fault)
-        rig._s[:] = sil_physics.state_view(ctx)
+        done = run_sil_block(self._sim_period, step.state_address, step.config_address, sp.ctypes.data,
+                             SETPOINT_DTYPE.itemsize, out.view(np.float64).reshape(n, _ROW_FLOATS), _MOTOR_COLUMN,
+                             _DRIVE_COLUMN, rig._s, rig._p, rig._n_sub, rig._h, rig._q, self._noise_rows(n), self._obs,
+                             stop_on_fault)
         if done < 0:
             k = -done
             rig._k += k

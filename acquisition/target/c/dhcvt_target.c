@@ -344,21 +344,16 @@ int64_t dhcvt_run_recorded(dhcvt_target_state *s, const dhcvt_config *k, const d
     return n;
 }
 
-int64_t dhcvt_run_sim(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp, int64_t n,
-                      dhcvt_sample *out, dhcvt_physics_fn physics, double *context, double *obs, int32_t stop_on_fault)
+int32_t dhcvt_sim_period(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp,
+                         const double *obs, dhcvt_sample *out)
 {
-    int64_t i;
+    int64_t was_safe = s->ci[DHCVT_CI_SAFE];
+    int64_t fc = floor_mod_counts(obs[0], KI[0]), lc = floor_mod_counts(obs[1], KI[2]);
+    int64_t mc = floor_mod_counts(obs[2], KI[4]);
     int j;
-    for (i = 0; i < n; ++i) {
-        int64_t was_safe = s->ci[DHCVT_CI_SAFE];
-        int64_t fc = floor_mod_counts(obs[0], KI[0]), lc = floor_mod_counts(obs[1], KI[2]);
-        int64_t mc = floor_mod_counts(obs[2], KI[4]);
-        for (j = 0; j < 20; ++j) out[i].truth[j] = obs[3 + j];
-        dhcvt_target_step(s, k, sp + i, fc, lc, mc, out + i);
-        if (!physics(context, out[i].motor_torque_Nm, out[i].drive_torque_Nm, i, obs)) return -(i + 1);
-        if (stop_on_fault && was_safe == 0 && s->ci[DHCVT_CI_SAFE] != 0) return i + 1;
-    }
-    return n;
+    for (j = 0; j < 20; ++j) out->truth[j] = obs[3 + j];
+    dhcvt_target_step(s, k, sp, fc, lc, mc, out);
+    return was_safe == 0 && s->ci[DHCVT_CI_SAFE] != 0;
 }
 
 int64_t dhcvt_sizeof_state(void) { return (int64_t)sizeof(dhcvt_target_state); }

@@ -52,22 +52,17 @@ void dhcvt_target_step(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt
 /* Safe state now: drive off, motor holds its angle with the safe torque bound. */
 void dhcvt_target_enter_safe_state(dhcvt_target_state *s, int64_t fault_code);
 
-/* The simulator's physics over one period under the commanded torques: advances its state
- * (context), writes the next observation into obs (3 pre-modulo counts, then the 20 truth
- * values), returns 0 when the state became non-finite. */
-typedef int32_t (*dhcvt_physics_fn)(double *context, double motor_torque_Nm, double drive_torque_Nm,
-                                    int64_t row, double *obs);
-
 /* The step over recorded raw counters (n rows of 3 int64); truth left as given. Returns n. */
 int64_t dhcvt_run_recorded(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp,
                            const int64_t *counts, int64_t n, dhcvt_sample *out);
 
-/* Software in the loop: per row the step on the counters of obs, then physics under its torques.
- * Returns the rows run (ends at the row whose interlock tripped with stop_on_fault), or -(row+1)
- * when the physics became non-finite in that row. */
-int64_t dhcvt_run_sim(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp, int64_t n,
-                      dhcvt_sample *out, dhcvt_physics_fn physics, double *context, double *obs,
-                      int32_t stop_on_fault);
+/* Software in the loop, one period: the step on the observation obs of the simulator (3 pre-modulo
+ * counts, wrapped here as the hardware counts them, then the 20 truth values, copied into the row).
+ * The simulator's loop (dhcvt.acquisition.sim.physics.run_sil_block) calls it once per period through
+ * its address, then integrates the physics under the row's torques. Returns 1 when the interlock
+ * tripped in this period (the target entered its safe state in it), else 0. */
+int32_t dhcvt_sim_period(dhcvt_target_state *s, const dhcvt_config *k, const dhcvt_setpoint *sp,
+                         const double *obs, dhcvt_sample *out);
 
 int64_t dhcvt_sizeof_state(void);
 int64_t dhcvt_sizeof_config(void);
