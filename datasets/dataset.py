@@ -38,6 +38,7 @@ import contextlib
 import copy
 import dataclasses
 import datetime as _dt
+import functools
 import hashlib
 import io
 import json
@@ -398,8 +399,15 @@ def new_meta(
 def software_provenance() -> dict[str, Any]:
     """Name, version, git commit and dirty flag of the running dhcvt code.
 
-    The git fields are ``None`` when the code is not in a git work tree or git is missing.
+    The git fields are ``None`` when the code is not in a git work tree or git is missing. Asked
+    of git once per process (two git commands; the first dataset's): the code that runs is the
+    code the process imported, whatever is committed or edited afterwards.
     """
+    return dict(_software_provenance_once())
+
+
+@functools.lru_cache(maxsize=1)
+def _software_provenance_once() -> dict[str, Any]:
     import subprocess
 
     version = None

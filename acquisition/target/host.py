@@ -33,6 +33,9 @@ NON_REACTIVE_BLOCK_PERIODS = 1000
 #: Periods per set-point block of a plan that does not react, run in memory (``drive_plan``: no
 #: dataset to keep crash-safe, so fewer, longer calls into the compiled step).
 IN_MEMORY_BLOCK_PERIODS = 10000
+#: Periods of set-points a plan that does not react makes in one call (then cut into blocks): what it
+#: makes depends on the period alone, so making it ahead changes nothing but the number of calls.
+SETPOINT_CHUNK_PERIODS = 10000
 
 
 class TargetFaultError(InterlockTripped):
@@ -70,6 +73,8 @@ def stream_plan(
         raise ValueError(f"stream_plan: block_periods must be >= 1, got {block_periods!r}")
     if lookahead_periods < 0:
         raise ValueError(f"stream_plan: lookahead_periods must be >= 0, got {lookahead_periods!r}")
+    block_periods = int(block_periods)
+    chunk_periods = block_periods if getattr(plan, "reactive", True) else max(block_periods, SETPOINT_CHUNK_PERIODS)
     documents = plan.begin(rig_info, interlock_limits)
     target.configure(documents)
     expected = made = int(target.next_period)  # next sample period; first period not yet made
@@ -81,10 +86,13 @@ def stream_plan(
             last = min(last, int(max_periods) - 1)
         if expected > last:
             return
-        # make set-points up to the look-ahead (at least the next block)
+        # make set-points up to the look-ahead (at least the next block); a plan that does not react
+        # has its set-points made SETPOINT_CHUNK_PERIODS at a time (fewer, longer calls), then cut
+        # into blocks (views of the chunk)
         while made <= last and (not queue or made - expected < lookahead_periods + block_periods):
-            n = min(int(block_periods), last - made + 1)
-            queue.append(plan.setpoints(made, n))
+            n = min(chunk_periods, last - made + 1)
+            chunk = plan.setpoints(made, n)
+            queue.extend(chunk[i:i + block_periods] for i in range(0, n, block_periods))
             made += n
         if queue:
             setpoints = queue.pop(0)

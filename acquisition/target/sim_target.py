@@ -61,6 +61,8 @@ def _float_slot(name: str) -> int:
 
 _MOTOR_COLUMN = _float_slot("motor_torque_Nm")
 _DRIVE_COLUMN = _float_slot("drive_torque_Nm")
+#: Rows of read noise drawn at once when a block needs new ones (16 of SimRig's 1024-row draws).
+_NOISE_DRAW_ROWS = 16384
 
 
 def run_recorded_compiled(documents: TargetDocuments, setpoints: np.ndarray, counts: np.ndarray) -> np.ndarray:
@@ -200,19 +202,23 @@ class SimTarget:
         rig = self.rig
         if not rig._noisy:
             return np.zeros((n, 3))
-        # the rest of the current 1024-row draw, then as many new draws as needed in one call (the
-        # generator's stream is the same as drawing them one by one)
+        # the rest of the current draw, then at least _NOISE_DRAW_ROWS new rows in one call, a whole
+        # number of SimRig's 1024-row draws (the generator's stream is the same as drawing them one by
+        # one); the rows are views of the draw (nothing writes into a drawn block)
         block, pos = rig._noise_block, rig._noise_pos
         have = block.shape[0] - pos
         if n <= have:
             rig._noise_pos = pos + n
-            return block[pos: pos + n].copy()
+            return block[pos: pos + n]
         rows = 1024
-        k = -(-(n - have) // rows)
+        k = -(-max(n - have, _NOISE_DRAW_ROWS) // rows)
         fresh = rig._params.encoder_noise_std_counts * rig._rng.standard_normal((k * rows, 3))
-        out = np.concatenate([block[pos:], fresh[: n - have]])
-        rig._noise_block = fresh[(k - 1) * rows:]
-        rig._noise_pos = n - have - (k - 1) * rows
+        if have == 0:
+            out = fresh[:n]
+        else:
+            out = np.concatenate([block[pos:], fresh[: n - have]])
+        rig._noise_block = fresh
+        rig._noise_pos = n - have
         return out
 
     def run_block(self, setpoints: np.ndarray) -> np.ndarray:
