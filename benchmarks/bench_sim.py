@@ -16,7 +16,10 @@ Measured in the same run, best of ``--repeat``:
 6. the same as 4 through the run loop into a crash-safe dataset (CSV writer, host interlocks);
 7. physics alone on the CPA's own regime: the torques run 4 applied, replayed open loop in one
    kernel call from the same initial state (what 4 costs beyond its physics is the control step,
-   the observation and the host's block work).
+   the observation and the host's block work);
+8. the compiled control step alone on the CPA's own set-points and encoder counts, replayed in
+   one C call (``CStep.run_recorded``): with 7, what 4 costs beyond the physics and the control
+   step is the observation, the loop and the host's block work.
 
 It prints each real-time factor and the ratios between them, so the numbers can be compared
 across machines (absolute times drift on a shared machine).
@@ -175,6 +178,26 @@ def main(argv: list[str] | None = None) -> None:
         ph.run_open_loop(r.state_array(), r._p, cpa_motor_Nm, cpa_drive_Nm, r._n_sub, r._h, cpa_record)
 
     t_phys_cpa = best_of(args.repeat, physics_of_cpa)
+
+    from dhcvt.acquisition.plan import RigInfo
+    from dhcvt.acquisition.target.cstep import CStep
+    from dhcvt.acquisition.target.host import stream_plan
+    from dhcvt.acquisition.target.sim_target import SimTarget
+
+    recorder = SimTarget(new_rig())
+    info = RigInfo(control_period_s=params.control_period_s, encoders=params.encoders, parameters=params)
+    pairs = list(stream_plan(recorder, make_plan("cpa", motion_time_s=max(1.0, cpa_seconds - 10.0)), info,
+                             max_periods=cpa_motor_Nm.shape[0]))
+    cpa_setpoints = np.concatenate([sp for sp, _ in pairs])
+    cpa_samples = np.concatenate([sa for _, sa in pairs])
+    cpa_counts = np.stack([cpa_samples[k] for k in ("flywheel_counts", "load_counts", "motor_counts")], axis=1)
+    replay = CStep(recorder._cstep.layout)
+
+    def control_of_cpa():
+        replay.reset()
+        replay.run_recorded(cpa_setpoints, cpa_counts)
+
+    t_ctl_cpa = best_of(args.repeat, control_of_cpa)
     t_cpa = best_of(args.repeat, cpa(new_rig))
     t_cpa_old = best_of(1, cpa(old_rig))
     rows.append(("CPA via drive_plan, compiled C step (SIL)", t_cpa))
@@ -194,6 +217,7 @@ def main(argv: list[str] | None = None) -> None:
     t_cpa_ds = best_of(args.repeat, cpa_dataset)
     rows.append(("CPA via run_plan into a dataset (target path)", t_cpa_ds))
     rows.append(("physics alone on the CPA's torques (one call)", t_phys_cpa))
+    rows.append(("C control step alone on the CPA's counts", t_ctl_cpa))
 
     for label, (wall, cpu) in rows:
         print(f"  {label:<50s} wall {wall:7.3f} s ({args.seconds / wall:7.1f}x)   "
@@ -209,6 +233,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  CPA C step RTF / Python reference RTF (wall):      {t_cpa_old[0] / t_cpa[0]:6.1f}")
     print(f"  CPA target path / physics alone (cpu):             {t_cpa[1] / c_phys:6.2f}")
     print(f"  CPA in memory / physics on its own torques (cpu):  {t_cpa[1] / t_phys_cpa[1]:6.2f}")
+    outside = t_cpa[1] - t_phys_cpa[1] - t_ctl_cpa[1]
+    print(f"  CPA in memory beyond physics and control step (cpu): {outside * 1e3:6.1f} ms "
+          f"(control step {t_ctl_cpa[1] / cpa_motor_Nm.shape[0] * 1e9:.0f} ns a period)")
 
 if __name__ == "__main__":
     main()

@@ -217,7 +217,7 @@ def check_setpoint_block(block: np.ndarray, first_period: int) -> np.ndarray:
         raise BlockError("set-point block: periods must be consecutive")
     for name, upper in (("control_mode", MODE_LOAD_ANGLE), ("drive_mode", DRIVE_FRICTION_FF)):
         v = block[name]
-        if np.any((v < 0) | (v > upper)):
+        if int(v.min()) < 0 or int(v.max()) > upper:  # two reductions, no temporary arrays
             raise BlockError(f"set-point block: {name} must be in 0..{upper}, got {sorted(set(v.tolist()))}")
     found = first_non_finite(block, _SETPOINT_FLOAT_NAMES)
     if found is not None:
