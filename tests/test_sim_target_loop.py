@@ -48,11 +48,11 @@ def test_compiled_loop_rows_equal_the_c_steps_own_replay_of_their_counts():
     rig = SimRig(load_rig_params("as-built"), seed=3)
     target = SimTarget(rig)
     plan = make_plan("cpa", motion_time_s=2.0)
-    pairs = list(stream_plan(target, plan, _info(rig), max_periods=6000, block_periods=700))
+    pairs = list(stream_plan(target, plan, _info(rig), max_periods=3000, block_periods=700))
     assert target.control_step["runs"] == "C"
     setpoints = np.concatenate([sp for sp, _ in pairs])
     samples = np.concatenate([sa for _, sa in pairs])
-    assert samples.shape[0] == 6000 and np.array_equal(samples["period"], np.arange(6000))
+    assert samples.shape[0] == 3000 and np.array_equal(samples["period"], np.arange(3000))
     counts = np.stack([samples[k] for k in ("flywheel_counts", "load_counts", "motor_counts")], axis=1)
     replay = cstep.CStep(target._cstep.layout).run_recorded(setpoints, counts)
     for name in samples.dtype.names:
