@@ -510,10 +510,30 @@ class CPAPlan(ControlledPlan):
             ratio_feedback=ratio_feedback_params(o, o.ratio_bandwidth_rad_per_s),
         )
 
+    def setpoints(self, first_period: int, n_periods: int) -> np.ndarray:
+        """The set-point block for periods ``first_period … first_period + n_periods − 1`` (every row
+        written once, :meth:`fill_setpoints`)."""
+        from dhcvt.acquisition.target.blocks import SETPOINT_DTYPE, setpoint_block
+
+        if n_periods <= 0:
+            return setpoint_block(first_period, n_periods)
+        block = np.empty(int(n_periods), dtype=SETPOINT_DTYPE)
+        t_s = np.arange(int(first_period), int(first_period) + int(n_periods), dtype=np.int64) * self.dt_s
+        self._write_setpoints(block, int(first_period), t_s)
+        return block
+
     def fill_setpoints(self, block: np.ndarray, t_s: np.ndarray) -> None:
-        """Table 5.1 as set-points: ratio initialisation, zero ratio, spin-up, load-angle motion."""
+        """Table 5.1 as set-points: ratio initialisation, zero ratio, spin-up, load-angle motion.
+
+        Every field of every row is written (``period`` kept as the block's consecutive periods).
+        """
+        self._write_setpoints(block, int(block["period"][0]) if block.shape[0] else 0, t_s)
+
+    def _write_setpoints(self, block: np.ndarray, first_period: int, t_s: np.ndarray) -> None:
+        from dhcvt.acquisition.plans.setpoint_rows import write_phase_rows
         from dhcvt.acquisition.target.blocks import (
             DRIVE_FRICTION_FF,
+            DRIVE_OFF,
             DRIVE_SPEED,
             FLAG_COMPENSATION,
             FLAG_MOTION_GAINS,
@@ -523,39 +543,45 @@ class CPAPlan(ControlledPlan):
         )
 
         o = self.options
+        n = t_s.shape[0]
         half = 0.5 * o.init_time_s
         peak = o.init_peak_ratio
-        # t_s ascends (the block's periods are consecutive), so each phase is one slice of the block:
-        # [0, a) first half of the initialisation, [a, b) second half, [b, c) zero ratio, [c, d)
-        # spin-up, [d, n) motion (searchsorted counts the times < each boundary, as the masks t < x)
+        # t_s ascends (the block's periods are consecutive), so each phase is one run of rows of the
+        # block: [0, a) first half of the initialisation, [a, b) second half, [b, c) zero ratio,
+        # [c, d) spin-up, [d, n) motion (searchsorted counts the times < each boundary, as the masks
+        # t < x)
         a, b, c, d = (int(i) for i in np.searchsorted(
             t_s, (half, o.init_time_s, o.spin_up_start_s, o.motion_start_s), side="left"))
         a = min(a, b)
-        block["control_mode"][:d] = MODE_RATIO
-        block["control_mode"][d:] = MODE_LOAD_ANGLE
-        phase = block["phase_index"]
-        phase[:b], phase[b:c], phase[c:d], phase[d:] = 0, 1, 2, 3
-        ratio = block["ratio_ref"]
-        blend = block["ref_blend"]
-        ratio[:] = 0.0
-        blend[:] = 1.0
-        if half > 0:
-            ratio[:a] = peak
-            blend[:a] = smoothstep_array(t_s[:a] / half)
-            ratio[a:b] = (1.0 - smoothstep_array((t_s[a:b] - half) / half)) * peak
-        drive = block["drive_mode"]
-        drive[:c], drive[c:d], drive[d:] = 0, DRIVE_SPEED, DRIVE_FRICTION_FF
-        speed = block["flywheel_speed_ref_rad_per_s"]
-        speed[:] = 0.0
-        speed[c:d] = o.flywheel_speed_rad_per_s
-        if d < t_s.shape[0]:
-            position, _, acceleration = self.profile.sample_array(t_s[d:] - o.motion_start_s)
-            block["load_angle_ref_rad"][d:] = position
-            block["load_accel_ref_rad_per_s2"][d:] = acceleration
         compensation = FLAG_COMPENSATION if self.compensator is not None else 0
         feedback = FLAG_RATIO_FEEDBACK if o.ratio_feedback else 0
-        block["flags"][:d] = compensation | feedback
-        block["flags"][d:] = compensation | FLAG_MOTION_GAINS
+        before, motion = compensation | feedback, compensation | FLAG_MOTION_GAINS
+        # per phase: control mode, drive mode, flags, phase index; then the constant references
+        # motor angle, ratio, blend, load angle, load acceleration, drive torque, flywheel speed
+        phase_ints = np.array([
+            (MODE_RATIO, DRIVE_OFF, before, 0),
+            (MODE_RATIO, DRIVE_OFF, before, 0),
+            (MODE_RATIO, DRIVE_OFF, before, 1),
+            (MODE_RATIO, DRIVE_SPEED, before, 2),
+            (MODE_LOAD_ANGLE, DRIVE_FRICTION_FF, motion, 3),
+        ], dtype=np.int32)
+        first_ratio = peak if half > 0 else 0.0
+        phase_floats = np.array([
+            (0.0, first_ratio, 1.0, 0.0, 0.0, 0.0, 0.0),
+            (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+            (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+            (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, o.flywheel_speed_rad_per_s),
+            (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0),
+        ])
+        varying: list[tuple[str, int, np.ndarray]] = []
+        if half > 0:  # the soft initialisation: blend in the first half, the ratio back to 0 in the second
+            varying.append(("ref_blend", 0, smoothstep_array(t_s[:a] / half)))
+            varying.append(("ratio_ref", a, (1.0 - smoothstep_array((t_s[a:b] - half) / half)) * peak))
+        if d < n:
+            position, _, acceleration = self.profile.sample_array(t_s[d:] - o.motion_start_s)
+            varying.append(("load_angle_ref_rad", d, position))
+            varying.append(("load_accel_ref_rad_per_s2", d, acceleration))
+        write_phase_rows(block, first_period, np.array([a, b, c, d, n]), phase_ints, phase_floats, varying)
 
     def extra_logged(self, setpoints: np.ndarray, samples: np.ndarray) -> list[np.ndarray]:
         flag = 0.0 if self.compensator is None else 1.0
