@@ -22,8 +22,6 @@ import argparse
 import hashlib
 import os
 
-from dhcvt.hysteresis.experiments import START_STATES
-
 COMMAND = ("fit", "hysteresis")
 HELP = "fit a hysteresis model (PI, modified/generalized PI, KP Preisach; CSV table or rig datasets) and write COMP.json"
 
@@ -33,6 +31,8 @@ _KNOWN_UNITS = ("rad", "deg", "m", "mm", "um", "N", "Nm", "V", "A", "s", "rad_pe
 
 
 def register(parser: argparse.ArgumentParser) -> None:
+    from dhcvt.hysteresis.experiments import START_STATES
+
     parser.add_argument("datasets", nargs="*", metavar="DATASET", help="rig dataset directories")
     parser.add_argument("--csv", metavar="FILE", help="any table with an input and an output column")
     parser.add_argument("--input-col", metavar="U", help="input column of --csv (e.g. motor_angle_rad)")
