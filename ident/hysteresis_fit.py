@@ -274,7 +274,8 @@ def fit_hysteresis_datasets(
         The state every dataset starts from (:mod:`hysteresis.experiments`); the document
         records it, and ``dhcvt apply`` uses it.
     executor : concurrent.futures.Executor, optional
-        Worker processes for the cross-validation fits (:func:`hysteresis.select_model`).
+        Worker processes for the cross-validation fits (:func:`hysteresis.select_model`) and
+        the figures.
 
     Returns
     -------
@@ -363,12 +364,18 @@ def fit_hysteresis_datasets(
         output_name="sphere_angle_rad", output_unit="rad",
         provenance=provenance,
     )
-    if figures:
+    if figures:  # in the workers when there are some, the two figures side by side
         from dhcvt.ident.hysteresis_figures import plot_hysteresis_fit
-
-        stem = Path(out).with_suffix("")
-        plot_hysteresis_fit(u, y, y_hat, n_fit, f"{stem}-loop.png", f"{stem}-residuals.png")
         from dhcvt.ident.segment_figures import plot_segments
 
-        plot_segments(datasets, f"{stem}-segments.png")
+        stem = Path(out).with_suffix("")
+        jobs: list[tuple[Any, ...]] = [
+            (plot_hysteresis_fit, u, y, y_hat, n_fit, f"{stem}-loop.png", f"{stem}-residuals.png"),
+            (plot_segments, datasets, f"{stem}-segments.png")]
+        if executor is None:
+            for fn, *args in jobs:
+                fn(*args)
+        else:
+            for drawn in [executor.submit(fn, *args) for fn, *args in jobs]:
+                drawn.result()
     return HysteresisFitResult(doc, selection, tuple(records), holdout_desc, holdout_metrics, os.fspath(out))

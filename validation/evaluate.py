@@ -62,6 +62,15 @@ def _flags(label: str, ds: Any) -> tuple[bool, bool]:
     return bool(params.get("compensator")), bool(params.get("input_friction"))
 
 
+def load_for_evaluation(path: str | os.PathLike[str], description: Any = None) -> Any:
+    """A dataset as :func:`evaluate_datasets` reads it: incomplete ones too (a run that ended
+    early is evaluated as far as it went), with the rig description's keys applied."""
+    from dhcvt.datasets.dataset import read_dataset
+    from dhcvt.datasets.rig_description import apply_rig_description
+
+    return apply_rig_description(read_dataset(path, allow_incomplete=True), description)
+
+
 def evaluate_datasets(
     datasets: Mapping[str, str | os.PathLike[str]] | Sequence[str | os.PathLike[str]],
     out_dir: str | os.PathLike[str],
@@ -74,6 +83,7 @@ def evaluate_datasets(
     feedback: Mapping[str, bool] | None = None,
     title: str = "dhcvt: evaluation of CPA and staircase runs",
     executor: Executor | None = None,
+    loaded: Mapping[str, Any] | None = None,
 ) -> Any:
     """Metrics, acceptance checks, figures, ``metrics.json`` and ``report.html`` of existing datasets.
 
@@ -96,13 +106,15 @@ def evaluate_datasets(
     executor : concurrent.futures.Executor, optional
         Draw the CPA and the staircase figures in these worker processes while the metrics
         are computed here (:func:`dhcvt.validation.workers.worker_pool`); the same figures.
+    loaded : mapping label → dataset, optional
+        Datasets of ``datasets`` already read (:func:`load_for_evaluation` with the same rig
+        description; e.g. each as its run ended); the others are read here.
 
     Returns
     -------
     dhcvt.validation.runs.ValidationResult
     """
-    from dhcvt.datasets.dataset import read_dataset
-    from dhcvt.datasets.rig_description import apply_rig_description, load_rig_description
+    from dhcvt.datasets.rig_description import load_rig_description
     from dhcvt.validation.acceptance import (
         ValidationResult,
         _metrics_of,
@@ -116,7 +128,8 @@ def evaluate_datasets(
     description = load_rig_description(rig) if rig is not None else None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    loaded = {label: apply_rig_description(read_dataset(p, allow_incomplete=True), description)
+    given = dict(loaded or {})
+    loaded = {label: given[label] if label in given else load_for_evaluation(p, description)
               for label, p in paths.items()}
     drawing: list[Future[list[str]]] = []
     if figures and executor is not None:

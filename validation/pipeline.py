@@ -24,6 +24,7 @@ runs log no truth channels at all, except where noted for the report's truth che
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import shutil
@@ -31,6 +32,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -105,8 +107,9 @@ def _identify(path: Path, name: str, options: Mapping[str, Any], backend: str, r
     return result.run_time_s, time.perf_counter() - t0
 
 
-def _run_identification(out: Path, plans: Any, *, backend: str, rig: str, seed: int, address: str | None,
-                        progress: bool, log: Callable[[str], None], executor: Executor | None = None) -> dict[str, str]:
+def _start_identification(out: Path, plans: Any, *, backend: str, rig: str, seed: int, address: str | None,
+                          progress: bool, executor: Executor | None = None) -> list[tuple[Any, ...]]:
+    """The identification jobs, each with its future when ``executor`` runs it (else None)."""
     jobs = [(out / "datasets" / name, name, dict(options), backend, rig, seed, address, progress)
             for name, options in plans]
     futures: list[Future[tuple[float, float]] | None] = [None] * len(jobs)
@@ -115,12 +118,63 @@ def _run_identification(out: Path, plans: Any, *, backend: str, rig: str, seed: 
 
         futures = list(submit_longest_first(executor, _identify, jobs,
                                             [make_plan(name, **options).duration_s() for name, options in plans]))
+    return [(job, future) for job, future in zip(jobs, futures, strict=True)]
+
+
+def _finish_identification(started: Sequence[tuple[Any, ...]], log: Callable[[str], None]) -> dict[str, str]:
+    """Run (or collect) the identification jobs in order; their dataset paths by plan name."""
     paths: dict[str, str] = {}
-    for job, future in zip(jobs, futures, strict=True):
+    for job, future in started:
         run_time_s, took_s = _identify(*job) if future is None else future.result()
         log(f"  {job[1]}: {run_time_s:.0f} s of run time in {took_s:.1f} s -> {job[0]}")
         paths[job[1]] = str(job[0])
     return paths
+
+
+def warm_up_simulator(rig: str) -> None:
+    """Load what every simulator run loads on its first block, once, in this process.
+
+    The modules of the run loop, the plans and the dataset writer, the compiled physics kernels
+    (from numba's cache) and the C control step (built or loaded from its cache), by running a
+    few periods of the control on a throw-away :class:`~dhcvt.acquisition.target.sim_target.SimTarget`
+    (no file is written). Called before the worker processes fork, so that they inherit it
+    instead of each loading its own copy (about a second of CPU each), as ``serve-sim`` does
+    before its first session.
+    """
+    for name in ("dhcvt.acquisition.plans", "dhcvt.acquisition.run_loop", "dhcvt.datasets.writer"):
+        importlib.import_module(name)
+    from dhcvt.acquisition.remote.sim_serve import target_documents
+    from dhcvt.acquisition.rig_params import load_rig_params
+    from dhcvt.acquisition.target.blocks import setpoint_block
+    from dhcvt.acquisition.target.documents import control_document
+    from dhcvt.acquisition.target.sim_target import SimTarget
+
+    params = load_rig_params(rig)
+    target = SimTarget(params, seed=0)
+    try:
+        target.configure(target_documents({"control": control_document(params)}))
+        target.run_block(setpoint_block(0, 10))
+    finally:
+        target.close()
+
+
+def _warm_up_fits() -> None:
+    """Import the fits' and figures' modules (and pyplot with the Agg backend) before the
+    workers fork: each worker draws figures and fits, and would otherwise import its own copy."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    for name in ("matplotlib.pyplot", "dhcvt.ident.friction", "dhcvt.ident.friction_figures",
+                 "dhcvt.ident.hysteresis_figures", "dhcvt.ident.segment_figures", "dhcvt.ident.validation_figures",
+                 "dhcvt.validation.acceptance", "dhcvt.validation.evaluate"):
+        importlib.import_module(name)
+
+
+def _start_when_fitted(validation: Any, labels: Sequence[str], fit: Future[Any]) -> None:
+    """Start the validation runs ``labels`` once the fit they need ended well (else they start,
+    and fail, with the others)."""
+    if not fit.cancelled() and fit.exception() is None:
+        validation.start(labels, when_idle=True)
 
 
 def _cpa_documents(rig: str, compensator: Path, friction: Path, cpa_options: Mapping[str, Any]) -> Any:
@@ -178,7 +232,7 @@ def run_demo(
     from dhcvt.acquisition.target.cexport import write_target_c
     from dhcvt.ident.friction import fit_friction_datasets
     from dhcvt.ident.hysteresis_fit import fit_hysteresis_datasets
-    from dhcvt.validation.runs import run_validation
+    from dhcvt.validation.runs import ValidationQueue, default_runs
     from dhcvt.validation.workers import worker_pool
 
     if profile not in DEMO_PROFILES:
@@ -199,25 +253,43 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
 
+    if backend == "sim":  # before the workers fork (they inherit it)
+        warm_up_simulator(rig)
+        _warm_up_fits()
+    fit_dir = out / "fit"
+    friction_path = fit_dir / "friction.json"
+    comp_path = fit_dir / "compensator.json"
     with worker_pool(workers) as pool:
         run_pool = pool if backend == "sim" and not progress else None
+        # The validation runs that need no fit (compensation off) start with the fits, and the
+        # one that needs only the friction as soon as it is fitted; they run only when no fit
+        # waits (JobQueue.submit_when_idle), on a worker that this process leaves idle while it
+        # reads datasets or refits the chosen model.
+        validation = ValidationQueue(
+            out / "validation", default_runs(comp_path, friction_path, staircase_options=conf["staircase"],
+                                             cpa_options=conf["cpa"], ratio_feedback=ratio_feedback),
+            backend=backend, rig=rig, seed=seed, address=address, progress=progress, executor=run_pool)
         log(f"[1/5] acquire identification datasets ({backend}, rig {rig}, seed {seed})")
-        ds = _run_identification(out, conf["identification"], backend=backend, rig=rig, seed=seed,
-                                 address=address, progress=progress, log=log, executor=run_pool)
+        identification = _start_identification(out, conf["identification"], backend=backend, rig=rig, seed=seed,
+                                               address=address, progress=progress, executor=run_pool)
+        ds = _finish_identification(identification, log)
 
         log("[2/5] fit friction and hysteresis (encoder data only)")
-        fit_dir = out / "fit"
         fit_dir.mkdir(exist_ok=True)
         friction_sources = [ds[n] for n in ("spin-down", "friction-sweep") if n in ds]
-        friction_path = fit_dir / "friction.json"
-        comp_path = fit_dir / "compensator.json"
         # the friction fit (and its figures) beside the hysteresis candidates' fits
         friction_job = None if pool is None else pool.submit(fit_friction_datasets, friction_sources, friction_path)
         if friction_job is None:
             fr, _ = fit_friction_datasets(friction_sources, friction_path)
+        else:  # a worker is free while this process reads the hysteresis datasets
+            validation.start([r.label for r in validation.runs
+                              if not (r.hysteresis_compensation or r.friction_compensation)], when_idle=True)
+            friction_only = [r.label for r in validation.runs if r.friction_compensation and not r.hysteresis_compensation]
+            friction_job.add_done_callback(partial(_start_when_fitted, validation, friction_only))
         hy = fit_hysteresis_datasets([ds["minor-loops"], ds["sweep"]], comp_path, executor=pool)
         if friction_job is not None:
             fr, _ = friction_job.result()
+        validation.start()  # every run's documents are written: the rest of the runs, while this process exports
         assert fr.input is not None  # the spin-down run measures the input friction
         log(f"  input friction: Coulomb {fr.input.coulomb_torque_Nm:.4g} N·m, viscous "
             f"{fr.input.viscous_Nm_s_per_rad:.4g} N·m·s/rad (flywheel shaft)")
@@ -237,10 +309,7 @@ def run_demo(
         log(f"  target-side control in C, compensator and friction in its layout file: {target_c_dir}")
 
         log("[4/5] validate: staircase and CPA, compensation off and on")
-        val = run_validation(out / "validation", compensator=comp_path, friction=friction_path, backend=backend,
-                             rig=rig, seed=seed, address=address, staircase_options=conf["staircase"],
-                             cpa_options=conf["cpa"], ratio_feedback=ratio_feedback, progress=progress,
-                             on_run=lambda label: log(f"  {label}"), executor=run_pool)
+        val = validation.finish(on_run=lambda label: log(f"  {label}"))
 
     log("[5/5] report")
     report = write_report(out / "report.html", val, comp_path, friction_path, c_files, datasets=ds,

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Executor
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,6 +49,7 @@ from dhcvt.validation.acceptance import (  # re-exported: part of this module's 
 __all__ = [
     "AcceptanceCheck",
     "ValidationResult",
+    "ValidationQueue",
     "ValidationRun",
     "acceptance_checks",
     "default_runs",
@@ -108,12 +109,29 @@ def planned_validation_bytes(
     truth_keys: Sequence[str] = (),
     counter_bits: int = 32,
 ) -> int:
-    """Most bytes the datasets of ``runs`` take together (``run_loop.planned_dataset_bytes`` each)."""
-    from dhcvt.acquisition.plans import make_plan
+    """Most bytes the datasets of ``runs`` take together (``run_loop.planned_dataset_bytes`` each).
+
+    A run whose compensator or friction document is not written yet (a pipeline that checks
+    the space before it fits) is sized by its plan without that document: the documents plug
+    into the control and change neither the plan's duration nor its logged columns.
+    """
     from dhcvt.acquisition.run_loop import planned_dataset_bytes
 
-    return sum(planned_dataset_bytes(make_plan(r.plan, **dict(r.options)), control_period_s, truth_keys,
+    return sum(planned_dataset_bytes(_plan_for_sizing(r), control_period_s, truth_keys,
                                      counter_bits=counter_bits) for r in runs)
+
+
+#: Plan options that name a document the control loads (absent until its fit has written it).
+PLUG_IN_OPTIONS = ("compensator", "input_friction")
+
+
+def _plan_for_sizing(run: ValidationRun) -> Any:
+    """The plan of ``run``, without the plug-in documents that do not exist yet."""
+    from dhcvt.acquisition.plans import make_plan
+
+    options = {k: v for k, v in run.options
+               if k not in PLUG_IN_OPTIONS or not isinstance(v, str | os.PathLike) or Path(v).is_file()}
+    return make_plan(run.plan, **options)
 
 
 def _require_validation_space(out: Path, runs: Sequence[ValidationRun], rig: Any,
@@ -158,6 +176,114 @@ def _run_one(run: ValidationRun, path: Path, backend: str, rig: str | None, seed
     finally:
         rig_obj.close()
     return result.status if result.reason is None else f"{result.status}: {result.reason}"
+
+
+class ValidationQueue:
+    """Validation runs of one output directory, started on an executor as their inputs are ready.
+
+    :func:`run_validation` starts every run and collects them; a pipeline that writes the
+    compensator and friction documents itself can start the runs that need neither (and the
+    ones that need only the friction) while it still fits, then :meth:`finish` (same datasets,
+    metrics and order as :func:`run_validation`).
+
+    Parameters
+    ----------
+    out_dir : path-like
+        New directory; gets ``datasets/<label>``, ``metrics.json`` and the figures.
+    runs : sequence of ValidationRun
+    backend, rig, seed, address, key_file, truth_channels, progress, check_space
+        As for :func:`run_validation`.
+    executor : concurrent.futures.Executor, optional
+        Worker processes (:func:`dhcvt.validation.workers.worker_pool`); without one every run
+        runs in :meth:`finish`, one after the other, in this process.
+    """
+
+    def __init__(
+        self,
+        out_dir: str | os.PathLike[str],
+        runs: Sequence[ValidationRun],
+        *,
+        backend: str = "sim",
+        rig: str | None = None,
+        seed: int = 0,
+        address: str | None = None,
+        key_file: str | None = None,
+        truth_channels: Sequence[str] | None | str = "energy",
+        progress: bool = False,
+        check_space: bool = True,
+        executor: Executor | None = None,
+    ) -> None:
+        from dhcvt.acquisition.backends import make_rig
+        from dhcvt.datasets.storage import make_directory
+
+        self.out = Path(out_dir)
+        self.runs = tuple(runs)
+        self.executor = executor
+        self._check_space = check_space
+        self._truth_channels = truth_channels
+        make_directory(self.out / "datasets", what="the validation's dataset directory")
+        self._jobs = {run.label: (run, self.out / "datasets" / run.label, backend, rig, seed, address, key_file,
+                                  truth_channels, progress) for run in self.runs}
+        self._futures: dict[str, Future[str]] = {}
+        if executor is not None and check_space:  # before any run starts, on a rig of its own
+            rig_obj = make_rig(backend, rig=rig, seed=seed, address=address, key_file=key_file)
+            try:
+                _require_validation_space(self.out, self.runs, rig_obj, truth_channels)
+            finally:
+                rig_obj.close()
+
+    def start(self, labels: Sequence[str] | None = None, *, when_idle: bool = False) -> None:
+        """Submit the runs ``labels`` (default: every run not yet started), the longest first.
+
+        With ``when_idle`` they run only when no urgent job waits
+        (:meth:`dhcvt.validation.workers.JobQueue.submit_when_idle`, where the executor has it).
+        Without an executor this does nothing: :meth:`finish` runs them.
+        """
+        if self.executor is None:
+            return
+        from dhcvt.acquisition.plans import make_plan
+        from dhcvt.validation.workers import submit_longest_first
+
+        wanted = [label for label in (labels if labels is not None else self._jobs) if label not in self._futures]
+        unknown = [label for label in wanted if label not in self._jobs]
+        if unknown:
+            raise InvalidParameterError(f"runs: no validation run labelled {unknown[0]!r}; expected one of {list(self._jobs)}")
+        chosen = [self._jobs[label][0] for label in wanted]
+        futures = submit_longest_first(self.executor, _run_one, [self._jobs[label] for label in wanted],
+                                       [make_plan(r.plan, **dict(r.options)).duration_s() for r in chosen],
+                                       when_idle=when_idle)
+        self._futures.update(zip(wanted, futures, strict=True))
+
+    def finish(
+        self,
+        *,
+        on_run: Callable[[str], None] | None = None,
+        figures: bool = True,
+    ) -> ValidationResult:
+        """Run (or collect) every run, in the order of ``runs``; each dataset is read back as its
+        run ends, then the metrics, checks and figures (:func:`dhcvt.validation.evaluate.evaluate_datasets`)."""
+        from dhcvt.validation.evaluate import evaluate_datasets, load_for_evaluation
+
+        statuses: dict[str, str] = {}
+        loaded: dict[str, Any] = {}
+        self.start()
+        for index, (label, job) in enumerate(self._jobs.items()):
+            if self.executor is None:
+                space_of = self.runs if self._check_space and index == 0 else ()
+                statuses[label] = _run_one(*job, space_of=space_of, on_start=on_run)
+            else:
+                if on_run is not None:
+                    on_run(label)
+                statuses[label] = self._futures[label].result()
+            loaded[label] = load_for_evaluation(job[1])
+        by_label = {run.label: run for run in self.runs}
+        return evaluate_datasets(
+            {label: str(job[1]) for label, job in self._jobs.items()}, self.out, figures=figures, statuses=statuses,
+            compensation={label: (r.hysteresis_compensation, r.friction_compensation) for label, r in by_label.items()},
+            feedback={label: r.ratio_feedback for label, r in by_label.items()},
+            title="dhcvt validate: staircase and CPA runs, compensation off and on", executor=self.executor,
+            loaded=loaded,
+        )
 
 
 def run_validation(
@@ -221,48 +347,14 @@ def run_validation(
         Default: one after the other in this process. Only for backends that serve several
         rigs at once (the simulator).
     """
-    from dhcvt.acquisition.backends import make_rig
-    from dhcvt.datasets.storage import make_directory
-
     for path, what in ((compensator, "compensator"), (friction, "friction")):
         if path is not None and not Path(path).is_file():
             raise InvalidParameterError(f"{what}: {os.fspath(path)} is not a file")
-    out = Path(out_dir)
-    make_directory(out / "datasets", what="the validation's dataset directory")
     chosen = tuple(runs) if runs is not None else default_runs(
         compensator, friction, staircase_options=staircase_options, cpa_options=cpa_options,
         ratio_feedback=ratio_feedback,
     )
-    jobs = [(run, out / "datasets" / run.label, backend, rig, seed, address, key_file, truth_channels, progress)
-            for run in chosen]
-    statuses: dict[str, str] = {}
-    if executor is None:
-        for index, job in enumerate(jobs):
-            statuses[job[0].label] = _run_one(*job, space_of=chosen if check_space and index == 0 else (),
-                                              on_start=on_run)
-    else:
-        if check_space:  # before any run starts, on a rig of its own
-            rig_obj = make_rig(backend, rig=rig, seed=seed, address=address, key_file=key_file)
-            try:
-                _require_validation_space(out, chosen, rig_obj, truth_channels)
-            finally:
-                rig_obj.close()
-        from dhcvt.acquisition.plans import make_plan
-        from dhcvt.validation.workers import submit_longest_first
-
-        futures = submit_longest_first(executor, _run_one, jobs,
-                                       [make_plan(r.plan, **dict(r.options)).duration_s() for r in chosen])
-        for job, future in zip(jobs, futures, strict=True):
-            if on_run is not None:
-                on_run(job[0].label)
-            statuses[job[0].label] = future.result()
-    datasets = {run.label: str(out / "datasets" / run.label) for run in chosen}
-    from dhcvt.validation.evaluate import evaluate_datasets
-
-    result = evaluate_datasets(
-        datasets, out, figures=figures, statuses=statuses,
-        compensation={r.label: (r.hysteresis_compensation, r.friction_compensation) for r in chosen},
-        feedback={r.label: r.ratio_feedback for r in chosen},
-        title="dhcvt validate: staircase and CPA runs, compensation off and on", executor=executor,
-    )
-    return result
+    queue = ValidationQueue(out_dir, chosen, backend=backend, rig=rig, seed=seed, address=address, key_file=key_file,
+                            truth_channels=truth_channels, progress=progress, check_space=check_space,
+                            executor=executor)
+    return queue.finish(on_run=on_run, figures=figures)

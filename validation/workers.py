@@ -15,13 +15,23 @@ workers.
 The workers are forked from the parent (``fork`` start method), so they start with its imported
 modules and compiled kernels; where ``fork`` is not available (Windows, and macOS, where it is
 not safe) everything runs in the parent, as with ``workers=1``.
+
+The pool is a :class:`JobQueue`: it hands the workers at most one job each, the urgent jobs
+first, and the jobs submitted with :meth:`JobQueue.submit_when_idle` only when no urgent job is
+waiting. So a pipeline can queue work that nothing waits for yet (a run that needs no fit) at
+the start, and it fills the workers while the parent does its own part (reading datasets,
+refitting the chosen model, exporting) instead of delaying the jobs that the next step waits for.
 """
 
 from __future__ import annotations
 
+import functools
+import heapq
+import itertools
 import multiprocessing
 import os
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import ExitStack, contextmanager
@@ -31,7 +41,10 @@ from dhcvt.acquisition.errors import InvalidParameterError
 
 T = TypeVar("T")
 
-__all__ = ["default_workers", "submit_longest_first", "worker_pool"]
+__all__ = ["JobQueue", "default_workers", "submit_longest_first", "worker_pool"]
+
+#: Priorities of :meth:`JobQueue.submit_at`: lower runs first.
+URGENT, WHEN_IDLE = 0, 1
 
 
 def default_workers() -> int:
@@ -53,9 +66,96 @@ def _one_blas_thread() -> None:
     threadpool_limits(1, user_api="blas")
 
 
+class JobQueue(Executor):
+    """An executor that feeds ``pool`` one job per worker, in order of priority, then of submission.
+
+    Parameters
+    ----------
+    pool : concurrent.futures.Executor
+        Where the jobs run.
+    slots : int
+        Jobs handed to ``pool`` at a time (its number of workers): the others wait here, so
+        that an urgent job submitted later still overtakes them.
+    """
+
+    def __init__(self, pool: Executor, slots: int) -> None:
+        if slots < 1:
+            raise InvalidParameterError(f"slots: expected an integer >= 1, got {slots!r}")
+        self._pool = pool
+        self._slots = int(slots)
+        self._lock = threading.Condition()
+        self._waiting: list[tuple[int, int, Future[Any], Callable[..., Any], tuple[Any, ...], dict[str, Any]]] = []
+        self._order = itertools.count()
+        self._running = 0
+        self._closed = False
+
+    def submit(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:
+        """``fn(*args, **kwargs)`` as an urgent job (before every job submitted when idle)."""
+        return self.submit_at(URGENT, fn, *args, **kwargs)
+
+    def submit_when_idle(self, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:
+        """``fn(*args, **kwargs)`` when no urgent job is waiting."""
+        return self.submit_at(WHEN_IDLE, fn, *args, **kwargs)
+
+    def submit_at(self, priority: int, fn: Callable[..., T], /, *args: Any, **kwargs: Any) -> Future[T]:
+        """``fn(*args, **kwargs)`` at ``priority`` (lower first; :data:`URGENT`, :data:`WHEN_IDLE`)."""
+        future: Future[T] = Future()
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("JobQueue: cannot submit after shutdown")
+            heapq.heappush(self._waiting, (int(priority), next(self._order), future, fn, args, kwargs))
+        self._dispatch()
+        return future
+
+    def _dispatch(self) -> None:
+        while True:
+            with self._lock:
+                if self._running >= self._slots or not self._waiting:
+                    return
+                _, _, future, fn, args, kwargs = heapq.heappop(self._waiting)
+                if not future.set_running_or_notify_cancel():
+                    continue
+                self._running += 1
+            try:
+                job = self._pool.submit(fn, *args, **kwargs)
+            except RuntimeError as exc:  # the pool is broken or shut down: the job fails, not the caller
+                self._finished(future, None, exc)
+                continue
+            job.add_done_callback(functools.partial(self._finished, future))
+
+    def _finished(self, future: Future[Any], job: Future[Any] | None, error: BaseException | None = None) -> None:
+        if job is not None:
+            error = job.exception() if not job.cancelled() else RuntimeError("JobQueue: the pool cancelled a job")
+        if error is not None:
+            future.set_exception(error)
+        else:
+            assert job is not None
+            future.set_result(job.result())
+        with self._lock:
+            self._running -= 1
+            self._lock.notify_all()
+        self._dispatch()
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """Refuse new jobs; with ``cancel_futures`` cancel those still waiting here; then shut
+        the pool down (with ``wait``, after the waiting jobs ran)."""
+        with self._lock:
+            self._closed = True
+            if cancel_futures:
+                waiting, self._waiting = self._waiting, []
+                for _, _, future, *_rest in waiting:
+                    future.cancel()
+        if wait:
+            with self._lock:
+                while self._waiting or self._running:
+                    self._lock.wait()
+        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
 @contextmanager
-def worker_pool(workers: int | None = None) -> Iterator[Executor | None]:
-    """A pool of ``workers`` forked processes, or ``None`` when one process does it all.
+def worker_pool(workers: int | None = None) -> Iterator[JobQueue | None]:
+    """A pool of ``workers`` forked processes (a :class:`JobQueue`), or ``None`` when one
+    process does it all.
 
     Parameters
     ----------
@@ -66,7 +166,7 @@ def worker_pool(workers: int | None = None) -> Iterator[Executor | None]:
 
     Yields
     ------
-    concurrent.futures.Executor or None
+    JobQueue or None
     """
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
         raise InvalidParameterError(f"workers: expected an integer >= 1, got {workers!r}")
@@ -78,12 +178,19 @@ def worker_pool(workers: int | None = None) -> Iterator[Executor | None]:
         if n < 2 or not _fork_available():
             yield None
             return
-        yield stack.enter_context(ProcessPoolExecutor(
+        pool = stack.enter_context(ProcessPoolExecutor(
             n, mp_context=multiprocessing.get_context("fork"), initializer=_one_blas_thread))
+        queue = JobQueue(pool, n)
+        try:
+            yield queue
+        except BaseException:
+            queue.shutdown(wait=False, cancel_futures=True)
+            raise
+        queue.shutdown(wait=True)
 
 
 def submit_longest_first(executor: Executor, fn: Callable[..., T], jobs: Sequence[tuple[Any, ...]],
-                         cost: Sequence[float]) -> list[Future[T]]:
+                         cost: Sequence[float], *, when_idle: bool = False) -> list[Future[T]]:
     """``fn(*job)`` for every job, the costliest submitted first (so that no long job starts
     last and leaves the other cores idle); the futures in the order of ``jobs``.
 
@@ -95,9 +202,15 @@ def submit_longest_first(executor: Executor, fn: Callable[..., T], jobs: Sequenc
         Positional arguments of each call.
     cost : sequence of float
         Expected cost of each job (e.g. its planned duration in s), same length as ``jobs``.
+    when_idle : bool
+        Submit with :meth:`JobQueue.submit_when_idle` (where ``executor`` is a queue): the jobs
+        run only when no urgent job waits, and the cheapest first (a job that fills an idle
+        worker then holds it the shortest time from an urgent job submitted meanwhile).
     """
     if len(cost) != len(jobs):
         raise InvalidParameterError(f"cost: expected {len(jobs)} values (one per job), got {len(cost)}")
-    order = sorted(range(len(jobs)), key=lambda i: -float(cost[i]))
-    futures = {i: executor.submit(fn, *jobs[i]) for i in order}
+    idle = when_idle and isinstance(executor, JobQueue)
+    order = sorted(range(len(jobs)), key=lambda i: float(cost[i]) if idle else -float(cost[i]))
+    submit = executor.submit_when_idle if isinstance(executor, JobQueue) and idle else executor.submit
+    futures = {i: submit(fn, *jobs[i]) for i in order}
     return [futures[i] for i in range(len(jobs))]
