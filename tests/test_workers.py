@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -71,3 +72,66 @@ def test_model_choice_in_workers_equals_the_choice_in_one_process(rng):
     assert scores(spread) == scores(alone)
     assert spread.chosen == alone.chosen and spread.reason == alone.reason
     assert spread.model.parameters_ == alone.model.parameters_
+
+
+def _record(name: str, order: list[str], gate: threading.Event | None = None) -> str:
+    if gate is not None:
+        assert gate.wait(10.0)
+    order.append(name)
+    return name
+
+
+def test_job_queue_runs_urgent_jobs_before_the_jobs_that_wait_for_an_idle_worker():
+    # One slot, held by a job until the gate opens; meanwhile two jobs for an idle worker and then
+    # one urgent job are submitted: the urgent one runs next, then the others in submission order.
+    from concurrent.futures import ThreadPoolExecutor
+
+    from dhcvt.validation.workers import JobQueue
+
+    order: list[str] = []
+    gate = threading.Event()
+    with ThreadPoolExecutor(1) as threads:
+        queue = JobQueue(threads, 1)
+        first = queue.submit(_record, "first", order, gate)
+        idle = [queue.submit_when_idle(_record, name, order) for name in ("idle-a", "idle-b")]
+        urgent = queue.submit(_record, "urgent", order)
+        assert order == [] and not urgent.done()
+        gate.set()
+        assert [f.result(10.0) for f in (first, urgent, *idle)] == ["first", "urgent", "idle-a", "idle-b"]
+        queue.shutdown()
+    assert order == ["first", "urgent", "idle-a", "idle-b"]
+
+
+def _fail(message: str) -> None:
+    raise InvalidParameterError(message)
+
+
+def test_job_queue_passes_errors_on_and_refuses_jobs_after_shutdown():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from dhcvt.validation.workers import JobQueue
+
+    with ThreadPoolExecutor(2) as threads:
+        queue = JobQueue(threads, 2)
+        failed = queue.submit(_fail, "no such plan")
+        with pytest.raises(InvalidParameterError, match="no such plan"):
+            failed.result(10.0)
+        queue.shutdown()
+        with pytest.raises(RuntimeError, match="after shutdown"):
+            queue.submit(_fail, "late")
+
+
+def test_cheapest_first_for_an_idle_worker_longest_first_otherwise():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from dhcvt.validation.workers import JobQueue, submit_longest_first
+
+    for when_idle, expected in ((False, ["long", "mid", "short"]), (True, ["short", "mid", "long"])):
+        order: list[str] = []
+        with ThreadPoolExecutor(1) as threads:
+            queue = JobQueue(threads, 1)
+            jobs = [(name, order) for name in ("mid", "long", "short")]
+            futures = submit_longest_first(queue, _record, jobs, [2.0, 3.0, 1.0], when_idle=when_idle)
+            assert [f.result(10.0) for f in futures] == ["mid", "long", "short"]  # in the order of the jobs
+            queue.shutdown()
+        assert order == expected
