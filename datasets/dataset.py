@@ -38,6 +38,7 @@ import contextlib
 import copy
 import dataclasses
 import datetime as _dt
+import functools
 import hashlib
 import io
 import json
@@ -398,10 +399,10 @@ def new_meta(
 def software_provenance() -> dict[str, Any]:
     """Name, version, git commit and dirty flag of the running dhcvt code.
 
-    The git fields are ``None`` when the code is not in a git work tree or git is missing.
+    The git fields are ``None`` when the code is not in a git work tree or git is missing. They
+    are read once per process (two ``git`` child processes; the code a process runs is the code
+    it loaded), and a forked worker process inherits them.
     """
-    import subprocess
-
     version = None
     try:
         from importlib.metadata import version as _version
@@ -409,25 +410,33 @@ def software_provenance() -> dict[str, Any]:
         version = _version("dhcvt")
     except Exception:  # noqa: BLE001 - not installed: fall back to None
         version = None
-    root = Path(__file__).resolve().parent.parent
+    commit, dirty = _git_state(str(Path(__file__).resolve().parent.parent))
+    return {"name": "dhcvt", "version": version, "git_commit": commit, "git_dirty": dirty}
+
+
+@functools.cache
+def _git_state(root: str) -> tuple[str | None, bool | None]:
+    """(commit, dirty) of the git work tree at ``root``, or (None, None)."""
+    import subprocess
+
     commit: str | None = None
     dirty: bool | None = None
     try:
         res = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            ["git", "-C", root, "rev-parse", "HEAD"],
             capture_output=True, text=True, timeout=5, check=False,
         )
         if res.returncode == 0:
             commit = res.stdout.strip() or None
             res = subprocess.run(
-                ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                ["git", "-C", root, "status", "--porcelain", "--untracked-files=no"],
                 capture_output=True, text=True, timeout=5, check=False,
             )
             if res.returncode == 0:
                 dirty = bool(res.stdout.strip())
     except (OSError, subprocess.SubprocessError):
         commit, dirty = None, None
-    return {"name": "dhcvt", "version": version, "git_commit": commit, "git_dirty": dirty}
+    return commit, dirty
 
 
 def write_dataset(

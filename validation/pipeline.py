@@ -134,9 +134,9 @@ def _finish_identification(started: Sequence[tuple[Any, ...]], log: Callable[[st
 def warm_up_simulator(rig: str) -> None:
     """Load what every simulator run loads on its first block, once, in this process.
 
-    The modules of the run loop, the plans and the dataset writer, the compiled physics kernels
-    (from numba's cache) and the C control step (built or loaded from its cache), by running a
-    few periods of the control on a throw-away :class:`~dhcvt.acquisition.target.sim_target.SimTarget`
+    The modules of the run loop, the plans and the dataset writer, the git state that each
+    dataset's provenance records, the compiled physics kernels (from numba's cache) and the C
+    control step (built or loaded from its cache), by running a few periods of the control on a throw-away :class:`~dhcvt.acquisition.target.sim_target.SimTarget`
     (no file is written). Called before the worker processes fork, so that they inherit it
     instead of each loading its own copy (about a second of CPU each), as ``serve-sim`` does
     before its first session.
@@ -148,7 +148,9 @@ def warm_up_simulator(rig: str) -> None:
     from dhcvt.acquisition.target.blocks import setpoint_block
     from dhcvt.acquisition.target.documents import control_document
     from dhcvt.acquisition.target.sim_target import SimTarget
+    from dhcvt.datasets.dataset import software_provenance
 
+    software_provenance()  # the git state every dataset records, read once for all the workers
     params = load_rig_params(rig)
     target = SimTarget(params, seed=0)
     try:
