@@ -335,8 +335,11 @@ def test_wrapping_16_bit_counters_and_the_other_rig_give_the_same_step_in_both()
     assert flywheel.max() < 2**16 and np.sum(np.diff(flywheel) < -2**15) >= 10  # it wrapped, often
     counts = np.stack([out["flywheel_counts"], out["load_counts"], out["motor_counts"]], axis=1)
     ref = run_recorded(docs, sp, counts)
+    # 1e-9 relative, the software-in-the-loop requirement: the Python step's numpy functions may
+    # take the CPU's vector paths (AVX-512 on some machines), which differ from the C library's by
+    # an ulp or two, and the ratio loop carries such a difference on (seen: 2e-12 in one sample).
     for name in ("motor_torque_Nm", "drive_torque_Nm", "motor_angle_cmd_rad", "flywheel_velocity_est_rad_per_s",
                  "ratio_desired", "servo_torque_Nm", "load_angle_from_start_rad"):
-        np.testing.assert_allclose(out[name], ref[name], rtol=1e-12, atol=0.0, err_msg=name)
+        np.testing.assert_allclose(out[name], ref[name], rtol=1e-9, atol=0.0, err_msg=name)
     # the unwrapped flywheel angle the target used grows with the turns, not with the counter
     assert out["flywheel_velocity_est_rad_per_s"].max() > 30.0
