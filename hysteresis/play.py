@@ -301,14 +301,14 @@ def _gpi_commit(u, P, E, z):
         z[c] = _gplay(gl, gr, P[2, c], z[c])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _any_next_output(u, P, E, offset, z):
     if E.shape[0] == 0:
         return _next_output(u, P, offset, z)
     return _gpi_next_output(u, P, E, offset, z)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _any_commit(u, P, E, z):
     if E.shape[0] == 0:
         _commit(u, P, z)
@@ -317,7 +317,7 @@ def _any_commit(u, P, E, z):
 
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _illinois(target, P, E, offset, z, a, fa, b, fb, tol):
     """Illinois regula falsi on a bracket [a, b] with fa < 0 < fb (residuals f - target)."""
     side = 0
@@ -348,7 +348,7 @@ def _illinois(target, P, E, offset, z, a, fa, b, fb, tol):
     return b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _bracket_solve(target, P, E, offset, z, u_lo, u_hi, tol, slope_ref, flag):
     """Solve next_output(u) = target on [u_lo, u_hi] by bracketing.
 
