@@ -21,10 +21,11 @@ ignores any control input.
   arrays per call, since filterpy's per-call matrix work is far too slow at 1 kHz in Python.
   Using the steady-state gain from the first sample makes the start-up transient slower than the
   time-varying filter's, for a few filter time constants only.
-* :func:`smooth_velocity` — offline, filterpy ``KalmanFilter.batch_filter`` followed by the
-  Rauch-Tung-Striebel smoother ``rts_smoother`` (Rauch, Tung & Striebel, AIAA J. 3(8), 1965):
-  zero lag, lower error than finite differences or a Savitzky-Golay derivative on quantised
-  angles.
+* :func:`smooth_velocity` — offline, the time-varying Kalman filter followed by the
+  Rauch-Tung-Striebel smoother (Rauch, Tung & Striebel, AIAA J. 3(8), 1965), the arithmetic of
+  filterpy's ``KalmanFilter.batch_filter`` and ``rts_smoother`` compiled
+  (:mod:`dhcvt.ident.kalman_rts`; filterpy's Python loop costs about 80 µs a sample): zero lag,
+  lower error than finite differences or a Savitzky-Golay derivative on quantised angles.
 
 Examples
 --------
@@ -208,7 +209,7 @@ def smooth_velocity(
     jerk_psd_rad2_per_s5: float = SMOOTH_JERK_PSD_DEFAULT_RAD2_PER_S5,
     extra_noise_rad: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Offline angle, velocity and acceleration by Kalman filter + RTS smoother (filterpy).
+    """Offline angle, velocity and acceleration by Kalman filter + RTS smoother.
 
     Parameters
     ----------
@@ -237,7 +238,7 @@ def smooth_velocity(
     InvalidParameterError
         Shapes differ, NaN present, or time not strictly increasing.
     """
-    from filterpy.kalman import KalmanFilter
+    from dhcvt.ident.kalman_rts import kalman_rts_smooth
 
     t = np.asarray(t_s, dtype=float)
     z = np.asarray(angle_rad, dtype=float)
@@ -257,29 +258,11 @@ def smooth_velocity(
     q = _positive("jerk_psd_rad2_per_s5", jerk_psd_rad2_per_s5)
     r = _quantisation_variance_rad2(cpr) + float(extra_noise_rad) ** 2
 
-    kf = KalmanFilter(dim_x=3, dim_z=1)
-    kf.H = np.array([[1.0, 0.0, 0.0]])
-    kf.R = np.array([[r]])
-    # Start from the first two samples; generous uncertainty lets the smoother settle the ends.
+    # Start from the first samples; generous uncertainty lets the smoother settle the ends.
     v0 = (z[min(5, z.size - 1)] - z[0]) / (t[min(5, z.size - 1)] - t[0])
-    kf.x = np.array([z[0], v0, 0.0])
-    kf.P = np.diag([r, 1.0e2 + v0 * v0, 1.0e6])
-    # Step k predicts from sample k-1 to k; the first step has zero length.
+    x0 = np.array([z[0], v0, 0.0])
+    P0 = np.diag([r, 1.0e2 + v0 * v0, 1.0e6])
+    # Step k predicts from sample k-1 to k; the first step has zero length (an update only).
     steps = np.concatenate(([0.0], dt))
-    uniform = np.allclose(dt, dt[0], rtol=1e-9, atol=0.0)
-    if uniform:
-        F, Q = constant_acceleration_model(float(dt[0]), q)
-        F0, Q0 = np.eye(3), np.zeros((3, 3))
-        Fs = [F0] + [F] * (z.size - 1)
-        Qs = [Q0] + [Q] * (z.size - 1)
-    else:
-        Fs, Qs = [np.eye(3)], [np.zeros((3, 3))]
-        for h in steps[1:]:
-            F, Q = constant_acceleration_model(float(h), q)
-            Fs.append(F)
-            Qs.append(Q)
-    means, covs, _, _ = kf.batch_filter(z, Fs=Fs, Qs=Qs)
-    # rts_smoother uses Fs[k+1]/Qs[k+1] to go from k to k+1: the same indexing as batch_filter.
-    xs, _, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
-    xs = np.asarray(xs).reshape(z.size, 3)
+    xs = kalman_rts_smooth(z, steps, q, r, x0, P0)
     return xs[:, 0].copy(), xs[:, 1].copy(), xs[:, 2].copy()

@@ -70,6 +70,45 @@ def test_rts_handles_uneven_sampling(rng):
     assert float(np.sqrt(np.mean((w - w_true[keep])[inner] ** 2))) < 0.02
 
 
+def _filterpy_rts(t_s, angle, q, r):
+    """The smoother as filterpy runs it (batch_filter, then rts_smoother): the test's oracle."""
+    from filterpy.kalman import KalmanFilter
+
+    from dhcvt.ident.velocity import constant_acceleration_model
+
+    kf = KalmanFilter(dim_x=3, dim_z=1)
+    kf.H = np.array([[1.0, 0.0, 0.0]])
+    kf.R = np.array([[r]])
+    v0 = (angle[5] - angle[0]) / (t_s[5] - t_s[0])
+    kf.x = np.array([angle[0], v0, 0.0])
+    kf.P = np.diag([r, 1.0e2 + v0 * v0, 1.0e6])
+    Fs, Qs = [np.eye(3)], [np.zeros((3, 3))]
+    for h in np.diff(t_s):
+        F, Q = constant_acceleration_model(float(h), q)
+        Fs.append(F)
+        Qs.append(Q)
+    means, covs, _, _ = kf.batch_filter(angle, Fs=Fs, Qs=Qs)
+    xs, _, _, _ = kf.rts_smoother(means, covs, Fs=Fs, Qs=Qs)
+    return np.asarray(xs).reshape(angle.size, 3)
+
+
+@pytest.mark.parametrize("sampling", ["uniform 1 kHz", "irregular (a quarter of the samples dropped)"])
+def test_compiled_smoother_equals_filterpy(rng, sampling):
+    from dhcvt.ident.velocity import SMOOTH_JERK_PSD_DEFAULT_RAD2_PER_S5 as Q_J
+
+    t_s, angle, _ = _trajectory(rng)
+    t_s, angle = t_s[:1500], angle[:1500]
+    if sampling.startswith("irregular"):
+        keep = np.sort(rng.choice(t_s.size, size=t_s.size * 3 // 4, replace=False))
+        t_s, angle = t_s[keep], angle[keep]
+    r = (2 * np.pi / CPR) ** 2 / 12
+    ref = _filterpy_rts(t_s, angle, Q_J, r)
+    got = np.stack(smooth_velocity(t_s, angle, CPR), axis=1)
+    for col, name in enumerate(("angle", "velocity", "acceleration")):
+        scale = float(np.max(np.abs(ref[:, col])))
+        np.testing.assert_allclose(got[:, col], ref[:, col], rtol=0, atol=1e-9 * scale, err_msg=name)
+
+
 def test_online_estimator_tracks_with_bounded_error(rng):
     t_s, angle, w_true = _trajectory(rng)
     est = OnlineVelocityEstimator(DT_S, CPR)
