@@ -13,7 +13,8 @@ Measured in the same run, best of ``--repeat``:
    the simulator's compiled loop, which calls the compiled C control step every period and runs
    the physics under its torques (software in the loop, ``acquisition.target.cstep``);
 5. the same plan with the Python reference step (the definition, what runs without a compiler);
-6. the same as 4 through the run loop into a crash-safe dataset (CSV writer, host interlocks);
+6. the same as 4 through the run loop into a crash-safe dataset (CSV writer, host interlocks),
+   the time of ``run_plan`` (each run a new dataset directory; they are deleted after the timing);
 7. physics alone on the CPA's own regime: the torques run 4 applied, replayed open loop in one
    kernel call from the same initial state (what 4 costs beyond its physics is the control step,
    the observation and the host's block work);
@@ -192,10 +193,11 @@ def main(argv: list[str] | None = None) -> None:
     cpa_samples = np.concatenate([sa for _, sa in pairs])
     cpa_counts = np.stack([cpa_samples[k] for k in ("flywheel_counts", "load_counts", "motor_counts")], axis=1)
     replay = CStep(recorder._cstep.layout)
+    replay_out = np.zeros(cpa_setpoints.shape[0], dtype=cpa_samples.dtype)
 
     def control_of_cpa():
         replay.reset()
-        replay.run_recorded(cpa_setpoints, cpa_counts)
+        replay.run_recorded(cpa_setpoints, cpa_counts, replay_out)
 
     t_ctl_cpa = best_of(args.repeat, control_of_cpa)
     t_cpa = best_of(args.repeat, cpa(new_rig))
@@ -209,12 +211,16 @@ def main(argv: list[str] | None = None) -> None:
 
     from dhcvt.acquisition.run_loop import run_plan
 
-    def cpa_dataset():
-        with tempfile.TemporaryDirectory() as tmp:
-            plan = make_plan("cpa", motion_time_s=max(1.0, cpa_seconds - 10.0))
-            run_plan(new_rig(), plan, Path(tmp) / "cpa", progress=False, max_duration_s=cpa_seconds)
+    # each run writes a new dataset; the datasets are deleted after the timing (removing a directory
+    # is not part of writing it)
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = iter(range(args.repeat))
 
-    t_cpa_ds = best_of(args.repeat, cpa_dataset)
+        def cpa_dataset():
+            plan = make_plan("cpa", motion_time_s=max(1.0, cpa_seconds - 10.0))
+            run_plan(new_rig(), plan, Path(tmp) / f"cpa-{next(runs)}", progress=False, max_duration_s=cpa_seconds)
+
+        t_cpa_ds = best_of(args.repeat, cpa_dataset)
     rows.append(("CPA via run_plan into a dataset (target path)", t_cpa_ds))
     rows.append(("physics alone on the CPA's torques (one call)", t_phys_cpa))
     rows.append(("C control step alone on the CPA's counts", t_ctl_cpa))

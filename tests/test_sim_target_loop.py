@@ -54,10 +54,24 @@ def test_compiled_loop_rows_equal_the_c_steps_own_replay_of_their_counts():
     samples = np.concatenate([sa for _, sa in pairs])
     assert samples.shape[0] == 3000 and np.array_equal(samples["period"], np.arange(3000))
     counts = np.stack([samples[k] for k in ("flywheel_counts", "load_counts", "motor_counts")], axis=1)
-    replay = cstep.CStep(target._cstep.layout).run_recorded(setpoints, counts)
+    step = cstep.CStep(target._cstep.layout)
+    replay = step.run_recorded(setpoints, counts)
+    # a block to write into: the step's fields start as junk (it must write every one of them), the
+    # truth channels as the loop's (they must stay)
+    into = samples.copy()
+    for name in samples.dtype.names:
+        if not name.startswith("truth_"):
+            into[name] = -7
+    step.reset()
+    assert step.run_recorded(setpoints, counts, into) is into
     for name in samples.dtype.names:
         if not name.startswith("truth_"):
             assert np.array_equal(replay[name], samples[name]), name
+        else:
+            assert np.isnan(replay[name]).all(), name
+        assert np.array_equal(into[name], samples[name]), name
+    with pytest.raises(cstep.BlockError, match="out must be"):
+        step.run_recorded(setpoints, counts, into[:-1])
 
 
 @needs_c

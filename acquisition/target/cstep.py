@@ -152,16 +152,22 @@ class CStep:
     def enter_safe_state(self, fault_code: int) -> None:
         self._lib.dhcvt_target_enter_safe_state(self._state.ctypes.data, int(fault_code))
 
-    def run_recorded(self, setpoints: np.ndarray, counts: np.ndarray) -> np.ndarray:
-        """The step over recorded set-points and raw counters (n, 3): a sample block (truth NaN)."""
+    def run_recorded(self, setpoints: np.ndarray, counts: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """The step over recorded set-points and raw counters (n, 3): a sample block (truth NaN).
+
+        ``out``: a sample block of n rows to write into (its truth channels left as they are).
+        """
         sp = np.ascontiguousarray(setpoints, dtype=SETPOINT_DTYPE)
         c = np.ascontiguousarray(counts, dtype=np.int64)
         if c.shape != (sp.shape[0], 3):
             raise BlockError(f"run_recorded: counts must have shape ({sp.shape[0]}, 3), got {c.shape}")
-        out = np.zeros(sp.shape[0], dtype=SAMPLE_DTYPE)
-        for name in SAMPLE_DTYPE.names or ():
-            if name.startswith("truth_"):
-                out[name] = np.nan
+        if out is None:
+            out = np.zeros(sp.shape[0], dtype=SAMPLE_DTYPE)
+            for name in SAMPLE_DTYPE.names or ():
+                if name.startswith("truth_"):
+                    out[name] = np.nan
+        elif out.dtype != SAMPLE_DTYPE or out.shape != (sp.shape[0],) or not out.flags.c_contiguous:
+            raise BlockError(f"run_recorded: out must be a C-contiguous SAMPLE_DTYPE block of {sp.shape[0]} rows")
         self._lib.dhcvt_run_recorded(self._state.ctypes.data, self._config.ctypes.data, sp.ctypes.data,
                                      c.ctypes.data, sp.shape[0], out.ctypes.data)
         return out
