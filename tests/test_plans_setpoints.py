@@ -33,6 +33,57 @@ def test_vectorised_schedule_profile_and_smoothstep_equal_their_scalar_definitio
     assert smoothstep_array(x).tolist() == [smoothstep(v) for v in x.tolist()]
 
 
+def _profile_by_numpy(profile: StrokeProfile, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The profile by whole-array numpy operations (how the set-points were computed before the
+    compiled pass): the bytes the compiled pass must give, signed zeros included."""
+    import math
+
+    with np.errstate(invalid="ignore"):  # an infinite time: NaN
+        k = np.floor_divide(t, profile.period_s)
+    tau = t - k * profile.period_s - profile.dwell_s
+    resting = t <= 0.0
+    k = np.where(resting, 0.0, k)
+    if profile.n_strokes is not None:
+        beyond = k >= profile.n_strokes
+        k = np.where(beyond, float(profile.n_strokes), k)
+        resting = resting | beyond
+    tau = np.where(resting, -1.0, tau)
+    h, tm = profile.stroke_rad, profile.stroke_time_s
+    even = np.fmod(k, 2.0) == 0.0
+    start, direction = np.where(even, 0.0, h), np.where(even, 1.0, -1.0)
+    a = profile.max_acceleration_rad_per_s2 * math.copysign(1.0, h) if h != 0 else 0.0
+    r = tm - tau
+    first = tau < 0.5 * tm
+    s = np.where(first, 0.5 * a * tau * tau, h - 0.5 * a * r * r)
+    v = np.where(first, a * tau, a * r)
+    acc = np.where(first, a, -a)
+    dwelling = tau < 0.0
+    s, v, acc = (np.where(dwelling, 0.0, x) for x in (s, v, acc))
+    return start + direction * s, direction * v, direction * acc
+
+
+def test_profile_of_an_array_is_bit_for_bit_the_elementwise_numpy_form(rng):
+    """The compiled pass over an array of times writes the bytes whole-array numpy writes: the
+    CPA's own times (1 kHz from the motion start), stroke and half-stroke boundaries, random
+    times, negative ones, and times that are not finite (NaN out, not an error)."""
+    profiles = [StrokeProfile(), StrokeProfile(stroke_rad=-3.0, stroke_time_s=1.5, dwell_s=0.4, n_strokes=5),
+                StrokeProfile(stroke_rad=2.5, stroke_time_s=0.7, dwell_s=0.0), StrokeProfile(stroke_rad=0.0),
+                StrokeProfile(n_strokes=0)]
+    for profile in profiles:
+        edges = np.arange(0, 30) * profile.period_s
+        t = np.concatenate([np.arange(-2000, 60000) * 1e-3, rng.uniform(-5.0, 80.0, 5000), edges,
+                            edges + profile.dwell_s + 0.5 * profile.stroke_time_s, np.nextafter(edges, -1.0),
+                            [np.nan, np.inf, -np.inf, -0.0, 0.0, 5e-324]])
+        got = profile.sample_array(t)
+        want = _profile_by_numpy(profile, t)
+        assert np.signbit(want[1][want[1] == 0.0]).any() or profile.stroke_rad == 0.0 or profile.n_strokes == 0
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == np.float64 and g.shape == t.shape
+            assert g.tobytes() == w.tobytes()
+        assert [np.shape(x) for x in profile.sample_array(np.float64(1.25))] == [(), (), ()]
+        assert np.isnan(profile.sample_array(np.array([np.nan]))[0]).all()
+
+
 def _cpa_row_by_table(plan, t: float) -> tuple:
     """One CPA set-point row from table 5.1 read period by period (the scalar definition)."""
     from dhcvt.acquisition.plans.base import smoothstep

@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from dhcvt.hysteresis.errors import InvalidParameterError
 
@@ -110,33 +111,20 @@ class StrokeProfile:
         return start + direction * s, direction * v, direction * acc
 
     def sample_array(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`sample` for an array of times (same formulas, elementwise)."""
+        """:meth:`sample` for an array of times (same formulas, elementwise, in one compiled pass).
+
+        The values equal :meth:`sample`'s; the velocity and acceleration of a dwell after a stroke
+        back are ``-0.0`` (the direction times zero), as a product of arrays gives them.
+        """
         t = np.asarray(t_s, dtype=float)
-        k = np.floor_divide(t, self.period_s)
-        tau = t - k * self.period_s - self.dwell_s
-        resting = t <= 0.0
-        k = np.where(resting, 0.0, k)
-        if self.n_strokes is not None:
-            beyond = k >= self.n_strokes
-            k = np.where(beyond, float(self.n_strokes), k)
-            resting = resting | beyond
-        tau = np.where(resting, -1.0, tau)
-        h, tm = self.stroke_rad, self.stroke_time_s
-        even = np.fmod(k, 2.0) == 0.0  # k is a whole number: fmod's zeros are k % 2's (and cheaper)
-        start = np.where(even, 0.0, h)
-        direction = np.where(even, 1.0, -1.0)
+        h = float(self.stroke_rad)
         a = self.max_acceleration_rad_per_s2 * math.copysign(1.0, h) if h != 0 else 0.0
-        half = 0.5 * tm
-        r = tm - tau
-        first = tau < half
-        s = np.where(first, 0.5 * a * tau * tau, h - 0.5 * a * r * r)
-        v = np.where(first, a * tau, a * r)
-        acc = np.where(first, a, -a)
-        dwelling = tau < 0.0
-        s = np.where(dwelling, 0.0, s)
-        v = np.where(dwelling, 0.0, v)
-        acc = np.where(dwelling, 0.0, acc)
-        return start + direction * s, direction * v, direction * acc
+        position, velocity, acceleration = np.empty(t.shape), np.empty(t.shape), np.empty(t.shape)
+        n_strokes = -1 if self.n_strokes is None else int(self.n_strokes)
+        _sample_strokes(np.ascontiguousarray(t.reshape(-1)), float(self.period_s), float(self.dwell_s), n_strokes,
+                        h, float(self.stroke_time_s), a, position.reshape(-1), velocity.reshape(-1),
+                        acceleration.reshape(-1))
+        return position, velocity, acceleration
 
     def sample(self, t_s: float) -> tuple[float, float, float]:
         """(position rad, velocity rad/s, acceleration rad/s²) at t_s in one evaluation."""
@@ -160,3 +148,46 @@ class StrokeProfile:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> StrokeProfile:
         return cls(**d)
+
+
+@njit(cache=True)
+def _sample_strokes(t_s, period_s, dwell_s, n_strokes, h, tm, a, position, velocity, acceleration):  # pragma: no cover - compiled
+    """:meth:`StrokeProfile.sample` of each time (``n_strokes`` < 0: repeated forever), in place.
+
+    The operations of :meth:`StrokeProfile._sample` in its order, with the stroke index kept as a
+    float (``//`` of floats is Python's floor division, as numpy's ``floor_divide``), so a time
+    that is not finite gives NaN instead of an error; no fast-math, so every value is the same
+    IEEE double the scalar form gives.
+    """
+    half = 0.5 * tm
+    for i in range(t_s.shape[0]):
+        t = t_s[i]
+        k = t // period_s
+        tau = t - k * period_s - dwell_s
+        resting = t <= 0.0
+        if resting:
+            k = 0.0
+        if n_strokes >= 0 and k >= n_strokes:
+            k = float(n_strokes)
+            resting = True
+        if resting:
+            tau = -1.0
+        even = np.fmod(k, 2.0) == 0.0
+        start = 0.0 if even else h
+        direction = 1.0 if even else -1.0
+        if tau < 0.0:  # dwelling
+            s = 0.0
+            v = 0.0
+            acc = 0.0
+        elif tau < half:
+            s = 0.5 * a * tau * tau
+            v = a * tau
+            acc = a
+        else:
+            r = tm - tau
+            s = h - 0.5 * a * r * r
+            v = a * r
+            acc = -a
+        position[i] = start + direction * s
+        velocity[i] = direction * v
+        acceleration[i] = direction * acc
