@@ -20,16 +20,26 @@ Measured in the same run, best of ``--repeat``:
    the observation and the host's block work);
 8. the compiled control step alone on the CPA's own set-points and encoder counts, replayed in
    one C call (``CStep.run_recorded``): with 7, what 4 costs beyond the physics and the control
-   step is the observation, the loop and the host's block work.
+   step is the observation, the loop and the host's block work;
+9. the same as 6 with no truth channels logged (``truth_channels=()``: 16 columns instead of 36,
+   the columns a real rig logs): what the dataset costs per column;
+10. the dataset's own work on the CPA's rows, each alone: the compiled CSV formatter on the rows
+    of 6 in its blocks of 1000 (all 36 columns), and the SHA-256 of those bytes (the writer hashes
+    what it writes).
 
-It prints each real-time factor and the ratios between them, so the numbers can be compared
-across machines (absolute times drift on a shared machine).
+It prints each real-time factor by wall and by CPU time (the process's, every thread counted),
+the ratios between them, so the numbers can be compared across machines (absolute times drift on
+a shared machine), the machine's load (1-minute load average against its cores, before and after)
+and the requirement's two figures: CPA with the control in process at 1000x real time or more in
+memory and 300x or more into a dataset.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import math
+import os
 import time
 
 import numpy as np
@@ -53,6 +63,16 @@ def best_of(repeat: int, fn) -> tuple[float, float]:
         best_wall = min(best_wall, time.perf_counter() - t0)
         best_cpu = min(best_cpu, time.process_time() - c0)
     return best_wall, best_cpu
+
+
+def machine_load() -> str:
+    """The 1-minute load average against the cores (a load above the cores: processes wait for one)."""
+    cores = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except OSError:  # not on this platform
+        return f"{cores} cores, load average not available"
+    return f"{cores} cores, load average {load:.2f} (1 min; {load / cores:.0%} of the cores)"
 
 
 def command_profile(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -118,6 +138,9 @@ def main(argv: list[str] | None = None) -> None:
     physics_rate = params.physics_steps_per_control / params.control_period_s
     print(f"rig {params.name}: {args.seconds:g} s simulated, physics {physics_rate:.0f} Hz, control "
           f"{1 / params.control_period_s:.0f} Hz, best of {args.repeat}")
+    load_before = machine_load()
+    print(f"machine: {load_before}")
+    bench_wall, bench_cpu = time.perf_counter(), time.process_time()
 
     # compile / load the kernel cache outside the timings
     warm = SimRig(params, encoder_noise=False)
@@ -221,7 +244,30 @@ def main(argv: list[str] | None = None) -> None:
             run_plan(new_rig(), plan, Path(tmp) / f"cpa-{next(runs)}", progress=False, max_duration_s=cpa_seconds)
 
         t_cpa_ds = best_of(args.repeat, cpa_dataset)
+
+        def cpa_dataset_no_truth():
+            plan = make_plan("cpa", motion_time_s=max(1.0, cpa_seconds - 10.0))
+            run_plan(new_rig(), plan, Path(tmp) / f"cpa-16-{next(runs)}", progress=False, max_duration_s=cpa_seconds,
+                     truth_channels=())
+
+        runs = iter(range(args.repeat))
+        t_cpa_ds16 = best_of(args.repeat, cpa_dataset_no_truth)
+        data_csv = (Path(tmp) / "cpa-0" / "data.csv").read_bytes()
+
+    # 10. the dataset's own work alone: the compiled formatter on the CPA's rows (blocks of 1000, the
+    # run loop's), and SHA-256 of the bytes written
+    from dhcvt.datasets import csv_format
+
+    table = np.column_stack([frame[c].to_numpy(dtype=float) for c in frame.columns])
+    kinds = csv_format.cell_kinds(tuple(frame.columns))
+    csv_format.format_block(table[:10], kinds)  # load the formatter outside the timing
+    t_format = best_of(args.repeat, lambda: [csv_format.format_block(table[i:i + 1000], kinds)
+                                             for i in range(0, table.shape[0], 1000)])
+    t_hash = best_of(args.repeat, lambda: hashlib.sha256(data_csv).digest())
     rows.append(("CPA via run_plan into a dataset (target path)", t_cpa_ds))
+    rows.append(("  the same, no truth channels (16 columns)", t_cpa_ds16))
+    rows.append(("  compiled CSV formatter alone on its 36 columns", t_format))
+    rows.append(("  SHA-256 alone of its data.csv", t_hash))
     rows.append(("physics alone on the CPA's torques (one call)", t_phys_cpa))
     rows.append(("C control step alone on the CPA's counts", t_ctl_cpa))
 
@@ -240,8 +286,21 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  CPA target path / physics alone (cpu):             {t_cpa[1] / c_phys:6.2f}")
     print(f"  CPA in memory / physics on its own torques (cpu):  {t_cpa[1] / t_phys_cpa[1]:6.2f}")
     outside = t_cpa[1] - t_phys_cpa[1] - t_ctl_cpa[1]
+    periods = cpa_motor_Nm.shape[0]
     print(f"  CPA in memory beyond physics and control step (cpu): {outside * 1e3:6.1f} ms "
-          f"(control step {t_ctl_cpa[1] / cpa_motor_Nm.shape[0] * 1e9:.0f} ns a period)")
+          f"(control step {t_ctl_cpa[1] / periods * 1e9:.0f} ns a period)")
+    per_period = {label: (t[1] - t_cpa[1]) / periods * 1e6 for label, t in
+                  (("36 columns", t_cpa_ds), ("16 columns", t_cpa_ds16))}
+    print(f"  into a dataset beyond in memory (cpu): {per_period['36 columns']:.2f} us a period at 36 columns "
+          f"({len(data_csv) / periods:.0f} bytes a row), {per_period['16 columns']:.2f} at 16; of it the "
+          f"formatter {t_format[1] / periods * 1e6:.2f} and SHA-256 {t_hash[1] / periods * 1e6:.2f} at 36")
+    print(f"machine: {machine_load()} after; this bench used {(time.process_time() - bench_cpu) / (time.perf_counter() - bench_wall):.0%} "
+          "of a core on average (wall time counts the waits for a core, CPU time does not)")
+    print("requirement: CPA with the control in process >= 1000x real time in memory, >= 300x into a dataset")
+    for label, (wall, cpu), need in (("in memory", t_cpa, 1000.0), ("into a dataset", t_cpa_ds, 300.0)):
+        rtf_wall, rtf_cpu = args.seconds / wall, args.seconds / cpu
+        print(f"  {label:<15s} {rtf_wall:7.1f}x (wall) {'meets' if rtf_wall >= need else 'misses'} it, "
+              f"{rtf_cpu:7.1f}x (cpu) {'meets' if rtf_cpu >= need else 'misses'} it")
 
 if __name__ == "__main__":
     main()
