@@ -156,8 +156,9 @@ def _sample_strokes(t_s, period_s, dwell_s, n_strokes, h, tm, a, position, veloc
 
     The operations of :meth:`StrokeProfile._sample` in its order, with the stroke index kept as a
     float (``//`` of floats is Python's floor division, as numpy's ``floor_divide``), so a time
-    that is not finite gives NaN instead of an error; no fast-math, so every value is the same
-    IEEE double the scalar form gives.
+    that is not finite gives NaN instead of an error; no fast-math, so every value is the IEEE
+    double the scalar form gives (a zero velocity or acceleration times the direction: ``-0.0``
+    after a stroke back, where the scalar form returns ``0.0``).
     """
     half = 0.5 * tm
     for i in range(t_s.shape[0]):
