@@ -3,6 +3,10 @@
 One ``sphinx-build -W --keep-going -b html`` into a temporary directory (the tutorials on their
 short settings), then checks on what it wrote: every public name of the four libraries has its
 page, each tutorial's page holds its figures, and the CLI reference lists every command.
+
+The test command of README.md builds the manual as a step of its own before the tests (so that
+its time shows apart from theirs) and names the output in ``DHCVT_DOCS_BUILT``; the checks then
+read that build instead of building again. The step stops the command if the build warns.
 """
 
 from __future__ import annotations
@@ -30,6 +34,13 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    prebuilt = os.environ.get("DHCVT_DOCS_BUILT")
+    if prebuilt:
+        out = Path(prebuilt).resolve()
+        assert (out / "index.html").is_file(), (
+            f"DHCVT_DOCS_BUILT={prebuilt}: no index.html there; expected the output directory of "
+            "sphinx-build -W --keep-going -b html docs DIR (unset it to build here)")
+        return out
     out = tmp_path_factory.mktemp("html")
     env = dict(os.environ, DHCVT_DOCS_QUICK="1", DHCVT_DOCS_RERUN="1", MPLBACKEND="Agg")
     env.pop("DHCVT_DOCS_FULL", None)
