@@ -20,6 +20,8 @@ saturates far beyond the inputs used) around a curved static part: nearly a stat
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -67,3 +69,54 @@ def cycles(amplitude: float, n_cycles: int = 2, n_per_cycle: int = 200, centre: 
     """From rest at ``centre``: ``n_cycles`` sine cycles of ``amplitude`` about it."""
     t = np.linspace(0.0, n_cycles, n_cycles * n_per_cycle + 1)
     return centre + amplitude * np.sin(2.0 * np.pi * t)
+
+
+def _play(u: np.ndarray, r: float) -> np.ndarray:
+    """Play (backlash) of half-width ``r``, starting centred on the first input."""
+    z = float(u[0])
+    out = np.empty_like(u)
+    for i, v in enumerate(u.tolist()):
+        z = max(v - r, min(v + r, z))
+        out[i] = z
+    return out
+
+
+def iwan(u: np.ndarray, *, linear: float = 0.25, yield_scale: float = 0.35, n_elements: int = 200,
+         exp_share: float = 0.0) -> np.ndarray:
+    """Iwan's distributed-element law: a spring in parallel with Jenkins elements (spring and
+    Coulomb slider) whose yield displacements r are spread by the density
+    :math:`\\varphi(r) = e^{-r/\\rho}/\\rho`, plus ``exp_share`` of a static exponential part:
+    :math:`y = k u + \\int_0^\\infty \\varphi(r)\\, P_r[u]\\, dr + c\\,(e^u - 1)` (Iwan,
+    "A distributed-element model for hysteresis and its steady-state dynamic response",
+    J. Appl. Mech. 33, 1966; obeys the Masing rules when c = 0). The integral is taken by
+    the midpoint rule on ``n_elements`` equal-probability yield displacements."""
+    u = np.asarray(u, dtype=float)
+    p = (np.arange(n_elements) + 0.5) / n_elements
+    r = -yield_scale * np.log1p(-p)  # quantiles of the exponential density
+    y = linear * u + exp_share * np.expm1(u)
+    for rj in r.tolist():
+        y = y + _play(u, rj) / n_elements
+    return y
+
+
+def duhem_backlash(u: np.ndarray, *, gap: float = 0.05, alpha: float = 4.0, slope: float = 0.6, g: float = 0.25,
+                   exp_share: float = 0.3, substeps: int = 20) -> np.ndarray:
+    """A backlash of half-gap ``gap`` (b = P_gap[u]) driving the Coleman-Hodgdon (Duhem) law
+    :math:`dy = \\alpha\\,|db|\\,(f(b) - y) + g\\, db` with the asymmetric anhysteretic curve
+    :math:`f(b) = s\\,b + c\\,(e^b - 1)` (Coleman & Hodgdon, "A constitutive relation for
+    rate-independent hysteresis in ferromagnetically soft materials", Int. J. Eng. Sci. 24,
+    1986); integrated with ``substeps`` Euler steps per sample, from y = f(b) at the first input."""
+    u = np.asarray(u, dtype=float)
+    b = _play(u, gap)
+    y = np.empty_like(u)
+    prev = float(b[0])
+    v = slope * prev + exp_share * math.expm1(prev)
+    for i, bi in enumerate(b.tolist()):
+        db = (bi - prev) / substeps
+        x = prev
+        for _ in range(substeps):
+            x += db
+            v += alpha * abs(db) * (slope * x + exp_share * math.expm1(x) - v) + g * db
+        prev = bi
+        y[i] = v
+    return y
