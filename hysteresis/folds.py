@@ -13,6 +13,11 @@ other amplitudes, minor loops. The folds say what is held out:
   through the model (it moves the state) but its outputs are not fitted;
 * **blocks of samples** (a single record with few reversals, e.g. a 20–30 step staircase of
   one settled point per step): contiguous blocks of steps, held out the same way;
+* **blocks between reversals in every experiment** (two or more experiments, none of which
+  the others predict without extrapolating, :func:`experiment_blocks`): the branches of each
+  experiment grouped into :data:`DEFAULT_N_JOINT_BLOCKS` blocks, block *i* of every experiment
+  held out together (one fit on all experiments without them), so that a model fitted on loops
+  of every amplitude is scored on parts of each;
 * **tail** (on request): the last part of the record, as a single fold.
 
 Reversals are turning points of the input that it leaves by more than a small fraction of its
@@ -30,12 +35,14 @@ import numpy as np
 from .errors import InvalidParameterError
 from .experiments import experiment_bounds
 
-__all__ = ["Fold", "reversal_indices", "record_folds"]
+__all__ = ["Fold", "reversal_indices", "record_folds", "experiment_blocks"]
 
 #: Fraction of the input span the input must retreat from an extreme to make it a reversal.
 REVERSAL_TOLERANCE = 0.01
 #: Blocks of a single record (cross-validation over blocks).
 DEFAULT_N_BLOCKS = 5
+#: Blocks of every experiment held out together (:func:`experiment_blocks`).
+DEFAULT_N_JOINT_BLOCKS = 3
 #: Fewest fitted samples a fold must leave.
 MIN_FIT_SAMPLES = 10
 
@@ -56,6 +63,9 @@ class Fold:
         run the whole input with the held-out samples left out of the fit.
     experiment : int
         Index of the experiment the fold lies in.
+    group : int
+        Folds of one group >= 0 are held out together (one fit without all of them, blocks of
+        every experiment); -1: held out alone.
     """
 
     label: str
@@ -63,10 +73,14 @@ class Fold:
     stop: int
     kind: str
     experiment: int = 0
+    group: int = -1
 
     def to_dict(self) -> dict[str, Any]:
-        return {"label": self.label, "kind": self.kind, "first_sample": self.start, "stop_sample": self.stop,
-                "n_samples": self.stop - self.start}
+        out: dict[str, Any] = {"label": self.label, "kind": self.kind, "first_sample": self.start,
+                               "stop_sample": self.stop, "n_samples": self.stop - self.start}
+        if self.group >= 0:
+            out["held_out_with_group"] = self.group
+        return out
 
 
 def reversal_indices(u: np.ndarray, tolerance: float = REVERSAL_TOLERANCE) -> np.ndarray:
@@ -180,3 +194,38 @@ def record_folds(
         how = f"blocks of samples ({k_blocks} equal blocks; the reversal blocks left fewer than {MIN_FIT_SAMPLES} to fit)"
     folds = tuple(Fold(f"block {i + 1} of {len(blocks)} (samples {s}-{t - 1})", s, t, "block") for i, (s, t) in enumerate(blocks))
     return folds, f"{labels[0]}: {how}, each held out once"
+
+
+def experiment_blocks(
+    u: np.ndarray, record_starts: Sequence[int], *, names: Sequence[str] | None = None,
+    n_blocks: int = DEFAULT_N_JOINT_BLOCKS,
+) -> tuple[tuple[Fold, ...], str]:
+    """Blocks between reversals in every experiment, block *i* of all experiments in group *i*
+    (held out together), and a sentence saying how they were made (module docstring).
+
+    Parameters
+    ----------
+    u : ndarray, shape (n_samples,)
+        The input of all experiments, one after the other.
+    record_starts : sequence of int
+        Sample indices where experiments 2, 3, ... begin.
+    names : sequence of str, optional
+        One name per experiment.
+    n_blocks : int
+        Blocks per experiment (>= 2); an experiment too short for them gets blocks of samples.
+    """
+    u = np.asarray(u, dtype=float)
+    bounds = experiment_bounds(int(u.size), sorted(int(i) for i in record_starts))
+    labels = list(names) if names is not None else [f"experiment {k + 1}" for k in range(len(bounds))]
+    if len(labels) != len(bounds):
+        raise InvalidParameterError(f"names: expected {len(bounds)} experiment names, got {len(labels)}")
+    if int(n_blocks) != n_blocks or n_blocks < 2:
+        raise InvalidParameterError(f"n_blocks: expected an integer >= 2, got {n_blocks!r}")
+    folds = []
+    for k, (a, e) in enumerate(bounds):
+        blocks, _ = _blocks(u, a, e, min(int(n_blocks), max((e - a) // 2, 1)))
+        for i, (s, t) in enumerate(blocks):
+            folds.append(Fold(f"{labels[k]}: block {i + 1} of {len(blocks)} (samples {s}-{t - 1})", s, t, "block", k, i))
+    how = (f"blocks between reversals, {int(n_blocks)} in every experiment, block i of every experiment held out "
+           "together")
+    return tuple(folds), how

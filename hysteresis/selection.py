@@ -8,9 +8,19 @@ short staircase. Scores are the RMS error *and* the maximum error over all held-
 worst case is where an experiment fails; report §6.2), each also as a fraction of the output
 span of the experiment it belongs to (so loops of different amplitude count alike).
 
-A held-out experiment whose input leaves the range of the experiments fitted (by more than
-:data:`EXTRAPOLATION_TOLERANCE` of that range) asks the model to extrapolate, which no family
-here does; such folds are scored and shown but do not decide, unless every fold extrapolates.
+A held-out experiment decides the choice only when it lies between the experiments fitted:
+its input stays inside their range (within :data:`EXTRAPOLATION_TOLERANCE` of it; no family
+here extrapolates) and its input span is at least the smallest span fitted divided by
+:data:`AMPLITUDE_FACTOR` (a loop much smaller than every loop fitted is an amplitude the fit has
+not seen: a law that does not obey the Masing rules changes its loop shape with the
+amplitude, which a model fitted on one amplitude cannot know). Other experiments are scored and
+shown but do not decide. When none decides (two experiments at two amplitudes: one
+extrapolates in range, the other in amplitude), the choice is made on blocks between reversals
+of every experiment held out together (:func:`hysteresis.folds.experiment_blocks`): the model
+used is fitted on loops of every amplitude, and a family that cannot fit them all at once, or
+overfits them, shows it on the blocks. On the laws of the tests this ranks first the family that
+predicts the amplitudes between those fitted best, where leaving the larger experiment out
+alone (fitted on the largest, predicting the smallest) did not.
 
 The reference is the candidate whose worse relative standing,
 :math:`\\max(\\mathrm{RMS}_i/\\min \\mathrm{RMS},\\ \\max_i/\\min \\max)` (errors as % of span), is
@@ -21,30 +31,49 @@ needs first-order reversal curves, i.e. input reversals at most levels of its gr
 half of its levels the KP family is reported as undetermined. A candidate with more free
 parameters than the samples a fold fits (a short staircase) is reported so, and not fitted.
 
-What each family can and cannot predict, measured with the laws of the tests (fitted
-on the smallest and the largest of five loop amplitudes, the three between predicted; worst
-RMS / max error of the three, % of each loop's span; default candidates with 8 and 16
-operators):
+What each family can and cannot predict, measured with the laws of the tests (fitted on the
+smallest and the largest of five loop amplitudes, 0.3 to 1.3, the three between predicted;
+worst RMS / max error of the three, % of each loop's span; candidates with 8 and 16 operators,
+* the choice):
 
-* a Bouc-Wen law read from its output back to its input (wide loops, slope low after a
-  reversal and growing, not Masing): classical PI 4.8 / 8.4, modified PI 7.8 / 17,
-  generalized PI 2.8 / 5.6, KP Preisach (16 levels, undetermined: it is shown, not ranked)
-  3.7 / 8.9; with an asymmetric exponential part: PI 6.4 / 11, modified PI 4.4 / 9.5,
-  generalized PI 2.3 / 4.6 (the choice), KP 1.3 / 3.1. None reaches 2 % / 4 % on these
-  wide non-Masing loops; the choice, made on the one fold that does not extrapolate (fitted
-  on the largest loop, predicting the smallest), is within 30 % of the best on the asymmetric
-  law but not on the symmetric one (it takes the PI);
-* a Bouc-Wen law read forwards has a stop-like branch (slope high after a reversal, then
-  falling), which plays with non-negative weights cannot make: the PI families fit it with
-  zero play weights, a static curve, and win only where its loops are thin;
-* classical PI: one odd-symmetric loop shape (the Masing rule); every weight follows from
-  the branch after one reversal, so loops of other amplitudes follow only for a Masing law;
-* modified PI: asymmetric loops and offsets; with several density knots it needs reversals at
-  the levels of each knot and predicts other amplitudes poorly (on the simulator's minor
-  loops and sweep, 5 knots: 6.2 % max error on the other experiment, against 1.1 % for a PI);
-* generalized PI: few envelope parameters, the most robust between amplitudes here;
+==========================================  =============  =============  =============  ============
+law                                         classical PI   modified PI    generalized    KP Preisach
+                                                           (best knots)   PI (best)      (not ranked)
+==========================================  =============  =============  =============  ============
+Iwan (Masing)                               0.11 / 0.37 *  0.67 / 1.75    0.12 / 0.39    1.3 / 3.3
+Iwan + exponential static part              5.2 / 8.2      0.48 / 1.27 *  0.83 / 1.96    1.2 / 3.0
+backlash + Coleman-Hodgdon, alpha 8, sym.   0.37 / 1.78 *  0.57 / 1.76    0.65 / 1.97    2.4 / 7.0
+backlash + Coleman-Hodgdon, alpha 8         6.7 / 9.0      0.85 / 2.99 *  1.36 / 3.83    3.3 / 10.5
+backlash + Coleman-Hodgdon, alpha 4         7.4 / 11.4     3.1 / 6.6      2.73 / 4.25 *  4.5 / 11.9
+backlash + tanh                             10.6 / 13.9    1.57 / 4.58    1.68 / 3.53 *  2.7 / 8.7
+backlash + tanh, asymmetric                 14.2 / 25.3    11.8 / 34.7    4.71 / 11.96 * 4.9 / 18.6
+Bouc-Wen read backwards                     4.8 / 8.4      7.8 / 16.7     3.50 / 6.42 *  3.9 / 9.4
+Bouc-Wen read backwards, asymmetric         5.0 / 10.0     4.4 / 9.4      2.70 / 5.67 *  2.4 / 4.6
+==========================================  =============  =============  =============  ============
+
+(* the family ranked first by the cross-validation; each cell is the candidate of that family
+that predicts best by the same standing as the choice; the chosen candidate's own figures are in
+the tests.) What follows:
+
+* classical PI: one odd-symmetric loop shape (the Masing rule); every weight follows from the
+  branch after one reversal, so loops of other amplitudes follow exactly for a Masing law
+  (Iwan's law, a Coleman-Hodgdon law whose branches have settled at every amplitude) and not
+  for a static nonlinearity before or after the hysteresis (backlash + tanh: 10 %);
+* modified PI: a Masing hysteresis plus an asymmetric static curve (Iwan's law with an
+  exponential part: 0.5 / 1.3); with several density knots it needs reversals at the levels of
+  each knot (on the simulator's minor loops and sweep, 5 knots: 6.2 % max error on the other
+  experiment, against 1.1 % for a PI);
+* generalized PI: the envelope bends the input before the plays, the most robust family where
+  the loop shape changes with the amplitude (backlash + tanh, Coleman-Hodgdon with slowly
+  settling branches, Bouc-Wen read backwards), but there it does not reach 2 % / 4 %: these
+  laws do not obey the Masing rules, and two amplitudes do not say how the shape changes
+  between them;
 * KP Preisach: any law with wiping-out and congruent minor loops, but only where the data hold
-  reversal curves from most of its levels; otherwise it is reported as undetermined.
+  reversal curves from most of its levels; two loops reverse at four levels, so it is shown,
+  not ranked;
+* a Bouc-Wen law read forwards has a stop-like branch (slope high after a reversal, then
+  falling), which plays with non-negative weights cannot make: the PI families fit it with zero
+  play weights, a static curve, and win only where its loops are thin.
 """
 
 from __future__ import annotations
@@ -64,7 +93,14 @@ from dhcvt.hysteresis.models import ModifiedPrandtlIshlinskii, PrandtlIshlinskii
 from dhcvt.hysteresis.play import _as_signal
 
 from .experiments import check_start_state, experiment_bounds
-from .folds import DEFAULT_N_BLOCKS, Fold, record_folds, reversal_indices
+from .folds import (
+    DEFAULT_N_BLOCKS,
+    DEFAULT_N_JOINT_BLOCKS,
+    Fold,
+    experiment_blocks,
+    record_folds,
+    reversal_indices,
+)
 from .generalized import GeneralizedPrandtlIshlinskii
 from .preisach import KrasnoselskiiPokrovskii
 
@@ -72,6 +108,9 @@ __all__ = ["Candidate", "CandidateResult", "FoldScore", "ModelSelection", "selec
 
 #: A held-out experiment's input may leave the fitted range by this fraction of it.
 EXTRAPOLATION_TOLERANCE = 0.02
+#: A held-out experiment whose input span is smaller than the smallest span fitted divided by
+#: this factor is a loop amplitude the fit has not seen (it does not decide).
+AMPLITUDE_FACTOR = 2.0
 
 _CLASSES = {
     "pi": PrandtlIshlinskii,
@@ -232,7 +271,7 @@ class ModelSelection:
             )
             if per_fold:
                 for f in r.folds:
-                    note = "" if f.decides else "  (extrapolates: shown, does not decide)"
+                    note = "" if f.decides else "  (not between those fitted: shown, does not decide)"
                     lines.append(
                         f"      {'held out: ' + f.label:58s} {'':6s} {f.rmse:11.4g} {f.rmse_percent_of_span:8.3g} "
                         f"{f.max_abs_error:11.4g} {f.max_abs_error_percent_of_span:8.3g}{note}"
@@ -342,43 +381,74 @@ def _span(y: np.ndarray) -> float:
     return float(np.ptp(y)) if y.size else 0.0
 
 
-def _score_fold(
-    c: Candidate, fold: Fold, u: np.ndarray, y: np.ndarray, bounds: Sequence[tuple[int, int]], start_state: str
-) -> tuple[FoldScore, np.ndarray, Any, float]:
-    """Fit ``c`` without the fold, predict the fold: (score, held-out prediction, the fitted
-    estimator, fit time).
+def _decides(fold: Fold, u: np.ndarray, bounds: Sequence[tuple[int, int]]) -> bool:
+    """Whether a held-out experiment lies between those fitted (module docstring): its input
+    inside their range (within :data:`EXTRAPOLATION_TOLERANCE` of it) and its input span at least
+    the smallest span fitted divided by :data:`AMPLITUDE_FACTOR`. Blocks and tails always decide."""
+    if fold.kind != "experiment":
+        return True
+    keep = [(a, e) for k, (a, e) in enumerate(bounds) if k != fold.experiment]
+    lo = min(float(u[a:e].min()) for a, e in keep)
+    hi = max(float(u[a:e].max()) for a, e in keep)
+    held = u[fold.start:fold.stop]
+    excess = max(0.0, lo - float(held.min())) + max(0.0, float(held.max()) - hi)
+    smallest = min(float(np.ptp(u[a:e])) for a, e in keep)
+    return excess <= EXTRAPOLATION_TOLERANCE * (hi - lo) and float(np.ptp(held)) * AMPLITUDE_FACTOR >= smallest
+
+
+def _score_unit(
+    c: Candidate, unit: Sequence[Fold], u: np.ndarray, y: np.ndarray, bounds: Sequence[tuple[int, int]],
+    start_state: str, decides: Sequence[bool],
+) -> tuple[list[tuple[FoldScore, np.ndarray]], Any, float]:
+    """Fit ``c`` without the folds of ``unit`` (held out together), predict them: ([(score,
+    held-out prediction)] per fold, the fitted estimator, fit time).
 
     An experiment fold is fitted on the other experiments only (their input range builds the
-    model's structure) and predicted from the held-out experiment's own initial state; a
-    block or tail fold runs the whole input and leaves the fold's outputs out of the fit."""
+    model's structure) and predicted from the held-out experiment's own initial state; block
+    and tail folds run the whole input and leave their outputs out of the fit."""
     est = c.build()
     est.set_check("ignore")
-    a_k, e_k = bounds[fold.experiment]
-    span = _span(y[a_k:e_k])
     t0 = time.perf_counter()
-    if fold.kind == "experiment":
+    if unit[0].kind == "experiment":
+        fold = unit[0]
         keep = [(a, e) for k, (a, e) in enumerate(bounds) if k != fold.experiment]
         u_fit = np.concatenate([u[a:e] for a, e in keep])
         y_fit = np.concatenate([y[a:e] for a, e in keep])
         starts = list(np.cumsum([e - a for a, e in keep])[:-1])
         est.fit(u_fit, y_fit, record_starts=starts, start_state=start_state)
         t_fit = time.perf_counter() - t0
-        y_hat = est.predict(u[fold.start:fold.stop], start_state=start_state)
-        lo, hi = float(u_fit.min()), float(u_fit.max())
-        held = u[fold.start:fold.stop]
-        excess = max(0.0, lo - float(held.min())) + max(0.0, float(held.max()) - hi)
-        decides = excess <= EXTRAPOLATION_TOLERANCE * (hi - lo)
+        y_hats = [est.predict(u[fold.start:fold.stop], start_state=start_state)]
     else:
         weight = np.ones(u.size)
-        weight[fold.start:fold.stop] = 0.0
+        for fold in unit:
+            weight[fold.start:fold.stop] = 0.0
         starts = [a for a, _ in bounds[1:]]
         est.fit(u, y, record_starts=starts, start_state=start_state, sample_weight=weight)
         t_fit = time.perf_counter() - t0
-        y_hat = est.predict(u, record_starts=starts, start_state=start_state)[fold.start:fold.stop]
-        decides = True
-    err = y_hat - y[fold.start:fold.stop]
-    score = FoldScore(fold.label, int(err.size), float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))), span, decides)
-    return score, y_hat, est, t_fit
+        y_all = est.predict(u, record_starts=starts, start_state=start_state)
+        y_hats = [y_all[fold.start:fold.stop] for fold in unit]
+    out = []
+    for fold, y_hat, d in zip(unit, y_hats, decides, strict=True):
+        a_k, e_k = bounds[fold.experiment]
+        err = y_hat - y[fold.start:fold.stop]
+        out.append((FoldScore(fold.label, int(err.size), float(np.sqrt(np.mean(err**2))), float(np.max(np.abs(err))),
+                              _span(y[a_k:e_k]), bool(d)), y_hat))
+    return out, est, t_fit
+
+
+def _units(folds: Sequence[Fold]) -> list[list[int]]:
+    """Indices of the folds held out together: one list per group, one per ungrouped fold."""
+    units: list[list[int]] = []
+    by_group: dict[int, list[int]] = {}
+    for j, f in enumerate(folds):
+        if f.group < 0:
+            units.append([j])
+        elif f.group in by_group:
+            by_group[f.group].append(j)
+        else:
+            by_group[f.group] = [j]
+            units.append(by_group[f.group])
+    return units
 
 
 def _pooled(scores: Sequence[FoldScore]) -> tuple[float, float, float, float]:
@@ -404,6 +474,7 @@ def select_model(
     start_state: str = "virgin",
     experiment_names: Sequence[str] | None = None,
     n_blocks: int = DEFAULT_N_BLOCKS,
+    n_joint_blocks: int = DEFAULT_N_JOINT_BLOCKS,
     executor: Executor | None = None,
 ) -> ModelSelection:
     """Pick model family, number of operators and threshold range by cross-validation.
@@ -444,6 +515,9 @@ def select_model(
         Names of the experiments, for the table and the document.
     n_blocks : int
         Blocks of a single record.
+    n_joint_blocks : int
+        Blocks of every experiment, held out together, when no held-out experiment lies
+        between those fitted (module docstring).
     executor : concurrent.futures.Executor, optional
         Fit the candidates' folds in these workers (a process pool); the choice and every score
         are the same as without it, only ``fit_time_s`` is measured in the workers.
@@ -468,35 +542,57 @@ def select_model(
     starts = [] if record_starts is None else sorted({int(i) for i in record_starts if 0 < int(i) < u_arr.size})
     bounds = experiment_bounds(u_arr.size, starts)
     folds, scheme = record_folds(u_arr, starts, names=experiment_names, n_blocks=n_blocks, n_holdout=n_holdout)
+    decides = [_decides(f, u_arr, bounds) for f in folds]
+    if folds[0].kind == "experiment" and not any(decides):
+        # every held-out experiment is another amplitude or range than those fitted: the choice
+        # is made on blocks of every experiment, predicted by a model fitted on all of them
+        blocks, how = experiment_blocks(u_arr, starts, names=experiment_names, n_blocks=n_joint_blocks)
+        folds = folds + blocks
+        decides = decides + [True] * len(blocks)
+        scheme = (f"{scheme}, each held out but none lies between those fitted (shown, not deciding); "
+                  f"the choice on {how}")
+    units = _units(folds)
     span_u = float(np.ptp(u_arr[: folds[0].start] if folds[0].kind == "tail" else u_arr))
     cands = [_materialise(c, span_u) for c in (candidates if candidates is not None else default_candidates())]
     if not cands:
         raise InvalidParameterError("candidates: expected at least one candidate")
     results = []
-    n_fitted = min(u_arr.size - (f.stop - f.start) for f in folds)
+    n_fitted = min(
+        (sum(e - a for k, (a, e) in enumerate(bounds) if k != folds[unit[0]].experiment)
+         if folds[unit[0]].kind == "experiment" else u_arr.size - sum(folds[j].stop - folds[j].start for j in unit))
+        for unit in units
+    )
     nan = float("nan")
     whys = [_undetermined(c, u_arr, bounds, n_fitted) for c in cands]
-    # every (candidate, fold) fit is independent: in the executor's workers when given, gathered
-    # in order, so the results are those of the loop below run in this process
-    fitted = [(i, j) for i, why in enumerate(whys) if not why.endswith(" samples") for j in range(len(folds))]
+    # every (candidate, held-out unit) fit is independent: in the executor's workers when given,
+    # gathered in order, so the results are those of the loop below run in this process
+    fitted = [(i, j) for i, why in enumerate(whys) if not why.endswith(" samples") for j in range(len(units))]
+
+    def unit_args(j: int) -> tuple[list[Fold], list[bool]]:
+        return [folds[k] for k in units[j]], [decides[k] for k in units[j]]
+
     scored: dict[tuple[int, int], Any] = {}
     if executor is not None:
-        futures = {ij: executor.submit(_score_fold, cands[ij[0]], folds[ij[1]], u_arr, y_arr, bounds, start_state)
+        futures = {ij: executor.submit(_score_unit, cands[ij[0]], unit_args(ij[1])[0], u_arr, y_arr, bounds, start_state,
+                                       unit_args(ij[1])[1])
                    for ij in reversed(fitted)}  # the larger models come last in the list: start them first
         scored = {ij: futures[ij].result() for ij in fitted}
     for i, (c, why) in enumerate(zip(cands, whys, strict=True)):
         if why.endswith(" samples"):  # not fitted at all: more unknowns than equations in a fold
             results.append(CandidateResult(c, _count_parameters(c, u_arr), nan, nan, nan, nan, nan, nan, undetermined=why))
             continue
-        scores, preds, train_rmse, t_total, n_par = [], [], [], 0.0, 0
-        for j, fold in enumerate(folds):
-            score, y_hat, est, t_fit = (scored.pop((i, j)) if (i, j) in scored
-                                        else _score_fold(c, fold, u_arr, y_arr, bounds, start_state))
-            scores.append(score)
-            preds.append(y_hat)
+        by_fold: dict[int, tuple[FoldScore, np.ndarray]] = {}
+        train_rmse, t_total, n_par = [], 0.0, 0
+        for j, unit in enumerate(units):
+            unit_folds, unit_decides = unit_args(j)
+            parts, est, t_fit = (scored.pop((i, j)) if (i, j) in scored
+                                 else _score_unit(c, unit_folds, u_arr, y_arr, bounds, start_state, unit_decides))
+            by_fold.update(zip(unit, parts, strict=True))
             train_rmse.append(est.fit_metrics_.rmse)
             n_par = _n_parameters(est)
             t_total += t_fit
+        scores = [by_fold[k][0] for k in range(len(folds))]
+        preds = [by_fold[k][1] for k in range(len(folds))]
         deciding = [f.decides for f in scores] if any(f.decides for f in scores) else [True] * len(scores)
         used = [f for f, d in zip(scores, deciding, strict=True) if d]
         rmse, max_err, rmse_pct, max_pct = _pooled(used)
@@ -507,7 +603,7 @@ def select_model(
         results.append(
             CandidateResult(
                 c, n_par, float(np.sqrt(np.mean(np.square(train_rmse)))), rmse, max_err, fit_pct, rmse_pct, max_pct,
-                t_total / len(folds), tuple(scores), why,
+                t_total / len(units), tuple(scores), why,
             )
         )
     if all(r.undetermined for r in results):

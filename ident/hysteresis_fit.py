@@ -209,6 +209,14 @@ class HysteresisFitResult:
         }
 
 
+def _held_out_pairs(n: int, folds: Sequence[Any]) -> int:
+    """Pairs held out at least once (an experiment and a block of it count once)."""
+    held = np.zeros(n, dtype=bool)
+    for f in folds:
+        held[f.start:f.stop] = True
+    return int(np.count_nonzero(held))
+
+
 def _candidates(model: str, n_operators: Sequence[int] | None) -> tuple[hysteresis.Candidate, ...]:
     ops = tuple(int(n) for n in n_operators) if n_operators else (8, 16, 32)
     every = hysteresis.default_candidates(ops)
@@ -342,7 +350,7 @@ def fit_hysteresis_datasets(
         "rmse_percent_of_span": chosen.holdout_rmse_percent_of_span,
         "max_abs_error_percent_of_span": chosen.holdout_max_abs_error_percent_of_span,
         "fit_percent": chosen.holdout_fit_percent,
-        "n_pairs": int(sum(f.n_samples for f in chosen.folds)),
+        "n_pairs": _held_out_pairs(u.size, selection.folds),
     }
     n_fit = u.size - (n_hold if n_hold is not None else int(selection.folds[-1].stop - selection.folds[-1].start))
     y_hat = est.predict(u, record_starts=starts)
