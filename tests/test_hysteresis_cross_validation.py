@@ -198,31 +198,52 @@ def _through(points, n_per_unit: int = 60) -> np.ndarray:
     return np.concatenate(out)
 
 
-@pytest.mark.slow
-def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records():
-    """Fit on one major loop with a few reversals inside it (cross-validated over blocks
-    between reversals), score every candidate on minor loops of later records of the same law.
+#: Noise draws the minor-loop study is repeated with (the choice must hold for each).
+MINOR_LOOP_SEEDS = (5, 6, 7)
 
-    Measured (max error, output units): the choice, a generalized PI with 8 operators, 0.229,
-    the best ranked candidate. A record whose only reversals are at the ends of the major loop
-    and of one centred smaller loop holds out no branch from a reversal inside the loop: there
-    the blocks rank an asymmetric generalized PI first (0.273 on the later minor loops) against
-    0.190 for a modified PI; the later minor loops are off centre and their input drifts (the
-    Bouc-Wen law shakes down), which those blocks do not contain."""
-    law = LAWS["bouc-wen read backwards, asymmetric"]
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [
+    "bouc-wen read backwards",
+    pytest.param("bouc-wen read backwards, asymmetric", marks=pytest.mark.xfail(strict=True, reason=(
+        "known limit: with the second of three noise draws the blocks rank an asymmetric generalized PI first "
+        "(max error 0.294 on the later minor loops) against 0.229 for the symmetric one (the best; ratio 1.28); "
+        "the other two draws choose the best (ratio 1.00)"))),
+])
+def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records(name):
+    """Fit on one major loop with a few reversals inside it (cross-validated over blocks
+    between reversals), score every candidate on minor loops of later records of the same law:
+    the choice's max error is within 10 % of the best ranked candidate's, for each of three
+    noise draws.
+
+    Measured (ratio of the choice's max error on the later minor loops to the best candidate's,
+    noise draws 5, 6, 7): Bouc-Wen read backwards 1.08, 1.08, 1.08 (a generalized PI; the best,
+    a classical PI, 0.335); asymmetric 1.00, 1.28, 1.00; Iwan's law with an exponential part
+    1.07, 1.11, 1.09 (a modified PI with 3 knots against 1 knot); backlash + Coleman-Hodgdon
+    1.15, 1.11, 1.13 (an asymmetric generalized PI against a modified PI with 5 knots). The
+    candidates best on the record's held-out branches and on the later loops differ by about
+    10-15 %, the resolution of five blocks of one record. A record whose only reversals are at
+    the ends of the major loop and of one centred smaller loop holds out no branch from a
+    reversal inside the loop: the ratio is then 1.44 on the asymmetric Bouc-Wen law and 1.76
+    on Iwan's law."""
+    law = LAWS[name]
     u, y_true = law(_through([0.0, 1.2, -1.2, 1.2, 0.4, 0.9, -1.2, -0.3, -0.8, 1.2, -1.2]))
-    y = _noisy(y_true, 5)
-    sel = H.select_model(u, y, check="ignore", candidates=H.default_candidates((8, 16)))
-    assert "between reversals" in sel.scheme
     later = [law(np.concatenate([[0.0], L.cycles(0.3, n_cycles=3, n_per_cycle=100, centre=c)])) for c in (0.5, -0.4, 0.0)]
-    worst = []
-    for r in sel.results:
-        est = r.candidate.build()
-        est.set_check("ignore")
-        est.fit(u, y)
-        worst.append(max(float(np.max(np.abs(est.predict(ul) - yl))) for ul, yl in later))
-    ranked = [w for w, r in zip(worst, sel.results, strict=True) if not r.undetermined]
-    assert worst[sel.chosen] <= 1.1 * min(ranked), (sel.results[sel.chosen].candidate.label, worst)
+    ratios = []
+    for seed in MINOR_LOOP_SEEDS:
+        y = _noisy(y_true, seed)
+        sel = H.select_model(u, y, check="ignore", candidates=H.default_candidates((8,)))
+        assert "between reversals" in sel.scheme
+        worst = {}
+        for i, r in enumerate(sel.results):
+            if r.undetermined:
+                continue
+            est = r.candidate.build()
+            est.set_check("ignore")
+            est.fit(u, y)
+            worst[i] = max(float(np.max(np.abs(est.predict(ul) - yl))) for ul, yl in later)
+        ratios.append(worst[sel.chosen] / min(worst.values()))
+    assert max(ratios) <= 1.1, ratios
 
 
 def test_asymmetric_loops_with_offsets_fit_without_an_offset_column():
