@@ -209,14 +209,46 @@ def _sample_weight(sample_weight: np.ndarray | None, n: int) -> np.ndarray | Non
     return w
 
 
-def _threshold_grid(spec: object, n: int, u: np.ndarray, r_max: float, name: str) -> np.ndarray:
+def _probed_radii(u: np.ndarray, record_starts: Sequence[int] = ()) -> np.ndarray:
+    """The play threshold each sample of ``u`` reaches: half the input's travel since the last
+    reversal (a play of threshold r starts to follow the input after it has travelled 2r from
+    a reversal), the whole travel on the first branch of each record (from the virgin state,
+    centred on the first input, after r). Zeros dropped.
+
+    A loop of input span s reaches thresholds up to s/2 and every branch reaches the small
+    ones, so thresholds at quantiles of these radii are dense where the data's loops reverse
+    and resolve its small loops, which thresholds spread evenly to half the input span leave
+    to one or two plays (the play's response to a reversal: Brokate & Sprekels, "Hysteresis
+    and Phase Transitions", Springer 1996, ch. 2).
+    """
+    from dhcvt.hysteresis.folds import reversal_indices
+
+    out = []
+    for a, e in experiment_bounds(int(u.size), [int(i) for i in record_starts]):
+        x = u[a:e]
+        edges = [0] + [int(i) for i in reversal_indices(x)] + [x.size]
+        for j, (s, t) in enumerate(zip(edges[:-1], edges[1:], strict=True)):
+            travel = np.abs(x[s:t] - x[s])
+            out.append(travel if j == 0 else 0.5 * travel)
+    r = np.concatenate(out) if out else np.zeros(0)
+    return r[r > 0]
+
+
+def _threshold_grid(
+    spec: object, n: int, u: np.ndarray, r_max: float, name: str, record_starts: Sequence[int] = ()
+) -> np.ndarray:
     """n thresholds in (0, r_max] (excluding 0) by the rule ``spec``."""
     if isinstance(spec, str):
         if spec == "uniform":
             return r_max * (np.arange(1, n + 1) - 0.5) / n
-        if spec == "quantile":
-            centre = 0.5 * (float(u.max()) + float(u.min()))
-            q = np.quantile(np.abs(u - centre), (np.arange(1, n + 1) - 0.5) / n)
+        if spec in ("quantile", "reversals"):
+            levels = (np.arange(1, n + 1) - 0.5) / n
+            if spec == "quantile":
+                centre = 0.5 * (float(u.max()) + float(u.min()))
+                q = np.quantile(np.abs(u - centre), levels)
+            else:
+                radii = _probed_radii(u, record_starts)
+                q = np.quantile(radii, levels) if radii.size else r_max * levels
             q = np.minimum(q, r_max)
             # enforce strictly increasing and > 0
             floor = r_max * 1e-6
@@ -225,7 +257,9 @@ def _threshold_grid(spec: object, n: int, u: np.ndarray, r_max: float, name: str
                 if out[i] <= out[i - 1]:
                     out[i] = out[i - 1] * (1 + 1e-9) + floor
             return out
-        raise InvalidParameterError(f"{name}: expected 'uniform', 'quantile' or a sequence of thresholds, got {spec!r}")
+        raise InvalidParameterError(
+            f"{name}: expected 'uniform', 'quantile', 'reversals' or a sequence of thresholds, got {spec!r}"
+        )
     r = np.asarray(spec, dtype=float).ravel()
     if r.size == 0 or not np.all(np.isfinite(r)) or np.any(r <= 0) or np.any(np.diff(r) <= 0):
         raise InvalidParameterError(f"{name}: expected strictly increasing finite values > 0, got {r.tolist()}")
@@ -260,7 +294,7 @@ class _PIEstimator:
             raise InvalidParameterError("u: the input is constant; a hysteresis fit needs a moving input")
         return u_arr, y_arr
 
-    def _structure(self, u: np.ndarray) -> Any:  # pragma: no cover
+    def _structure(self, u: np.ndarray, record_starts: Sequence[int] = ()) -> Any:  # pragma: no cover
         raise NotImplementedError
 
     def _solve(self, template: Any, G: np.ndarray, b: np.ndarray, norm: tuple, min_slope: float) -> np.ndarray:  # pragma: no cover
@@ -301,12 +335,12 @@ class _PIEstimator:
             self.representability_ = report
         self.start_state_ = check_start_state(start_state)
         weight = _sample_weight(sample_weight, u_arr.size)
-        template = self._structure(u_arr)
+        starts = _record_starts(record_starts, u_arr.size)
+        template = self._structure(u_arr, [int(i) for i in starts])
         P = template.channels()
         min_slope = self.min_slope
         if min_slope is None:
             min_slope = 1e-3 * max(float(np.ptp(y_arr)), 1e-300) / float(np.ptp(u_arr))
-        starts = _record_starts(record_starts, u_arr.size)
         z_starts = [start_state_of(template, u_arr[a:e], start_state) for a, e in experiment_bounds(u_arr.size, starts)]
         G, b, norm = _normal_equations(u_arr, y_arr, P, z_starts, starts, weight)
         full = self._solve(template, G, b, norm, float(min_slope))
@@ -420,10 +454,12 @@ class PrandtlIshlinskii(_PIEstimator):
     ----------
     n_operators : int
         Number of play operators including the linear one (r_0 = 0); >= 1.
-    thresholds : {'uniform', 'quantile'} or array_like
+    thresholds : {'uniform', 'quantile', 'reversals'} or array_like
         'uniform': :math:`r_i = (i - 1/2)\\, r_{max} / (n - 1)`, i = 1..n-1;
         'quantile': quantiles of :math:`|u - c|` (c the middle of the input range) at levels
-        :math:`(i - 1/2)/(n - 1)`, capped at r_max; or the n-1 positive thresholds themselves
+        :math:`(i - 1/2)/(n - 1)`, capped at r_max; 'reversals': quantiles at the same levels
+        of the threshold each sample reaches, half the travel since the last reversal
+        (``_probed_radii``), capped at r_max; or the n-1 positive thresholds themselves
         (input units).
     max_threshold : float, optional
         r_max, input units. Default: half the input span of the fit data.
@@ -480,7 +516,7 @@ class PrandtlIshlinskii(_PIEstimator):
         self.check = check
         self.ridge = ridge
 
-    def _structure(self, u: np.ndarray) -> PIParameters:
+    def _structure(self, u: np.ndarray, record_starts: Sequence[int] = ()) -> PIParameters:
         n = int(self.n_operators)
         if n != self.n_operators or n < 1:
             raise InvalidParameterError(f"n_operators: expected an integer >= 1, got {self.n_operators!r}")
@@ -488,7 +524,7 @@ class PrandtlIshlinskii(_PIEstimator):
         if not (math.isfinite(r_max) and r_max > 0):
             raise InvalidParameterError(f"max_threshold: expected a finite value > 0, got {self.max_threshold!r}")
         if isinstance(self.thresholds, str):
-            r = _uniform_or_quantile(self.thresholds, n - 1, u, r_max, "thresholds")
+            r = _uniform_or_quantile(self.thresholds, n - 1, u, r_max, "thresholds", record_starts)
         else:
             r = _threshold_grid(self.thresholds, n - 1, u, r_max, "thresholds")
             if r.size != n - 1:
@@ -526,12 +562,14 @@ class PrandtlIshlinskii(_PIEstimator):
         return InversePrandtlIshlinskii.from_forward(params, valid_input_range or self.input_range_)
 
 
-def _uniform_or_quantile(spec: str, n: int, u: np.ndarray, r_max: float, name: str) -> np.ndarray:
+def _uniform_or_quantile(
+    spec: str, n: int, u: np.ndarray, r_max: float, name: str, record_starts: Sequence[int] = ()
+) -> np.ndarray:
     if n == 0:
         return np.zeros(0)
     if spec == "uniform":
         return r_max * (np.arange(1, n + 1) - 0.5) / n
-    return _threshold_grid(spec, n, u, r_max, name)
+    return _threshold_grid(spec, n, u, r_max, name, record_starts)
 
 
 class ModifiedPrandtlIshlinskii(_PIEstimator):
@@ -560,12 +598,13 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
     n_segments : int
         Number of linear pieces of g (>= 1). A multiple of ``n_knots - 1`` puts the knots on
         breakpoints, which makes the slope constraint less conservative.
-    thresholds : {'uniform', 'quantile'} or array_like
+    thresholds : {'uniform', 'quantile', 'reversals'} or array_like
         As for :class:`PrandtlIshlinskii` (here n_operators positive values).
     max_threshold : float, optional
         Largest threshold, input units; default a quarter of the input span (the
         input-dependent density already shapes the major loop, so the stops only need to
-        cover the transition after a reversal).
+        cover the transition after a reversal), half of it with ``thresholds='reversals'``
+        (the quantiles place the thresholds themselves).
     min_slope, check, ridge
         As for :class:`PrandtlIshlinskii` (``min_slope`` bounds the next-step slope).
 
@@ -600,7 +639,7 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
         self.check = check
         self.ridge = ridge
 
-    def _structure(self, u: np.ndarray) -> ModifiedPIParameters:
+    def _structure(self, u: np.ndarray, record_starts: Sequence[int] = ()) -> ModifiedPIParameters:
         for name in ("n_operators", "n_knots", "n_segments"):
             v = getattr(self, name)
             if int(v) != v or v < 1:
@@ -608,11 +647,12 @@ class ModifiedPrandtlIshlinskii(_PIEstimator):
         n, K, G = int(self.n_operators), int(self.n_knots), int(self.n_segments)
         u_lo, u_hi = float(u.min()), float(u.max())
         knots = np.linspace(u_lo, u_hi, K) if K > 1 else np.array([0.5 * (u_lo + u_hi)])
-        r_max = 0.25 * (u_hi - u_lo) if self.max_threshold is None else float(self.max_threshold)
+        quarter = 0.25 if self.thresholds != "reversals" else 0.5
+        r_max = quarter * (u_hi - u_lo) if self.max_threshold is None else float(self.max_threshold)
         if not (math.isfinite(r_max) and r_max > 0):
             raise InvalidParameterError(f"max_threshold: expected a finite value > 0, got {self.max_threshold!r}")
         if isinstance(self.thresholds, str):
-            r = _uniform_or_quantile(self.thresholds, n, u, r_max, "thresholds")
+            r = _uniform_or_quantile(self.thresholds, n, u, r_max, "thresholds", record_starts)
         else:
             r = _threshold_grid(self.thresholds, n, u, r_max, "thresholds")
             if r.size != n:

@@ -14,6 +14,7 @@ package applies unchanged (the kernels are play channels).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -80,7 +81,7 @@ class KrasnoselskiiPokrovskii(_PIEstimator):
         self.check = check
         self.ridge = ridge
 
-    def _structure(self, u: np.ndarray) -> KPParameters:
+    def _structure(self, u: np.ndarray, record_starts: Sequence[int] = ()) -> KPParameters:
         n = self.n_levels
         if isinstance(n, bool) or int(n) != n or n < 1:
             raise InvalidParameterError(f"n_levels: expected an integer >= 1, got {n!r}")

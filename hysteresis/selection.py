@@ -281,18 +281,24 @@ class ModelSelection:
 
 def default_candidates(n_operators: Sequence[int] = (8, 16, 32)) -> tuple[Candidate, ...]:
     """Every family: the classical PI with each ``n_operators`` and a full or narrow threshold
-    range (narrow: ``max_threshold`` = span/8, resolving narrow loops); the modified PI with 8
-    stops and 1, 3 or 5 density knots; the generalized PI with tanh envelopes (symmetric with
-    the first two ``n_operators``, asymmetric with the first); the KP Preisach model on a
-    16 x 16 and a 32 x 32 grid."""
+    range (narrow: ``max_threshold`` = span/8, resolving narrow loops), and with the first
+    ``n_operators`` and thresholds at the reversal quantiles (``thresholds='reversals'``:
+    dense where the data's loops reverse); the modified PI with 8 stops and 1, 3 or 5 density
+    knots, each with thresholds spread evenly and at the reversal quantiles; the generalized
+    PI with tanh envelopes (symmetric with the first two ``n_operators``, asymmetric with the
+    first); the KP Preisach model on a 16 x 16 and a 32 x 32 grid."""
     ops = [int(n) for n in n_operators]
     out = []
     for n in ops:
         out.append(Candidate("pi", (("n_operators", n),)))
     for n in ops:
         out.append(Candidate("pi", (("n_operators", n), ("threshold_fraction", 0.125))))
+    out.append(Candidate("pi", (("n_operators", ops[0]), ("thresholds", "reversals"))))
     for knots in (1, 3, 5):
         out.append(Candidate("modified-pi", (("n_operators", 8), ("n_knots", knots), ("n_segments", 8))))
+    for knots in (1, 3, 5):
+        out.append(Candidate("modified-pi", (("n_operators", 8), ("n_knots", knots), ("n_segments", 8),
+                                             ("thresholds", "reversals"))))
     for n in ops[:2]:
         out.append(Candidate("generalized-pi", (("n_operators", n),)))
     out.append(Candidate("generalized-pi", (("n_operators", ops[0]), ("asymmetric", True))))

@@ -200,6 +200,30 @@ def test_fit_weights_are_nonnegative_and_p0_positive(rng):
     assert np.all(np.diff(model.thresholds_) > 0)
 
 
+def test_reversal_thresholds_are_dense_where_the_loops_reverse_and_ignore_the_jump_between_records():
+    """thresholds='reversals': quantiles of half the travel since the last reversal. A major
+    loop of half-span 1 with six minor loops of half-span 0.1 puts most thresholds below 0.1,
+    where the uniform rule puts one; the jump from one record to the next is no travel."""
+    major = np.concatenate([np.linspace(0.0, 1.0, 51), np.linspace(1.0, -1.0, 101)[1:], np.linspace(-1.0, 0.5, 76)[1:]])
+    minor = np.tile(np.concatenate([np.linspace(0.5, 0.3, 11)[1:], np.linspace(0.3, 0.5, 11)[1:]]), 6)
+    u = np.concatenate([major, minor])
+    y = u + 0.1 * np.tanh(u)
+    rev = H.PrandtlIshlinskii(n_operators=9, thresholds="reversals", check="ignore").fit(u, y)
+    uni = H.PrandtlIshlinskii(n_operators=9, check="ignore").fit(u, y)
+    assert np.count_nonzero(rev.thresholds_[1:] < 0.1) >= 3 > np.count_nonzero(uni.thresholds_[1:] < 0.1)
+    assert np.all(np.diff(rev.thresholds_) > 0) and rev.thresholds_[-1] <= 1.0
+    # a second record far away: fitted as its own record it moves no threshold past the loops
+    far = 5.0 + major
+    both = np.concatenate([u, far])
+    split = H.ModifiedPrandtlIshlinskii(n_operators=6, n_knots=1, thresholds="reversals", check="ignore")
+    split.fit(both, both, record_starts=[u.size])
+    joined = H.ModifiedPrandtlIshlinskii(n_operators=6, n_knots=1, thresholds="reversals", check="ignore")
+    joined.fit(both, both)
+    assert split.parameters_.thresholds[-1] <= 1.0 < joined.parameters_.thresholds[-1]
+    with pytest.raises(H.InvalidParameterError, match="'reversals'"):
+        H.PrandtlIshlinskii(n_operators=4, thresholds="amplitude").fit(u, y)
+
+
 def test_predict_before_fit_raises_not_fitted():
     with pytest.raises(H.NotFittedError, match="not fitted"):
         H.PrandtlIshlinskii().predict([0.0, 1.0])
