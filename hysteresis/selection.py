@@ -31,29 +31,29 @@ needs first-order reversal curves, i.e. input reversals at most levels of its gr
 half of its levels the KP family is reported as undetermined. A candidate with more free
 parameters than the samples a fold fits (a short staircase) is reported so, and not fitted.
 
-What each family can and cannot predict, measured with the laws of the tests (fitted on the
-smallest and the largest of five loop amplitudes, 0.3 to 1.3, the three between predicted;
-worst RMS / max error of the three, % of each loop's span; candidates with 8 and 16 operators,
-* the choice):
+What each family can and cannot predict, measured with the laws of the tests
+(``tests/independent_laws.py``; fitted on the smallest and the largest of five loop amplitudes,
+0.3 to 1.3, noise 0.1 % of span, the three between predicted; worst RMS / max error of the
+three, % of each loop's span; default candidates with 8 and 16 operators; each family's cell
+is its candidate that predicts best by the same standing as the choice; * the family ranked
+first by the cross-validation):
 
-==========================================  =============  =============  =============  ============
-law                                         classical PI   modified PI    generalized    KP Preisach
-                                                           (best knots)   PI (best)      (not ranked)
-==========================================  =============  =============  =============  ============
-Iwan (Masing)                               0.11 / 0.37 *  0.67 / 1.75    0.12 / 0.39    1.3 / 3.3
-Iwan + exponential static part              5.2 / 8.2      0.48 / 1.27 *  0.83 / 1.96    1.2 / 3.0
-backlash + Coleman-Hodgdon, alpha 8, sym.   0.37 / 1.78 *  0.57 / 1.76    0.65 / 1.97    2.4 / 7.0
-backlash + Coleman-Hodgdon, alpha 8         6.7 / 9.0      0.85 / 2.99 *  1.36 / 3.83    3.3 / 10.5
-backlash + Coleman-Hodgdon, alpha 4         7.4 / 11.4     3.1 / 6.6      2.73 / 4.25 *  4.5 / 11.9
-backlash + tanh                             10.6 / 13.9    1.57 / 4.58    1.68 / 3.53 *  2.7 / 8.7
-backlash + tanh, asymmetric                 14.2 / 25.3    11.8 / 34.7    4.71 / 11.96 * 4.9 / 18.6
-Bouc-Wen read backwards                     4.8 / 8.4      7.8 / 16.7     3.50 / 6.42 *  3.9 / 9.4
-Bouc-Wen read backwards, asymmetric         5.0 / 10.0     4.4 / 9.4      2.70 / 5.67 *  2.4 / 4.6
-==========================================  =============  =============  =============  ============
+================================  ============  ============  ===========  ===========  ==========
+law (C-H: Coleman-Hodgdon)        classical PI  modified PI   generalized  KP (shown,   the choice
+                                                              PI           not ranked)
+================================  ============  ============  ===========  ===========  ==========
+Iwan (Masing)                     0.11 / 0.37   0.67 / 1.7 *  0.12 / 0.39  1.3 / 3.3    1.3 / 2.9
+Iwan + exp. part 0.3              5.2 / 8.2     0.48 / 1.3 *  0.83 / 2.0   1.2 / 3.0    0.91 / 2.1
+backlash + C-H, alpha 8, no exp.  0.38 / 1.7 *  0.46 / 1.6    0.61 / 2.4   2.4 / 7.0    0.38 / 1.7
+backlash + C-H, alpha 8           6.6 / 9.6     0.98 / 2.6 *  1.4 / 3.8    3.3 / 11     0.98 / 2.6
+backlash + C-H, alpha 4           7.3 / 12      3.6 / 5.7     2.7 / 4.3 *  4.5 / 12     2.7 / 5.9
+backlash 0.1 + tanh               10 / 14       1.5 / 4.2     1.7 / 3.5 *  2.7 / 8.7    1.6 / 4.1
+backlash 0.1 + tanh, 1 : 0.3      14 / 24       6.5 / 18      4.4 / 9.6 *  3.1 / 13     4.2 / 10
+Bouc-Wen read backwards           4.7 / 8.5     3.9 / 8.1     3.5 / 6.4 *  3.9 / 9.4    3.5 / 6.4
+Bouc-Wen backwards + exp. 0.3     5.0 / 10      2.6 / 5.6     2.7 / 5.7 *  2.4 / 4.6    3.0 / 5.7
+================================  ============  ============  ===========  ===========  ==========
 
-(* the family ranked first by the cross-validation; each cell is the candidate of that family
-that predicts best by the same standing as the choice; the chosen candidate's own figures are in
-the tests.) What follows:
+What follows:
 
 * classical PI: one odd-symmetric loop shape (the Masing rule); every weight follows from the
   branch after one reversal, so loops of other amplitudes follow exactly for a Masing law
@@ -74,6 +74,23 @@ the tests.) What follows:
 * a Bouc-Wen law read forwards has a stop-like branch (slope high after a reversal, then
   falling), which plays with non-negative weights cannot make: the PI families fit it with zero
   play weights, a static curve, and win only where its loops are thin.
+
+Known limit of the blocks of every experiment: each held-out block has its amplitude in the
+fit too, so they score interpolation within the amplitudes fitted, not between them. A model
+with more parameters that fits both amplitudes closely can rank first and predict the
+amplitudes between worse: on Iwan's law a modified PI with reversal thresholds (1.3 / 2.9)
+ranks above the classical PI (0.11 / 0.37). Letting the smaller experiment decide as well
+(fitted on the larger) ranked the PI first there, but took a modified PI on the Bouc-Wen law
+read backwards (4.2 / 8.4 against 3.5 / 6.4), so it is not done.
+
+Minor loops of later records, the choice made on one record (a major loop of amplitude 1.2
+with reversals inside it, blocks between reversals; later records: three cycles of amplitude
+0.3 about 0.5, -0.4 and 0; ratio of the choice's max error to the best candidate's, noise
+draws 5, 6, 7): Iwan's law with an exponential part 1.00, 1.06, 1.08; Bouc-Wen read backwards
+1.21 each, asymmetric 1.00, 1.28, 1.00; backlash + Coleman-Hodgdon 1.15, 1.11, 1.13. The few
+best candidates differ there by 10-20 %, more than five blocks of one record resolve. A
+record without reversals inside its major loop (only a centred smaller loop) holds nothing of
+off-centre minor loops: ratios 1.44 (Bouc-Wen, asymmetric) and 1.76 (Iwan).
 """
 
 from __future__ import annotations

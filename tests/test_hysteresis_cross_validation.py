@@ -140,10 +140,10 @@ def test_loops_between_the_amplitudes_seen_are_predicted_about_as_well_as_the_be
     the smallest is a loop four times smaller than the one fitted), so the choice is made on
     blocks between reversals of both experiments, held out together. Measured (default
     candidates with 8 and 16 operators; worst RMS / max % of span on the three between): no
-    family predicts these wide non-Masing loops within 2 % / 4 % (symmetric: best 3.5 / 6.4,
-    the choice, an asymmetric generalized PI, 3.5 / 6.4; asymmetric: best 2.7 / 5.7, the
-    choice 3.1 / 5.7). Leaving one experiment out alone took the 8-operator PI on the
-    symmetric law (4.8 / 8.4)."""
+    family predicts these wide non-Masing loops within 2 % / 4 % (symmetric: best 3.46 / 6.42,
+    the choice, an asymmetric generalized PI, 3.50 / 6.42; asymmetric: best 2.57 / 5.56, a
+    modified PI with reversal thresholds, the choice an asymmetric generalized PI 3.05 / 5.71).
+    Leaving one experiment out alone took the 8-operator PI on the symmetric law (4.8 / 8.4)."""
     cands = H.default_candidates((8, 16))
     sel, us, ys, (u, y) = _amplitude_study(LAWS[name], seed=3, candidates=cands)
     exp_folds = [f for f in sel.results[0].folds if f.label in ("smallest", "largest")]
@@ -170,11 +170,12 @@ def test_amplitudes_between_are_predicted_within_2_percent_rms_4_percent_max_by_
     cross-validated table ranks first is the family that truly predicts them best.
 
     Measured (candidates with 8 operators of every family; worst RMS / max % of span):
-    Iwan: chosen modified PI with 3 knots 1.2 / 2.0, best a modified PI with 1 knot 0.5 / 1.3,
-    classical PI 5.2 / 8.2, generalized PI 2.5 / 3.9; Coleman-Hodgdon: chosen modified PI with
-    5 knots 0.9 / 3.0 (the best), generalized PI 1.9 / 3.7, classical PI 6.7 / 9.6. With
-    alpha = 4 (branches that still change with the amplitude) no family reaches 2 % / 4 %:
-    best an asymmetric generalized PI 2.7 / 4.3, the choice a generalized PI 2.7 / 5.9."""
+    Iwan: chosen a modified PI with 3 knots and thresholds at the reversal quantiles 0.91 / 2.1,
+    best a modified PI with 1 knot 0.48 / 1.27, classical PI 5.2 / 8.2, asymmetric generalized
+    PI 0.83 / 1.96; Coleman-Hodgdon: chosen a modified PI with 5 knots and reversal thresholds
+    0.98 / 2.56 (the best), generalized PI 1.9 / 3.7, classical PI 6.7 / 9.6. With
+    alpha = 4 (branches that still change with the amplitude) no family reaches 2 % / 4 %
+    (module docstring of :mod:`hysteresis.selection`)."""
     sel, us, ys, (u, y) = _amplitude_study(MASING_LAWS[name], seed=3, candidates=H.default_candidates((8,)))
     chosen = _errors_percent(sel.model, us, ys).max(axis=0)
     assert chosen[0] <= 2.0 and chosen[1] <= 4.0, (sel.reason, chosen)
