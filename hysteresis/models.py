@@ -34,6 +34,7 @@ from dhcvt.hysteresis.checks import check_representable
 from dhcvt.hysteresis.errors import InvalidParameterError, NotFittedError
 from dhcvt.hysteresis.experiments import check_start_state, experiment_bounds
 from dhcvt.hysteresis.experiments import start_state as start_state_of
+from dhcvt.hysteresis.folds import reversal_indices
 from dhcvt.hysteresis.inverse import BracketingInverse, Compensator, InversePrandtlIshlinskii
 from dhcvt.hysteresis.metrics import fit_metrics
 from dhcvt.hysteresis.parameters import ModifiedPIParameters, PIParameters, as_state
@@ -221,8 +222,6 @@ def _probed_radii(u: np.ndarray, record_starts: Sequence[int] = ()) -> np.ndarra
     to one or two plays (the play's response to a reversal: Brokate & Sprekels, "Hysteresis
     and Phase Transitions", Springer 1996, ch. 2).
     """
-    from dhcvt.hysteresis.folds import reversal_indices
-
     out = []
     for a, e in experiment_bounds(int(u.size), [int(i) for i in record_starts]):
         x = u[a:e]
