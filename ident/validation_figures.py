@@ -56,15 +56,15 @@ def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
             boundaries.update((seg.t_start_s, seg.t_end_s))
         w_f = d["flywheel_velocity_est_rad_per_s"] if "flywheel_velocity_est_rad_per_s" in d else flywheel_speed_rad_per_s(ds)
         ratio = d["ratio_measured"] if "ratio_measured" in d else experimental_ratio(t, fly, load)
-        axes[0].plot(t, w_f, color=c, lw=0.8, label=label)
-        axes[1].plot(t, ratio, color=c, lw=0.6, label=f"{label} measured")
+        axes[0].plot(t, np.asarray(w_f), color=c, lw=0.8, label=label)
+        axes[1].plot(t, np.asarray(ratio), color=c, lw=0.6, label=f"{label} measured")
         if "ratio_desired" in d:
-            axes[1].plot(t, d["ratio_desired"], color=c, lw=0.6, ls="--")
+            axes[1].plot(t, d["ratio_desired"].to_numpy(), color=c, lw=0.6, ls="--")
         axes[2].plot(t, load, color=c, lw=0.8, label=label)
         if "load_angle_ref_rad" in d:
-            axes[2].plot(t, d["load_angle_ref_rad"], color=c, lw=0.6, ls=":")
+            axes[2].plot(t, d["load_angle_ref_rad"].to_numpy(), color=c, lw=0.6, ls=":")
         if "load_velocity_est_rad_per_s" in d:
-            axes[3].plot(t, d["load_velocity_est_rad_per_s"], color=c, lw=0.6, label=label)
+            axes[3].plot(t, d["load_velocity_est_rad_per_s"].to_numpy(), color=c, lw=0.6, label=label)
         else:
             axes[3].plot(t, ratio * np.asarray(w_f), color=c, lw=0.6, label=label)
         cpa_motion = phases.get("cpa-motion")
@@ -82,8 +82,9 @@ def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
     axes[4].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        for x in sorted(boundaries):
-            ax.axvline(x, color="0.7", lw=0.5)
+        # one collection of vertical lines per panel instead of one Line2D per boundary (the
+        # boundaries are in data x, axes y: matplotlib >= 3.8 leaves the y limits to the data)
+        ax.vlines(sorted(boundaries), 0.0, 1.0, transform=ax.get_xaxis_transform(), colors="0.7", lw=0.5)
     axes[0].legend(loc="upper right", fontsize=8)
     axes[2].legend(loc="upper left", fontsize=8)
     axes[1].set_ylim(-1.0, 1.5)
