@@ -17,6 +17,10 @@ import numpy as np
 
 __all__ = ["figure_paths", "save_friction_figures", "save_idim_figures"]
 
+#: Resolution of the friction figures, also the figures' own (the layout pass and the
+#: saved drawing then share their text measurements).
+_DPI = 120
+
 
 def _pyplot():
     import matplotlib
@@ -76,7 +80,7 @@ def save_idim_figures(
     units = result.units
     p_torque, p_fric = figure_paths(out_path, ("torque", "friction"))
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, dpi=_DPI)
     ax1.plot(frame["t_s"], frame["torque_filtered"], lw=0.8, label="measured (filtered)")
     ax1.plot(frame["t_s"], frame["torque_predicted"], lw=0.8, ls="--", label="IDIM model Φθ")
     ax1.set_ylabel(f"torque [{units['force']}]")
@@ -90,10 +94,10 @@ def save_idim_figures(
     ax2.set_ylabel(f"residual [{units['force']}]")
     ax2.legend(loc="best")
     fig.tight_layout()
-    fig.savefig(p_torque, dpi=120)
+    fig.savefig(p_torque, dpi=_DPI)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=_DPI)
     v = frame["velocity"].to_numpy()
     ax.plot(v[used], frame["friction_measured"][used], ".", ms=2, alpha=0.5, label="τ − J·q̈ − τ_off (used)")
     vmax = float(np.max(np.abs(v))) if v.size else 1.0
@@ -109,7 +113,7 @@ def save_idim_figures(
     ax.set_ylabel(f"friction [{units['force']}]")
     ax.legend(loc="best")
     fig.tight_layout()
-    fig.savefig(p_fric, dpi=120)
+    fig.savefig(p_fric, dpi=_DPI)
     plt.close(fig)
     return [str(p_torque), str(p_fric)]
 
@@ -151,13 +155,15 @@ def save_friction_figures(result: Any, out_path: str | Path, datasets: Sequence[
     list of str
         Paths written.
     """
+    from dhcvt.ident.plot_decimation import minmax_decimate
+
     plt = _pyplot()
     written: list[str] = []
     p_curves, p_spin, p_resid = figure_paths(out_path, ("friction_curves", "spin_downs", "residuals"))
     panels = [(name, getattr(result, name)) for name in ("input", "output", "reconfiguration")]
     panels = [(n, e) for n, e in panels if e is not None]
     if panels:
-        fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False)
+        fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4), squeeze=False, dpi=_DPI)
         for ax, (name, est) in zip(axes[0], panels, strict=True):
             if name == "reconfiguration" and result.sweep_levels:
                 vmax = 1.2 * max(lv.velocity_rad_per_s for lv in result.sweep_levels)
@@ -187,12 +193,12 @@ def save_friction_figures(result: Any, out_path: str | Path, datasets: Sequence[
             ax.set_ylabel("torque [N·m]")
             ax.legend(loc="best", fontsize=8)
         fig.tight_layout()
-        fig.savefig(p_curves, dpi=120)
+        fig.savefig(p_curves, dpi=_DPI)
         plt.close(fig)
         written.append(str(p_curves))
     if result.coast_downs:
-        fig, ax = plt.subplots(figsize=(8, 5))
-        fig_r, ax_r = plt.subplots(figsize=(8, 4))
+        fig, ax = plt.subplots(figsize=(8, 5), dpi=_DPI)
+        fig_r, ax_r = plt.subplots(figsize=(8, 4), dpi=_DPI)
         for i, c in enumerate(result.coast_downs):
             color = f"C{i % 10}"
             data = _coast_data(datasets, c)
@@ -202,14 +208,14 @@ def save_friction_figures(result: Any, out_path: str | Path, datasets: Sequence[
             if data is not None:
                 t, w, resid = data
                 ax.plot(t - c.t_start_s, w, ".", ms=1, color=color, alpha=0.4)
-                ax_r.plot(t - c.t_start_s, resid, lw=0.6, color=color,
+                ax_r.plot(*minmax_decimate(t - c.t_start_s, resid), lw=0.6, color=color,
                           label="angle, rad" if c.measured == "angle" else "speed, rad/s")
         ax.set_xlabel("time since coast start [s]")
         ax.set_ylabel("|flywheel speed| [rad/s]")
         ax.set_title("spin-downs: measured speed (dots) and closed-form fits (lines)")
         ax.legend(loc="best", fontsize=7)
         fig.tight_layout()
-        fig.savefig(p_spin, dpi=120)
+        fig.savefig(p_spin, dpi=_DPI)
         plt.close(fig)
         written.append(str(p_spin))
         ax_r.set_xlabel("time since coast start [s]")
@@ -218,7 +224,7 @@ def save_friction_figures(result: Any, out_path: str | Path, datasets: Sequence[
                        "speed-channel fits: speed)", fontsize=9)
         ax_r.legend(loc="best", fontsize=7)
         fig_r.tight_layout()
-        fig_r.savefig(p_resid, dpi=120)
+        fig_r.savefig(p_resid, dpi=_DPI)
         plt.close(fig_r)
         written.append(str(p_resid))
     if datasets:

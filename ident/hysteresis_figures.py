@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Resolution of the figures, also the figures' own (the layout pass and the saved drawing then
+#: share their text measurements).
+_DPI = 120
+
 
 def plot_hysteresis_fit(
     motor_angle_rad: np.ndarray,
@@ -25,7 +29,9 @@ def plot_hysteresis_fit(
     u = np.asarray(motor_angle_rad, float)
     y = np.degrees(np.asarray(sphere_angle_rad, float))
     yh = np.degrees(np.asarray(sphere_angle_pred_rad, float))
-    fig, ax = plt.subplots(figsize=(7, 5))
+    from dhcvt.ident.plot_decimation import minmax_decimate
+
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=_DPI)
     ax.plot(u[:n_fit], y[:n_fit], ".", ms=1.5, color="0.6", label="measured (fit records)")
     ax.plot(u[n_fit:], y[n_fit:], ".", ms=1.5, color="tab:blue", label="measured (held-out record)")
     ax.plot(u[n_fit:], yh[n_fit:], "-", lw=0.8, color="tab:red", label="model (held-out record)")
@@ -35,17 +41,17 @@ def plot_hysteresis_fit(
     ax.legend(loc="best", markerscale=6)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(loop_path, dpi=120)
+    fig.savefig(loop_path, dpi=_DPI)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    fig, ax = plt.subplots(figsize=(7, 3.5), dpi=_DPI)
     idx = np.arange(u.size)
-    ax.plot(idx[:n_fit], (y - yh)[:n_fit], lw=0.6, color="0.5", label="fit records")
-    ax.plot(idx[n_fit:], (y - yh)[n_fit:], lw=0.6, color="tab:blue", label="held-out record")
+    ax.plot(*minmax_decimate(idx[:n_fit], (y - yh)[:n_fit]), lw=0.6, color="0.5", label="fit records")
+    ax.plot(*minmax_decimate(idx[n_fit:], (y - yh)[n_fit:]), lw=0.6, color="tab:blue", label="held-out record")
     ax.set_xlabel("pair index")
     ax.set_ylabel("residual [deg]")
     ax.legend(loc="best")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(residuals_path, dpi=120)
+    fig.savefig(residuals_path, dpi=_DPI)
     plt.close(fig)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from dhcvt.ident.plot_decimation import minmax_decimate
 from dhcvt.ident.ratio import staircase_steady_states
 from dhcvt.ident.validation_metrics import encoder_angle_from_start_rad
 
@@ -28,6 +29,10 @@ _COLOURS = {
     "cpa-feedback": "tab:blue",
 }
 
+#: Resolution of the figures, also the figures' own (so that the layout pass and the saved
+#: drawing share their text measurements).
+_DPI = 110
+
 
 def _pyplot():
     import matplotlib
@@ -38,9 +43,14 @@ def _pyplot():
     return plt
 
 
+def _line(ax: Any, t: np.ndarray, y: Any, **style: Any) -> None:
+    """``ax.plot(t, y)`` with the points a pixel column shows (:func:`minmax_decimate`)."""
+    ax.plot(*minmax_decimate(t, np.asarray(y, dtype=float)), **style)
+
+
 def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
     plt = _pyplot()
-    fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True)
+    fig, axes = plt.subplots(5, 1, figsize=(9, 13), sharex=True, dpi=_DPI)
     from dhcvt.ident.ratio import experimental_ratio
     from dhcvt.ident.segments import cpa_phases, flywheel_speed_rad_per_s
 
@@ -56,23 +66,23 @@ def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
             boundaries.update((seg.t_start_s, seg.t_end_s))
         w_f = d["flywheel_velocity_est_rad_per_s"] if "flywheel_velocity_est_rad_per_s" in d else flywheel_speed_rad_per_s(ds)
         ratio = d["ratio_measured"] if "ratio_measured" in d else experimental_ratio(t, fly, load)
-        axes[0].plot(t, np.asarray(w_f), color=c, lw=0.8, label=label)
-        axes[1].plot(t, np.asarray(ratio), color=c, lw=0.6, label=f"{label} measured")
+        _line(axes[0], t, w_f, color=c, lw=0.8, label=label)
+        _line(axes[1], t, ratio, color=c, lw=0.6, label=f"{label} measured")
         if "ratio_desired" in d:
-            axes[1].plot(t, d["ratio_desired"].to_numpy(), color=c, lw=0.6, ls="--")
-        axes[2].plot(t, load, color=c, lw=0.8, label=label)
+            _line(axes[1], t, d["ratio_desired"], color=c, lw=0.6, ls="--")
+        _line(axes[2], t, load, color=c, lw=0.8, label=label)
         if "load_angle_ref_rad" in d:
-            axes[2].plot(t, d["load_angle_ref_rad"].to_numpy(), color=c, lw=0.6, ls=":")
+            _line(axes[2], t, d["load_angle_ref_rad"], color=c, lw=0.6, ls=":")
         if "load_velocity_est_rad_per_s" in d:
-            axes[3].plot(t, d["load_velocity_est_rad_per_s"].to_numpy(), color=c, lw=0.6, label=label)
+            _line(axes[3], t, d["load_velocity_est_rad_per_s"], color=c, lw=0.6, label=label)
         else:
-            axes[3].plot(t, ratio * np.asarray(w_f), color=c, lw=0.6, label=label)
+            _line(axes[3], t, np.asarray(ratio) * np.asarray(w_f), color=c, lw=0.6, label=label)
         cpa_motion = phases.get("cpa-motion")
         if "load_angle_ref_rad" in d and cpa_motion is not None:
             motion = np.zeros(t.size, dtype=bool)
             motion[cpa_motion.start:cpa_motion.stop] = True
             err = np.where(motion, d["load_angle_ref_rad"].to_numpy() - load, np.nan)
-            axes[4].plot(t, 1e3 * err, color=c, lw=0.6, label=label)
+            _line(axes[4], t, 1e3 * err, color=c, lw=0.6, label=label)
     axes[0].set_ylabel("flywheel velocity\n[rad/s] (fig. 5.5)")
     axes[1].set_ylabel("ratio: measured (solid)\ndesired (dashed) (fig. 5.6)")
     axes[2].set_ylabel("load position (solid)\nreference (dotted) [rad]\n(fig. 5.7)")
@@ -91,15 +101,15 @@ def _cpa_figure(runs: Mapping[str, Any], out: Path) -> str:
     fig.suptitle("Inertia-driven CPA (table 5.1): zero ratio, spin-up, motion (phase boundaries: grey lines)")
     fig.tight_layout()
     path = out / "cpa.png"
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=_DPI)
     plt.close(fig)
     return str(path)
 
 
 def _staircase_figures(runs: Mapping[str, Any], out: Path) -> list[str]:
     plt = _pyplot()
-    fig1, ax1 = plt.subplots(figsize=(6.5, 6))
-    fig2, ax2 = plt.subplots(figsize=(6.5, 5))
+    fig1, ax1 = plt.subplots(figsize=(6.5, 6), dpi=_DPI)
+    fig2, ax2 = plt.subplots(figsize=(6.5, 5), dpi=_DPI)
     for label, ds in runs.items():
         c = _COLOURS.get(label)
         steady = staircase_steady_states(ds.without_truth())
@@ -120,7 +130,7 @@ def _staircase_figures(runs: Mapping[str, Any], out: Path) -> list[str]:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
         fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
+        fig.savefig(out / name, dpi=_DPI)
         plt.close(fig)
         paths.append(str(out / name))
     return paths
