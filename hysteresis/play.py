@@ -46,7 +46,7 @@ ROW_HI = 1
 ROW_R = 2
 ROW_W = 3
 
-__all__ = ["play_operator", "pack_channels"]
+__all__ = ["load_fit_kernels", "play_operator", "pack_channels"]
 
 
 @njit(cache=True, inline="always")
@@ -542,6 +542,30 @@ def _gpi_analytic_apply(targets, Q, E, offset, z, u_lo, u_hi, v_lo, v_hi, clampe
         out[k] = u
         clamped[k] = flag[0] != 0.0
     return out
+
+
+def load_fit_kernels() -> None:
+    """Load the kernels that the model fits and forward runs call, in this process.
+
+    numba loads a compiled kernel (from its on-disk cache, else by compiling it) on the first
+    call of each argument type, once per process. The fits of the model choice call the plain
+    and general channel matrices and forward runs, and the generalized PI ones (their inputs
+    contiguous, or a strided view); calling each once here on a two-sample input loads them all,
+    so that worker processes forked afterwards inherit them instead of each loading its own
+    copy (:mod:`dhcvt.validation.workers`). Nothing else changes: the kernels give the same
+    results whether loaded here or on first use.
+    """
+    u = np.zeros(2)
+    strided = np.zeros(4)[::2]
+    P = pack_channels(np.array([-np.inf]), np.array([np.inf]), np.zeros(1), np.ones(1))
+    E = np.zeros(10)  # two linear envelopes (packed as in GeneralizedPIParameters.envelope_array)
+    _channel_matrix(u, P, np.zeros(1))
+    _forward(u, P, 0.0, np.zeros(1))
+    _gchannel_matrix(u, P, np.zeros(1))
+    _gforward(u, P, 0.0, np.zeros(1))
+    for x in (u, strided):
+        _gpi_channel_matrix(x, P, E, np.zeros(1))
+    _gpi_forward(u, P, E, 0.0, np.zeros(1))
 
 
 def pack_channels(

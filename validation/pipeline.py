@@ -161,8 +161,10 @@ def warm_up_simulator(rig: str) -> None:
 
 
 def _warm_up_fits() -> None:
-    """Import the fits' and figures' modules (and pyplot with the Agg backend) before the
-    workers fork: each worker draws figures and fits, and would otherwise import its own copy."""
+    """Import the fits' and figures' modules (and pyplot with the Agg backend) and load the
+    hysteresis models' compiled kernels (:func:`dhcvt.hysteresis.play.load_fit_kernels`) before
+    the workers fork: each worker draws figures and fits the model-choice candidates, and would
+    otherwise import and load its own copy (about 0.3 s of CPU per process for the kernels)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -170,6 +172,9 @@ def _warm_up_fits() -> None:
                  "dhcvt.ident.hysteresis_figures", "dhcvt.ident.segment_figures", "dhcvt.ident.validation_figures",
                  "dhcvt.validation.acceptance", "dhcvt.validation.evaluate"):
         importlib.import_module(name)
+    from dhcvt.hysteresis.play import load_fit_kernels
+
+    load_fit_kernels()
 
 
 def _start_when_fitted(validation: Any, labels: Sequence[str], fit: Future[Any]) -> None:
