@@ -178,6 +178,16 @@ def _run_one(run: ValidationRun, path: Path, backend: str, rig: str | None, seed
     return result.status if result.reason is None else f"{result.status}: {result.reason}"
 
 
+def _run_and_read(run: ValidationRun, path: Path, *args: Any) -> tuple[str, Any]:
+    """:func:`_run_one` in a worker, then its dataset read back there as the evaluation reads
+    it (:func:`dhcvt.validation.evaluate.load_for_evaluation`): (status, dataset). The parent
+    then has each dataset as its run ends, without parsing it itself."""
+    from dhcvt.validation.evaluate import load_for_evaluation
+
+    status = _run_one(run, path, *args)
+    return status, load_for_evaluation(path)
+
+
 class ValidationQueue:
     """Validation runs of one output directory, started on an executor as their inputs are ready.
 
@@ -224,7 +234,7 @@ class ValidationQueue:
         make_directory(self.out / "datasets", what="the validation's dataset directory")
         self._jobs = {run.label: (run, self.out / "datasets" / run.label, backend, rig, seed, address, key_file,
                                   truth_channels, progress) for run in self.runs}
-        self._futures: dict[str, Future[str]] = {}
+        self._futures: dict[str, Future[tuple[str, Any]]] = {}
         if executor is not None and check_space:  # before any run starts, on a rig of its own
             rig_obj = make_rig(backend, rig=rig, seed=seed, address=address, key_file=key_file)
             try:
@@ -249,7 +259,7 @@ class ValidationQueue:
         if unknown:
             raise InvalidParameterError(f"runs: no validation run labelled {unknown[0]!r}; expected one of {list(self._jobs)}")
         chosen = [self._jobs[label][0] for label in wanted]
-        futures = submit_longest_first(self.executor, _run_one, [self._jobs[label] for label in wanted],
+        futures = submit_longest_first(self.executor, _run_and_read, [self._jobs[label] for label in wanted],
                                        [make_plan(r.plan, **dict(r.options)).duration_s() for r in chosen],
                                        when_idle=when_idle)
         self._futures.update(zip(wanted, futures, strict=True))
@@ -261,7 +271,8 @@ class ValidationQueue:
         figures: bool = True,
     ) -> ValidationResult:
         """Run (or collect) every run, in the order of ``runs``; each dataset is read back as its
-        run ends, then the metrics, checks and figures (:func:`dhcvt.validation.evaluate.evaluate_datasets`)."""
+        run ends (in the worker that ran it, where there is an executor), then the metrics, checks
+        and figures (:func:`dhcvt.validation.evaluate.evaluate_datasets`)."""
         from dhcvt.validation.evaluate import evaluate_datasets, load_for_evaluation
 
         statuses: dict[str, str] = {}
@@ -271,11 +282,11 @@ class ValidationQueue:
             if self.executor is None:
                 space_of = self.runs if self._check_space and index == 0 else ()
                 statuses[label] = _run_one(*job, space_of=space_of, on_start=on_run)
+                loaded[label] = load_for_evaluation(job[1])
             else:
                 if on_run is not None:
                     on_run(label)
-                statuses[label] = self._futures[label].result()
-            loaded[label] = load_for_evaluation(job[1])
+                statuses[label], loaded[label] = self._futures[label].result()
         by_label = {run.label: run for run in self.runs}
         return evaluate_datasets(
             {label: str(job[1]) for label, job in self._jobs.items()}, self.out, figures=figures, statuses=statuses,
