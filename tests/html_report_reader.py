@@ -160,8 +160,10 @@ def check_rounded(text: str, value: float, low: float, high: float) -> None:
     v, h, decimals = parse_uncertain(text)
     unit = 10.0 ** (-decimals)
     half = 0.5 * (high - low)
+    # the ends are doubles: far from zero each carries its own rounding (an ulp of the larger end)
+    ends_ulp = math.ulp(max(abs(low), abs(high)))
     # one significant digit: the written half-width is a single digit times the unit
     assert round(h / unit) in range(1, 10), (text, h, unit)
-    assert abs(h - half) <= 0.5 * unit * (1 + 1e-9), (text, half)
+    assert abs(h - half) <= 0.5 * unit * (1 + 1e-9) + ends_ulp, (text, half)
     assert abs(v - value) <= 0.5 * unit * (1 + 1e-9) + 1e-15, (text, value)
     assert math.isclose(unit, 10.0 ** math.floor(math.log10(h)), rel_tol=1e-9), (text, unit)

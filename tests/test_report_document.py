@@ -12,7 +12,7 @@ import re
 
 import pytest
 from html_report_reader import check_rounded, parse_uncertain, read_report
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from dhcvt.validation.report_html import write_html_report
@@ -54,6 +54,7 @@ def test_asymmetric_interval_written_as_its_ends():
     value=st.floats(min_value=-1e7, max_value=1e7, allow_nan=False),
     half=st.floats(min_value=1e-9, max_value=1e6, allow_nan=False),
 )
+@example(value=4194304.0, half=0.15)  # 0.15 lies a hair below 0.15 and rounds to 0.1; value ± 0.15 is inexact
 def test_any_value_reads_back_within_half_a_rounding_unit(value, half):
     assume(half > 1e-9 * abs(value))  # intervals resolvable in a double
     text = format_uncertain(value, half)
