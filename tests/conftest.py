@@ -1,8 +1,10 @@
-"""Shared fixtures: seeded random generators (never the global one)."""
+"""Shared fixtures (seeded random generators, never the global one) and how tests share workers."""
 
 from __future__ import annotations
 
+import inspect
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +16,32 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(20261213)
 
 
+TESTS = Path(__file__).resolve().parent
+
+
+def _shares_a_fixture(item: pytest.Item) -> bool:
+    """True when the test uses a fixture of this suite that outlives one test (module, class or
+    session scope: a recorded run, a fit, the demo), which is made once per worker process."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    for name in info.names_closure:
+        for fixturedef in info.name2fixturedefs.get(name, ()):
+            if fixturedef.scope == "function":
+                continue
+            source = inspect.getsourcefile(fixturedef.func)
+            if source and Path(source).resolve().is_relative_to(TESTS):
+                return True
+    return False
+
+
 def pytest_collection_modifyitems(config, items):
+    # With `-n N --dist loadgroup` (pyproject): the tests of a module that share a fixture run on
+    # one worker, so that fixture is made once; every other test goes to whichever worker is free,
+    # so one module's long independent tests do not queue on one worker while the other idles.
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None and _shares_a_fixture(item):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
     if os.environ.get("DHCVT_RIG_ADDRESS"):
         return
     skip = pytest.mark.skip(reason="hardware test: set DHCVT_RIG_ADDRESS to run against a rig")

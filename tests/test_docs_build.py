@@ -115,7 +115,8 @@ def test_math_is_typeset_by_the_local_mathjax(built: Path) -> None:
     page = built / "generated" / "dhcvt.hysteresis.generalized_parameters.GeneralizedPIParameters.html"
     html = page.read_text(encoding="utf-8")
     assert 'class="math' in html
-    scripts = re.findall(r'<script[^>]*src="([^"]*tex-chtml\.js)"', html)
+    # (a rebuild into the same directory adds Sphinx's ``?v=<checksum>`` to the address)
+    scripts = re.findall(r'<script[^>]*src="([^"?]*tex-chtml\.js)(?:\?[^"]*)?"', html)
     assert scripts, "the page does not load MathJax"
     loader = (page.parent / scripts[0]).resolve()
     assert loader.is_file() and loader.stat().st_size > 500_000, f"{scripts[0]} is not the MathJax component"
