@@ -11,6 +11,15 @@ other amplitudes, minor loops. The folds say what is held out:
   equal length, so that every part of the record is held out once, its minor loops included,
   not only its tail. The whole input is known when predicting, so a held-out block is run
   through the model (it moves the state) but its outputs are not fitted;
+* **branches of a record with minor loops** (a single record with at most
+  :data:`MAX_BRANCH_FOLDS` monotone branches, some of them shorter than its longest: reversals
+  inside the major loop): each branch between reversals held out alone; the branches whose
+  input travel is less than :data:`MINOR_LOOP_SHARE` of the longest (minor loops, and the
+  first branch from rest, which later records start with too) decide the choice, the others
+  are shown (a record with no shorter branch between two reversals is cut into blocks). A model is chosen to predict
+  minor loops it was not fitted on, and blocks of several branches mix each minor loop with a
+  major branch whose error is of another kind (the branch after a reversal at the extreme of
+  the input);
 * **blocks of samples** (a single record with few reversals, e.g. a 20–30 step staircase of
   one settled point per step): contiguous blocks of steps, held out the same way;
 * **blocks between reversals in every experiment** (two or more experiments, none of which
@@ -43,6 +52,11 @@ REVERSAL_TOLERANCE = 0.01
 DEFAULT_N_BLOCKS = 5
 #: Blocks of every experiment held out together (:func:`experiment_blocks`).
 DEFAULT_N_JOINT_BLOCKS = 3
+#: A single record with at most this many monotone branches, some of them minor loops, has one
+#: fold per branch.
+MAX_BRANCH_FOLDS = 12
+#: A branch whose input travel is less than this share of the record's longest is a minor loop.
+MINOR_LOOP_SHARE = 0.9
 #: Fewest fitted samples a fold must leave.
 MIN_FIT_SAMPLES = 10
 
@@ -66,6 +80,9 @@ class Fold:
     group : int
         Folds of one group >= 0 are held out together (one fit without all of them, blocks of
         every experiment); -1: held out alone.
+    decides : bool
+        Whether the fold's errors decide the choice (False: a major branch of a record whose
+        minor loops decide; shown only). Experiment folds are judged by the model choice.
     """
 
     label: str
@@ -74,12 +91,15 @@ class Fold:
     kind: str
     experiment: int = 0
     group: int = -1
+    decides: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"label": self.label, "kind": self.kind, "first_sample": self.start,
                                "stop_sample": self.stop, "n_samples": self.stop - self.start}
         if self.group >= 0:
             out["held_out_with_group"] = self.group
+        if not self.decides:
+            out["decides"] = False
         return out
 
 
@@ -140,6 +160,24 @@ def _blocks(u: np.ndarray, a: int, e: int, n_blocks: int) -> tuple[list[tuple[in
     return [(s, t) for s, t in zip(starts, stops, strict=True) if t > s], how
 
 
+def _minor_loop_branches(u: np.ndarray, n_blocks: int) -> tuple[Fold, ...]:
+    """One fold per monotone branch of ``u`` when it has between ``n_blocks`` and
+    :data:`MAX_BRANCH_FOLDS` branches, some minor and some not (module docstring); else ()."""
+    n = int(u.size)
+    rev = reversal_indices(u)
+    edges = [0] + [int(i) for i in rev] + [n]
+    branches = list(zip(edges[:-1], edges[1:], strict=True))
+    if not (n_blocks <= len(branches) <= MAX_BRANCH_FOLDS) or any(n - (t - s) < MIN_FIT_SAMPLES for s, t in branches):
+        return ()
+    travel = [abs(float(u[t - 1]) - float(u[s])) for s, t in branches]
+    # the last branch ends where the record stops, not at a reversal: it is no minor loop
+    minor = [d < MINOR_LOOP_SHARE * max(travel) and i < len(branches) - 1 for i, d in enumerate(travel)]
+    if not any(minor[1:]):  # no minor loop between two reversals (a cycled record)
+        return ()
+    return tuple(Fold(f"branch {i + 1} of {len(branches)} (samples {s}-{t - 1}{', minor loop' if m else ''})", s, t,
+                      "block", decides=m) for i, ((s, t), m) in enumerate(zip(branches, minor, strict=True)))
+
+
 def record_folds(
     u: np.ndarray,
     record_starts: Sequence[int] = (),
@@ -188,6 +226,11 @@ def record_folds(
             f"record of {n} samples: cross-validation needs at least {MIN_FIT_SAMPLES + 4} (two held-out blocks of 2 "
             f"and {MIN_FIT_SAMPLES} fitted samples)"
         )
+    branch_folds = _minor_loop_branches(np.asarray(u, dtype=float), k_blocks)
+    if branch_folds:
+        n_minor = sum(f.decides for f in branch_folds)
+        return branch_folds, (f"{labels[0]}: {len(branch_folds)} monotone branches between reversals, each held out once; "
+                              f"the {n_minor} of minor loops (input travel < {MINOR_LOOP_SHARE:g} x the longest) decide")
     blocks, how = _blocks(np.asarray(u, dtype=float), 0, n, k_blocks)
     if any(n - (t - s) < MIN_FIT_SAMPLES for s, t in blocks):
         blocks = [(int(round(k * n / k_blocks)), int(round((k + 1) * n / k_blocks))) for k in range(k_blocks)]

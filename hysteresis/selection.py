@@ -2,9 +2,10 @@
 
 A model is chosen to predict, and to be inverted, on trajectories it was not fitted on. Every
 candidate is therefore scored on held-out parts of the data (:mod:`hysteresis.folds`): each
-experiment in turn when there are two or more (leave one experiment out), else blocks of the
-record between input reversals, so that minor loops are held out too, or blocks of steps for a
-short staircase. Scores are the RMS error *and* the maximum error over all held-out samples (the
+experiment in turn when there are two or more (leave one experiment out), else each branch
+between input reversals of a record with minor loops inside its major loop (the minor loops
+decide), blocks of the record between reversals, so that minor loops are held out too, or
+blocks of steps for a short staircase. Scores are the RMS error *and* the maximum error over all held-out samples (the
 worst case is where an experiment fails; report §6.2), each also as a fraction of the output
 span of the experiment it belongs to (so loops of different amplitude count alike).
 
@@ -84,13 +85,19 @@ ranks above the classical PI (0.11 / 0.37). Letting the smaller experiment decid
 read backwards (4.2 / 8.4 against 3.5 / 6.4), so it is not done.
 
 Minor loops of later records, the choice made on one record (a major loop of amplitude 1.2
-with reversals inside it, blocks between reversals; later records: three cycles of amplitude
-0.3 about 0.5, -0.4 and 0; ratio of the choice's max error to the best candidate's, noise
-draws 5, 6, 7): Iwan's law with an exponential part 1.00, 1.06, 1.08; Bouc-Wen read backwards
-1.21 each, asymmetric 1.00, 1.28, 1.00; backlash + Coleman-Hodgdon 1.15, 1.11, 1.13. The few
-best candidates differ there by 10-20 %, more than five blocks of one record resolve. A
-record without reversals inside its major loop (only a centred smaller loop) holds nothing of
-off-centre minor loops: ratios 1.44 (Bouc-Wen, asymmetric) and 1.76 (Iwan).
+with reversals inside it; later records: three cycles of amplitude 0.3 about 0.5, -0.4 and 0;
+ratio of the choice's max error to the best candidate's, noise draws 5, 6, 7). Each branch
+between reversals held out alone, the minor loops' branches deciding (:mod:`hysteresis.folds`):
+Iwan's law with an exponential part 1.00, 1.06, 1.08; Bouc-Wen read backwards, asymmetric
+1.00 each; symmetric 1.13 each (the 8-operator PI, max error 0.335, against a modified PI with
+one knot and reversal thresholds, 0.297); backlash + Coleman-Hodgdon 1.15, 1.07, 1.07. Five
+blocks of several branches, each minor loop pooled with a full-span branch, gave 1.00, 1.06,
+1.08; 1.00, 1.28, 1.00; 1.21 each; 1.15, 1.11, 1.13. Other rules measured on the same records
+and not taken: every branch deciding (1.25 and 1.28 on two draws of the asymmetric Bouc-Wen
+law), the worst branch instead of the pooled errors (Coleman-Hodgdon 1.15, 1.11, 1.13),
+pairs of branches (as the five blocks). A record without reversals inside its
+major loop (only a centred smaller loop) holds nothing of off-centre minor loops: ratios 1.44
+(Bouc-Wen, asymmetric) and 1.76 (Iwan), with five blocks.
 """
 
 from __future__ import annotations
@@ -288,7 +295,8 @@ class ModelSelection:
             )
             if per_fold:
                 for f in r.folds:
-                    note = "" if f.decides else "  (not between those fitted: shown, does not decide)"
+                    why = "a major branch" if f.label.startswith("branch") else "not between those fitted"
+                    note = "" if f.decides else f"  ({why}: shown, does not decide)"
                     lines.append(
                         f"      {'held out: ' + f.label:58s} {'':6s} {f.rmse:11.4g} {f.rmse_percent_of_span:8.3g} "
                         f"{f.max_abs_error:11.4g} {f.max_abs_error_percent_of_span:8.3g}{note}"
@@ -407,9 +415,10 @@ def _span(y: np.ndarray) -> float:
 def _decides(fold: Fold, u: np.ndarray, bounds: Sequence[tuple[int, int]]) -> bool:
     """Whether a held-out experiment lies between those fitted (module docstring): its input
     inside their range (within :data:`EXTRAPOLATION_TOLERANCE` of it) and its input span at least
-    the smallest span fitted divided by :data:`AMPLITUDE_FACTOR`. Blocks and tails always decide."""
+    the smallest span fitted divided by :data:`AMPLITUDE_FACTOR`. Blocks and tails decide unless
+    their fold says not (a major branch of a record whose minor loops decide)."""
     if fold.kind != "experiment":
-        return True
+        return fold.decides
     keep = [(a, e) for k, (a, e) in enumerate(bounds) if k != fold.experiment]
     lo = min(float(u[a:e].min()) for a, e in keep)
     hi = max(float(u[a:e].max()) for a, e in keep)

@@ -68,6 +68,35 @@ def test_blocks_between_reversals_hold_out_minor_loops():
     assert "blocks of samples" in how and len(folds) == 5
 
 
+def test_a_major_loop_with_minor_loops_inside_is_held_out_branch_by_branch():
+    """Reversals inside the major loop: one fold per branch between reversals; the branches of
+    the minor loops and the first one from rest decide, the full-span branches and the last one
+    (ending where the record stops) are shown only. A cycled record without minor loops keeps
+    blocks of several branches."""
+    points = [0.0, 1.2, -1.2, 1.2, 0.4, 0.9, -1.2, -0.3, -0.8, 1.2, -1.2]
+    u = _through(points)
+    folds, how = record_folds(u)
+    assert len(folds) == len(points) - 1 and "each held out once" in how and "7 of minor loops" in how
+    covered = np.concatenate([np.arange(f.start, f.stop) for f in folds])
+    np.testing.assert_array_equal(covered, np.arange(u.size))
+    travel = np.abs(np.diff(points))
+    expected = list((travel < 0.9 * travel.max()) & (np.arange(travel.size) < travel.size - 1))
+    assert [f.decides for f in folds] == expected
+    for f, a, b in zip(folds, points[:-1], points[1:], strict=True):  # each fold is one branch
+        assert u[f.start] == pytest.approx(a, abs=0.05) and u[f.stop - 1] == pytest.approx(b, abs=0.05)
+    y = _noisy(L.iwan(u, exp_share=0.3), 5)
+    sel = H.select_model(u, y, check="ignore", candidates=H.default_candidates((8,))[:2])
+    for r in sel.results:  # the scores pool the deciding folds only
+        used = [f for f in r.folds if f.decides]
+        assert len(used) == 7 and r.holdout_max_abs_error == max(f.max_abs_error for f in used)
+        n = np.array([f.n_samples for f in used])
+        pooled = np.sqrt(np.sum(n * np.array([f.rmse for f in used]) ** 2) / n.sum())
+        assert r.holdout_rmse == pytest.approx(pooled, rel=1e-12)
+    assert "shown" in sel.table(per_fold=True)
+    folds, how = record_folds(L.cycles(1.0, n_cycles=3))
+    assert len(folds) == 5 and all(f.decides for f in folds) and "in 5 blocks" in how
+
+
 def test_a_26_step_staircase_is_cross_validated_over_blocks_of_steps():
     levels = np.concatenate([np.linspace(-1.0, 1.0, 13), np.linspace(0.85, -0.9, 13)])
     assert levels.size == 26
@@ -204,38 +233,34 @@ MINOR_LOOP_SEEDS = (5, 6, 7)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "seeds"), [
-    ("iwan, asymmetric", MINOR_LOOP_SEEDS),
-    pytest.param("bouc-wen read backwards, asymmetric", (6,), marks=pytest.mark.xfail(strict=True, reason=(
-        "known limit: with the second of three noise draws the blocks rank an asymmetric generalized PI first "
-        "(max error 0.294 on the later minor loops) against 0.229 for the symmetric one (the best; ratio 1.28); "
-        "the other two draws choose the best (ratio 1.00)"))),
-])
-def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records(name, seeds):
-    """Fit on one major loop with a few reversals inside it (cross-validated over blocks
-    between reversals), score every candidate on minor loops of later records of the same law:
-    the choice's max error is within 10 % of the best ranked candidate's, for each noise draw.
+@pytest.mark.parametrize("name", ["iwan, asymmetric", "bouc-wen read backwards, asymmetric"])
+def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records(name):
+    """Fit on one major loop with a few reversals inside it (cross-validated branch by branch,
+    the minor loops' branches deciding), score every candidate on minor loops of later records of
+    the same law: the choice's max error is within 10 % of the best ranked candidate's, for each
+    noise draw.
 
     Measured (ratio of the choice's max error on the later minor loops to the best candidate's,
     noise draws 5, 6, 7; default candidates with 8 operators): Iwan's law with an exponential
-    part 1.00, 1.06, 1.08 (a modified PI with thresholds at the reversal quantiles, max error
-    0.007-0.009 of a loop span of 0.6; with evenly spread thresholds the best was 0.024);
-    Bouc-Wen read backwards, asymmetric 1.00, 1.28, 1.00; symmetric 1.21, 1.22, 1.21 (a
-    generalized PI, 0.361, against a modified PI with reversal thresholds, 0.297); backlash +
-    Coleman-Hodgdon 1.15, 1.11, 1.13 (an asymmetric generalized PI against a modified PI with
-    5 knots). The candidates best on the record's held-out branches and on the later loops
-    differ there by 10-20 %, more than five blocks of one record resolve. A record whose only
-    reversals are at the ends of the major loop and of one centred smaller loop holds out no
-    branch from a reversal inside the loop: the ratio was then 1.44 on the asymmetric Bouc-Wen
-    law and 1.76 on Iwan's law (evenly spread thresholds)."""
+    part 1.00, 1.06, 1.08 (a modified PI with one knot and thresholds at the reversal quantiles,
+    max error 0.007-0.009 of a loop span of 0.6); Bouc-Wen read backwards, asymmetric 1.00 each
+    (a symmetric generalized PI, 0.229); not in this test: symmetric 1.13 each (the 8-operator
+    PI, 0.335, against a modified PI with reversal thresholds, 0.297), backlash +
+    Coleman-Hodgdon 1.15, 1.07, 1.07 (an asymmetric generalized PI, then a modified PI with 3
+    knots, against one with 5). Five blocks of several branches, each minor loop pooled with a
+    full-span branch, gave 1.28 on the second draw of the asymmetric Bouc-Wen law (an asymmetric
+    generalized PI), 1.21 on the symmetric law, up to 1.13 on the Coleman-Hodgdon law. A record
+    whose only reversals are at the ends of the major loop and of one centred smaller loop holds
+    out no branch from a reversal inside the loop: the ratio was then 1.44 on the asymmetric
+    Bouc-Wen law and 1.76 on Iwan's law (five blocks, evenly spread thresholds)."""
     law = {**LAWS, **MASING_LAWS}[name]
     u, y_true = law(_through([0.0, 1.2, -1.2, 1.2, 0.4, 0.9, -1.2, -0.3, -0.8, 1.2, -1.2]))
     later = [law(np.concatenate([[0.0], L.cycles(0.3, n_cycles=3, n_per_cycle=100, centre=c)])) for c in (0.5, -0.4, 0.0)]
     ratios = []
-    for seed in seeds:
+    for seed in MINOR_LOOP_SEEDS:
         y = _noisy(y_true, seed)
         sel = H.select_model(u, y, check="ignore", candidates=H.default_candidates((8,)))
-        assert "between reversals" in sel.scheme
+        assert "branches between reversals, each held out once" in sel.scheme
         worst = {}
         for i, r in enumerate(sel.results):
             if r.undetermined:
