@@ -230,6 +230,11 @@ def _through(points, n_per_unit: int = 60) -> np.ndarray:
 
 #: Noise draws the minor-loop study is repeated with (the choice must hold for each).
 MINOR_LOOP_SEEDS = (5, 6, 7)
+#: The default candidates with 8 operators but the modified PIs with 5 knots (2 s a fit, four
+#: fifths of the study's time) and the KP grids (not determined by the record: not ranked). With
+#: all of them the ratios measured are the same (docstring below).
+MINOR_LOOP_CANDIDATES = tuple(c for c in H.default_candidates((8,))
+                              if c.kind != "preisach" and dict(c.options).get("n_knots") != 5)
 
 
 @pytest.mark.slow
@@ -241,7 +246,8 @@ def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records(name):
     noise draw.
 
     Measured (ratio of the choice's max error on the later minor loops to the best candidate's,
-    noise draws 5, 6, 7; default candidates with 8 operators): Iwan's law with an exponential
+    noise draws 5, 6, 7; default candidates with 8 operators, the same with
+    :data:`MINOR_LOOP_CANDIDATES` for the two laws of the test): Iwan's law with an exponential
     part 1.00, 1.06, 1.08 (a modified PI with one knot and thresholds at the reversal quantiles,
     max error 0.007-0.009 of a loop span of 0.6); Bouc-Wen read backwards, asymmetric 1.00 each
     (a symmetric generalized PI, 0.229); not in this test: symmetric 1.13 each (the 8-operator
@@ -259,7 +265,7 @@ def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records(name):
     ratios = []
     for seed in MINOR_LOOP_SEEDS:
         y = _noisy(y_true, seed)
-        sel = H.select_model(u, y, check="ignore", candidates=H.default_candidates((8,)))
+        sel = H.select_model(u, y, check="ignore", candidates=MINOR_LOOP_CANDIDATES)
         assert "branches between reversals, each held out once" in sel.scheme
         worst = {}
         for i, r in enumerate(sel.results):
