@@ -5,7 +5,8 @@ refit of the chosen one) with the default candidates, against the same candidate
 those with thresholds at the reversal quantiles (``thresholds='reversals'``), in the same run,
 on two records of a Masing law (a classical PI with exponentially falling weights plus an
 exponential static part; Iwan 1966): two experiments at two amplitudes (blocks of every
-experiment decide) and one major loop with reversals inside it (blocks between reversals).
+experiment decide) and one major loop with reversals inside it (each branch between
+reversals held out, the minor loops' branches deciding).
 Prints CPU time (``time.process_time``, this process) and wall time, best of ``--repeat``,
 and their ratios to the baseline.
 """

@@ -18,8 +18,9 @@ state after a first cycle, ``initial_state='settled'``, :mod:`hysteresis.experim
 and order of the model are chosen by :func:`hysteresis.select_model` by cross-validation: each
 dataset is an experiment, held out in turn (leave one experiment out); ``holdout`` holds out
 that one only. Given a single dataset, blocks of its record between reversals are held out in
-turn (blocks of levels for a short staircase, :mod:`hysteresis.folds`), or its tail when a
-``holdout_fraction`` is given.
+turn (each branch between reversals, the minor loops' deciding, when the record has minor loops
+inside its major loop; blocks of levels for a short staircase, :mod:`hysteresis.folds`), or its
+tail when a ``holdout_fraction`` is given.
 
 Logs without the plan's markers (imported ones) work the same way: the staircase levels are the
 steps of the motor reference found from the signal (:mod:`dhcvt.ident.segments`), and the ratio

@@ -12,7 +12,8 @@ Two modes:
   ``initial_state``; each dataset is an experiment.
 
 The model is chosen by cross-validation (:func:`hysteresis.select_model`): each experiment held
-out in turn when there are two or more, else blocks of the record between reversals (blocks of
+out in turn when there are two or more, else blocks of the record between reversals (each
+branch, the minor loops' deciding, for a record with minor loops inside its major loop; blocks of
 steps for a short staircase); ``--holdout-fraction`` holds out the tail only instead.
 """
 
