@@ -90,7 +90,11 @@ ratio of the choice's max error to the best candidate's, noise draws 5, 6, 7). E
 between reversals held out alone, the minor loops' branches deciding (:mod:`hysteresis.folds`):
 Iwan's law with an exponential part 1.00, 1.06, 1.08; Bouc-Wen read backwards, asymmetric
 1.00 each; symmetric 1.13 each (the 8-operator PI, max error 0.335, against a modified PI with
-one knot and reversal thresholds, 0.297); backlash + Coleman-Hodgdon 1.15, 1.07, 1.07. Five
+one knot and reversal thresholds, 0.297: their standings on the held-out minor loops, 1.064 and
+1.068, differ by less than the noise draws move them); backlash + Coleman-Hodgdon 1.15, 1.07,
+1.07 (the cross-validation ranks the best, a modified PI with 5 knots, first on every draw; a
+smaller model within the ``parsimony`` and ``max_error_parsimony`` margins is then taken, an
+asymmetric generalized PI or a modified PI with 3 knots; with both margins zero: 1.00 each). Five
 blocks of several branches, each minor loop pooled with a full-span branch, gave 1.00, 1.06,
 1.08; 1.00, 1.28, 1.00; 1.21 each; 1.15, 1.11, 1.13. Other rules measured on the same records
 and not taken: every branch deciding (1.25 and 1.28 on two draws of the asymmetric Bouc-Wen

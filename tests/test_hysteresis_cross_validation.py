@@ -253,7 +253,8 @@ def test_choice_on_a_major_loop_holds_on_minor_loops_of_later_records(name):
     (a symmetric generalized PI, 0.229); not in this test: symmetric 1.13 each (the 8-operator
     PI, 0.335, against a modified PI with reversal thresholds, 0.297), backlash +
     Coleman-Hodgdon 1.15, 1.07, 1.07 (an asymmetric generalized PI, then a modified PI with 3
-    knots, against one with 5). Five blocks of several branches, each minor loop pooled with a
+    knots, against one with 5, which the cross-validation ranks first; the smaller models lie
+    within the margins of the preference for fewer parameters). Five blocks of several branches, each minor loop pooled with a
     full-span branch, gave 1.28 on the second draw of the asymmetric Bouc-Wen law (an asymmetric
     generalized PI), 1.21 on the symmetric law, up to 1.13 on the Coleman-Hodgdon law. A record
     whose only reversals are at the ends of the major loop and of one centred smaller loop holds
