@@ -16,10 +16,12 @@ other amplitudes, minor loops. The folds say what is held out:
   inside the major loop): each branch between reversals held out alone; the branches whose
   input travel is less than :data:`MINOR_LOOP_SHARE` of the longest (minor loops, and the
   first branch from rest, which later records start with too) decide the choice, the others
-  are shown (a record with no shorter branch between two reversals is cut into blocks). A model is chosen to predict
-  minor loops it was not fitted on, and blocks of several branches mix each minor loop with a
-  major branch whose error is of another kind (the branch after a reversal at the extreme of
-  the input);
+  are shown (a record with no shorter branch between two reversals is cut into blocks). A
+  model is chosen to predict minor loops it was not fitted on, and blocks of several branches
+  mix each minor loop with a major branch whose error is of another kind (the branch after a
+  reversal at the extreme of the input). It costs one fit per branch: on the benchmark's major
+  loop (``benchmarks/bench_model_choice.py``, 10 branches, candidates with 8 and 16 operators)
+  15.9 s CPU against 6.8 s with five blocks;
 * **blocks of samples** (a single record with few reversals, e.g. a 20–30 step staircase of
   one settled point per step): contiguous blocks of steps, held out the same way;
 * **blocks between reversals in every experiment** (two or more experiments, none of which
