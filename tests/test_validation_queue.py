@@ -9,6 +9,7 @@ first test checks on the real plans and documents.
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -54,3 +55,45 @@ def test_a_run_label_the_queue_does_not_hold_is_refused(tmp_path):
         with pytest.raises(InvalidParameterError, match="'cpa-offf'"):
             queue.start(["cpa-offf"])
     assert (tmp_path / "validation" / "datasets").is_dir()
+
+
+def test_runs_started_from_two_threads_at_once_start_once_each(tmp_path):
+    """The demo starts the friction-only runs from the friction fit's done-callback (the
+    executor's thread) while its own thread starts every run left: each run starts once (twice,
+    the second run would find the first one's dataset and fail)."""
+    import threading
+    from concurrent.futures import Future
+
+    class SlowRecordingExecutor:
+        """Submissions recorded, each slow enough that two unguarded start() calls overlap."""
+
+        def __init__(self):
+            self.labels: list[str] = []
+            self.lock = threading.Lock()
+
+        def submit(self, fn, *args, **kwargs):
+            time.sleep(0.02)
+            with self.lock:
+                self.labels.append(args[0].label)
+            future: Future = Future()
+            future.set_result(("complete", None))
+            return future
+
+    _write_documents(tmp_path / "compensator.json", tmp_path / "friction.json")
+    runs = default_runs(tmp_path / "compensator.json", tmp_path / "friction.json")
+    for attempt in range(5):
+        executor = SlowRecordingExecutor()
+        queue = ValidationQueue(tmp_path / f"validation-{attempt}", runs, executor=executor, check_space=False)
+        friction_only = [r.label for r in runs if r.friction_compensation and not r.hysteresis_compensation]
+        go = threading.Barrier(2)
+
+        def start_friction_runs(queue=queue, go=go, friction_only=friction_only):
+            go.wait()
+            queue.start(friction_only)
+
+        other = threading.Thread(target=start_friction_runs)
+        other.start()
+        go.wait()
+        queue.start()
+        other.join()
+        assert sorted(executor.labels) == sorted(r.label for r in runs), executor.labels

@@ -32,6 +32,7 @@ threshold. The friction feed-forward is the input motor of report §6.2 rec. 3, 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass
@@ -235,6 +236,9 @@ class ValidationQueue:
         self._jobs = {run.label: (run, self.out / "datasets" / run.label, backend, rig, seed, address, key_file,
                                   truth_channels, progress) for run in self.runs}
         self._futures: dict[str, Future[tuple[str, Any]]] = {}
+        # start() is called from the pipeline's thread and from futures' done-callbacks (the
+        # executor's thread): the check of what has started and the submission are one step
+        self._starting = threading.Lock()
         if executor is not None and check_space:  # before any run starts, on a rig of its own
             rig_obj = make_rig(backend, rig=rig, seed=seed, address=address, key_file=key_file)
             try:
@@ -254,15 +258,17 @@ class ValidationQueue:
         from dhcvt.acquisition.plans import make_plan
         from dhcvt.validation.workers import submit_longest_first
 
-        wanted = [label for label in (labels if labels is not None else self._jobs) if label not in self._futures]
-        unknown = [label for label in wanted if label not in self._jobs]
-        if unknown:
-            raise InvalidParameterError(f"runs: no validation run labelled {unknown[0]!r}; expected one of {list(self._jobs)}")
-        chosen = [self._jobs[label][0] for label in wanted]
-        futures = submit_longest_first(self.executor, _run_and_read, [self._jobs[label] for label in wanted],
-                                       [make_plan(r.plan, **dict(r.options)).duration_s() for r in chosen],
-                                       when_idle=when_idle)
-        self._futures.update(zip(wanted, futures, strict=True))
+        with self._starting:
+            wanted = [label for label in (labels if labels is not None else self._jobs) if label not in self._futures]
+            unknown = [label for label in wanted if label not in self._jobs]
+            if unknown:
+                raise InvalidParameterError(
+                    f"runs: no validation run labelled {unknown[0]!r}; expected one of {list(self._jobs)}")
+            chosen = [self._jobs[label][0] for label in wanted]
+            futures = submit_longest_first(self.executor, _run_and_read, [self._jobs[label] for label in wanted],
+                                           [make_plan(r.plan, **dict(r.options)).duration_s() for r in chosen],
+                                           when_idle=when_idle)
+            self._futures.update(zip(wanted, futures, strict=True))
 
     def finish(
         self,
