@@ -231,7 +231,6 @@ class ValidationQueue:
         self.runs = tuple(runs)
         self.executor = executor
         self._check_space = check_space
-        self._truth_channels = truth_channels
         make_directory(self.out / "datasets", what="the validation's dataset directory")
         self._jobs = {run.label: (run, self.out / "datasets" / run.label, backend, rig, seed, address, key_file,
                                   truth_channels, progress) for run in self.runs}
